@@ -1,0 +1,202 @@
+"""``pamcts evaluate``: play episodes in the world with a planner; episodes run in spawned workers.
+
+Seeds: episode i of experiment seed S resets the world with a seed drawn from ``SeedSequence([S, i])``
+and decision k of it searches with ``SeedSequence([S, i, k])``, so results do not depend on the
+worker count (with an iteration budget; a wall-clock budget is not repeatable by nature).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from agent.models import ParamError, default_params, make_model, make_params
+from agent.pamcts import Planner, check_alpha, make_search
+from agent.search.types import Budget
+
+METHODS = ("mcts", "pamcts")
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """Everything that defines an evaluation; picklable so spawned workers can rebuild the planner."""
+
+    env: str
+    sets: dict[str, str] = field(default_factory=dict)
+    method: str = "mcts"
+    alpha: float | None = None
+    iterations: int | None = None
+    budget_ms: float | None = None
+    episodes: int = 10
+    seed: int = 0
+    c: float | None = None
+    max_steps: int | None = None  # cap on episode length (default: the environment's limit)
+
+    def validate(self) -> None:
+        make_params(self.env, self.sets)
+        if self.method not in METHODS:
+            raise ParamError("method", f"{self.method!r}; accepted: {', '.join(METHODS)}")
+        if self.alpha is not None:
+            check_alpha(self.alpha)
+        if self.method == "pamcts" and self.alpha is None:
+            raise ParamError("alpha", "--method pamcts needs --alpha A in [0, 1]")
+        if self.episodes < 1:
+            raise ParamError("episodes", f"{self.episodes!r} is outside the accepted range [1, inf)")
+        self.budget()
+
+    def budget(self) -> Budget:
+        if (self.iterations is None) == (self.budget_ms is None):
+            raise ParamError("budget", "give exactly one of --iterations N or --budget-ms MS")
+        return Budget(iterations=self.iterations, ms=self.budget_ms)
+
+    @property
+    def effective_alpha(self) -> float:
+        return 0.0 if self.method == "mcts" else float(self.alpha)
+
+
+def stale_q(env: str) -> Any:
+    """The Q source PA-MCTS mixes in: learned before the change, on the stationary parameters.
+
+    For the tabular environments this is exact value iteration on the stationary model (a stand-in
+    for the stale DDQN, which arrives with the stale-policy issue).
+    """
+    if env in ("frozenlake", "cliffwalking"):
+        from agent.policies.optimal import TabularQ
+
+        return TabularQ(make_model(env, default_params(env)))
+    raise ParamError("method", f"pamcts on {env} needs a stale Q-network, which is not shipped yet; "
+                               "use --method mcts (or frozenlake / cliffwalking, whose stale Q is tabular)")
+
+
+def build_planner(spec: EvalSpec) -> Planner:
+    """The planner of ``spec``: the search on the evaluated params, and the stale Q for PA-MCTS."""
+    from agent.pamcts import default_config
+
+    params = make_params(spec.env, spec.sets)
+    cfg = default_config(spec.env)
+    if spec.c is not None:
+        cfg = type(cfg)(**{**asdict(cfg), "c": spec.c})
+    search = make_search(spec.env, params, cfg)
+    alpha = spec.effective_alpha
+    q_fn = stale_q(spec.env) if alpha > 0 else None
+    search.warm_up()
+    return Planner(search, q_fn, alpha)
+
+
+def decision_seed(seed: int, episode: int, step: int) -> int:
+    return int(np.random.SeedSequence([seed, episode, step]).generate_state(1)[0])
+
+
+def run_episode(spec: EvalSpec, planner: Planner, index: int) -> dict:
+    """Play episode ``index`` of ``spec`` in the world; returns its return and decision timings."""
+    from simulator_node.worlds import make_world
+
+    world = make_world(spec.env, make_params(spec.env, spec.sets))
+    world.reset(int(np.random.SeedSequence([spec.seed, index]).generate_state(1)[0]))
+    budget = spec.budget()
+    limit = spec.max_steps or planner.search.model.max_steps
+    total, ms, iters, misses = 0.0, [], 0, 0
+    while True:
+        d = planner.decide(world.model_state(), world.t, budget, decision_seed(spec.seed, index, world.t))
+        ms.append(d.decision_ms)
+        iters += d.iterations
+        misses += not d.deadline_met
+        _, r, term, trunc = world.step(d.action)
+        total += r
+        if term or trunc or world.t >= limit:
+            break
+    return {"episode": index, "return": total, "steps": world.t, "decision_ms": ms, "iterations": iters,
+            "deadline_misses": misses}
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(spec: EvalSpec) -> None:
+    _WORKER["spec"] = spec
+    _WORKER["planner"] = build_planner(spec)
+
+
+def _worker_episode(index: int) -> dict:
+    return run_episode(_WORKER["spec"], _WORKER["planner"], index)
+
+
+def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) -> dict:
+    """Run ``spec.episodes`` episodes (in ``workers`` spawned processes) and summarise them."""
+    spec.validate()
+    workers = max(1, min(workers or os.cpu_count() or 1, spec.episodes))
+    start = time.perf_counter()
+    results: list[dict] = []
+    bar = _progress(progress, spec.episodes)
+    if workers == 1:
+        planner = build_planner(spec)
+        for i in range(spec.episodes):
+            results.append(run_episode(spec, planner, i))
+            bar.advance(results[-1])
+    else:
+        ctx = mp.get_context("spawn")  # never fork: forking after a Zenoh session deadlocks
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(spec,)) as ex:
+            for res in ex.map(_worker_episode, range(spec.episodes)):
+                results.append(res)
+                bar.advance(res)
+    bar.close()
+    returns = np.array([r["return"] for r in results])
+    ms = np.concatenate([np.asarray(r["decision_ms"]) for r in results])
+    params = make_params(spec.env, spec.sets)
+    return {
+        "env": spec.env,
+        "params": params.to_dict(),
+        "method": spec.method,
+        "alpha": spec.effective_alpha,
+        "iterations": spec.iterations,
+        "budget_ms": spec.budget_ms,
+        "episodes": spec.episodes,
+        "seed": spec.seed,
+        "mean_return": float(returns.mean()),
+        "stderr": float(returns.std(ddof=1) / math.sqrt(len(returns))) if len(returns) > 1 else 0.0,
+        "returns": returns.tolist(),
+        "decisions": int(ms.size),
+        "mean_decision_ms": float(ms.mean()),
+        "p99_decision_ms": float(np.percentile(ms, 99)),
+        "max_decision_ms": float(ms.max()),
+        "deadline_misses": int(sum(r["deadline_misses"] for r in results)),
+        "mean_iterations": float(sum(r["iterations"] for r in results) / ms.size),
+        "workers": workers,
+        "wall_s": time.perf_counter() - start,
+    }
+
+
+class _progress:
+    """A rich progress bar on stderr (or nothing)."""
+
+    def __init__(self, enabled: bool, total: int) -> None:
+        self.p = None
+        self.sum = 0.0
+        self.n = 0
+        if enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.p = Progress(TextColumn("episodes"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                              TextColumn("{task.fields[info]}"), console=Console(file=sys.stderr),
+                              transient=False)
+            self.task = self.p.add_task("eval", total=total, info="")
+            self.p.start()
+
+    def advance(self, res: dict) -> None:
+        self.sum += res["return"]
+        self.n += 1
+        if self.p is not None:
+            self.p.update(self.task, advance=1, info=f"mean return {self.sum / self.n:.3f}")
+
+    def close(self) -> None:
+        if self.p is not None:
+            self.p.stop()

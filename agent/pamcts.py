@@ -1,0 +1,112 @@
+"""PA-MCTS: ``argmax_a α·Q(s,a) + (1-α)·Ḡ(s,a)`` at the root, outside the tree.
+
+α = 0 is plain MCTS (argmax Ḡ), α = 1 is greedy on Q (no search is run). The mix is a small
+function so that other combinations can be swapped in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agent.models.base import ParamError
+from agent.search.types import Budget, SearchConfig, SearchResult, now
+
+QFn = Callable[[Any], np.ndarray]
+MixFn = Callable[[np.ndarray | None, np.ndarray, float], np.ndarray]
+
+
+def mix(q: np.ndarray | None, g: np.ndarray, alpha: float) -> np.ndarray:
+    """Scores ``α·Q + (1-α)·Ḡ``; actions the search never tried score -inf (unless α = 1)."""
+    if q is None or alpha == 0.0:
+        return np.where(np.isnan(g), -np.inf, g)
+    if alpha == 1.0:
+        return np.asarray(q, dtype=np.float64)
+    return np.where(np.isnan(g), -np.inf, alpha * np.asarray(q) + (1.0 - alpha) * g)
+
+
+@dataclass
+class Decision:
+    """One decision: the action and everything that explains it."""
+
+    action: int
+    alpha: float
+    q: np.ndarray | None
+    g: np.ndarray
+    visits: np.ndarray
+    iterations: int
+    decision_ms: float
+    deadline_met: bool
+    fallback: bool  # True when the search had nothing and the greedy-Q (or first) action was taken
+    model_steps: int = 0
+
+
+def check_alpha(alpha: float) -> float:
+    a = float(alpha)
+    if not 0.0 <= a <= 1.0:
+        raise ParamError("alpha", f"{alpha!r} is outside the accepted range [0, 1]")
+    return a
+
+
+class Planner:
+    """Decides with PA-MCTS on one model: a search, an optional Q source and α.
+
+    ``search`` is any object with ``search(state, t, budget, seed, deadline) -> SearchResult``.
+    """
+
+    def __init__(self, search: Any, q_fn: QFn | None = None, alpha: float = 0.0,
+                 mix_fn: MixFn = mix) -> None:
+        self.search = search
+        self.q_fn = q_fn
+        self.alpha = check_alpha(alpha)
+        if self.alpha > 0 and q_fn is None:
+            raise ParamError("alpha", "alpha > 0 needs a Q source")
+        self.mix_fn = mix_fn
+
+    @property
+    def n_actions(self) -> int:
+        return self.search.model.n_actions
+
+    def decide(self, state: Any, t: int, budget: Budget, seed: int) -> Decision:
+        """Plan from ``state`` (episode step ``t``) within ``budget``; always returns an action."""
+        start = now()
+        deadline = budget.deadline(start)
+        q = np.asarray(self.q_fn(state), dtype=np.float64) if self.q_fn is not None else None
+        n_a = self.n_actions
+        if self.alpha == 1.0:
+            res = SearchResult(np.zeros(n_a, np.int64), np.full(n_a, np.nan), 0, 0.0)
+        else:
+            res = self.search.search(state, t, budget, seed, deadline=deadline)
+        scores = self.mix_fn(q, res.values, self.alpha)
+        fallback = not np.isfinite(scores).any()
+        if fallback:
+            action = int(np.argmax(q)) if q is not None else 0
+        else:
+            action = int(np.argmax(scores))
+        elapsed = (now() - start) * 1e3
+        met = budget.ms is None or elapsed <= budget.ms
+        return Decision(action, self.alpha, q, res.values, res.visits, res.iterations, elapsed, met, fallback,
+                        res.model_steps)
+
+
+def default_config(env: str) -> SearchConfig:
+    """Per-environment search defaults (the paper used c = 50 for CartPole; returns there reach ~100)."""
+    return SearchConfig(c={"cartpole": 50.0, "lunarlander": 50.0}.get(env, 1.0))
+
+
+def make_search(env: str, params: Any, config: SearchConfig | None = None) -> Any:
+    """The fastest search available for ``env``: compiled UCT, or the reference one for LunarLander."""
+    from agent.models import make_model
+
+    model = make_model(env, params)
+    config = config or default_config(env)
+    if env == "lunarlander":
+        from agent.search.reference import ReferenceSearch
+
+        return ReferenceSearch(model, config, max_outcomes=1)
+    from agent.search.uct import UCTSearch
+
+    return UCTSearch(model, config)

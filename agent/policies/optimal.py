@@ -1,0 +1,39 @@
+"""Finite-horizon value iteration on the tabular models: the exact optimum and a Q source.
+
+Episodes have a step limit (FrozenLake 200, Cliff 100) and the cliff pays by move count, so the
+optimal values depend on the step t: ``Q[t, cell, action]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agent.models.base import GAMMA
+from agent.models.tabular import TabularModel, TabularState, Tables
+
+
+def q_values(tables: Tables, max_steps: int, gamma: float = GAMMA) -> np.ndarray:
+    """``Q[t, s, a]`` for t in 0..max_steps-1 (``Q[max_steps] = 0``): optimal discounted returns."""
+    n_s, n_a, _ = tables.probs.shape
+    q = np.zeros((max_steps + 1, n_s, n_a))
+    v_next = np.zeros(n_s)
+    cont = ~tables.done
+    for t in range(max_steps - 1, -1, -1):
+        r = tables.rbase + tables.rstep * (t + 1)
+        q[t] = np.sum(tables.probs * (r + gamma * cont * v_next[tables.nxt]), axis=2)
+        v_next = q[t].max(axis=1)
+    return q
+
+
+class TabularQ:
+    """A Q source (``q(state) -> Q[a]``) backed by a value-iteration table."""
+
+    def __init__(self, model: TabularModel, gamma: float = GAMMA) -> None:
+        self.model = model
+        self.table = q_values(model.tables, model.max_steps, gamma)
+
+    def __call__(self, state: TabularState) -> np.ndarray:
+        return self.table[min(state.moves, self.model.max_steps), state.cell]
+
+    def value(self, state: TabularState) -> float:
+        return float(self(state).max())

@@ -1,0 +1,151 @@
+"""UCT search over the compiled models (CartPole, FrozenLake, Cliff Walking).
+
+:class:`UCTSearch` owns the tree arrays (reused across decisions, grown on demand) and runs the
+numba kernel in chunks so that a wall-clock budget is honoured: it is anytime, and returns root
+statistics by the deadline.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agent.models.cartpole import CartPoleModel
+from agent.models.tabular import TabularModel
+from agent.search import kernel as K
+from agent.search.types import Budget, SearchConfig, SearchResult, now
+
+_SEL = {"ucb1": K.SEL_UCB1}
+_LEAF = {"rollout": K.LEAF_ROLLOUT, "zero": K.LEAF_ZERO}
+_ROLL = {"uniform": K.ROLL_UNIFORM, "table": K.ROLL_TABLE}
+
+#: Target wall time of one kernel call under a time budget (seconds).
+_CHUNK_S = 0.0005
+#: Time kept free before the deadline for the caller's own work (mixing, publishing).
+_MARGIN_S = 0.0003
+
+
+class UCTSearch:
+    """Compiled closed-loop UCT bound to one model (and so to one params value)."""
+
+    def __init__(self, model: CartPoleModel | TabularModel, config: SearchConfig | None = None,
+                 capacity: int = 1 << 15, rollout_policy: np.ndarray | None = None) -> None:
+        self.model = model
+        self.config = config or SearchConfig()
+        if isinstance(model, CartPoleModel):
+            self.kind = K.KIND_CARTPOLE
+            self.fp = model.params.as_array()
+            one = np.zeros((1, 1, 1))
+            self.tables = (one, np.zeros((1, 1, 1), np.int64), one, one, np.zeros((1, 1, 1), np.bool_))
+            self.dim, self.n_outcomes = 4, 1
+        elif isinstance(model, TabularModel):
+            t = model.tables
+            self.kind = K.KIND_TABULAR
+            self.fp = np.zeros(1)
+            self.tables = (t.probs, t.nxt, t.rbase, t.rstep, t.done)
+            self.dim, self.n_outcomes = 1, t.probs.shape[2]
+        else:
+            raise TypeError(f"no compiled kernel for {type(model).__name__}; use ReferenceSearch")
+        self.n_actions = model.n_actions
+        if self.config.rollout == "table":
+            if self.kind != K.KIND_TABULAR or rollout_policy is None:
+                raise ValueError("rollout='table' needs a tabular model and rollout_policy[cell, action]")
+            self.policy = np.ascontiguousarray(rollout_policy, dtype=np.float64)
+        else:
+            self.policy = np.zeros((1, 1))
+        depth = self.config.max_depth + 1
+        self.path_nodes = np.zeros(depth, np.int64)
+        self.path_actions = np.zeros(depth, np.int64)
+        self.path_rewards = np.zeros(depth)
+        self.bufs = (np.zeros(self.dim), np.zeros(self.dim), np.zeros(self.dim))
+        self.counts = np.zeros(4, np.int64)
+        self._alloc(capacity)
+        self._rate = 50_000.0  # iterations/s estimate, refined by every timed search
+
+    def _alloc(self, capacity: int) -> None:
+        a, k = self.n_actions, self.n_outcomes
+        self.node_state = np.zeros((capacity, self.dim))
+        self.node_t = np.zeros(capacity, np.int64)
+        self.node_term = np.zeros(capacity, np.bool_)
+        self.node_reward = np.zeros(capacity)
+        self.node_n = np.zeros(capacity, np.int64)
+        self.edge_n = np.zeros((capacity, a), np.int64)
+        self.edge_w = np.zeros((capacity, a))
+        self.child = np.full((capacity, a, k), -1, np.int32)
+
+    def _grow(self) -> None:
+        old = (self.node_state, self.node_t, self.node_term, self.node_reward, self.node_n, self.edge_n,
+               self.edge_w, self.child)
+        n = old[0].shape[0]
+        self._alloc(2 * n)
+        for new, src in zip((self.node_state, self.node_t, self.node_term, self.node_reward, self.node_n,
+                             self.edge_n, self.edge_w, self.child), old, strict=True):
+            new[:n] = src
+
+    @property
+    def tree_bytes(self) -> int:
+        """Bytes held by the tree arrays (the search's memory footprint)."""
+        return sum(x.nbytes for x in (self.node_state, self.node_t, self.node_term, self.node_reward,
+                                      self.node_n, self.edge_n, self.edge_w, self.child))
+
+    def _run(self, n: int) -> None:
+        cfg = self.config
+        K.run_iterations(self.kind, self.fp, *self.tables, self.node_state, self.node_t, self.node_term,
+                         self.node_reward, self.node_n, self.edge_n, self.edge_w, self.child, self.counts,
+                         n, cfg.c, cfg.gamma, cfg.max_depth, self.model.max_steps, _SEL[cfg.selection],
+                         _LEAF[cfg.leaf], _ROLL[cfg.rollout], self.policy, self.path_nodes,
+                         self.path_actions, self.path_rewards, *self.bufs)
+
+    def search(self, state, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
+        """Search from model state ``state`` at episode step ``t``.
+
+        ``deadline`` (a ``perf_counter`` time) overrides the one derived from ``budget.ms``, so a
+        caller can reserve part of its budget for its own work.
+        """
+        start = now()
+        if deadline is None:
+            deadline = budget.deadline(start)
+        if budget.iterations is not None and budget.iterations + 1 > self.node_state.shape[0]:
+            while budget.iterations + 1 > self.node_state.shape[0]:
+                self._grow()
+        K.seed(int(seed) % (2**32))
+        self.node_state[0, :] = self.model.state_vector(state)
+        self.node_t[0] = t
+        self.node_term[0] = False
+        self.node_reward[0] = 0.0
+        self.node_n[0] = 0
+        self.edge_n[0, :] = 0
+        self.edge_w[0, :] = 0.0
+        self.child[0, :, :] = -1
+        self.counts[:] = (1, 0, 0, 0)
+        limit = budget.iterations if budget.iterations is not None else 1 << 62
+        timed = deadline != float("inf")
+        while self.counts[1] < limit:
+            todo = limit - int(self.counts[1])
+            if timed:
+                t0 = now()
+                left = deadline - t0 - _MARGIN_S
+                if left <= 1.0 / self._rate:
+                    break
+                # A chunk that fits in half the time left, and not longer than _CHUNK_S.
+                todo = min(todo, max(1, int(self._rate * min(_CHUNK_S, left * 0.5))))
+                before = int(self.counts[1])
+                self._run(todo)
+                dt = now() - t0
+                done = int(self.counts[1]) - before
+                if done > 0 and dt > 0:
+                    self._rate = 0.7 * self._rate + 0.3 * done / dt
+            else:
+                self._run(todo)
+            if self.counts[0] >= self.node_state.shape[0]:
+                self._grow()
+        visits = self.edge_n[0].copy()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            values = np.where(visits > 0, self.edge_w[0] / np.maximum(visits, 1), np.nan)
+        return SearchResult(visits=visits, values=values, iterations=int(self.counts[1]),
+                            elapsed_ms=(now() - start) * 1000.0, model_steps=int(self.counts[2]),
+                            nodes=int(self.counts[0]), max_depth=int(self.counts[3]))
+
+    def warm_up(self) -> None:
+        """Compile (or load from cache) and exercise the kernel so the first real decision is fast."""
+        state = self.model.initial(np.random.default_rng(0))
+        self.search(state, 0, Budget(iterations=64), seed=0)

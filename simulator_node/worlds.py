@@ -1,0 +1,134 @@
+"""The world the simulator node runs: real gymnasium envs whose parameters change between steps.
+
+Every world has the same small interface: ``reset(seed) -> obs``, ``set_params(params)`` (applied
+before the next step), ``step(action) -> (obs, reward, terminated, truncated)``, ``model_state()``
+(the state the agent's model plans from), ``t`` (steps done this episode) and ``params``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.envs.toy_text.frozen_lake import FrozenLakeEnv
+
+from agent.models import ENVS, ParamError, make_params
+from agent.models.cartpole import MAX_STEPS as CARTPOLE_STEPS
+from agent.models.cartpole import CartPoleParams, CartPoleState
+from agent.models.cliffwalking import CliffParams
+from agent.models.frozenlake import MAX_STEPS as LAKE_STEPS
+from agent.models.frozenlake import FrozenLakeParams
+from agent.models.tabular import TabularState
+from simulator_node import envs as _envs
+
+
+class _GymWorld:
+    env_name = ""
+
+    def __init__(self, env: gym.Env, params: Any) -> None:
+        self.env = env
+        self.params = params
+        self.t = 0
+        self.obs: Any = None
+
+    def reset(self, seed: int) -> Any:
+        self.obs, _ = self.env.reset(seed=int(seed))
+        self.t = 0
+        return self.obs
+
+    def step(self, action: int) -> tuple[Any, float, bool, bool]:
+        self.obs, r, term, trunc, _ = self.env.step(int(action))
+        self.t += 1
+        return self.obs, float(r), bool(term), bool(trunc)
+
+
+class CartPoleWorld(_GymWorld):
+    """gymnasium ``CartPole-v1`` with the paper's 2500-step limit."""
+
+    env_name = "cartpole"
+
+    def __init__(self, params: CartPoleParams | None = None) -> None:
+        super().__init__(gym.make("CartPole-v1", max_episode_steps=CARTPOLE_STEPS), params or CartPoleParams())
+        self.set_params(self.params)
+
+    def set_params(self, params: CartPoleParams) -> None:
+        u = self.env.unwrapped
+        u.gravity, u.masscart, u.masspole = params.gravity, params.masscart, params.masspole
+        u.length, u.force_mag, u.tau = params.length, params.force_mag, params.tau
+        u.total_mass = params.total_mass  # the derived values the paper's code forgot to update
+        u.polemass_length = params.polemass_length
+        self.params = params
+
+    def model_state(self) -> CartPoleState:
+        return CartPoleState(*(float(v) for v in self.env.unwrapped.state))
+
+
+def _lake_probs(slip: tuple[float, float, float]) -> dict[int, float]:
+    """Map gymnasium's P[s][a] order [(a-1)%4, a, (a+1)%4] to our slip vector [p, q1, q2]."""
+    return {0: slip[2], 1: slip[0], 2: slip[1]}
+
+
+class FrozenLakeWorld(_GymWorld):
+    """gymnasium ``FrozenLake-v1`` (``success_rate``; the table rewritten for q1 != q2), 200 steps."""
+
+    env_name = "frozenlake"
+
+    def __init__(self, params: FrozenLakeParams | None = None) -> None:
+        params = params or FrozenLakeParams()
+        super().__init__(self._make(params), params)
+        self.set_params(params)
+
+    @staticmethod
+    def _make(params: FrozenLakeParams) -> gym.Env:
+        return gym.make("FrozenLake-v1", desc=list(params.desc), is_slippery=True,
+                        success_rate=params.slip[0], max_episode_steps=LAKE_STEPS)
+
+    def set_params(self, params: FrozenLakeParams) -> None:
+        if params.desc != self.params.desc:  # a new map is a new env (takes effect at reset)
+            self.env = self._make(params)
+        order = _lake_probs(params.slip)
+        for s, by_action in self.env.unwrapped.P.items():
+            for a, trans in by_action.items():
+                if len(trans) == 3:  # slippery (non-terminal) cell
+                    by_action[a] = [(order[i], *tr[1:]) for i, tr in enumerate(trans)]
+        self.params = params
+
+    def model_state(self) -> TabularState:
+        return TabularState(int(self.env.unwrapped.s), self.t)
+
+
+class CliffWorld(_GymWorld):
+    """Our registered ``pamcts/StochasticCliffWalking-v0`` (100-move limit)."""
+
+    env_name = "cliffwalking"
+
+    def __init__(self, params: CliffParams | None = None) -> None:
+        params = params or CliffParams()
+        super().__init__(gym.make(_envs.ENV_ID, p=params.p), params)
+
+    def set_params(self, params: CliffParams) -> None:
+        self.env.unwrapped.set_params(params)
+        self.params = params
+
+    def model_state(self) -> TabularState:
+        return TabularState(int(self.env.unwrapped.s), self.t)
+
+
+def make_world(env: str, params: Any | None = None) -> Any:
+    """The world of ``env`` with ``params`` (default: the stationary parameters)."""
+    if env not in ENVS:
+        raise ParamError("env", f"unknown environment {env!r}; accepted: {', '.join(ENVS)}")
+    params = params if params is not None else make_params(env, {})
+    if env == "cartpole":
+        return CartPoleWorld(params)
+    if env == "frozenlake":
+        return FrozenLakeWorld(params)
+    if env == "cliffwalking":
+        return CliffWorld(params)
+    from simulator_node.lunarlander_world import LunarLanderWorld
+
+    return LunarLanderWorld(params)
+
+
+__all__ = ["CartPoleWorld", "CliffWorld", "FrozenLakeWorld", "make_world", "np"]
