@@ -93,8 +93,16 @@ class Planner:
 
 
 def default_config(env: str) -> SearchConfig:
-    """Per-environment search defaults (the paper used c = 50 for CartPole; returns there reach ~100)."""
-    return SearchConfig(c={"cartpole": 50.0, "lunarlander": 50.0}.get(env, 1.0))
+    """Per-environment search defaults.
+
+    CartPole / LunarLander: c = 50 as in the paper (discounted returns reach ~100). Tabular: the
+    statistics of one cell are shared by every path that reaches it (the paper's tabular code did the
+    same) with c = 3 (FrozenLake) / 1 (Cliff) — measured in the README; ``share="none"`` gives the
+    plain closed-loop tree.
+    """
+    if env in ("cartpole", "lunarlander"):
+        return SearchConfig(c=50.0)
+    return SearchConfig(c=3.0 if env == "frozenlake" else 1.0, share="cell")
 
 
 def make_search(env: str, params: Any, config: SearchConfig | None = None) -> Any:

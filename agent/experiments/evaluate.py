@@ -38,6 +38,7 @@ class EvalSpec:
     episodes: int = 10
     seed: int = 0
     c: float | None = None
+    share: str | None = None  # tabular transpositions: "none", "cell-step", "cell" (default: per env)
     max_steps: int | None = None  # cap on episode length (default: the environment's limit)
 
     def validate(self) -> None:
@@ -82,8 +83,9 @@ def build_planner(spec: EvalSpec) -> Planner:
 
     params = make_params(spec.env, spec.sets)
     cfg = default_config(spec.env)
-    if spec.c is not None:
-        cfg = type(cfg)(**{**asdict(cfg), "c": spec.c})
+    overrides = {k: v for k, v in (("c", spec.c), ("share", spec.share)) if v is not None}
+    if overrides:
+        cfg = type(cfg)(**{**asdict(cfg), **overrides})
     search = make_search(spec.env, params, cfg)
     alpha = spec.effective_alpha
     q_fn = stale_q(spec.env) if alpha > 0 else None

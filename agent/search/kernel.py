@@ -27,6 +27,10 @@ SEL_UCB1 = 0
 LEAF_ROLLOUT = 0
 LEAF_ZERO = 1
 
+SHARE_NONE = 0  # closed-loop tree: every path to a chance outcome is its own node
+SHARE_CELL_T = 1  # tabular: one node per (cell, step) — statistics shared by transpositions, acyclic
+SHARE_CELL = 2  # tabular: one node per cell (the paper's tabular code); a graph with cycles
+
 ROLL_UNIFORM = 0
 ROLL_TABLE = 1  # tabular only: sample the rollout action from policy[cell, :]
 
@@ -161,14 +165,16 @@ def select_ucb1(node, node_n, edge_n, edge_w, c, n_actions):
 def run_iterations(kind, fp, probs, nxt, rbase, rstep, done,
                    node_state, node_t, node_term, node_reward, node_n, edge_n, edge_w, child, counts,
                    n_iter, c, gamma, max_depth, max_steps, sel_mode, leaf_mode, roll_mode, policy,
-                   path_nodes, path_actions, path_rewards, buf_s, buf_a, buf_b):
+                   path_nodes, path_actions, path_rewards, buf_s, buf_a, buf_b, share_mode, tt):
     """Run up to ``n_iter`` iterations on the tree; stops early when the node arrays are full.
 
     ``counts``: [0] nodes in use, [1] iterations done, [2] model steps taken, [3] max depth reached.
+    ``tt`` maps a transposition key to its node (``share_mode`` != SHARE_NONE, tabular only).
     """
     n_actions = edge_n.shape[1]
     capacity = node_state.shape[0]
     stochastic = kind != KIND_CARTPOLE
+    t_root = node_t[0]
     for _ in range(n_iter):
         if counts[0] >= capacity:
             break
@@ -176,7 +182,8 @@ def run_iterations(kind, fp, probs, nxt, rbase, rstep, done,
         depth = 0
         leaf = 0.0
         while True:
-            if node_term[node] or depth >= max_depth or node_t[node] >= max_steps:
+            t = t_root + depth  # the episode step at this point of the path
+            if node_term[node] or depth >= max_depth or t >= max_steps:
                 break
             a = select_ucb1(node, node_n, edge_n, edge_w, c, n_actions)  # sel_mode 0 is the only rule yet
             cid = child[node, a, 0]
@@ -187,19 +194,25 @@ def run_iterations(kind, fp, probs, nxt, rbase, rstep, done,
                 depth += 1
                 node = cid
                 continue
-            r, term, k = model_step(kind, fp, probs, nxt, rbase, rstep, done, node_state[node],
-                                    node_t[node], a, buf_s)
+            r, term, k = model_step(kind, fp, probs, nxt, rbase, rstep, done, node_state[node], t, a, buf_s)
             counts[2] += 1
             path_nodes[depth] = node
             path_actions[depth] = a
             path_rewards[depth] = r
             depth += 1
             cid = child[node, a, k]
+            if cid < 0 and share_mode != SHARE_NONE:
+                key = int(buf_s[0]) if share_mode == SHARE_CELL else int(buf_s[0]) * (max_steps + 1) + t + 1
+                cid = tt[key]
+                if cid >= 0:
+                    child[node, a, k] = cid
+                else:
+                    tt[key] = counts[0]
             if cid < 0:
                 cid = counts[0]
                 counts[0] += 1
                 node_state[cid, :] = buf_s
-                node_t[cid] = node_t[node] + 1
+                node_t[cid] = t + 1
                 node_term[cid] = term
                 node_reward[cid] = r
                 node_n[cid] = 0
@@ -208,7 +221,7 @@ def run_iterations(kind, fp, probs, nxt, rbase, rstep, done,
                 child[cid, :, :] = -1
                 child[node, a, k] = cid
                 if not term and leaf_mode == LEAF_ROLLOUT and depth < max_depth:
-                    leaf, steps = rollout(kind, fp, probs, nxt, rbase, rstep, done, buf_s, node_t[cid],
+                    leaf, steps = rollout(kind, fp, probs, nxt, rbase, rstep, done, buf_s, t + 1,
                                           max_depth - depth, max_steps, gamma, n_actions, roll_mode,
                                           policy, buf_a, buf_b)
                     counts[2] += steps

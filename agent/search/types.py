@@ -20,6 +20,7 @@ class SearchConfig:
     selection: str = "ucb1"
     leaf: str = "rollout"  # "rollout" (default rollout policy) or "zero"
     rollout: str = "uniform"  # "uniform", or "table" (tabular: a per-cell action distribution)
+    share: str = "none"  # "none" (closed-loop tree), "cell-step" or "cell" (tabular transpositions)
 
     def __post_init__(self) -> None:
         if not (self.c >= 0.0 and np.isfinite(self.c)):
@@ -32,6 +33,8 @@ class SearchConfig:
             raise ParamError("selection", f"{self.selection!r}; accepted: ucb1")
         if self.leaf not in ("rollout", "zero"):
             raise ParamError("leaf", f"{self.leaf!r}; accepted: rollout, zero")
+        if self.share not in ("none", "cell-step", "cell"):
+            raise ParamError("share", f"{self.share!r}; accepted: none, cell-step, cell")
         if self.rollout not in ("uniform", "table"):
             raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, table")
 

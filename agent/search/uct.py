@@ -17,11 +17,12 @@ from agent.search.types import Budget, SearchConfig, SearchResult, now
 _SEL = {"ucb1": K.SEL_UCB1}
 _LEAF = {"rollout": K.LEAF_ROLLOUT, "zero": K.LEAF_ZERO}
 _ROLL = {"uniform": K.ROLL_UNIFORM, "table": K.ROLL_TABLE}
+_SHARE = {"none": K.SHARE_NONE, "cell-step": K.SHARE_CELL_T, "cell": K.SHARE_CELL}
 
 #: Target wall time of one kernel call under a time budget (seconds).
 _CHUNK_S = 0.0005
 #: Time kept free before the deadline for the caller's own work (mixing, publishing).
-_MARGIN_S = 0.0003
+_MARGIN_S = 0.0005
 
 
 class UCTSearch:
@@ -52,6 +53,15 @@ class UCTSearch:
             self.policy = np.ascontiguousarray(rollout_policy, dtype=np.float64)
         else:
             self.policy = np.zeros((1, 1))
+        self.share = _SHARE[self.config.share]
+        if self.share != K.SHARE_NONE and self.kind != K.KIND_TABULAR:
+            raise ValueError(f"share={self.config.share!r} needs a tabular model (states of CartPole never repeat)")
+        n_keys = 1
+        if self.share == K.SHARE_CELL:
+            n_keys = model.tables.n_cells
+        elif self.share == K.SHARE_CELL_T:
+            n_keys = model.tables.n_cells * (model.max_steps + 1)
+        self.tt = np.full(n_keys, -1, np.int32)
         depth = self.config.max_depth + 1
         self.path_nodes = np.zeros(depth, np.int64)
         self.path_actions = np.zeros(depth, np.int64)
@@ -93,7 +103,7 @@ class UCTSearch:
                          self.node_reward, self.node_n, self.edge_n, self.edge_w, self.child, self.counts,
                          n, cfg.c, cfg.gamma, cfg.max_depth, self.model.max_steps, _SEL[cfg.selection],
                          _LEAF[cfg.leaf], _ROLL[cfg.rollout], self.policy, self.path_nodes,
-                         self.path_actions, self.path_rewards, *self.bufs)
+                         self.path_actions, self.path_rewards, *self.bufs, self.share, self.tt)
 
     def search(self, state, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
         """Search from model state ``state`` at episode step ``t``.
@@ -117,6 +127,10 @@ class UCTSearch:
         self.edge_w[0, :] = 0.0
         self.child[0, :, :] = -1
         self.counts[:] = (1, 0, 0, 0)
+        if self.share != K.SHARE_NONE:
+            self.tt[:] = -1
+            cell = int(self.node_state[0, 0])
+            self.tt[cell if self.share == K.SHARE_CELL else cell * (self.model.max_steps + 1) + t] = 0
         limit = budget.iterations if budget.iterations is not None else 1 << 62
         timed = deadline != float("inf")
         while self.counts[1] < limit:

@@ -1,0 +1,451 @@
+"""LunarLander (gymnasium ``LunarLander-v3``, discrete, ``enable_wind=True``) as a generative model.
+
+Box2D cannot be copied (``copy.deepcopy`` / pickle of the env give an un-reset env), so the model
+keeps one private *planning world* and, for every :meth:`LunarLanderModel.step`, restores an
+immutable snapshot into it, steps once and snapshots again. The step is gymnasium's
+``LunarLander.step`` rewritten operation for operation (same float expressions, same Box2D calls
+in the same order), so in flight a model trajectory is bit-identical to the world's.
+
+What a snapshot (:class:`LunarLanderState`) holds: for the lander and both legs the Box2D
+position, angle, linear and angular velocity (float32 values, restored exactly) and the awake flag;
+Box2D's per-body sleep timers (emulated, see below); the legs' ``ground_contact`` flags;
+``game_over``; ``prev_shaping``; ``wind_idx`` / ``torque_idx``; the step count; and the terrain (the
+11 heights of the moon's surface, drawn at reset), so one model plans for any episode's terrain.
+
+Hidden Box2D state and how it is handled:
+
+* **Warm starting.** With warm starting on, Box2D's joint and contact solvers start from last
+  step's impulses, which a snapshot cannot restore. Both the planning world and the world
+  (:class:`simulator_node.lunarlander_world.LunarLanderWorld`) run with ``warmStarting = False``;
+  with gymnasium's default (on) in the world, in-flight replays drift by ~1e-3 in 60 steps.
+* **Contacts.** Before each step the three bodies' broad-phase proxies are re-created and
+  ``FindNewContacts`` is run, so the planning world's contacts depend on the snapshot only (not on
+  the previously planned state). Leg contact flags after a step are read from the touching
+  contacts (gymnasium sets them from begin/end events; the two agree unless a leg touches two
+  terrain segments at once). ``game_over`` is set by a lander begin-contact, as in gymnasium.
+  After touchdown the world's contact order (which depends on its history) can differ from the
+  planning world's, so replays are then close but not exact.
+* **Sleep.** A body that rests for 0.5 s falls asleep, which ends the episode with +100. Box2D's
+  sleep timers are not readable, so both sides emulate them (:func:`update_sleep`, float32
+  arithmetic as in ``b2Island::Solve``); the planning world has sleeping disabled and the model
+  puts the island to sleep itself (velocities zeroed, awake cleared) when the timers reach 0.5 s.
+  Box2D additionally requires that the position solver converged; the emulation assumes it did.
+
+Noise semantics: gymnasium's step draws two uniforms (the engine dispersion) from
+``env.np_random`` every step. The model draws the same two uniforms, in the same order, from the
+``rng`` passed to :meth:`LunarLanderModel.step`; a snapshot does **not** carry the world's RNG
+state, so the search cannot know the world's future noise. To test equivalence, the world's noise
+stream is replaced by a seeded generator (``LunarLanderWorld.set_noise_rng``) and the model is given
+an identically seeded one: both then consume the same stream draw for draw.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from agent.models.base import ParamError, check_real
+
+# Constants of gymnasium's lunar_lander.py (gymnasium 1.4.0).
+FPS = 50
+SCALE = 30.0
+MAIN_ENGINE_POWER = 13.0
+SIDE_ENGINE_POWER = 0.6
+LEG_DOWN = 18
+SIDE_ENGINE_HEIGHT = 14
+SIDE_ENGINE_AWAY = 12
+MAIN_ENGINE_Y_LOCATION = 4
+VIEWPORT_W = 600
+VIEWPORT_H = 400
+W = VIEWPORT_W / SCALE
+H = VIEWPORT_H / SCALE
+HELIPAD_Y = H / 4
+CHUNKS = 11
+
+#: Episode length of ``LunarLander-v3`` (its registered ``max_episode_steps``).
+MAX_STEPS = 1000
+N_ACTIONS = 4
+_ACTIONS = (0, 1, 2, 3)
+
+# Box2D's sleep constants, as float32 (b2Settings.h, b2Island.cpp).
+_F32 = np.float32
+_DT = _F32(1.0 / FPS)
+_LIN_TOL_SQR = _F32(0.01) * _F32(0.01)
+_ANG_TOL_SQR = _F32(2.0 / 180.0 * math.pi) * _F32(2.0 / 180.0 * math.pi)
+_TIME_TO_SLEEP = _F32(0.5)
+
+# Conservative reach of each body below its origin (m) plus the broad-phase margin: above this
+# height over the highest terrain point no proxy of the lander can overlap the moon.
+_GROUND_CLEARANCE = 2.0
+
+WIND_POWER_MAX = 50.0
+TURBULENCE_POWER_MAX = 5.0
+GRAVITY_MIN = -12.0
+
+
+def _check_open(field: str, value: Any, lo: float, hi: float) -> float:
+    """``value`` as a finite float strictly inside (lo, hi), else :class:`ParamError`."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParamError(field, f"expected a number, got {value!r}") from None
+    if not (math.isfinite(v) and lo < v < hi):
+        raise ParamError(field, f"{value!r} is outside the accepted range ({lo}, {hi})")
+    return v
+
+
+@dataclass(frozen=True)
+class LunarLanderParams:
+    """The world's changeable physics.
+
+    ``wind_power`` in [0, 50] N: gymnasium recommends 0..20 (the paper's settings are 0, 10, 15,
+    20) and only warns beyond; up to 50 N (about the lander's weight) is accepted for stress tests.
+    ``turbulence_power`` in [0, 5] N·m: gymnasium recommends 0..2 and warns beyond.
+    ``gravity`` in (-12, 0) m/s²: gymnasium asserts exactly this range.
+    """
+
+    wind_power: float = 0.0
+    turbulence_power: float = 0.0
+    gravity: float = -10.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "wind_power", check_real("wind_power", self.wind_power, 0.0, WIND_POWER_MAX))
+        object.__setattr__(
+            self,
+            "turbulence_power",
+            check_real("turbulence_power", self.turbulence_power, 0.0, TURBULENCE_POWER_MAX),
+        )
+        object.__setattr__(self, "gravity", _check_open("gravity", self.gravity, GRAVITY_MIN, 0.0))
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+class LunarLanderState(NamedTuple):
+    """An immutable snapshot of an episode (see the module docstring for what is where)."""
+
+    bodies: tuple[tuple[float, float, float, float, float, float], ...]  # lander, leg0, leg1:
+    #: (x, y, angle, vx, vy, omega) of each body's origin, Box2D float32 values
+    awake: tuple[bool, bool, bool]
+    sleep_time: tuple[float, float, float]
+    ground_contact: tuple[bool, bool]
+    game_over: bool
+    prev_shaping: float | None
+    wind_idx: int
+    torque_idx: int
+    t: int
+    terrain: tuple[float, ...]  # the CHUNKS smoothed heights of the moon's surface
+
+
+# ---------------------------------------------------------------------------------------------
+# Pieces shared with the world (simulator_node.lunarlander_world)
+
+
+def read_bodies(bodies: Any) -> tuple[tuple[float, float, float, float, float, float], ...]:
+    """Position, angle and velocities of each Box2D body, as Python floats."""
+    out = []
+    for b in bodies:
+        p = b.position
+        v = b.linearVelocity
+        out.append((p[0], p[1], b.angle, v[0], v[1], b.angularVelocity))
+    return tuple(out)
+
+
+def update_sleep(
+    sleep_time: tuple[float, float, float], bodies: tuple[tuple[float, ...], ...]
+) -> tuple[tuple[float, float, float], bool]:
+    """Box2D's island sleep timers after a step: ``(new timers, island falls asleep)``.
+
+    Mirrors ``b2Island::Solve``: a body moving faster than the tolerances resets its timer, a
+    slower one adds ``dt`` (float32); the island sleeps when the smallest timer reaches 0.5 s.
+    """
+    out = []
+    for st, (_, _, _, vx, vy, w) in zip(sleep_time, bodies, strict=True):
+        if abs(w) > 0.05 or abs(vx) > 0.02 or abs(vy) > 0.02:  # clearly above the tolerances
+            out.append(0.0)
+            continue
+        fw, fx, fy = _F32(w), _F32(vx), _F32(vy)
+        if fw * fw > _ANG_TOL_SQR or fx * fx + fy * fy > _LIN_TOL_SQR:
+            out.append(0.0)
+        else:
+            out.append(float(_F32(st) + _DT))
+    return (out[0], out[1], out[2]), min(out) >= _TIME_TO_SLEEP
+
+
+def terrain_of(env: Any) -> tuple[float, ...]:
+    """The smoothed terrain heights a gymnasium LunarLander drew at its last reset."""
+    polys = env.sky_polys
+    return tuple(float(p[0][1]) for p in polys) + (float(polys[-1][1][1]),)
+
+
+def observation(state: LunarLanderState) -> np.ndarray:
+    """The 8-dim float32 observation gymnasium returns for ``state`` (same expressions)."""
+    return np.array(_obs_list(state.bodies[0], state.ground_contact), dtype=np.float32)
+
+
+def _obs_list(lander: tuple[float, ...], contact: tuple[bool, bool]) -> list[float]:
+    x, y, angle, vx, vy, w = lander
+    return [
+        (x - VIEWPORT_W / SCALE / 2) / (VIEWPORT_W / SCALE / 2),
+        (y - (HELIPAD_Y + LEG_DOWN / SCALE)) / (VIEWPORT_H / SCALE / 2),
+        vx * (VIEWPORT_W / SCALE / 2) / FPS,
+        vy * (VIEWPORT_H / SCALE / 2) / FPS,
+        angle,
+        20.0 * w / FPS,
+        1.0 if contact[0] else 0.0,
+        1.0 if contact[1] else 0.0,
+    ]
+
+
+# ---------------------------------------------------------------------------------------------
+# The planning world
+
+
+def _box2d() -> Any:
+    import Box2D
+
+    return Box2D
+
+
+def _make_listener(lander: Any) -> Any:
+    Box2D = _box2d()
+
+    class Listener(Box2D.b2ContactListener):
+        """Records a lander begin-contact (gymnasium's ``game_over``)."""
+
+        def __init__(self) -> None:
+            Box2D.b2ContactListener.__init__(self)
+            self.lander = lander
+            self.hit = False
+
+        def BeginContact(self, contact: Any) -> None:  # noqa: N802 (Box2D's name)
+            if contact.fixtureA.body == self.lander or contact.fixtureB.body == self.lander:
+                self.hit = True
+
+    return Listener()
+
+
+class _Planner:
+    """A gymnasium LunarLander used only as a Box2D world to restore snapshots into."""
+
+    def __init__(self, params: LunarLanderParams) -> None:
+        from gymnasium.envs.box2d.lunar_lander import LunarLander
+
+        self.params = params
+        self.env = LunarLander(enable_wind=True, gravity=params.gravity)
+        self.env.wind_power = params.wind_power
+        self.env.turbulence_power = params.turbulence_power
+        self.reset(0)
+
+    def reset(self, seed: int) -> LunarLanderState:
+        """gymnasium's reset (terrain, initial push, first step) with ``seed``; its snapshot."""
+        env = self.env
+        env.reset(seed=int(seed))
+        world = env.world
+        world.warmStarting = False
+        world.allowSleeping = False
+        world.gravity = (0.0, self.params.gravity)
+        self.world = world
+        self.lander = env.lander
+        self.legs = tuple(env.legs)
+        self.bodies = (env.lander, *env.legs)
+        self.listener = _make_listener(env.lander)
+        world.contactListener = self.listener
+        self.terrain = terrain_of(env)
+        self.clearance = max(self.terrain) + _GROUND_CLEARANCE
+        bodies = read_bodies(self.bodies)
+        sleep, _ = update_sleep((0.0, 0.0, 0.0), bodies)
+        return LunarLanderState(
+            bodies=bodies,
+            awake=(True, True, True),
+            sleep_time=sleep,
+            ground_contact=(bool(env.legs[0].ground_contact), bool(env.legs[1].ground_contact)),
+            game_over=bool(env.game_over),
+            prev_shaping=float(env.prev_shaping),
+            wind_idx=int(env.wind_idx),
+            torque_idx=int(env.torque_idx),
+            t=0,
+            terrain=self.terrain,
+        )
+
+    def set_terrain(self, terrain: tuple[float, ...]) -> None:
+        """Rebuild the moon with ``terrain`` heights, exactly as gymnasium's reset builds it."""
+        Box2D = _box2d()
+        env, world = self.env, self.world
+        world.DestroyBody(env.moon)
+        moon = world.CreateStaticBody(shapes=Box2D.b2EdgeShape(vertices=[(0, 0), (W, 0)]))
+        chunk_x = [W / (CHUNKS - 1) * i for i in range(CHUNKS)]
+        for i in range(CHUNKS - 1):
+            p1 = (chunk_x[i], terrain[i])
+            p2 = (chunk_x[i + 1], terrain[i + 1])
+            moon.CreateEdgeFixture(vertices=[p1, p2], density=0, friction=0.1)
+        env.moon = moon
+        self.terrain = terrain
+        self.clearance = max(terrain) + _GROUND_CLEARANCE
+
+    def restore(self, state: LunarLanderState) -> None:
+        if state.terrain is not self.terrain and state.terrain != self.terrain:
+            self.set_terrain(state.terrain)
+        near = False
+        for b, (x, y, a, vx, vy, w) in zip(self.bodies, state.bodies, strict=True):
+            b.transform = ((x, y), a)
+            b.linearVelocity = (vx, vy)
+            b.angularVelocity = w
+            near = near or y < self.clearance
+        if near or self.world.contactCount:
+            # Fresh proxies (same ids every time: destroyed in reverse order) and fresh contacts,
+            # so what the step sees depends on the snapshot only.
+            for b in reversed(self.bodies):
+                b.active = False
+            for b in self.bodies:
+                b.active = True
+            self.world.contactManager.FindNewContacts()
+        self.listener.hit = False
+
+    def leg_contacts(self) -> tuple[bool, bool]:
+        if not self.world.contactCount:
+            return (False, False)
+        flags = [False, False]
+        for c in self.world.contacts:
+            if not c.touching:
+                continue
+            ba, bb = c.fixtureA.body, c.fixtureB.body
+            for i, leg in enumerate(self.legs):
+                if leg == ba or leg == bb:
+                    flags[i] = True
+        return (flags[0], flags[1])
+
+
+class LunarLanderModel:
+    """A :class:`~agent.models.base.Model` of LunarLander bound to one params value.
+
+    Not thread-safe: every model owns one planning world; use one model per thread or process.
+    """
+
+    name = "lunarlander"
+    n_actions = N_ACTIONS
+    max_steps = MAX_STEPS
+
+    def __init__(self, params: LunarLanderParams | None = None) -> None:
+        self.params = params if params is not None else LunarLanderParams()
+        self._p = _Planner(self.params)
+
+    def initial_from_seed(self, seed: int) -> LunarLanderState:
+        """The state gymnasium's ``reset(seed=seed)`` produces (terrain included)."""
+        return self._p.reset(seed)
+
+    def initial(self, rng: np.random.Generator) -> LunarLanderState:
+        return self.initial_from_seed(int(rng.integers(0, 2**31 - 1)))
+
+    def step(
+        self, state: LunarLanderState, action: int, rng: np.random.Generator
+    ) -> tuple[LunarLanderState, float, bool]:
+        """One gymnasium step from ``state``; the engine dispersion is drawn from ``rng``.
+
+        Truncation at :data:`MAX_STEPS` is not termination: ``state.t`` counts steps and the
+        caller stops at ``max_steps``.
+        """
+        if action not in _ACTIONS:
+            raise ValueError(f"action must be one of {_ACTIONS}, got {action!r}")
+        params = self.params
+        p = self._p
+        p.restore(state)
+        lander = p.lander
+        wind_idx, torque_idx = state.wind_idx, state.torque_idx
+
+        # --- gymnasium LunarLander.step, operation for operation -------------------------
+        if not (state.ground_contact[0] or state.ground_contact[1]):
+            wind_mag = math.tanh(math.sin(0.02 * wind_idx) + (math.sin(math.pi * 0.01 * wind_idx))) * params.wind_power
+            wind_idx += 1
+            lander.ApplyForceToCenter((wind_mag, 0.0), True)
+            torque_mag = (
+                math.tanh(math.sin(0.02 * torque_idx) + (math.sin(math.pi * 0.01 * torque_idx)))
+                * params.turbulence_power
+            )
+            torque_idx += 1
+            lander.ApplyTorque(torque_mag, True)
+
+        angle = state.bodies[0][2]
+        tip = (math.sin(angle), math.cos(angle))
+        side = (-tip[1], tip[0])
+        dispersion = [rng.uniform(-1.0, +1.0) / SCALE for _ in range(2)]
+        lx, ly = state.bodies[0][0], state.bodies[0][1]
+
+        m_power = 0.0
+        if action == 2:
+            m_power = 1.0
+            ox = tip[0] * (MAIN_ENGINE_Y_LOCATION / SCALE + 2 * dispersion[0]) + side[0] * dispersion[1]
+            oy = -tip[1] * (MAIN_ENGINE_Y_LOCATION / SCALE + 2 * dispersion[0]) - side[1] * dispersion[1]
+            impulse_pos = (lx + ox, ly + oy)
+            lander.ApplyLinearImpulse(
+                (-ox * MAIN_ENGINE_POWER * m_power, -oy * MAIN_ENGINE_POWER * m_power), impulse_pos, True
+            )
+
+        s_power = 0.0
+        if action == 1 or action == 3:
+            direction = action - 2
+            s_power = 1.0
+            ox = tip[0] * dispersion[0] + side[0] * (3 * dispersion[1] + direction * SIDE_ENGINE_AWAY / SCALE)
+            oy = -tip[1] * dispersion[0] - side[1] * (3 * dispersion[1] + direction * SIDE_ENGINE_AWAY / SCALE)
+            impulse_pos = (lx + ox - tip[0] * 17 / SCALE, ly + oy + tip[1] * SIDE_ENGINE_HEIGHT / SCALE)
+            lander.ApplyLinearImpulse(
+                (-ox * SIDE_ENGINE_POWER * s_power, -oy * SIDE_ENGINE_POWER * s_power), impulse_pos, True
+            )
+
+        p.world.Step(1.0 / FPS, 6 * 30, 2 * 30)
+        # ----------------------------------------------------------------------------------
+
+        bodies = read_bodies(p.bodies)
+        contact = p.leg_contacts()
+        game_over = state.game_over or p.listener.hit
+        sleep_time, asleep = update_sleep(state.sleep_time, bodies)
+        awake = (True, True, True)
+        if asleep:  # b2Body::SetAwake(false) on the whole island
+            bodies = tuple((x, y, a, 0.0, 0.0, 0.0) for x, y, a, _, _, _ in bodies)
+            sleep_time = (0.0, 0.0, 0.0)
+            awake = (False, False, False)
+
+        s = _obs_list(bodies[0], contact)
+        shaping = (
+            -100 * math.sqrt(s[0] * s[0] + s[1] * s[1])
+            - 100 * math.sqrt(s[2] * s[2] + s[3] * s[3])
+            - 100 * abs(s[4])
+            + 10 * s[6]
+            + 10 * s[7]
+        )
+        reward = 0.0
+        if state.prev_shaping is not None:
+            reward = shaping - state.prev_shaping
+        reward -= m_power * 0.30
+        reward -= s_power * 0.03
+        terminated = False
+        if game_over or abs(s[0]) >= 1.0:
+            terminated = True
+            reward = -100.0
+        if asleep:
+            terminated = True
+            reward = +100.0
+
+        nxt = LunarLanderState(
+            bodies=bodies,
+            awake=awake,
+            sleep_time=sleep_time,
+            ground_contact=contact,
+            game_over=game_over,
+            prev_shaping=shaping,
+            wind_idx=wind_idx,
+            torque_idx=torque_idx,
+            t=state.t + 1,
+            terrain=state.terrain,
+        )
+        return nxt, float(reward), terminated
+
+    def key(self, state: LunarLanderState) -> tuple:
+        """Everything but the terrain (constant within an episode)."""
+        return state[:-1]
+
+    def state_vector(self, state: LunarLanderState) -> np.ndarray:
+        return observation(state)
