@@ -7,7 +7,6 @@ it resets to the start with -100 on the cliff and pays -1 per step).
 from __future__ import annotations
 
 import gymnasium as gym
-import numpy as np
 from gymnasium import spaces
 
 from agent.models.cliffwalking import CLIFF, GOAL, MAX_STEPS, NCOL, NROW, START, CliffParams, move
@@ -65,4 +64,4 @@ def register() -> None:
 
 register()
 
-__all__ = ["ENV_ID", "StochasticCliffWalkingEnv", "register", "np"]
+__all__ = ["ENV_ID", "StochasticCliffWalkingEnv", "register"]

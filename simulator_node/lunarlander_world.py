@@ -24,6 +24,7 @@ from agent.models.lunarlander import (
     LunarLanderParams,
     LunarLanderState,
     read_bodies,
+    read_center,
     terrain_of,
     update_sleep,
 )
@@ -96,6 +97,7 @@ class LunarLanderWorld:
         bodies = self._bodies()
         return LunarLanderState(
             bodies=read_bodies(bodies),
+            center=read_center(u.lander),
             awake=tuple(bool(b.awake) for b in bodies),
             sleep_time=self._sleep if all(b.awake for b in bodies) else (0.0, 0.0, 0.0),
             ground_contact=(bool(u.legs[0].ground_contact), bool(u.legs[1].ground_contact)),

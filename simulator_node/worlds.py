@@ -10,8 +10,6 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
-from gymnasium.envs.toy_text.frozen_lake import FrozenLakeEnv
 
 from agent.models import ENVS, ParamError, make_params
 from agent.models.cartpole import MAX_STEPS as CARTPOLE_STEPS
@@ -88,7 +86,7 @@ class FrozenLakeWorld(_GymWorld):
         if params.desc != self.params.desc:  # a new map is a new env (takes effect at reset)
             self.env = self._make(params)
         order = _lake_probs(params.slip)
-        for s, by_action in self.env.unwrapped.P.items():
+        for by_action in self.env.unwrapped.P.values():
             for a, trans in by_action.items():
                 if len(trans) == 3:  # slippery (non-terminal) cell
                     by_action[a] = [(order[i], *tr[1:]) for i, tr in enumerate(trans)]
@@ -131,4 +129,4 @@ def make_world(env: str, params: Any | None = None) -> Any:
     return LunarLanderWorld(params)
 
 
-__all__ = ["CartPoleWorld", "CliffWorld", "FrozenLakeWorld", "make_world", "np"]
+__all__ = ["CartPoleWorld", "CliffWorld", "FrozenLakeWorld", "make_world"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agent.models.base import check_real
-from agent.models.tabular import TabularModel, Tables, new_tables
+from agent.models.tabular import Tables, TabularModel, new_tables
 
 NROW, NCOL = 4, 12
 START, GOAL = 36, 47

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agent.models.base import ParamError, check_probs, check_real
-from agent.models.tabular import TabularModel, Tables, new_tables
+from agent.models.tabular import Tables, TabularModel, new_tables
 
 MAX_STEPS = 200
 DEFAULT_MAP = ("SHF", "FFF", "HFG")

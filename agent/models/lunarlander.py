@@ -129,6 +129,7 @@ class LunarLanderState(NamedTuple):
 
     bodies: tuple[tuple[float, float, float, float, float, float], ...]  # lander, leg0, leg1:
     #: (x, y, angle, vx, vy, omega) of each body's origin, Box2D float32 values
+    center: tuple[float, float]  # the lander's centre of mass (Box2D's sweep centre)
     awake: tuple[bool, bool, bool]
     sleep_time: tuple[float, float, float]
     ground_contact: tuple[bool, bool]
@@ -152,6 +153,12 @@ def read_bodies(bodies: Any) -> tuple[tuple[float, float, float, float, float, f
         v = b.linearVelocity
         out.append((p[0], p[1], b.angle, v[0], v[1], b.angularVelocity))
     return tuple(out)
+
+
+def read_center(lander: Any) -> tuple[float, float]:
+    """The lander's centre of mass: Box2D integrates it, not the origin, so a snapshot keeps both."""
+    c = lander.worldCenter
+    return (c[0], c[1])
 
 
 def update_sleep(
@@ -260,6 +267,7 @@ class _Planner:
         sleep, _ = update_sleep((0.0, 0.0, 0.0), bodies)
         return LunarLanderState(
             bodies=bodies,
+            center=read_center(env.lander),
             awake=(True, True, True),
             sleep_time=sleep,
             ground_contact=(bool(env.legs[0].ground_contact), bool(env.legs[1].ground_contact)),
@@ -295,6 +303,7 @@ class _Planner:
             b.linearVelocity = (vx, vy)
             b.angularVelocity = w
             near = near or y < self.clearance
+        self._fix_center(state)
         if near or self.world.contactCount:
             # Fresh proxies (same ids every time: destroyed in reverse order) and fresh contacts,
             # so what the step sees depends on the snapshot only.
@@ -304,6 +313,26 @@ class _Planner:
                 b.active = True
             self.world.contactManager.FindNewContacts()
         self.listener.hit = False
+
+    def _fix_center(self, state: LunarLanderState) -> None:
+        """Make the lander's centre of mass bit-exact.
+
+        ``SetTransform`` recomputes the centre as ``R(angle) * localCenter + origin`` in float32,
+        which can be an ulp off the world's (Box2D derived the origin from the centre, not the
+        other way round). Nudge the origin by the error until the centre is exact. The step uses
+        the snapshot's origin for the engine impulse points, so the nudge only reaches collision
+        geometry (by an ulp).
+        """
+        lander = self.lander
+        cx, cy = state.center
+        x, y, a = state.bodies[0][:3]
+        for _ in range(4):
+            c = lander.worldCenter
+            ex, ey = cx - c[0], cy - c[1]
+            if ex == 0.0 and ey == 0.0:
+                return
+            x, y = x + ex, y + ey
+            lander.transform = ((x, y), a)
 
     def leg_contacts(self) -> tuple[bool, bool]:
         if not self.world.contactCount:
@@ -431,6 +460,7 @@ class LunarLanderModel:
 
         nxt = LunarLanderState(
             bodies=bodies,
+            center=read_center(p.lander),
             awake=awake,
             sleep_time=sleep_time,
             ground_contact=contact,

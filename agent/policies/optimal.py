@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from agent.models.base import GAMMA
-from agent.models.tabular import TabularModel, TabularState, Tables
+from agent.models.tabular import Tables, TabularModel, TabularState
 
 
 def q_values(tables: Tables, max_steps: int, gamma: float = GAMMA) -> np.ndarray:

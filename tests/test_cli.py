@@ -1,0 +1,89 @@
+"""The CLI contract other tools depend on: JSON fields, exit codes, worker-count independence."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+EVAL_KEYS = {"env", "params", "method", "alpha", "iterations", "budget_ms", "episodes", "mean_return", "stderr",
+             "decisions", "mean_decision_ms", "p99_decision_ms", "wall_s"}
+BENCH_KEYS = {"iterations_per_s", "model_steps_per_s", "decision_ms_p50", "decision_ms_p99", "peak_rss_mb"}
+
+
+def pamcts(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "agent.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def last_json(out: str) -> dict:
+    return json.loads(out.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def cliff_runs() -> tuple[dict, dict]:
+    args = ("evaluate", "--env", "cliffwalking", "--set", "p=0.1", "--method", "pamcts", "--alpha", "0.5",
+            "--iterations", "100", "--episodes", "6", "--seed", "11", "--json")
+    one = pamcts(*args, "--workers", "1")
+    two = pamcts(*args, "--workers", "2")
+    assert one.returncode == 0, one.stderr
+    assert two.returncode == 0, two.stderr
+    return last_json(one.stdout), last_json(two.stdout)
+
+
+def test_evaluate_json_contract(cliff_runs) -> None:
+    r, _ = cliff_runs
+    assert EVAL_KEYS <= set(r)
+    assert r["env"] == "cliffwalking" and r["method"] == "pamcts" and r["alpha"] == 0.5
+    assert r["params"] == {"p": 0.1} and r["iterations"] == 100 and r["budget_ms"] is None
+    assert r["episodes"] == 6 and r["decisions"] >= 6
+    assert 0.0 <= r["mean_return"] <= 0.88
+
+
+def test_same_seed_same_numbers_whatever_the_worker_count(cliff_runs) -> None:
+    one, two = cliff_runs
+    assert one["returns"] == two["returns"] and one["decisions"] == two["decisions"]
+
+
+def test_evaluate_with_a_time_budget_on_cartpole() -> None:
+    p = pamcts("evaluate", "--env", "cartpole", "--set", "gravity=50", "--method", "mcts", "--budget-ms", "2",
+               "--episodes", "2", "--max-steps", "40", "--workers", "1", "--json")
+    assert p.returncode == 0, p.stderr
+    r = last_json(p.stdout)
+    assert r["budget_ms"] == 2.0 and r["iterations"] is None and r["mean_return"] == 40.0
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (("--set", "wind=3"), "wind"),
+        (("--set", "gravity=-1"), "gravity"),
+        (("--set", "gravity"), "KEY=VALUE"),
+        (("--method", "pamcts", "--alpha", "2"), "alpha"),
+    ],
+)
+def test_bad_input_exits_2_naming_the_key(args: tuple, needle: str) -> None:
+    p = pamcts("evaluate", "--env", "cartpole", "--iterations", "10", "--episodes", "1", *args)
+    assert p.returncode == 2
+    assert needle in p.stderr
+
+
+def test_unknown_env_exits_2() -> None:
+    p = pamcts("evaluate", "--env", "pong", "--iterations", "10")
+    assert p.returncode == 2 and "pong" in p.stderr
+
+
+def test_bench_json_contract() -> None:
+    p = pamcts("bench", "--env", "frozenlake", "--set", "p=1/3", "--iterations", "200", "--decisions", "20",
+               "--json")
+    assert p.returncode == 0, p.stderr
+    r = last_json(p.stdout)
+    assert BENCH_KEYS <= set(r)
+    assert r["iterations_per_s"] > 0 and r["decisions"] == 20
+
+
+def test_demo_runs_and_changes_gravity() -> None:
+    p = pamcts("demo", "--steps", "30", "--change-at", "10", "--budget-ms", "2")
+    assert p.returncode == 0, p.stderr
+    assert "gravity changed to 50.0" in p.stdout and "return" in p.stdout
