@@ -49,15 +49,16 @@ def main() -> None:
     print(f"| {'run':<44} | iter/s | p50 ms | p99 ms | max ms | RSS MB | tree MB | mean return |")
     print(f"|{'-' * 46}|--------|--------|--------|--------|--------|---------|-------------|")
     for r in rows:
-        def f(k: str, fmt: str = "{:.2f}") -> str:
-            v = r.get(k)
-            return fmt.format(v) if isinstance(v, int | float) else "-"
+        p99 = r.get("decision_ms_p99", r.get("p99_decision_ms"))
+        mx = r.get("decision_ms_max", r.get("max_decision_ms"))
+        cells = [_fmt(r.get("iterations_per_s"), "{:,.0f}"), _fmt(r.get("decision_ms_p50")), _fmt(p99), _fmt(mx),
+                 _fmt(r.get("peak_rss_mb"), "{:.0f}"), _fmt(r.get("tree_mb"), "{:.1f}"),
+                 _fmt(r.get("mean_return"), "{:.3f}")]
+        print(f"| {r['name']:<44} | " + " | ".join(cells) + " |")
 
-        print(f"| {r['name']:<44} | {f('iterations_per_s', '{:,.0f}')} | {f('decision_ms_p50')} | "
-              f"{f('decision_ms_p99') if 'decision_ms_p99' in r else f('p99_decision_ms')} | "
-              f"{f('decision_ms_max') if 'decision_ms_max' in r else f('max_decision_ms')} | {f('peak_rss_mb', '{:.0f}')} | "
-              f"{f('tree_mb', '{:.1f}')} | {f('mean_return', '{:.3f}')} |")
 
+def _fmt(v: object, fmt: str = "{:.2f}") -> str:
+    return fmt.format(v) if isinstance(v, int | float) else "-"
 
 if __name__ == "__main__":
     main()

@@ -1,10 +1,17 @@
 """The LunarLander world: gymnasium ``LunarLander-v3`` (discrete, ``enable_wind=True``), 1000 steps.
 
-The physics is gymnasium's own env, with one solver setting changed: Box2D warm starting is off
-(``world.warmStarting = False`` after every reset). Warm starting carries last step's joint and
-contact impulses, which no snapshot can restore, so with it on the agent's model could not replay
-the world exactly (measured: ~1e-3 observation drift over 60 in-flight steps). Pass
-``warm_starting=True`` for stock gymnasium behaviour.
+The physics is gymnasium's own env. By default (``replayable=True``) two invisible adjustments make
+every world state exactly restorable into the agent's model
+(:class:`agent.models.lunarlander.LunarLanderModel`):
+
+* Box2D warm starting is off (``world.warmStarting = False`` after every reset). Warm starting
+  carries last step's joint and contact impulses, which no snapshot can restore; with it on,
+  in-flight replays drift by ~1e-3 in the observation over 60 steps.
+* After every step the lander's transform is re-set to itself
+  (:func:`~agent.models.lunarlander.canonicalize`), which moves its float32 centre of mass by one
+  ulp in the ~1/64 of steps where Box2D's rounding would make it unreachable by a restore.
+
+``replayable=False`` gives stock gymnasium behaviour (the model's replays are then approximate).
 
 Besides the common world interface (``reset``, ``set_params``, ``step``, ``model_state``, ``t``,
 ``params``), :meth:`LunarLanderWorld.set_noise_rng` replaces the env's noise stream (engine
@@ -23,8 +30,8 @@ from agent.models.lunarlander import (
     MAX_STEPS,
     LunarLanderParams,
     LunarLanderState,
+    canonicalize,
     read_bodies,
-    read_center,
     terrain_of,
     update_sleep,
 )
@@ -35,9 +42,9 @@ class LunarLanderWorld:
 
     env_name = "lunarlander"
 
-    def __init__(self, params: LunarLanderParams | None = None, *, warm_starting: bool = False) -> None:
+    def __init__(self, params: LunarLanderParams | None = None, *, replayable: bool = True) -> None:
         params = params if params is not None else LunarLanderParams()
-        self.warm_starting = bool(warm_starting)
+        self.replayable = bool(replayable)
         self.env = gym.make(
             "LunarLander-v3",
             continuous=False,
@@ -65,7 +72,9 @@ class LunarLanderWorld:
     def reset(self, seed: int) -> np.ndarray:
         self.obs, _ = self.env.reset(seed=int(seed))
         u = self.env.unwrapped
-        u.world.warmStarting = self.warm_starting
+        if self.replayable:
+            u.world.warmStarting = False
+            canonicalize(u.lander)
         u.world.gravity = (0.0, self.params.gravity)
         self.t = 0
         self._terrain = terrain_of(u)
@@ -87,6 +96,8 @@ class LunarLanderWorld:
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool]:
         self.obs, r, term, trunc, _ = self.env.step(int(action))
+        if self.replayable:
+            canonicalize(self.env.unwrapped.lander)
         self.t += 1
         self._sleep, _ = update_sleep(self._sleep, read_bodies(self._bodies()))
         return self.obs, float(r), bool(term), bool(trunc)
@@ -97,7 +108,6 @@ class LunarLanderWorld:
         bodies = self._bodies()
         return LunarLanderState(
             bodies=read_bodies(bodies),
-            center=read_center(u.lander),
             awake=tuple(bool(b.awake) for b in bodies),
             sleep_time=self._sleep if all(b.awake for b in bodies) else (0.0, 0.0, 0.0),
             ground_contact=(bool(u.legs[0].ground_contact), bool(u.legs[1].ground_contact)),

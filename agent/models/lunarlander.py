@@ -41,6 +41,7 @@ an identically seeded one: both then consume the same stream draw for draw.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import asdict, dataclass
 from typing import Any, NamedTuple
@@ -129,7 +130,8 @@ class LunarLanderState(NamedTuple):
 
     bodies: tuple[tuple[float, float, float, float, float, float], ...]  # lander, leg0, leg1:
     #: (x, y, angle, vx, vy, omega) of each body's origin, Box2D float32 values
-    center: tuple[float, float]  # the lander's centre of mass (Box2D's sweep centre)
+    joints: tuple[tuple[float, float, float, float, int], ...]  # legs' joint warm-start state
+    contacts: tuple[tuple[int, int, tuple[tuple[int, float, float], ...]], ...]  # touching contacts
     awake: tuple[bool, bool, bool]
     sleep_time: tuple[float, float, float]
     ground_contact: tuple[bool, bool]
@@ -142,6 +144,155 @@ class LunarLanderState(NamedTuple):
 
 
 # ---------------------------------------------------------------------------------------------
+# Box2D solver state that pybox2d does not expose, read and written through ctypes.
+#
+# Offsets into Box2D 2.3's structs as pybox2d 2.3.10 builds them on 64-bit platforms. They are
+# checked against values the Python API does expose before first use (check_layout); another
+# build raises RuntimeError instead of replaying wrongly.
+
+_J_IMPULSE = 144  # b2RevoluteJoint::m_impulse (b2Vec3), then m_motorImpulse (float32)
+_J_MAX_TORQUE = 164
+_J_MOTOR_SPEED = 168
+_J_LOWER = 180
+_J_UPPER = 184
+_J_LIMIT_STATE = 284  # b2LimitState (int)
+_M_POINT = 20  # sizeof(b2ManifoldPoint): localPoint, normalImpulse +8, tangentImpulse +12, id.key +16
+_M_POINT_COUNT = 60  # b2Manifold::pointCount
+
+_layout_checked = False
+
+
+def _f32_at(addr: int) -> float:
+    return ctypes.c_float.from_address(addr).value
+
+
+def check_layout() -> None:
+    """Verify the ctypes offsets on a small Box2D scene (once per process)."""
+    global _layout_checked
+    if _layout_checked:
+        return
+    Box2D = _box2d()
+    world = Box2D.b2World(gravity=(0, -10))
+    ground = world.CreateStaticBody(shapes=Box2D.b2EdgeShape(vertices=[(-5, 0), (5, 0)]))
+    box = world.CreateDynamicBody(position=(0, 0.49), fixtures=Box2D.b2FixtureDef(
+        shape=Box2D.b2PolygonShape(box=(0.5, 0.5)), density=1.0))
+    arm = world.CreateDynamicBody(position=(0.3, 0.9), fixtures=Box2D.b2FixtureDef(
+        shape=Box2D.b2PolygonShape(box=(0.05, 0.2)), density=1.0, maskBits=0))
+    joint = world.CreateRevoluteJoint(bodyA=box, bodyB=arm, localAnchorA=(0.3, 0.5), localAnchorB=(0, -0.1),
+                                      enableMotor=True, enableLimit=True, maxMotorTorque=3.25, motorSpeed=0.75,
+                                      lowerAngle=-0.125, upperAngle=0.375)
+    for _ in range(3):
+        world.Step(1.0 / FPS, 6 * 30, 2 * 30)
+    del ground
+    a = int(joint.this)
+    rf = joint.GetReactionForce(1.0)
+    ok = (
+        _f32_at(a + _J_MAX_TORQUE) == 3.25
+        and _f32_at(a + _J_MOTOR_SPEED) == 0.75
+        and _f32_at(a + _J_LOWER) == -0.125
+        and _f32_at(a + _J_UPPER) == 0.375
+        and _f32_at(a + _J_IMPULSE) == rf.x
+        and _f32_at(a + _J_IMPULSE + 4) == rf.y
+        and _f32_at(a + _J_IMPULSE + 8) == joint.GetReactionTorque(1.0)
+        and _f32_at(a + _J_IMPULSE + 12) == joint.GetMotorTorque(1.0)
+        and ctypes.c_int.from_address(a + _J_LIMIT_STATE).value in (0, 1, 2, 3)
+        and (rf.x, rf.y) != (0.0, 0.0)
+    )
+    touching = [c for c in world.contacts if c.manifold.pointCount > 0]
+    ok = ok and bool(touching)
+    for c in touching:
+        m = c.manifold
+        base = int(m.this)
+        ok = ok and ctypes.c_int.from_address(base + _M_POINT_COUNT).value == m.pointCount
+        for j, mp in enumerate(m.points):
+            ok = ok and (
+                _f32_at(base + j * _M_POINT + 8) == mp.normalImpulse
+                and _f32_at(base + j * _M_POINT + 12) == mp.tangentImpulse
+                and ctypes.c_uint32.from_address(base + j * _M_POINT + 16).value == mp.id.key
+                and mp.normalImpulse != 0.0
+            )
+    if not ok:
+        raise RuntimeError(
+            "this Box2D build lays out b2RevoluteJoint / b2Manifold differently from pybox2d 2.3.10 "
+            "(64-bit); the LunarLander model cannot restore its solver state"
+        )
+    _layout_checked = True
+
+
+class JointView:
+    """The warm-start state of one revolute joint: impulse (x, y, limit), motor impulse, limit state."""
+
+    __slots__ = ("imp", "lim")
+
+    def __init__(self, joint: Any) -> None:
+        a = int(joint.this)
+        self.imp = (ctypes.c_float * 4).from_address(a + _J_IMPULSE)
+        self.lim = ctypes.c_int.from_address(a + _J_LIMIT_STATE)
+
+    def read(self) -> tuple[float, float, float, float, int]:
+        i = self.imp
+        return (i[0], i[1], i[2], i[3], self.lim.value)
+
+    def write(self, v: tuple[float, float, float, float, int]) -> None:
+        self.imp[:] = v[:4]
+        self.lim.value = v[4]
+
+
+class FixtureIndex:
+    """Names the fixtures that can touch: the three bodies (0, 1, 2) and the moon's edges (index)."""
+
+    def __init__(self, bodies: tuple[Any, ...], moon: Any) -> None:
+        self.body = {int(f.this): i for i, b in enumerate(bodies) for f in b.fixtures}
+        self.edge = {int(f.this): i for i, f in enumerate(moon.fixtures)}
+
+    def pair(self, contact: Any) -> tuple[int, int] | None:
+        a, b = int(contact.fixtureA.this), int(contact.fixtureB.this)
+        if a in self.edge and b in self.body:
+            return (self.body[b], self.edge[a])
+        if b in self.edge and a in self.body:
+            return (self.body[a], self.edge[b])
+        return None
+
+
+ContactRecord = tuple[int, int, tuple[tuple[int, float, float], ...]]
+
+
+def read_contacts(world: Any, index: FixtureIndex) -> tuple[ContactRecord, ...]:
+    """Warm-start data of every touching contact: (body, edge, ((id key, normal, tangent), ...))."""
+    if not world.contactCount:
+        return ()
+    out = []
+    for c in world.contacts:
+        base = int(c.manifold.this)
+        n = ctypes.c_int.from_address(base + _M_POINT_COUNT).value
+        if n == 0:
+            continue
+        pair = index.pair(c)
+        if pair is None:
+            continue
+        pts = tuple(
+            (
+                ctypes.c_uint32.from_address(base + j * _M_POINT + 16).value,
+                _f32_at(base + j * _M_POINT + 8),
+                _f32_at(base + j * _M_POINT + 12),
+            )
+            for j in range(n)
+        )
+        out.append((pair[0], pair[1], pts))
+    return tuple(out)
+
+
+def _write_manifold(contact: Any, pts: tuple[tuple[int, float, float], ...]) -> None:
+    """Make ``pts`` the contact's previous manifold (what ``b2Contact::Update`` warm-starts from)."""
+    base = int(contact.manifold.this)
+    for j, (key, ni, ti) in enumerate(pts):
+        ctypes.c_uint32.from_address(base + j * _M_POINT + 16).value = key
+        ctypes.c_float.from_address(base + j * _M_POINT + 8).value = ni
+        ctypes.c_float.from_address(base + j * _M_POINT + 12).value = ti
+    ctypes.c_int.from_address(base + _M_POINT_COUNT).value = len(pts)
+
+
+# ---------------------------------------------------------------------------------------------
 # Pieces shared with the world (simulator_node.lunarlander_world)
 
 
@@ -151,14 +302,21 @@ def read_bodies(bodies: Any) -> tuple[tuple[float, float, float, float, float, f
     for b in bodies:
         p = b.position
         v = b.linearVelocity
-        out.append((p[0], p[1], b.angle, v[0], v[1], b.angularVelocity))
+        out.append((p.x, p.y, b.angle, v.x, v.y, b.angularVelocity))
     return tuple(out)
 
 
-def read_center(lander: Any) -> tuple[float, float]:
-    """The lander's centre of mass: Box2D integrates it, not the origin, so a snapshot keeps both."""
-    c = lander.worldCenter
-    return (c[0], c[1])
+def canonicalize(lander: Any) -> None:
+    """Re-set the lander's transform so its centre of mass is what a restore will compute.
+
+    Box2D integrates the centre of mass ``c`` and derives the origin ``p = c - R(angle) * lc``
+    (float32). A restore can only call ``SetTransform(p, angle)``, which recomputes
+    ``c = R(angle) * lc + p``; when the float32 rounding hits a tie (about one step in 64) that
+    is one ulp off the integrated ``c`` and some ``c`` are unreachable from any ``p``. Calling
+    this after every step, in the world and in the model alike, moves ``c`` to the restorable
+    value (an ulp at most), so snapshots restore bit-exactly.
+    """
+    lander.transform = (lander.position, lander.angle)
 
 
 def update_sleep(
@@ -207,6 +365,37 @@ def _obs_list(lander: tuple[float, ...], contact: tuple[bool, bool]) -> list[flo
     ]
 
 
+class EnvReader:
+    """Snapshots a (stock) gymnasium LunarLander env; rebuilt after every reset."""
+
+    def __init__(self, env: Any) -> None:
+        check_layout()
+        self.env = env
+        self.bodies = (env.lander, env.legs[0], env.legs[1])
+        self.joints = (JointView(env.legs[0].joint), JointView(env.legs[1].joint))
+        self.index = FixtureIndex(self.bodies, env.moon)
+        self.terrain = terrain_of(env)
+
+    def state(self, sleep_time: tuple[float, float, float], t: int) -> LunarLanderState:
+        env = self.env
+        bodies = self.bodies
+        awake = (bool(bodies[0].awake), bool(bodies[1].awake), bool(bodies[2].awake))
+        return LunarLanderState(
+            bodies=read_bodies(bodies),
+            joints=(self.joints[0].read(), self.joints[1].read()),
+            contacts=read_contacts(env.world, self.index),
+            awake=awake,
+            sleep_time=sleep_time if all(awake) else (0.0, 0.0, 0.0),
+            ground_contact=(bool(env.legs[0].ground_contact), bool(env.legs[1].ground_contact)),
+            game_over=bool(env.game_over),
+            prev_shaping=None if env.prev_shaping is None else float(env.prev_shaping),
+            wind_idx=int(env.wind_idx),
+            torque_idx=int(env.torque_idx),
+            t=int(t),
+            terrain=self.terrain,
+        )
+
+
 # ---------------------------------------------------------------------------------------------
 # The planning world
 
@@ -217,20 +406,37 @@ def _box2d() -> Any:
     return Box2D
 
 
-def _make_listener(lander: Any) -> Any:
+def _make_listener(lander: Any, legs: tuple[Any, Any]) -> Any:
     Box2D = _box2d()
 
     class Listener(Box2D.b2ContactListener):
-        """Records a lander begin-contact (gymnasium's ``game_over``)."""
+        """A lander begin-contact (gymnasium's ``game_over``) and each leg's touching contacts.
+
+        Every step near the ground starts from fresh contacts, so a leg's count after the step is
+        the number of its contacts that touch (gymnasium's flag, up to its two-segment quirk).
+        """
 
         def __init__(self) -> None:
             Box2D.b2ContactListener.__init__(self)
-            self.lander = lander
+            self.lander, self.leg0, self.leg1 = lander, legs[0], legs[1]
             self.hit = False
+            self.touching = [0, 0]
 
         def BeginContact(self, contact: Any) -> None:  # noqa: N802 (Box2D's name)
-            if contact.fixtureA.body == self.lander or contact.fixtureB.body == self.lander:
+            a, b = contact.fixtureA.body, contact.fixtureB.body
+            if a == self.lander or b == self.lander:
                 self.hit = True
+            elif a == self.leg0 or b == self.leg0:
+                self.touching[0] += 1
+            elif a == self.leg1 or b == self.leg1:
+                self.touching[1] += 1
+
+        def EndContact(self, contact: Any) -> None:  # noqa: N802 (Box2D's name)
+            a, b = contact.fixtureA.body, contact.fixtureB.body
+            if a == self.leg0 or b == self.leg0:
+                self.touching[0] -= 1
+            elif a == self.leg1 or b == self.leg1:
+                self.touching[1] -= 1
 
     return Listener()
 
@@ -241,6 +447,7 @@ class _Planner:
     def __init__(self, params: LunarLanderParams) -> None:
         from gymnasium.envs.box2d.lunar_lander import LunarLander
 
+        check_layout()
         self.params = params
         self.env = LunarLander(enable_wind=True, gravity=params.gravity)
         self.env.wind_power = params.wind_power
@@ -251,33 +458,24 @@ class _Planner:
         """gymnasium's reset (terrain, initial push, first step) with ``seed``; its snapshot."""
         env = self.env
         env.reset(seed=int(seed))
+        canonicalize(env.lander)
+        reader = EnvReader(env)
+        sleep, _ = update_sleep((0.0, 0.0, 0.0), read_bodies(reader.bodies))
+        state = reader.state(sleep, 0)
         world = env.world
-        world.warmStarting = False
-        world.allowSleeping = False
+        world.allowSleeping = False  # sleep is emulated (update_sleep)
         world.gravity = (0.0, self.params.gravity)
         self.world = world
         self.lander = env.lander
-        self.legs = tuple(env.legs)
-        self.bodies = (env.lander, *env.legs)
-        self.listener = _make_listener(env.lander)
+        self.legs = (env.legs[0], env.legs[1])
+        self.bodies = reader.bodies
+        self.joints = reader.joints
+        self.index = reader.index
+        self.listener = _make_listener(env.lander, self.legs)
         world.contactListener = self.listener
-        self.terrain = terrain_of(env)
+        self.terrain = reader.terrain
         self.clearance = max(self.terrain) + _GROUND_CLEARANCE
-        bodies = read_bodies(self.bodies)
-        sleep, _ = update_sleep((0.0, 0.0, 0.0), bodies)
-        return LunarLanderState(
-            bodies=bodies,
-            center=read_center(env.lander),
-            awake=(True, True, True),
-            sleep_time=sleep,
-            ground_contact=(bool(env.legs[0].ground_contact), bool(env.legs[1].ground_contact)),
-            game_over=bool(env.game_over),
-            prev_shaping=float(env.prev_shaping),
-            wind_idx=int(env.wind_idx),
-            torque_idx=int(env.torque_idx),
-            t=0,
-            terrain=self.terrain,
-        )
+        return state
 
     def set_terrain(self, terrain: tuple[float, ...]) -> None:
         """Rebuild the moon with ``terrain`` heights, exactly as gymnasium's reset builds it."""
@@ -291,6 +489,7 @@ class _Planner:
             p2 = (chunk_x[i + 1], terrain[i + 1])
             moon.CreateEdgeFixture(vertices=[p1, p2], density=0, friction=0.1)
         env.moon = moon
+        self.index = FixtureIndex(self.bodies, moon)
         self.terrain = terrain
         self.clearance = max(terrain) + _GROUND_CLEARANCE
 
@@ -303,49 +502,30 @@ class _Planner:
             b.linearVelocity = (vx, vy)
             b.angularVelocity = w
             near = near or y < self.clearance
-        self._fix_center(state)
-        if near or self.world.contactCount:
+        self.joints[0].write(state.joints[0])
+        self.joints[1].write(state.joints[1])
+        world = self.world
+        if near or world.contactCount:
             # Fresh proxies (same ids every time: destroyed in reverse order) and fresh contacts,
-            # so what the step sees depends on the snapshot only.
+            # then the snapshot's warm-start impulses, so the step depends on the snapshot only.
             for b in reversed(self.bodies):
                 b.active = False
             for b in self.bodies:
                 b.active = True
-            self.world.contactManager.FindNewContacts()
-        self.listener.hit = False
-
-    def _fix_center(self, state: LunarLanderState) -> None:
-        """Make the lander's centre of mass bit-exact.
-
-        ``SetTransform`` recomputes the centre as ``R(angle) * localCenter + origin`` in float32,
-        which can be an ulp off the world's (Box2D derived the origin from the centre, not the
-        other way round). Nudge the origin by the error until the centre is exact. The step uses
-        the snapshot's origin for the engine impulse points, so the nudge only reaches collision
-        geometry (by an ulp).
-        """
-        lander = self.lander
-        cx, cy = state.center
-        x, y, a = state.bodies[0][:3]
-        for _ in range(4):
-            c = lander.worldCenter
-            ex, ey = cx - c[0], cy - c[1]
-            if ex == 0.0 and ey == 0.0:
-                return
-            x, y = x + ex, y + ey
-            lander.transform = ((x, y), a)
+            world.contactManager.FindNewContacts()
+            if state.contacts:
+                old = {(bi, ei): pts for bi, ei, pts in state.contacts}
+                for c in world.contacts:
+                    pts = old.get(self.index.pair(c))
+                    if pts:
+                        _write_manifold(c, pts)
+        listener = self.listener
+        listener.hit = False
+        listener.touching[0] = listener.touching[1] = 0
 
     def leg_contacts(self) -> tuple[bool, bool]:
-        if not self.world.contactCount:
-            return (False, False)
-        flags = [False, False]
-        for c in self.world.contacts:
-            if not c.touching:
-                continue
-            ba, bb = c.fixtureA.body, c.fixtureB.body
-            for i, leg in enumerate(self.legs):
-                if leg == ba or leg == bb:
-                    flags[i] = True
-        return (flags[0], flags[1])
+        t = self.listener.touching
+        return (t[0] > 0, t[1] > 0)
 
 
 class LunarLanderModel:
@@ -400,7 +580,8 @@ class LunarLanderModel:
         angle = state.bodies[0][2]
         tip = (math.sin(angle), math.cos(angle))
         side = (-tip[1], tip[0])
-        dispersion = [rng.uniform(-1.0, +1.0) / SCALE for _ in range(2)]
+        # == [rng.uniform(-1.0, +1.0) / SCALE for _ in range(2)] (numpy's uniform is low + range * u)
+        dispersion = [(-1.0 + 2.0 * u) / SCALE for u in rng.random(2).tolist()]
         lx, ly = state.bodies[0][0], state.bodies[0][1]
 
         m_power = 0.0
@@ -425,6 +606,7 @@ class LunarLanderModel:
             )
 
         p.world.Step(1.0 / FPS, 6 * 30, 2 * 30)
+        canonicalize(lander)
         # ----------------------------------------------------------------------------------
 
         bodies = read_bodies(p.bodies)
@@ -460,7 +642,8 @@ class LunarLanderModel:
 
         nxt = LunarLanderState(
             bodies=bodies,
-            center=read_center(p.lander),
+            joints=(p.joints[0].read(), p.joints[1].read()),
+            contacts=read_contacts(p.world, p.index),
             awake=awake,
             sleep_time=sleep_time,
             ground_contact=contact,
