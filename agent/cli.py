@@ -11,7 +11,7 @@ from agent.models.base import Overrides
 
 
 def _budget_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group(required=True)
+    g = p.add_mutually_exclusive_group()  # one is required except for --method optimal (checked later)
     g.add_argument("--iterations", type=int, help="search iterations per decision")
     g.add_argument("--budget-ms", type=float, help="wall-clock budget per decision, milliseconds")
 
@@ -21,7 +21,8 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="changed parameter (cartpole gravity/masspole, frozenlake p or slip=P,Q1,Q2, "
                         "cliffwalking p, lunarlander wind_power)")
-    p.add_argument("--method", default="mcts", choices=("mcts", "pamcts"))
+    p.add_argument("--method", default="mcts", choices=("mcts", "pamcts", "optimal"),
+                   help="optimal: the exact optimum by value iteration on the true params (tabular envs)")
     p.add_argument("--alpha", type=float, help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q)")
     p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole, 1 tabular)")
     p.add_argument("--share", choices=("none", "cell-step", "cell"),
@@ -45,6 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
     _env_args(be)
     _budget_args(be)
     be.add_argument("--decisions", type=int, default=200)
+
+    bo = sub.add_parser("bounds", help="the paper's bounds (Theorem 1, Corollary 2.3) against exact values")
+    bo.add_argument("--env", required=True, choices=("frozenlake", "cliffwalking"))
+    bo.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    bo.add_argument("--delta", type=float, default=0.01, help="bound on the MCTS estimate error δ")
+    bo.add_argument("--json", action="store_true")
 
     de = sub.add_parser("demo", help="an agent planning on CartPole whose gravity changes mid-episode")
     de.add_argument("--steps", type=int, default=300)
@@ -89,6 +96,11 @@ def main(argv: list[str] | None = None) -> int:
             if args.decisions < 1:
                 raise ParamError("decisions", f"{args.decisions!r} is outside the accepted range [1, inf)")
             _print(bench(spec, args.decisions), args.json)
+        elif args.cmd == "bounds":
+            from agent.experiments.bounds import bounds, format_bounds
+
+            res = bounds(args.env, Overrides.parse(args.set).as_dict(), delta=args.delta)
+            print(json.dumps(res) if args.json else format_bounds(res))
         elif args.cmd == "demo":
             from agent.experiments.demo import demo
 

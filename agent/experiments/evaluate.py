@@ -22,7 +22,8 @@ from agent.models import ParamError, default_params, make_model, make_params
 from agent.pamcts import Planner, check_alpha, make_search
 from agent.search.types import Budget
 
-METHODS = ("mcts", "pamcts")
+METHODS = ("mcts", "pamcts", "optimal")
+TABULAR = ("frozenlake", "cliffwalking")
 
 
 @dataclass(frozen=True)
@@ -49,18 +50,22 @@ class EvalSpec:
             check_alpha(self.alpha)
         if self.method == "pamcts" and self.alpha is None:
             raise ParamError("alpha", "--method pamcts needs --alpha A in [0, 1]")
+        if self.method == "optimal" and self.env not in TABULAR:
+            raise ParamError("method", f"optimal needs a tabular environment ({', '.join(TABULAR)}), not {self.env}")
         if self.episodes < 1:
             raise ParamError("episodes", f"{self.episodes!r} is outside the accepted range [1, inf)")
         self.budget()
 
     def budget(self) -> Budget:
+        if self.method == "optimal" and self.iterations is None and self.budget_ms is None:
+            return Budget(iterations=0)  # no search runs
         if (self.iterations is None) == (self.budget_ms is None):
             raise ParamError("budget", "give exactly one of --iterations N or --budget-ms MS")
         return Budget(iterations=self.iterations, ms=self.budget_ms)
 
     @property
     def effective_alpha(self) -> float:
-        return 0.0 if self.method == "mcts" else float(self.alpha)
+        return {"mcts": 0.0, "optimal": 1.0}.get(self.method, self.alpha)
 
 
 def stale_q(env: str) -> Any:
@@ -77,6 +82,13 @@ def stale_q(env: str) -> Any:
                                "use --method mcts (or frozenlake / cliffwalking, whose stale Q is tabular)")
 
 
+def optimal_q(env: str, params: Any) -> Any:
+    """Exact Q of the true params for the undiscounted episode return (what evaluate reports)."""
+    from agent.policies.optimal import TabularQ
+
+    return TabularQ(make_model(env, params), gamma=1.0)
+
+
 def build_planner(spec: EvalSpec) -> Planner:
     """The planner of ``spec``: the search on the evaluated params, and the stale Q for PA-MCTS."""
     from agent.pamcts import default_config
@@ -88,7 +100,10 @@ def build_planner(spec: EvalSpec) -> Planner:
         cfg = type(cfg)(**{**asdict(cfg), **overrides})
     search = make_search(spec.env, params, cfg)
     alpha = spec.effective_alpha
-    q_fn = stale_q(spec.env) if alpha > 0 else None
+    if spec.method == "optimal":  # greedy on the exact Q of the true params: no search runs
+        q_fn = optimal_q(spec.env, params)
+    else:
+        q_fn = stale_q(spec.env) if alpha > 0 else None
     search.warm_up()
     return Planner(search, q_fn, alpha)
 
@@ -153,6 +168,10 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) 
     returns = np.array([r["return"] for r in results])
     ms = np.concatenate([np.asarray(r["decision_ms"]) for r in results])
     params = make_params(spec.env, spec.sets)
+    extra = {}
+    if spec.env in TABULAR:  # the ceiling every method is measured against
+        q = optimal_q(spec.env, params)
+        extra["optimal_value"] = q.value(q.model.initial(None))
     return {
         "env": spec.env,
         "params": params.to_dict(),
@@ -173,6 +192,7 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) 
         "mean_iterations": float(sum(r["iterations"] for r in results) / ms.size),
         "workers": workers,
         "wall_s": time.perf_counter() - start,
+        **extra,
     }
 
 

@@ -1,48 +1,57 @@
 """LunarLander (gymnasium ``LunarLander-v3``, discrete, ``enable_wind=True``) as a generative model.
 
 Box2D cannot be copied (``copy.deepcopy`` / pickle of the env give an un-reset env), so the model
-keeps one private *planning world* and, for every :meth:`LunarLanderModel.step`, restores an
-immutable snapshot into it, steps once and snapshots again. The step is gymnasium's
-``LunarLander.step`` rewritten operation for operation (same float expressions, same Box2D calls
-in the same order), so in flight a model trajectory is bit-identical to the world's.
+keeps one private *planning world* (a gymnasium ``LunarLander`` used as a Box2D world) and, for
+every :meth:`LunarLanderModel.step`, restores an immutable snapshot into it, steps once and
+snapshots again. The step is gymnasium's ``LunarLander.step`` rewritten operation for operation
+(same float expressions, same Box2D calls in the same order).
 
-What a snapshot (:class:`LunarLanderState`) holds: for the lander and both legs the Box2D
-position, angle, linear and angular velocity (float32 values, restored exactly) and the awake flag;
-Box2D's per-body sleep timers (emulated, see below); the legs' ``ground_contact`` flags;
-``game_over``; ``prev_shaping``; ``wind_idx`` / ``torque_idx``; the step count; and the terrain (the
-11 heights of the moon's surface, drawn at reset), so one model plans for any episode's terrain.
+A snapshot (:class:`LunarLanderState`) holds: for the lander and both legs the Box2D origin,
+angle, linear and angular velocity (float32 values, restored exactly); the legs' joint solver
+state and the touching contacts' manifolds (warm-start impulses, see below); the awake flags and
+Box2D's sleep timers (emulated); the legs' ``ground_contact`` flags; ``game_over``;
+``prev_shaping``; ``wind_idx`` / ``torque_idx``; the step count; and the terrain (the 11 heights
+of the moon's surface drawn at reset), so one model plans for any episode's terrain.
 
-Hidden Box2D state and how it is handled:
+Box2D state that a naive snapshot misses, and how it is restored:
 
-* **Warm starting.** With warm starting on, Box2D's joint and contact solvers start from last
-  step's impulses, which a snapshot cannot restore. Both the planning world and the world
-  (:class:`simulator_node.lunarlander_world.LunarLanderWorld`) run with ``warmStarting = False``;
-  with gymnasium's default (on) in the world, in-flight replays drift by ~1e-3 in 60 steps.
-* **Contacts.** Before each step the three bodies' broad-phase proxies are re-created and
-  ``FindNewContacts`` is run, so the planning world's contacts depend on the snapshot only (not on
-  the previously planned state). Leg contact flags after a step are read from the touching
-  contacts (gymnasium sets them from begin/end events; the two agree unless a leg touches two
-  terrain segments at once). ``game_over`` is set by a lander begin-contact, as in gymnasium.
-  After touchdown the world's contact order (which depends on its history) can differ from the
-  planning world's, so replays are then close but not exact.
+* **Warm starting.** Box2D starts each step's joint and contact solvers from last step's
+  impulses. Turning warm starting off is not an option: without it the legs' motors cannot hold
+  the lander and every landing ends in a crash (measured: 0 of 20 heuristic landings succeed,
+  18 of 20 with it on). pybox2d does not expose these impulses, so they are read and written
+  through ctypes at offsets that :func:`check_layout` verifies against the Python API on a small
+  scene before first use (another build raises instead of replaying wrongly): the revolute
+  joints' impulse and limit state, and each touching contact's manifold (point ids, normal and
+  tangent impulses) and touching flag.
+* **Centre of mass.** Box2D integrates the centre of mass and derives the origin; a restore can
+  only set the origin. The world calls :func:`canonicalize` after each step (an ulp at most, in
+  about 1 step of 64) so that every world state is exactly restorable.
+* **Contacts.** Near the ground each restore re-creates the bodies' broad-phase proxies and runs
+  ``FindNewContacts``, then gives the contacts that touched in the snapshot their old manifold
+  and touching flag, so begin/end events (gymnasium's leg flags, including its quirk of clearing
+  a leg's flag when it leaves one of two segments it touches) and warm starting match the world.
+  What is not reproduced is the order of contacts in Box2D's lists, which decides the solver's
+  Gauss-Seidel order and the order of events within a step; after touchdown replays are therefore
+  exact most of the time and otherwise close (see docs/lunarlander.md for the measured errors).
 * **Sleep.** A body that rests for 0.5 s falls asleep, which ends the episode with +100. Box2D's
-  sleep timers are not readable, so both sides emulate them (:func:`update_sleep`, float32
-  arithmetic as in ``b2Island::Solve``); the planning world has sleeping disabled and the model
-  puts the island to sleep itself (velocities zeroed, awake cleared) when the timers reach 0.5 s.
-  Box2D additionally requires that the position solver converged; the emulation assumes it did.
+  sleep timers are not exposed, so both sides emulate them (:func:`update_sleep`, float32 as in
+  ``b2Island::Solve``); the planning world has sleeping disabled and the model puts the island to
+  sleep itself (velocities zeroed, awake cleared). Box2D additionally requires that the position
+  solver converged; the emulation assumes it did.
 
 Noise semantics: gymnasium's step draws two uniforms (the engine dispersion) from
-``env.np_random`` every step. The model draws the same two uniforms, in the same order, from the
-``rng`` passed to :meth:`LunarLanderModel.step`; a snapshot does **not** carry the world's RNG
-state, so the search cannot know the world's future noise. To test equivalence, the world's noise
-stream is replaced by a seeded generator (``LunarLanderWorld.set_noise_rng``) and the model is given
-an identically seeded one: both then consume the same stream draw for draw.
+``env.np_random`` every step, whatever the action. The model draws the same two uniforms, in the
+same order, from the ``rng`` passed to :meth:`LunarLanderModel.step`; a snapshot does **not** carry
+the world's RNG state, so the search cannot know the world's future noise. To test equivalence the
+world's noise stream is replaced by a seeded generator (``LunarLanderWorld.set_noise_rng``) and the
+model is given an identically seeded one: both then consume the same stream draw for draw.
 """
 
 from __future__ import annotations
 
 import ctypes
 import math
+import struct
 from dataclasses import asdict, dataclass
 from typing import Any, NamedTuple
 
@@ -158,6 +167,12 @@ _J_UPPER = 184
 _J_LIMIT_STATE = 284  # b2LimitState (int)
 _M_POINT = 20  # sizeof(b2ManifoldPoint): localPoint, normalImpulse +8, tangentImpulse +12, id.key +16
 _M_POINT_COUNT = 60  # b2Manifold::pointCount
+_C_FLAGS = 8  # b2Contact::m_flags (uint32)
+_B_XF = 12  # b2Body::m_xf; 16 floats from here: p, q, sweep (localCenter, c0, c, a0, a, alpha0), v, w
+_BODY = struct.Struct("<16f")
+_B_VEL = 52  # m_linearVelocity, m_angularVelocity, relative to _B_XF
+_VEL = struct.Struct("<3f")
+_C_TOUCHING = 0x0002  # b2Contact::e_touchingFlag
 
 _layout_checked = False
 
@@ -174,19 +189,44 @@ def check_layout() -> None:
     Box2D = _box2d()
     world = Box2D.b2World(gravity=(0, -10))
     ground = world.CreateStaticBody(shapes=Box2D.b2EdgeShape(vertices=[(-5, 0), (5, 0)]))
-    box = world.CreateDynamicBody(position=(0, 0.49), fixtures=Box2D.b2FixtureDef(
-        shape=Box2D.b2PolygonShape(box=(0.5, 0.5)), density=1.0))
-    arm = world.CreateDynamicBody(position=(0.3, 0.9), fixtures=Box2D.b2FixtureDef(
-        shape=Box2D.b2PolygonShape(box=(0.05, 0.2)), density=1.0, maskBits=0))
-    joint = world.CreateRevoluteJoint(bodyA=box, bodyB=arm, localAnchorA=(0.3, 0.5), localAnchorB=(0, -0.1),
-                                      enableMotor=True, enableLimit=True, maxMotorTorque=3.25, motorSpeed=0.75,
-                                      lowerAngle=-0.125, upperAngle=0.375)
+    box = world.CreateDynamicBody(
+        position=(0, 0.49), fixtures=Box2D.b2FixtureDef(shape=Box2D.b2PolygonShape(box=(0.5, 0.5)), density=1.0)
+    )
+    world.CreateDynamicBody(
+        position=(3, 0.55),
+        fixtures=Box2D.b2FixtureDef(  # hovers: contact, no touch
+            shape=Box2D.b2PolygonShape(box=(0.5, 0.5)), density=1.0
+        ),
+        gravityScale=0.0,
+    )
+    arm = world.CreateDynamicBody(
+        position=(0.3, 0.9),
+        fixtures=Box2D.b2FixtureDef(
+            shape=Box2D.b2PolygonShape(box=(0.05, 0.2, (0.0, 0.1), 0.0)), density=1.0, maskBits=0
+        ),
+    )
+    joint = world.CreateRevoluteJoint(
+        bodyA=box,
+        bodyB=arm,
+        localAnchorA=(0.3, 0.5),
+        localAnchorB=(0, -0.1),
+        enableMotor=True,
+        enableLimit=True,
+        maxMotorTorque=3.25,
+        motorSpeed=0.75,
+        lowerAngle=-0.125,
+        upperAngle=0.375,
+    )
     for _ in range(3):
         world.Step(1.0 / FPS, 6 * 30, 2 * 30)
     del ground
     a = int(joint.this)
     rf = joint.GetReactionForce(1.0)
-    ok = (
+    f = _BODY.unpack_from((ctypes.c_char * _BODY.size).from_address(int(arm.this) + _B_XF))
+    p, v, c, lc = arm.position, arm.linearVelocity, arm.worldCenter, arm.localCenter
+    ok = (f[0], f[1], f[11], f[13], f[14], f[15]) == (p.x, p.y, arm.angle, v.x, v.y, arm.angularVelocity)
+    ok = ok and (f[8], f[9], f[4], f[5]) == (c.x, c.y, lc.x, lc.y) and lc.y != 0.0 and arm.angularVelocity != 0.0
+    ok = ok and (
         _f32_at(a + _J_MAX_TORQUE) == 3.25
         and _f32_at(a + _J_MOTOR_SPEED) == 0.75
         and _f32_at(a + _J_LOWER) == -0.125
@@ -199,7 +239,10 @@ def check_layout() -> None:
         and (rf.x, rf.y) != (0.0, 0.0)
     )
     touching = [c for c in world.contacts if c.manifold.pointCount > 0]
-    ok = ok and bool(touching)
+    ok = ok and bool(touching) and len(touching) < world.contactCount
+    for c in world.contacts:
+        flags = ctypes.c_uint32.from_address(int(c.this) + _C_FLAGS).value
+        ok = ok and bool(flags & _C_TOUCHING) == c.touching == (c.manifold.pointCount > 0)
     for c in touching:
         m = c.manifold
         base = int(m.this)
@@ -217,6 +260,26 @@ def check_layout() -> None:
             "(64-bit); the LunarLander model cannot restore its solver state"
         )
     _layout_checked = True
+
+
+class BodyView:
+    """Reads a body's origin, angle and velocities in one go; writes its velocities.
+
+    Writing the velocities directly (not through ``SetLinearVelocity``) skips the wake-up, which
+    is safe in the planning world because its bodies never sleep.
+    """
+
+    __slots__ = ("buf",)
+
+    def __init__(self, body: Any) -> None:
+        self.buf = (ctypes.c_char * _BODY.size).from_address(int(body.this) + _B_XF)
+
+    def read(self) -> tuple[float, float, float, float, float, float]:
+        f = _BODY.unpack_from(self.buf)
+        return (f[0], f[1], f[11], f[13], f[14], f[15])
+
+    def write_velocity(self, vx: float, vy: float, w: float) -> None:
+        _VEL.pack_into(self.buf, _B_VEL, vx, vy, w)
 
 
 class JointView:
@@ -258,7 +321,10 @@ ContactRecord = tuple[int, int, tuple[tuple[int, float, float], ...]]
 
 
 def read_contacts(world: Any, index: FixtureIndex) -> tuple[ContactRecord, ...]:
-    """Warm-start data of every touching contact: (body, edge, ((id key, normal, tangent), ...))."""
+    """Warm-start data of every touching contact: (body, edge, ((id key, normal, tangent), ...)).
+
+    Sorted, so equal physical states give equal snapshots whatever the contact-list order.
+    """
     if not world.contactCount:
         return ()
     out = []
@@ -279,11 +345,18 @@ def read_contacts(world: Any, index: FixtureIndex) -> tuple[ContactRecord, ...]:
             for j in range(n)
         )
         out.append((pair[0], pair[1], pts))
+    out.sort()
     return tuple(out)
 
 
 def _write_manifold(contact: Any, pts: tuple[tuple[int, float, float], ...]) -> None:
-    """Make ``pts`` the contact's previous manifold (what ``b2Contact::Update`` warm-starts from)."""
+    """Make a fresh contact the one the snapshot's world had: touching, with manifold ``pts``.
+
+    ``b2Contact::Update`` then warm-starts from these impulses and reports begin/end events
+    relative to "was touching", exactly as in the world.
+    """
+    flags = ctypes.c_uint32.from_address(int(contact.this) + _C_FLAGS)
+    flags.value = flags.value | _C_TOUCHING
     base = int(contact.manifold.this)
     for j, (key, ni, ti) in enumerate(pts):
         ctypes.c_uint32.from_address(base + j * _M_POINT + 16).value = key
@@ -296,14 +369,9 @@ def _write_manifold(contact: Any, pts: tuple[tuple[int, float, float], ...]) -> 
 # Pieces shared with the world (simulator_node.lunarlander_world)
 
 
-def read_bodies(bodies: Any) -> tuple[tuple[float, float, float, float, float, float], ...]:
-    """Position, angle and velocities of each Box2D body, as Python floats."""
-    out = []
-    for b in bodies:
-        p = b.position
-        v = b.linearVelocity
-        out.append((p.x, p.y, b.angle, v.x, v.y, b.angularVelocity))
-    return tuple(out)
+def read_bodies(views: tuple[BodyView, ...]) -> tuple[tuple[float, float, float, float, float, float], ...]:
+    """Position, angle and velocities of each body, as Python floats (float32 values)."""
+    return tuple(v.read() for v in views)
 
 
 def canonicalize(lander: Any) -> None:
@@ -372,6 +440,7 @@ class EnvReader:
         check_layout()
         self.env = env
         self.bodies = (env.lander, env.legs[0], env.legs[1])
+        self.views = tuple(BodyView(b) for b in self.bodies)
         self.joints = (JointView(env.legs[0].joint), JointView(env.legs[1].joint))
         self.index = FixtureIndex(self.bodies, env.moon)
         self.terrain = terrain_of(env)
@@ -381,7 +450,7 @@ class EnvReader:
         bodies = self.bodies
         awake = (bool(bodies[0].awake), bool(bodies[1].awake), bool(bodies[2].awake))
         return LunarLanderState(
-            bodies=read_bodies(bodies),
+            bodies=read_bodies(self.views),
             joints=(self.joints[0].read(), self.joints[1].read()),
             contacts=read_contacts(env.world, self.index),
             awake=awake,
@@ -406,39 +475,44 @@ def _box2d() -> Any:
     return Box2D
 
 
-def _make_listener(lander: Any, legs: tuple[Any, Any]) -> Any:
+def _make_listener(lander: Any, legs: tuple[Any, Any], events: _Events) -> Any:
     Box2D = _box2d()
 
     class Listener(Box2D.b2ContactListener):
-        """A lander begin-contact (gymnasium's ``game_over``) and each leg's touching contacts.
-
-        Every step near the ground starts from fresh contacts, so a leg's count after the step is
-        the number of its contacts that touch (gymnasium's flag, up to its two-segment quirk).
-        """
+        """gymnasium's ``ContactDetector``, writing to ``hit`` and ``flags`` instead of the env."""
 
         def __init__(self) -> None:
             Box2D.b2ContactListener.__init__(self)
             self.lander, self.leg0, self.leg1 = lander, legs[0], legs[1]
-            self.hit = False
-            self.touching = [0, 0]
+            self.ev = events
 
         def BeginContact(self, contact: Any) -> None:  # noqa: N802 (Box2D's name)
             a, b = contact.fixtureA.body, contact.fixtureB.body
             if a == self.lander or b == self.lander:
-                self.hit = True
-            elif a == self.leg0 or b == self.leg0:
-                self.touching[0] += 1
-            elif a == self.leg1 or b == self.leg1:
-                self.touching[1] += 1
+                self.ev.hit = True
+            if a == self.leg0 or b == self.leg0:
+                self.ev.flags[0] = True
+            if a == self.leg1 or b == self.leg1:
+                self.ev.flags[1] = True
 
         def EndContact(self, contact: Any) -> None:  # noqa: N802 (Box2D's name)
             a, b = contact.fixtureA.body, contact.fixtureB.body
             if a == self.leg0 or b == self.leg0:
-                self.touching[0] -= 1
-            elif a == self.leg1 or b == self.leg1:
-                self.touching[1] -= 1
+                self.ev.flags[0] = False
+            if a == self.leg1 or b == self.leg1:
+                self.ev.flags[1] = False
 
     return Listener()
+
+
+class _Events:
+    """What the listener saw during one step (a plain object: SWIG attribute access is slow)."""
+
+    __slots__ = ("hit", "flags")
+
+    def __init__(self) -> None:
+        self.hit = False
+        self.flags = [False, False]
 
 
 class _Planner:
@@ -460,18 +534,20 @@ class _Planner:
         env.reset(seed=int(seed))
         canonicalize(env.lander)
         reader = EnvReader(env)
-        sleep, _ = update_sleep((0.0, 0.0, 0.0), read_bodies(reader.bodies))
+        sleep, _ = update_sleep((0.0, 0.0, 0.0), read_bodies(reader.views))
         state = reader.state(sleep, 0)
         world = env.world
-        world.allowSleeping = False  # sleep is emulated (update_sleep)
+        world.SetAllowSleeping(False)  # sleep is emulated (update_sleep); the attribute is not wired
         world.gravity = (0.0, self.params.gravity)
         self.world = world
         self.lander = env.lander
         self.legs = (env.legs[0], env.legs[1])
         self.bodies = reader.bodies
+        self.views = reader.views
         self.joints = reader.joints
         self.index = reader.index
-        self.listener = _make_listener(env.lander, self.legs)
+        self.events = _Events()
+        self.listener = _make_listener(env.lander, self.legs, self.events)
         world.contactListener = self.listener
         self.terrain = reader.terrain
         self.clearance = max(self.terrain) + _GROUND_CLEARANCE
@@ -497,10 +573,9 @@ class _Planner:
         if state.terrain is not self.terrain and state.terrain != self.terrain:
             self.set_terrain(state.terrain)
         near = False
-        for b, (x, y, a, vx, vy, w) in zip(self.bodies, state.bodies, strict=True):
+        for b, view, (x, y, a, vx, vy, w) in zip(self.bodies, self.views, state.bodies, strict=True):
             b.transform = ((x, y), a)
-            b.linearVelocity = (vx, vy)
-            b.angularVelocity = w
+            view.write_velocity(vx, vy, w)
             near = near or y < self.clearance
         self.joints[0].write(state.joints[0])
         self.joints[1].write(state.joints[1])
@@ -513,19 +588,24 @@ class _Planner:
             for b in self.bodies:
                 b.active = True
             world.contactManager.FindNewContacts()
-            if state.contacts:
-                old = {(bi, ei): pts for bi, ei, pts in state.contacts}
-                for c in world.contacts:
-                    pts = old.get(self.index.pair(c))
-                    if pts:
-                        _write_manifold(c, pts)
-        listener = self.listener
-        listener.hit = False
-        listener.touching[0] = listener.touching[1] = 0
+        flags = list(state.ground_contact)
+        if state.contacts:
+            old = {(bi, ei): pts for bi, ei, pts in state.contacts}
+            for c in world.contacts:
+                pair = self.index.pair(c)
+                pts = old.pop(pair, None)
+                if pts:
+                    _write_manifold(c, pts)
+            for bi, _ in old:  # touching in the world but no longer overlapping: the world ends them
+                if bi > 0:
+                    flags[bi - 1] = False
+        ev = self.events
+        ev.hit = False
+        ev.flags = flags
 
     def leg_contacts(self) -> tuple[bool, bool]:
-        t = self.listener.touching
-        return (t[0] > 0, t[1] > 0)
+        f = self.events.flags
+        return (f[0], f[1])
 
 
 class LunarLanderModel:
@@ -541,6 +621,10 @@ class LunarLanderModel:
     def __init__(self, params: LunarLanderParams | None = None) -> None:
         self.params = params if params is not None else LunarLanderParams()
         self._p = _Planner(self.params)
+
+    def __reduce__(self) -> tuple[Any, tuple[LunarLanderParams]]:
+        """Pickles as its params (the planning world is rebuilt on the other side)."""
+        return (type(self), (self.params,))
 
     def initial_from_seed(self, seed: int) -> LunarLanderState:
         """The state gymnasium's ``reset(seed=seed)`` produces (terrain included)."""
@@ -606,12 +690,13 @@ class LunarLanderModel:
             )
 
         p.world.Step(1.0 / FPS, 6 * 30, 2 * 30)
-        canonicalize(lander)
         # ----------------------------------------------------------------------------------
+        # (No canonicalize here: the snapshot keeps the origin, and the next restore derives
+        # the same centre of mass from it as the world's canonicalize does.)
 
-        bodies = read_bodies(p.bodies)
+        bodies = read_bodies(p.views)
         contact = p.leg_contacts()
-        game_over = state.game_over or p.listener.hit
+        game_over = state.game_over or p.events.hit
         sleep_time, asleep = update_sleep(state.sleep_time, bodies)
         awake = (True, True, True)
         if asleep:  # b2Body::SetAwake(false) on the whole island
