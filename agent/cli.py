@@ -53,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     bo.add_argument("--delta", type=float, default=0.01, help="bound on the MCTS estimate error δ")
     bo.add_argument("--json", action="store_true")
 
+    sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
+    sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
+
     de = sub.add_parser("demo", help="an agent planning on CartPole whose gravity changes mid-episode")
     de.add_argument("--steps", type=int, default=300)
     de.add_argument("--change-at", type=int, default=100)
@@ -101,6 +104,11 @@ def main(argv: list[str] | None = None) -> int:
 
             res = bounds(args.env, Overrides.parse(args.set).as_dict(), delta=args.delta)
             print(json.dumps(res) if args.json else format_bounds(res))
+        elif args.cmd == "schema":
+            from schemas import write_json_schemas
+
+            for path in write_json_schemas(args.out):
+                print(path)
         elif args.cmd == "demo":
             from agent.experiments.demo import demo
 
