@@ -1,17 +1,11 @@
 """The LunarLander world: gymnasium ``LunarLander-v3`` (discrete, ``enable_wind=True``), 1000 steps.
 
-The physics is gymnasium's own env. By default (``replayable=True``) two invisible adjustments make
+The physics is gymnasium's own env. By default (``replayable=True``) one invisible adjustment makes
 every world state exactly restorable into the agent's model
-(:class:`agent.models.lunarlander.LunarLanderModel`):
-
-* Box2D warm starting is off (``world.warmStarting = False`` after every reset). Warm starting
-  carries last step's joint and contact impulses, which no snapshot can restore; with it on,
-  in-flight replays drift by ~1e-3 in the observation over 60 steps.
-* After every step the lander's transform is re-set to itself
-  (:func:`~agent.models.lunarlander.canonicalize`), which moves its float32 centre of mass by one
-  ulp in the ~1/64 of steps where Box2D's rounding would make it unreachable by a restore.
-
-``replayable=False`` gives stock gymnasium behaviour (the model's replays are then approximate).
+(:class:`agent.models.lunarlander.LunarLanderModel`): after every step the lander's transform is
+re-set to itself (:func:`~agent.models.lunarlander.canonicalize`), which moves its float32 centre
+of mass by one ulp in the ~1% of steps where Box2D's rounding would make that centre
+unreachable by a restore. ``replayable=False`` gives stock gymnasium behaviour.
 
 Besides the common world interface (``reset``, ``set_params``, ``step``, ``model_state``, ``t``,
 ``params``), :meth:`LunarLanderWorld.set_noise_rng` replaces the env's noise stream (engine
@@ -28,11 +22,11 @@ import numpy as np
 
 from agent.models.lunarlander import (
     MAX_STEPS,
+    EnvReader,
     LunarLanderParams,
     LunarLanderState,
     canonicalize,
     read_bodies,
-    terrain_of,
     update_sleep,
 )
 
@@ -58,27 +52,22 @@ class LunarLanderWorld:
         self.t = 0
         self.obs: np.ndarray | None = None
         self._sleep = (0.0, 0.0, 0.0)
-        self._terrain: tuple[float, ...] = ()
+        self._reader: EnvReader | None = None
         self.set_params(params)
 
     @property
     def unwrapped(self) -> Any:
         return self.env.unwrapped
 
-    def _bodies(self) -> tuple[Any, ...]:
-        u = self.env.unwrapped
-        return (u.lander, u.legs[0], u.legs[1])
-
     def reset(self, seed: int) -> np.ndarray:
         self.obs, _ = self.env.reset(seed=int(seed))
         u = self.env.unwrapped
         if self.replayable:
-            u.world.warmStarting = False
             canonicalize(u.lander)
         u.world.gravity = (0.0, self.params.gravity)
         self.t = 0
-        self._terrain = terrain_of(u)
-        self._sleep, _ = update_sleep((0.0, 0.0, 0.0), read_bodies(self._bodies()))
+        self._reader = EnvReader(u)
+        self._sleep, _ = update_sleep((0.0, 0.0, 0.0), read_bodies(self._reader.views))
         return self.obs
 
     def set_params(self, params: LunarLanderParams) -> None:
@@ -94,27 +83,22 @@ class LunarLanderWorld:
         """Draw the engine dispersion from ``rng`` from now until the next reset."""
         self.env.unwrapped.np_random = rng
 
+    def _check_reader(self) -> EnvReader:
+        # The reader holds raw pointers into this episode's Box2D bodies: refuse to read them if
+        # the env was reset behind our back.
+        if self._reader is None or self._reader.bodies[0] is not self.env.unwrapped.lander:
+            raise RuntimeError("call LunarLanderWorld.reset(seed) first (not env.reset)")
+        return self._reader
+
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool]:
+        reader = self._check_reader()
         self.obs, r, term, trunc, _ = self.env.step(int(action))
         if self.replayable:
             canonicalize(self.env.unwrapped.lander)
         self.t += 1
-        self._sleep, _ = update_sleep(self._sleep, read_bodies(self._bodies()))
+        self._sleep, _ = update_sleep(self._sleep, read_bodies(reader.views))
         return self.obs, float(r), bool(term), bool(trunc)
 
     def model_state(self) -> LunarLanderState:
         """The snapshot the agent's :class:`~agent.models.lunarlander.LunarLanderModel` plans from."""
-        u = self.env.unwrapped
-        bodies = self._bodies()
-        return LunarLanderState(
-            bodies=read_bodies(bodies),
-            awake=tuple(bool(b.awake) for b in bodies),
-            sleep_time=self._sleep if all(b.awake for b in bodies) else (0.0, 0.0, 0.0),
-            ground_contact=(bool(u.legs[0].ground_contact), bool(u.legs[1].ground_contact)),
-            game_over=bool(u.game_over),
-            prev_shaping=None if u.prev_shaping is None else float(u.prev_shaping),
-            wind_idx=int(u.wind_idx),
-            torque_idx=int(u.torque_idx),
-            t=self.t,
-            terrain=self._terrain,
-        )
+        return self._check_reader().state(self._sleep, self.t)

@@ -87,3 +87,11 @@ def test_demo_runs_and_changes_gravity() -> None:
     p = pamcts("demo", "--steps", "30", "--change-at", "10", "--budget-ms", "2")
     assert p.returncode == 0, p.stderr
     assert "gravity changed to 50.0" in p.stdout and "return" in p.stdout
+
+
+def test_evaluate_lunarlander_end_to_end() -> None:
+    p = pamcts("evaluate", "--env", "lunarlander", "--set", "wind_power=10", "--iterations", "4", "--episodes", "1",
+               "--max-steps", "8", "--workers", "1", "--json")
+    assert p.returncode == 0, p.stderr
+    r = last_json(p.stdout)
+    assert r["params"]["wind_power"] == 10.0 and r["decisions"] == 8 and r["mean_iterations"] == 4

@@ -100,7 +100,7 @@ def replay_in_flight(
     model = LunarLanderModel(model_params or params)
     worst, compared = 0.0, 0
     for seed in seeds:
-        obs = world.reset(seed)
+        obs, term = world.reset(seed), False
         rng = np.random.default_rng(seed)
         for _ in range(int(rng.integers(0, 30))):
             obs, _, term, _ = world.step(int(rng.integers(4)))
@@ -274,6 +274,11 @@ def test_world_interface() -> None:
     obs, r, term, trunc = world.step(2)
     assert world.t == 1 and isinstance(r, float) and not term and not trunc
     assert world.model_state().t == 1
+    world.env.reset(seed=1)  # behind the world's back: its snapshot pointers are stale
+    with pytest.raises(RuntimeError):
+        world.model_state()
+    with pytest.raises(RuntimeError):
+        LunarLanderWorld().step(0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -284,10 +289,16 @@ def touchdown_replay_error(
     seeds: range, horizon: int, params: LunarLanderParams | None = None, before: int = 10
 ) -> dict[str, float]:
     """Replay heuristic landings from world snapshots (from ``before`` steps ahead of the first
-    touchdown to the end) for ``horizon`` steps with the world's noise; observation errors."""
+    touchdown to the end of the episode) for ``horizon`` steps each, with the world's noise.
+
+    Returns the number of replays, the fraction that stay bit-identical, the max and 99th
+    percentile over replays of the largest error in the six continuous observation entries, the
+    fraction of replays in which a leg-contact flag or the termination differs at some step, and
+    how many world episodes landed (+100).
+    """
     params = params or LunarLanderParams()
     world, model = LunarLanderWorld(params), LunarLanderModel(params)
-    errors, landed, predicted = [], 0, 0
+    cont, exact, flags, terms, landed = [], [], [], [], 0
     for seed in seeds:
         obs = world.reset(seed)
         world.set_noise_rng(np.random.default_rng(seed + 100))
@@ -308,29 +319,62 @@ def touchdown_replay_error(
             state = rec[start][0]
             rng = np.random.default_rng()
             rng.bit_generator.state = rec[start][2]
-            err = 0.0
+            err, same, flag, tmis = 0.0, True, False, False
             for k in range(start, min(start + horizon, len(rec))):
                 state, r, term = model.step(state, rec[k][1], rng)
-                err = max(err, float(np.max(np.abs(model.state_vector(state).astype(np.float64) - rec[k][3]))))
-                if term:
-                    predicted += k == len(rec) - 1 and r == rec[k][4]
+                v = model.state_vector(state).astype(np.float64)
+                err = max(err, float(np.max(np.abs(v[:6] - rec[k][3][:6]))))
+                same = same and np.array_equal(v, rec[k][3]) and r == rec[k][4] and term == rec[k][5]
+                flag = flag or not np.array_equal(v[6:], rec[k][3][6:])
+                tmis = tmis or term != rec[k][5]
+                if term or rec[k][5]:
                     break
-            errors.append(err)
-    e = np.array(errors)
+            cont.append(err)
+            exact.append(same)
+            flags.append(flag)
+            terms.append(tmis)
+    e = np.array(cont)
     return {
         "replays": len(e),
-        "max": float(e.max()),
-        "p99": float(np.quantile(e, 0.99)),
-        "median": float(np.median(e)),
-        "exact": float(np.mean(e == 0.0)),
+        "exact": float(np.mean(exact)),
+        "max_err": float(e.max()),
+        "p99_err": float(np.quantile(e, 0.99)),
+        "flag_mismatch": float(np.mean(flags)),
+        "term_mismatch": float(np.mean(terms)),
         "landed": landed,
-        "final_reward_predicted": predicted,
     }
+
+
+def single_steps_near_ground(seeds: range, params: LunarLanderParams | None = None) -> tuple[int, int]:
+    """(steps with any Box2D contact, of which the model's one-step prediction from the world's
+    snapshot gives the world's observation, reward and termination bit for bit)."""
+    params = params or LunarLanderParams()
+    world, model = LunarLanderWorld(params), LunarLanderModel(params)
+    near = same = 0
+    for seed in seeds:
+        obs = world.reset(seed)
+        world.set_noise_rng(np.random.default_rng(seed + 100))
+        noise = np.random.default_rng(seed + 100)
+        done = False
+        while not done:
+            a = int(heuristic(world.unwrapped, obs))
+            s, ns = world.model_state(), noise.bit_generator.state
+            obs, r, term, trunc = world.step(a)
+            noise.random(2)
+            done = term or trunc
+            if not (s.contact_order or world.model_state().contact_order):
+                continue
+            rng = np.random.default_rng()
+            rng.bit_generator.state = ns
+            s2, r2, t2 = model.step(s, a, rng)
+            near += 1
+            same += bool(np.array_equal(model.state_vector(s2), obs) and r2 == r and t2 == term)
+    return near, same
 
 
 def test_replays_after_touchdown_run() -> None:
     m = touchdown_replay_error(range(2), horizon=20)
-    assert m["replays"] > 50 and math.isfinite(m["max"])
+    assert m["replays"] > 50 and math.isfinite(m["max_err"]) and math.isfinite(m["p99_err"])
     assert m["landed"] >= 1  # the world (warm starting on) can land; with it off every landing crashes
 
 
@@ -347,11 +391,65 @@ def _cost_per_step(model: LunarLanderModel, states: list[LunarLanderState], n: i
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def _gym_step_cost(n: int = 20_000) -> float:
+    """gymnasium's own ``LunarLander.step`` in flight (reset every 40 steps), for comparison."""
+    from gymnasium.envs.box2d.lunar_lander import LunarLander
+
+    env = LunarLander(enable_wind=True)
+    t = 0.0
+    for i in range(n):
+        if i % 40 == 0:
+            env.reset(seed=i)
+        t0 = time.perf_counter()
+        env.step(i % 4)
+        t += time.perf_counter() - t0
+    return t / n * 1e6
+
+
+def _heuristic_landings(warm_starting: bool, seeds: range = range(20)) -> int:
+    """Heuristic episodes of stock gymnasium (no wind, no turbulence) that end in a landing (+100)."""
+    import gymnasium as gym
+
+    env = gym.make("LunarLander-v3", enable_wind=True, wind_power=0.0, turbulence_power=0.0)
+    landed = 0
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        env.unwrapped.world.warmStarting = warm_starting
+        done = False
+        while not done:
+            obs, r, term, trunc, _ = env.step(int(heuristic(env.unwrapped, obs)))
+            done = term or trunc
+        landed += r == 100
+    return landed
+
+
+def _canonicalize_rate(seeds: range = range(20)) -> float:
+    """Fraction of world steps in which canonicalize moves the lander's centre of mass."""
+    world = LunarLanderWorld(LunarLanderParams(wind_power=10.0), replayable=False)
+    moved = total = 0
+    for seed in seeds:
+        obs = world.reset(seed)
+        done = False
+        while not done:
+            obs, _, term, trunc = world.step(int(heuristic(world.unwrapped, obs)))
+            lander = world.unwrapped.lander
+            c = tuple(lander.worldCenter)
+            lander.transform = (lander.position, lander.angle)
+            moved += tuple(lander.worldCenter) != c
+            total += 1
+            done = term or trunc
+    return moved / total
+
+
 def main() -> None:
+    on, off = _heuristic_landings(True), _heuristic_landings(False)
+    print(f"heuristic landings out of 20, warm starting on: {on}, off: {off}")
+    print(f"steps where canonicalize moves the centre of mass: {_canonicalize_rate():.2%}")
     model = LunarLanderModel()
     path = [s for s, _ in landing_states(1)]
     flight = [s for s in path[:100] if not s.contacts]
     ground = [s for s in path if s.contacts]
+    print(f"gymnasium env.step (no snapshot), in flight: {_gym_step_cost():.1f} us")
     print(f"model.step in flight:     {_cost_per_step(model, flight):.1f} us")
     print(f"model.step on the ground: {_cost_per_step(model, ground):.1f} us")
     world = LunarLanderWorld()
@@ -363,6 +461,9 @@ def main() -> None:
     for wind in (0.0, 10.0, 20.0):
         worst, n = replay_in_flight(LunarLanderParams(wind_power=wind), range(30))
         print(f"in-flight replays, wind {wind:4}: max error {worst:.3g} over {n} steps")
+    for wind in (0.0, 10.0, 20.0):
+        near, same = single_steps_near_ground(range(20), LunarLanderParams(wind_power=wind))
+        print(f"single steps near the ground, wind {wind:4}: {same}/{near} bit-identical ({same / near:.2%})")
     for wind in (0.0, 10.0, 20.0):
         m = touchdown_replay_error(range(20), horizon=30, params=LunarLanderParams(wind_power=wind))
         print(f"post-touchdown, wind {wind:4}: " + ", ".join(f"{k} {v:.3g}" for k, v in m.items()))

@@ -25,14 +25,18 @@ Box2D state that a naive snapshot misses, and how it is restored:
   tangent impulses) and touching flag.
 * **Centre of mass.** Box2D integrates the centre of mass and derives the origin; a restore can
   only set the origin. The world calls :func:`canonicalize` after each step (an ulp at most, in
-  about 1 step of 64) so that every world state is exactly restorable.
+  about 1% of steps) so that every world state is exactly restorable.
 * **Contacts.** Near the ground each restore re-creates the bodies' broad-phase proxies and runs
   ``FindNewContacts``, then gives the contacts that touched in the snapshot their old manifold
-  and touching flag, so begin/end events (gymnasium's leg flags, including its quirk of clearing
-  a leg's flag when it leaves one of two segments it touches) and warm starting match the world.
-  What is not reproduced is the order of contacts in Box2D's lists, which decides the solver's
-  Gauss-Seidel order and the order of events within a step; after touchdown replays are therefore
-  exact most of the time and otherwise close (see docs/lunarlander.md for the measured errors).
+  (warm-start impulses) and touching flag, so warm starting and begin/end events match the world.
+  gymnasium's leg flags follow the last event of each leg (a leg sliding from one terrain segment
+  onto the next is flagged by whichever of its end and begin comes last, gymnasium's two-segment
+  quirk); Box2D reports them in its contact-list order, which the snapshot records
+  (``contact_order``) and the model re-sorts the planning world's events by. Not reproduced: the
+  order of a leg's contacts inside Box2D's island, which sets the solver's Gauss-Seidel order
+  when a leg touches two segments at once, and which non-touching contacts exist (fat AABBs).
+  After touchdown, replays are therefore exact most of the time and otherwise close (see
+  docs/lunarlander.md for the measured errors).
 * **Sleep.** A body that rests for 0.5 s falls asleep, which ends the episode with +100. Box2D's
   sleep timers are not exposed, so both sides emulate them (:func:`update_sleep`, float32 as in
   ``b2Island::Solve``); the planning world has sleeping disabled and the model puts the island to
@@ -135,14 +139,18 @@ class LunarLanderParams:
 
 
 class LunarLanderState(NamedTuple):
-    """An immutable snapshot of an episode (see the module docstring for what is where)."""
+    """An immutable snapshot of an episode (see the module docstring for what is where).
 
-    bodies: tuple[tuple[float, float, float, float, float, float], ...]  # lander, leg0, leg1:
-    #: (x, y, angle, vx, vy, omega) of each body's origin, Box2D float32 values
-    joints: tuple[tuple[float, float, float, float, int], ...]  # legs' joint warm-start state
-    contacts: tuple[tuple[int, int, tuple[tuple[int, float, float], ...]], ...]  # touching contacts
+    Bodies are indexed 0 = lander, 1 and 2 = gymnasium's ``legs[0]`` and ``legs[1]`` (observation
+    entries 6 and 7); terrain edges by their index in the moon body's fixture list.
+    """
+
+    bodies: tuple[tuple[float, float, float, float, float, float], ...]  # (x, y, angle, vx, vy, omega)
+    joints: tuple[tuple[float, float, float, float, int], ...]  # per leg: impulse x, y, limit; motor; state
+    contacts: tuple[tuple[int, int, tuple[tuple[int, float, float], ...]], ...]  # (body, edge, points)
+    contact_order: tuple[tuple[int, int], ...]  # (body, edge) of every contact, newest first
     awake: tuple[bool, bool, bool]
-    sleep_time: tuple[float, float, float]
+    sleep_time: tuple[float, float, float]  # Box2D's sleep timers (emulated), float32 values
     ground_contact: tuple[bool, bool]
     game_over: bool
     prev_shaping: float | None
@@ -168,11 +176,19 @@ _J_LIMIT_STATE = 284  # b2LimitState (int)
 _M_POINT = 20  # sizeof(b2ManifoldPoint): localPoint, normalImpulse +8, tangentImpulse +12, id.key +16
 _M_POINT_COUNT = 60  # b2Manifold::pointCount
 _C_FLAGS = 8  # b2Contact::m_flags (uint32)
+_C_NEXT = 24  # b2Contact::m_next
+_C_FIX_A = 96  # b2Contact::m_fixtureA, then m_fixtureB
+_C_FIX_B = 104
+_C_MANIFOLD = 120  # b2Contact::m_manifold
 _B_XF = 12  # b2Body::m_xf; 16 floats from here: p, q, sweep (localCenter, c0, c, a0, a, alpha0), v, w
 _BODY = struct.Struct("<16f")
 _B_VEL = 52  # m_linearVelocity, m_angularVelocity, relative to _B_XF
 _VEL = struct.Struct("<3f")
 _C_TOUCHING = 0x0002  # b2Contact::e_touchingFlag
+# One b2Contact up to its manifold's pointCount: m_flags, m_next, m_fixtureA, m_fixtureB, then per
+# manifold point (normalImpulse, tangentImpulse, id.key), then pointCount.
+_CONTACT = struct.Struct("<8xI12xQ64xQQ8x8xffI8xffI20xi")
+_POINTS = struct.Struct("<8xffI8xffI")  # b2Manifold::points[2], written at _C_MANIFOLD
 
 _layout_checked = False
 
@@ -188,15 +204,13 @@ def check_layout() -> None:
         return
     Box2D = _box2d()
     world = Box2D.b2World(gravity=(0, -10))
-    ground = world.CreateStaticBody(shapes=Box2D.b2EdgeShape(vertices=[(-5, 0), (5, 0)]))
+    world.CreateStaticBody(shapes=Box2D.b2EdgeShape(vertices=[(-5, 0), (5, 0)]))
     box = world.CreateDynamicBody(
         position=(0, 0.49), fixtures=Box2D.b2FixtureDef(shape=Box2D.b2PolygonShape(box=(0.5, 0.5)), density=1.0)
     )
-    world.CreateDynamicBody(
+    world.CreateDynamicBody(  # hovers just above the ground: a contact that does not touch
         position=(3, 0.55),
-        fixtures=Box2D.b2FixtureDef(  # hovers: contact, no touch
-            shape=Box2D.b2PolygonShape(box=(0.5, 0.5)), density=1.0
-        ),
+        fixtures=Box2D.b2FixtureDef(shape=Box2D.b2PolygonShape(box=(0.5, 0.5)), density=1.0),
         gravityScale=0.0,
     )
     arm = world.CreateDynamicBody(
@@ -219,7 +233,6 @@ def check_layout() -> None:
     )
     for _ in range(3):
         world.Step(1.0 / FPS, 6 * 30, 2 * 30)
-    del ground
     a = int(joint.this)
     rf = joint.GetReactionForce(1.0)
     f = _BODY.unpack_from((ctypes.c_char * _BODY.size).from_address(int(arm.this) + _B_XF))
@@ -240,9 +253,20 @@ def check_layout() -> None:
     )
     touching = [c for c in world.contacts if c.manifold.pointCount > 0]
     ok = ok and bool(touching) and len(touching) < world.contactCount
+    ok = ok and sorted(contact_addresses(world.contactManager)) == sorted(int(c.this) for c in world.contacts)
     for c in world.contacts:
-        flags = ctypes.c_uint32.from_address(int(c.this) + _C_FLAGS).value
+        a = int(c.this)
+        flags = ctypes.c_uint32.from_address(a + _C_FLAGS).value
         ok = ok and bool(flags & _C_TOUCHING) == c.touching == (c.manifold.pointCount > 0)
+        ok = ok and int(c.manifold.this) == a + _C_MANIFOLD
+        ok = ok and ctypes.c_void_p.from_address(a + _C_FIX_A).value == int(c.fixtureA.this)
+        ok = ok and ctypes.c_void_p.from_address(a + _C_FIX_B).value == int(c.fixtureB.this)
+    for c in world.contacts:
+        flags, _, fa, fb, pts = _parse_contact(int(c.this))
+        m = c.manifold
+        ok = ok and (fa, fb) == (int(c.fixtureA.this), int(c.fixtureB.this))
+        ok = ok and pts == tuple((mp.id.key, mp.normalImpulse, mp.tangentImpulse) for mp in m.points)
+        ok = ok and bool(flags & _C_TOUCHING) == c.touching
     for c in touching:
         m = c.manifold
         base = int(m.this)
@@ -308,8 +332,8 @@ class FixtureIndex:
         self.body = {int(f.this): i for i, b in enumerate(bodies) for f in b.fixtures}
         self.edge = {int(f.this): i for i, f in enumerate(moon.fixtures)}
 
-    def pair(self, contact: Any) -> tuple[int, int] | None:
-        a, b = int(contact.fixtureA.this), int(contact.fixtureB.this)
+    def pair(self, a: int, b: int) -> tuple[int, int] | None:
+        """(body, edge) of a contact between the fixtures at addresses ``a`` and ``b``, or None."""
         if a in self.edge and b in self.body:
             return (self.body[b], self.edge[a])
         if b in self.edge and a in self.body:
@@ -320,7 +344,25 @@ class FixtureIndex:
 ContactRecord = tuple[int, int, tuple[tuple[int, float, float], ...]]
 
 
-def read_contacts(world: Any, index: FixtureIndex) -> tuple[ContactRecord, ...]:
+def contact_addresses(contact_manager: Any) -> list[int]:
+    """Addresses of the world's contacts, in Box2D's list order (walked without SWIG wrappers)."""
+    head = contact_manager.contactList
+    out = []
+    a = int(head.this) if head is not None else 0
+    while a:
+        out.append(a)
+        a = ctypes.c_void_p.from_address(a + _C_NEXT).value or 0
+    return out
+
+
+def _parse_contact(addr: int) -> tuple[int, int, int, int, tuple[tuple[int, float, float], ...]]:
+    """(flags, next, fixtureA, fixtureB, ((id key, normal, tangent) per manifold point))."""
+    flags, nxt, fa, fb, n0, t0, k0, n1, t1, k1, count = _CONTACT.unpack(ctypes.string_at(addr, _CONTACT.size))
+    pts = () if count == 0 else ((k0, n0, t0),) if count == 1 else ((k0, n0, t0), (k1, n1, t1))
+    return flags, nxt, fa, fb, pts
+
+
+def read_contacts(world: Any, contact_manager: Any, index: FixtureIndex) -> tuple[ContactRecord, ...]:
     """Warm-start data of every touching contact: (body, edge, ((id key, normal, tangent), ...)).
 
     Sorted, so equal physical states give equal snapshots whatever the contact-list order.
@@ -328,41 +370,42 @@ def read_contacts(world: Any, index: FixtureIndex) -> tuple[ContactRecord, ...]:
     if not world.contactCount:
         return ()
     out = []
-    for c in world.contacts:
-        base = int(c.manifold.this)
-        n = ctypes.c_int.from_address(base + _M_POINT_COUNT).value
-        if n == 0:
-            continue
-        pair = index.pair(c)
-        if pair is None:
-            continue
-        pts = tuple(
-            (
-                ctypes.c_uint32.from_address(base + j * _M_POINT + 16).value,
-                _f32_at(base + j * _M_POINT + 8),
-                _f32_at(base + j * _M_POINT + 12),
-            )
-            for j in range(n)
-        )
-        out.append((pair[0], pair[1], pts))
+    for c in contact_addresses(contact_manager):
+        _, _, fa, fb, pts = _parse_contact(c)
+        if pts:
+            pair = index.pair(fa, fb)
+            if pair is not None:
+                out.append((pair[0], pair[1], pts))
     out.sort()
     return tuple(out)
 
 
-def _write_manifold(contact: Any, pts: tuple[tuple[int, float, float], ...]) -> None:
+def read_contact_order(world: Any, contact_manager: Any, index: FixtureIndex) -> tuple[tuple[int, int], ...]:
+    """(body, edge) of every contact, in Box2D's list order (newest first), touching or not.
+
+    Box2D reports a step's begin/end events in this order; it depends on the world's history.
+    """
+    if not world.contactCount:
+        return ()
+    out = []
+    for c in contact_addresses(contact_manager):
+        _, _, fa, fb, _ = _parse_contact(c)
+        pair = index.pair(fa, fb)
+        if pair is not None:
+            out.append(pair)
+    return tuple(out)
+
+
+def _write_manifold(contact: int, flags: int, pts: tuple[tuple[int, float, float], ...]) -> None:
     """Make a fresh contact the one the snapshot's world had: touching, with manifold ``pts``.
 
-    ``b2Contact::Update`` then warm-starts from these impulses and reports begin/end events
-    relative to "was touching", exactly as in the world.
+    ``b2Contact::Update`` then warm-starts from these impulses (it reads only the old points'
+    ids and impulses) and reports begin/end events relative to "was touching", as in the world.
     """
-    flags = ctypes.c_uint32.from_address(int(contact.this) + _C_FLAGS)
-    flags.value = flags.value | _C_TOUCHING
-    base = int(contact.manifold.this)
-    for j, (key, ni, ti) in enumerate(pts):
-        ctypes.c_uint32.from_address(base + j * _M_POINT + 16).value = key
-        ctypes.c_float.from_address(base + j * _M_POINT + 8).value = ni
-        ctypes.c_float.from_address(base + j * _M_POINT + 12).value = ti
-    ctypes.c_int.from_address(base + _M_POINT_COUNT).value = len(pts)
+    ctypes.c_uint32.from_address(contact + _C_FLAGS).value = flags | _C_TOUCHING
+    (k0, n0, t0), (k1, n1, t1) = pts[0], pts[1] if len(pts) > 1 else (0, 0.0, 0.0)
+    ctypes.memmove(contact + _C_MANIFOLD, _POINTS.pack(n0, t0, k0, n1, t1, k1), _POINTS.size)
+    ctypes.c_int.from_address(contact + _C_MANIFOLD + _M_POINT_COUNT).value = len(pts)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -379,10 +422,11 @@ def canonicalize(lander: Any) -> None:
 
     Box2D integrates the centre of mass ``c`` and derives the origin ``p = c - R(angle) * lc``
     (float32). A restore can only call ``SetTransform(p, angle)``, which recomputes
-    ``c = R(angle) * lc + p``; when the float32 rounding hits a tie (about one step in 64) that
-    is one ulp off the integrated ``c`` and some ``c`` are unreachable from any ``p``. Calling
-    this after every step, in the world and in the model alike, moves ``c`` to the restorable
-    value (an ulp at most), so snapshots restore bit-exactly.
+    ``c = R(angle) * lc + p``; when the float32 rounding hits a tie (about 1% of steps) that
+    is one ulp off the integrated ``c`` and some ``c`` are unreachable from any ``p``. The world
+    calls this after every step, which moves ``c`` to the restorable value (an ulp at most), so
+    its snapshots restore bit-exactly. (The model needs no such call: its snapshots keep ``p``,
+    and every restore derives ``c`` from it.)
     """
     lander.transform = (lander.position, lander.angle)
 
@@ -443,6 +487,7 @@ class EnvReader:
         self.views = tuple(BodyView(b) for b in self.bodies)
         self.joints = (JointView(env.legs[0].joint), JointView(env.legs[1].joint))
         self.index = FixtureIndex(self.bodies, env.moon)
+        self.contact_manager = env.world.contactManager
         self.terrain = terrain_of(env)
 
     def state(self, sleep_time: tuple[float, float, float], t: int) -> LunarLanderState:
@@ -452,7 +497,8 @@ class EnvReader:
         return LunarLanderState(
             bodies=read_bodies(self.views),
             joints=(self.joints[0].read(), self.joints[1].read()),
-            contacts=read_contacts(env.world, self.index),
+            contacts=read_contacts(env.world, self.contact_manager, self.index),
+            contact_order=read_contact_order(env.world, self.contact_manager, self.index),
             awake=awake,
             sleep_time=sleep_time if all(awake) else (0.0, 0.0, 0.0),
             ground_contact=(bool(env.legs[0].ground_contact), bool(env.legs[1].ground_contact)),
@@ -487,20 +533,18 @@ def _make_listener(lander: Any, legs: tuple[Any, Any], events: _Events) -> Any:
             self.ev = events
 
         def BeginContact(self, contact: Any) -> None:  # noqa: N802 (Box2D's name)
-            a, b = contact.fixtureA.body, contact.fixtureB.body
+            fa, fb = contact.fixtureA, contact.fixtureB
+            a, b = fa.body, fb.body
             if a == self.lander or b == self.lander:
                 self.ev.hit = True
-            if a == self.leg0 or b == self.leg0:
-                self.ev.flags[0] = True
-            if a == self.leg1 or b == self.leg1:
-                self.ev.flags[1] = True
+            elif a == self.leg0 or b == self.leg0 or a == self.leg1 or b == self.leg1:
+                self.ev.log.append((int(fa.this), int(fb.this), True))
 
         def EndContact(self, contact: Any) -> None:  # noqa: N802 (Box2D's name)
-            a, b = contact.fixtureA.body, contact.fixtureB.body
-            if a == self.leg0 or b == self.leg0:
-                self.ev.flags[0] = False
-            if a == self.leg1 or b == self.leg1:
-                self.ev.flags[1] = False
+            fa, fb = contact.fixtureA, contact.fixtureB
+            a, b = fa.body, fb.body
+            if a == self.leg0 or b == self.leg0 or a == self.leg1 or b == self.leg1:
+                self.ev.log.append((int(fa.this), int(fb.this), False))
 
     return Listener()
 
@@ -508,11 +552,48 @@ def _make_listener(lander: Any, legs: tuple[Any, Any], events: _Events) -> Any:
 class _Events:
     """What the listener saw during one step (a plain object: SWIG attribute access is slow)."""
 
-    __slots__ = ("hit", "flags")
+    __slots__ = ("hit", "flags", "log", "gone", "order")
 
     def __init__(self) -> None:
         self.hit = False
-        self.flags = [False, False]
+        self.flags = (False, False)
+        self.log: list[tuple[int, int, bool]] = []  # leg begin/end events: (fixture A, fixture B, begin)
+        self.gone: list[int] = []  # legs whose touching contacts vanished before the step
+        self.order: tuple[tuple[int, int], ...] = ()  # the snapshot's contact order
+
+    def leg_flags(self, index: FixtureIndex) -> tuple[bool, bool]:
+        """gymnasium's flags after the step: the last begin/end event of each leg wins.
+
+        The world reports the events of a step's first phase (``b2ContactManager::Collide``) in
+        the order of its contact list, which the planning world's fresh contacts do not have; so
+        that phase's events are re-sorted by the snapshot's ``contact_order`` (contacts it does
+        not list are newer, hence first). A contact reported a second time belongs to the second
+        phase (time of impact), whose events are applied as reported.
+        """
+        flags = list(self.flags)
+        for leg in self.gone:
+            flags[leg] = False
+        if not self.log:
+            return (flags[0], flags[1])
+        rank = {pair: i for i, pair in enumerate(self.order)}
+        seen: set[tuple[int, int]] = set()
+        first: list[tuple[int, int, bool]] = []
+        later: list[tuple[int, bool]] = []
+        for fa, fb, begin in self.log:
+            pair = index.pair(fa, fb)
+            if pair is None or pair[0] == 0:
+                continue
+            if later or pair in seen:
+                later.append((pair[0] - 1, begin))
+            else:
+                first.append((rank.get(pair, -1), pair[0] - 1, begin))
+            seen.add(pair)
+        first.sort(key=lambda e: e[0])  # stable: unlisted (newest) contacts keep Box2D's order
+        for _, leg, begin in first:
+            flags[leg] = begin
+        for leg, begin in later:
+            flags[leg] = begin
+        return (flags[0], flags[1])
 
 
 class _Planner:
@@ -546,6 +627,7 @@ class _Planner:
         self.views = reader.views
         self.joints = reader.joints
         self.index = reader.index
+        self.contact_manager = reader.contact_manager
         self.events = _Events()
         self.listener = _make_listener(env.lander, self.legs, self.events)
         world.contactListener = self.listener
@@ -583,29 +665,43 @@ class _Planner:
         if near or world.contactCount:
             # Fresh proxies (same ids every time: destroyed in reverse order) and fresh contacts,
             # then the snapshot's warm-start impulses, so the step depends on the snapshot only.
+            # The listener is detached meanwhile: destroying touching contacts reports their end.
+            world.contactListener = None
             for b in reversed(self.bodies):
                 b.active = False
             for b in self.bodies:
                 b.active = True
-            world.contactManager.FindNewContacts()
-        flags = list(state.ground_contact)
-        if state.contacts:
-            old = {(bi, ei): pts for bi, ei, pts in state.contacts}
-            for c in world.contacts:
-                pair = self.index.pair(c)
-                pts = old.pop(pair, None)
-                if pts:
-                    _write_manifold(c, pts)
-            for bi, _ in old:  # touching in the world but no longer overlapping: the world ends them
-                if bi > 0:
-                    flags[bi - 1] = False
+            world.contactListener = self.listener
+            self.contact_manager.FindNewContacts()
         ev = self.events
         ev.hit = False
-        ev.flags = flags
+        ev.flags = state.ground_contact
+        ev.log = []
+        ev.gone = []
+        ev.order = state.contact_order
+        if state.contacts:
+            old = {(bi, ei): pts for bi, ei, pts in state.contacts}
+            for c in contact_addresses(self.contact_manager):
+                cflags, _, fa, fb, _ = _parse_contact(c)
+                pts = old.pop(self.index.pair(fa, fb), None)
+                if pts:
+                    _write_manifold(c, cflags, pts)
+            # Touching in the world but no longer overlapping: the world ends them (first, as
+            # their contacts are old).
+            ev.gone = [bi - 1 for bi, _ in old if bi > 0]
 
     def leg_contacts(self) -> tuple[bool, bool]:
-        f = self.events.flags
-        return (f[0], f[1])
+        return self.events.leg_flags(self.index)
+
+    def contact_order(self, before: tuple[tuple[int, int], ...]) -> tuple[tuple[int, int], ...]:
+        """The world's contact order after this step, evolved from ``before`` as Box2D would:
+        surviving contacts keep their order, contacts new this step go in front."""
+        now = read_contact_order(self.world, self.contact_manager, self.index)
+        if not before:
+            return now
+        old = set(before)
+        alive = set(now)
+        return tuple(p for p in now if p not in old) + tuple(p for p in before if p in alive)
 
 
 class LunarLanderModel:
@@ -728,7 +824,8 @@ class LunarLanderModel:
         nxt = LunarLanderState(
             bodies=bodies,
             joints=(p.joints[0].read(), p.joints[1].read()),
-            contacts=read_contacts(p.world, p.index),
+            contacts=read_contacts(p.world, p.contact_manager, p.index),
+            contact_order=p.contact_order(state.contact_order),
             awake=awake,
             sleep_time=sleep_time,
             ground_contact=contact,
