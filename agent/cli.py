@@ -23,12 +23,51 @@ def _env_args(p: argparse.ArgumentParser) -> None:
                         "cliffwalking p, lunarlander wind_power)")
     p.add_argument("--method", default="mcts", choices=("mcts", "pamcts", "optimal"),
                    help="optimal: the exact optimum by value iteration on the true params (tabular envs)")
-    p.add_argument("--alpha", type=float, help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q)")
+    p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto' "
+                                   "(evaluate: run the α-selection sweep on the evaluated setting first)")
     p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole, 1 tabular)")
     p.add_argument("--share", choices=("none", "cell-step", "cell"),
                    help="tabular only: share statistics between transpositions (default: none, a closed-loop tree)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
+
+
+def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> None:
+    """The α-sweep options (select-alpha names its iterations --iterations; evaluate --sweep-iterations)."""
+    p.add_argument("--grid", default="0:1:0.05", help="α grid: START:STOP:STEP or a comma list (default 0:1:0.05)")
+    names = ("--iterations", "--sweep-iterations") if iterations_flag else ("--sweep-iterations",)
+    p.add_argument(*names, dest="sweep_iterations", type=int, default=25,
+                   help="iterations per decision in the sweep (default 25)")
+    p.add_argument("--sweep-episodes", type=int, default=8, help="episodes per α per halving round (default 8)")
+    p.add_argument("--horizon", type=int, default=200, help="steps per simulated episode (default 200)")
+    p.add_argument("--time-budget", type=float, help="stop the sweep after this many seconds")
+    p.add_argument("--no-halving", action="store_true", help="score every α on every episode")
+
+
+def _grid(text: str) -> list[float]:
+    try:
+        if ":" in text:
+            a, b, step = (float(x) for x in text.split(":"))
+            n = int(round((b - a) / step))
+            return [round(a + i * step, 10) for i in range(n + 1)]
+        return [float(x) for x in text.split(",")]
+    except (ValueError, ZeroDivisionError):
+        raise ParamError("grid", f"{text!r}: expected START:STOP:STEP or a comma list") from None
+
+
+def _sweep(env: str, sets: dict[str, str], args: argparse.Namespace) -> dict:
+    """Run the α sweep for ``env`` with ``sets`` (the stale Q of the env, the up-to-date model)."""
+    from agent.alpha import select_alpha
+    from agent.experiments.evaluate import stale_q
+    from agent.models import make_params
+    from agent.pamcts import make_search
+
+    search = make_search(env, make_params(env, sets))
+    search.warm_up()
+    res = select_alpha(search, stale_q(env), grid=_grid(args.grid), iterations=args.sweep_iterations,
+                       episodes=args.sweep_episodes, horizon=args.horizon, time_budget_s=args.time_budget,
+                       seed=args.seed, halving=not args.no_halving)
+    return {"env": env, "params": make_params(env, sets).to_dict(), **res.to_dict()}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=10)
     ev.add_argument("--workers", type=int, help="spawned worker processes (default: all cores)")
     ev.add_argument("--max-steps", type=int, help="cap on episode length (default: the env's limit)")
+    _sweep_args(ev)
 
     be = sub.add_parser("bench", help="time D consecutive decisions in one process")
     _env_args(be)
@@ -52,6 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
     bo.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     bo.add_argument("--delta", type=float, default=0.01, help="bound on the MCTS estimate error δ")
     bo.add_argument("--json", action="store_true")
+
+    sa = sub.add_parser("select-alpha", help="pick α by a quick low-iteration PA-MCTS sweep on the changed model")
+    sa.add_argument("--env", required=True, choices=ENVS)
+    sa.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    _sweep_args(sa, iterations_flag=True)
+    sa.add_argument("--seed", type=int, default=0)
+    sa.add_argument("--json", action="store_true")
 
     sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
@@ -65,10 +112,20 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _spec(args: argparse.Namespace):
+def _alpha(text: str | None) -> float | None:
+    if text is None or text == "auto":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise ParamError("alpha", f"{text!r}: expected a number in [0, 1] or 'auto'") from None
+
+
+def _spec(args: argparse.Namespace, alpha: float | None = None):
     from agent.experiments.evaluate import EvalSpec
 
-    return EvalSpec(env=args.env, sets=Overrides.parse(args.set).as_dict(), method=args.method, alpha=args.alpha,
+    alpha = _alpha(args.alpha) if alpha is None else alpha
+    return EvalSpec(env=args.env, sets=Overrides.parse(args.set).as_dict(), method=args.method, alpha=alpha,
                     iterations=args.iterations, budget_ms=args.budget_ms,
                     episodes=getattr(args, "episodes", 1), seed=args.seed, c=args.c, share=args.share,
                     max_steps=getattr(args, "max_steps", None))
@@ -89,9 +146,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "evaluate":
             from agent.experiments.evaluate import evaluate
 
-            spec = _spec(args)
+            sweep = None
+            if args.alpha == "auto":
+                if args.method != "pamcts":
+                    raise ParamError("alpha", "'auto' needs --method pamcts")
+                sweep = _sweep(args.env, Overrides.parse(args.set).as_dict(), args)
+                print(f"α-selection: α = {sweep['alpha']} in {sweep['wall_s']:.2f} s", file=sys.stderr)
+            spec = _spec(args, alpha=sweep["alpha"] if sweep else None)
             spec.validate()
-            _print(evaluate(spec, workers=args.workers), args.json, skip=("returns",))
+            result = evaluate(spec, workers=args.workers)
+            if sweep is not None:
+                result["alpha_selection"] = sweep
+                result["alpha_selection_s"] = sweep["wall_s"]
+            _print(result, args.json, skip=("returns", "alpha_selection"))
         elif args.cmd == "bench":
             from agent.experiments.bench import bench
 
@@ -104,6 +171,16 @@ def main(argv: list[str] | None = None) -> int:
 
             res = bounds(args.env, Overrides.parse(args.set).as_dict(), delta=args.delta)
             print(json.dumps(res) if args.json else format_bounds(res))
+        elif args.cmd == "select-alpha":
+            res = _sweep(args.env, Overrides.parse(args.set).as_dict(), args)
+            if args.json:
+                print(json.dumps(res))
+            else:
+                print(f"chosen α = {res['alpha']}   ({res['wall_s']:.2f} s, {res['rounds']} rounds, "
+                      f"{res['iterations']} iterations per decision)")
+                for a, sc in res["scores"].items():
+                    print(f"  α = {float(a):<5} mean return {sc:8.4f} ± {res['stderr'][a]:.4f}  "
+                          f"({res['episodes'][a]} episodes)")
         elif args.cmd == "schema":
             from schemas import write_json_schemas
 

@@ -1,0 +1,135 @@
+"""α-selection: a quick low-iteration PA-MCTS sweep over an α grid on the changed model.
+
+One implementation serves ``pamcts select-alpha``, ``evaluate --alpha auto``, ``reproduce`` and the
+agent daemon. Short simulated episodes are played on the *model* (the up-to-date generative model,
+not the world) with few iterations per decision. Common random numbers: episode i uses the same
+start state, the same transition noise at step k and the same search seed at step k for every α, so
+score differences come from α, not from luck. Successive halving prunes clearly bad α: every
+surviving α is scored on the same episodes, the better half survives, the episode count doubles.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from agent.models import ParamError
+from agent.pamcts import Planner, QFn
+from agent.search.types import Budget
+
+DEFAULT_GRID = tuple(round(0.05 * i, 2) for i in range(21))
+
+
+@dataclass
+class SweepResult:
+    """The chosen α and the evidence: mean return and standard error per α (over its episodes)."""
+
+    alpha: float
+    scores: dict[float, float]
+    stderr: dict[float, float]
+    episodes: dict[float, int]
+    iterations: int
+    wall_s: float
+    rounds: int
+    cancelled: bool = False
+    history: list[list[float]] = field(default_factory=list)  # survivors of each round
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"alpha": self.alpha, "scores": {str(a): s for a, s in self.scores.items()},
+                "stderr": {str(a): s for a, s in self.stderr.items()},
+                "episodes": {str(a): n for a, n in self.episodes.items()}, "iterations": self.iterations,
+                "wall_s": self.wall_s, "rounds": self.rounds, "cancelled": self.cancelled}
+
+
+def _seed(*xs: int) -> int:
+    """A cheap, well-mixed 32-bit seed from integers (splitmix64 steps; SeedSequence costs ~15 µs)."""
+    h = 0x9E3779B97F4A7C15
+    for x in xs:
+        h = (h ^ (x & 0xFFFFFFFFFFFFFFFF)) * 0xBF58476D1CE4E5B9 & 0xFFFFFFFFFFFFFFFF
+        h ^= h >> 31
+    return h & 0xFFFFFFFF
+
+
+def play(planner: Planner, episode: int, seed: int, horizon: int, budget: Budget,
+         start: tuple[Any, int] | None = None) -> float:
+    """Undiscounted return of one short episode on the planner's model (common random numbers)."""
+    model = planner.search.model
+    # One transition stream per episode: every model step draws a fixed number of variates, so step
+    # k sees the same noise whatever α chose before it.
+    rng = np.random.default_rng(_seed(seed, episode, 2))
+    if start is None:
+        state, t = model.initial(np.random.default_rng(_seed(seed, episode))), 0
+    else:
+        state, t = start
+    total = 0.0
+    for k in range(horizon):
+        if t >= model.max_steps:
+            break
+        d = planner.decide(state, t, budget, _seed(seed, episode, k, 1))
+        state, r, term = model.step(state, d.action, rng)
+        total += r
+        t += 1
+        if term:
+            break
+    return total
+
+
+def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID, iterations: int = 25,
+                 episodes: int = 8, horizon: int = 200, time_budget_s: float | None = None, seed: int = 0,
+                 halving: bool = True, start: tuple[Any, int] | None = None,
+                 cancelled: Callable[[], bool] | None = None) -> SweepResult:
+    """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
+
+    ``episodes`` are played per survivor per round (survivors keep all their episodes),
+    ``horizon`` caps each simulated episode, ``time_budget_s`` stops the sweep early (the best α so
+    far is returned), ``start`` plays every episode from a given ``(state, t)`` instead of the start
+    state, and ``cancelled()`` is polled between episodes (a newer change cancels a running sweep).
+    """
+    grid = sorted({float(a) for a in grid})
+    if not grid or any(not 0.0 <= a <= 1.0 for a in grid):
+        raise ParamError("grid", "α values must lie in [0, 1]")
+    if iterations < 1:
+        raise ParamError("iterations", f"{iterations!r} is outside the accepted range [1, inf)")
+    if episodes < 1 or horizon < 1:
+        raise ParamError("episodes" if episodes < 1 else "horizon", "must be ≥ 1")
+    t0 = time.perf_counter()
+    budget = Budget(iterations=iterations)
+    planners = {a: Planner(search, q_fn if a > 0 else None, a) for a in grid}
+    returns: dict[float, list[float]] = {a: [] for a in grid}
+    alive, n_target, rounds, stop = list(grid), episodes, 0, False
+    history = []
+    while not stop:
+        rounds += 1
+        history.append(list(alive))
+        for i in range(len(returns[alive[0]]), n_target):  # play the new episodes for every survivor
+            for a in alive:
+                if (cancelled is not None and cancelled()) or (
+                        time_budget_s is not None and time.perf_counter() - t0 > time_budget_s):
+                    stop = True
+                    break
+                returns[a].append(play(planners[a], i, seed, horizon, budget, start))
+            if stop:
+                break
+        if stop or not halving or len(alive) <= 2:
+            break
+        alive = sorted(alive, key=lambda a: (-np.mean(returns[a]), -a))[: max(2, math.ceil(len(alive) / 2))]
+        alive.sort()
+        n_target += episodes
+    scored = {a: r for a, r in returns.items() if r}
+    if not scored:
+        raise ParamError("time_budget_s", "the sweep was stopped before any episode finished")
+    # The best survivor on the episodes all survivors share (a cut round leaves them uneven);
+    # ties go to the larger α (it leans on Q, and α = 1 needs no search at all).
+    final = [a for a in alive if a in scored] or list(scored)
+    n_common = min(len(scored[a]) for a in final)
+    best = max(final, key=lambda a: (np.mean(scored[a][:n_common]), a))
+    means = {a: float(np.mean(r)) for a, r in scored.items()}
+    ses = {a: float(np.std(r, ddof=1) / math.sqrt(len(r))) if len(r) > 1 else float("nan") for a, r in scored.items()}
+    return SweepResult(alpha=best, scores=means, stderr=ses, episodes={a: len(r) for a, r in scored.items()},
+                       iterations=iterations, wall_s=time.perf_counter() - t0, rounds=rounds,
+                       cancelled=bool(cancelled is not None and cancelled()), history=history)

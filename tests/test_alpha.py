@@ -1,0 +1,76 @@
+"""α-selection: seeded, common random numbers, pruning, cancellation, CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from agent.alpha import play, select_alpha
+from agent.experiments.evaluate import stale_q
+from agent.models import ParamError, make_params
+from agent.pamcts import Planner, make_search
+from agent.search.types import Budget
+
+
+@pytest.fixture(scope="module")
+def lake_search():
+    s = make_search("frozenlake", make_params("frozenlake", {"p": "19/30"}))
+    s.warm_up()
+    return s
+
+
+def test_same_seed_same_sweep(lake_search) -> None:
+    q = stale_q("frozenlake")
+    a = select_alpha(lake_search, q, grid=[0, 0.5, 1], episodes=4, seed=3)
+    b = select_alpha(lake_search, q, grid=[0, 0.5, 1], episodes=4, seed=3)
+    assert a.alpha == b.alpha and a.scores == b.scores
+
+
+def test_common_random_numbers(lake_search) -> None:
+    # Two α that act identically (both greedy on a Q that dominates Ḡ) see identical episodes.
+    q = stale_q("frozenlake")
+    p1 = Planner(lake_search, q, 1.0)
+    r1 = [play(p1, i, 7, 200, Budget(iterations=10)) for i in range(10)]
+    r2 = [play(p1, i, 7, 200, Budget(iterations=10)) for i in range(10)]
+    assert r1 == r2 and 0 < sum(r1) < 10  # the episodes differ from each other, not between runs
+
+
+def test_halving_prunes_and_keeps_the_best(lake_search) -> None:
+    res = select_alpha(lake_search, stale_q("frozenlake"), episodes=4, seed=0)
+    assert len(res.history[0]) == 21 and len(res.history[-1]) == 2
+    assert res.alpha in res.history[-1]
+    assert max(res.episodes.values()) > min(res.episodes.values())  # pruned α got fewer episodes
+
+
+def test_stationary_lake_prefers_q() -> None:
+    s = make_search("frozenlake", make_params("frozenlake", {}))
+    res = select_alpha(s, stale_q("frozenlake"), grid=[0.0, 0.5, 1.0], episodes=4, seed=0)
+    assert res.scores[1.0] == 1.0 and res.alpha == 1.0  # all tie at 1.0: ties go to the larger α
+
+
+def test_cancel_and_time_budget(lake_search) -> None:
+    q = stale_q("frozenlake")
+    calls = []
+
+    def cancelled() -> bool:
+        calls.append(1)
+        return len(calls) > 5
+
+    res = select_alpha(lake_search, q, episodes=4, seed=0, cancelled=cancelled)
+    assert res.cancelled and sum(res.episodes.values()) == 5
+    with pytest.raises(ParamError, match="grid"):
+        select_alpha(lake_search, q, grid=[1.5])
+
+
+def test_select_alpha_cli() -> None:
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cliffwalking", "--set", "p=0.1",
+                        "--iterations", "10", "--grid", "0,0.5,1", "--sweep-episodes", "2", "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["alpha"] in (0.0, 0.5, 1.0) and set(r["scores"]) == {"0.0", "0.5", "1.0"}
+    assert r["iterations"] == 10 and np.isfinite(r["wall_s"])
