@@ -100,6 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--json", action="store_true")
 
+    from agent.nodes_cli import add_node_parsers
+
+    add_node_parsers(sub)
+
     sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
 
@@ -142,6 +146,10 @@ def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.cmd in ("simulator", "detector", "agent", "inject"):
+        from agent.nodes_cli import run_node
+
+        return run_node(args)
     try:
         if args.cmd == "evaluate":
             from agent.experiments.evaluate import evaluate

@@ -47,6 +47,8 @@ class State(Message):
     step: Annotated[int, Field(ge=0, le=1_000_000)]
     env: EnvName
     observation: Annotated[list[float], Field(min_length=1, max_length=64)]
+    action: Annotated[int, Field(ge=0, le=63)] | None = None  # the action that led here (None after reset)
+    params_version: Count = 0  # version of the true params in force
     reward: float
     terminated: bool
     truncated: bool

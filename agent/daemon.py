@@ -1,0 +1,234 @@
+"""The agent daemon: a PA-MCTS decision for every state, within its budget, over Zenoh.
+
+* Decides on the **latest** state only (a one-slot mailbox; superseded states are dropped and
+  counted), publishes a :class:`Decision` for each; always on time — if the search has nothing at
+  the deadline the decision is greedy on the stale Q.
+* On a newer :class:`ParamEstimate` it swaps in a model of the new params value (versioned) and
+  starts a quick low-iteration α sweep (:func:`agent.alpha.select_alpha`) in a **spawned** process
+  (forking after a Zenoh session deadlocks), so decisions go on with the current α. When the sweep
+  ends, α switches and :class:`AlphaSelected` is published; a newer change cancels a running sweep.
+* On start it asks the detector's latest-value queryable for the current estimate, so a restarted
+  agent recovers the parameters.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from agent.models import ParamError, default_params
+from agent.models.cartpole import CartPoleState
+from agent.models.tabular import TabularState
+from agent.pamcts import Planner, make_search
+from agent.search.types import Budget
+from schemas import keys
+from schemas.messages import AlphaSelected, Decision, ParamEstimate, State
+from schemas.params import params_from_dict
+from schemas.transport import NodeCore, StartupError
+from schemas.wire import WireError, decode
+
+log = logging.getLogger("pamcts.agent")
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """The daemon's α sweep: grid, iterations per decision, episodes per round, horizon, time cap."""
+
+    grid: tuple[float, ...] = tuple(round(0.1 * i, 1) for i in range(11))
+    iterations: int = 25
+    episodes: int = 4
+    horizon: int = 100
+    time_budget_s: float = 30.0
+
+
+def model_state(env: str, msg: State) -> Any:
+    """The planning state the simulator's observation stands for."""
+    if env == "cartpole":
+        if len(msg.observation) != 4:
+            raise ValueError(f"observation: cartpole needs 4 values, got {len(msg.observation)}")
+        return CartPoleState(*msg.observation)
+    if env in ("frozenlake", "cliffwalking"):
+        return TabularState(int(msg.observation[0]), msg.step)
+    raise ValueError(f"env: the daemon cannot plan {env} from the wire observation")
+
+
+def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, version: int, out: Any) -> None:
+    """Child process: the α sweep for one params version; puts ``(version, result dict)`` on ``out``."""
+    from agent.alpha import select_alpha
+    from agent.experiments.evaluate import stale_q
+
+    search = make_search(env, params_from_dict(env, params))
+    search.warm_up()
+    res = select_alpha(search, stale_q(env), grid=options.grid, iterations=options.iterations,
+                       episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
+                       seed=seed)
+    out.put((version, res.to_dict()))
+
+
+class AgentDaemon:
+    """The decision loop of one run. ``serve(stop)`` returns when ``stop`` is set."""
+
+    def __init__(self, env: str, run: str, session: Any, *, budget_ms: float = 20.0, period_ms: float | None = None,
+                 alpha: float = 0.5, sweep: SweepOptions | None = SweepOptions(), seed: int = 0,
+                 recover_timeout_s: float = 1.0) -> None:
+        if env not in ("cartpole", "frozenlake", "cliffwalking"):
+            raise StartupError(f"env: the daemon plans cartpole, frozenlake and cliffwalking; {env} needs the "
+                               "world's Box2D snapshot, which is not carried on the wire")
+        if period_ms is not None and budget_ms >= period_ms:
+            raise StartupError(f"budget_ms: {budget_ms} must be below the simulator's period ({period_ms} ms)")
+        from agent.experiments.evaluate import stale_q
+
+        self.env, self.run, self.seed = env, run, seed
+        self.budget = Budget(ms=budget_ms)
+        self.q = stale_q(env)
+        self.alpha = float(alpha)
+        self.sweep_options = sweep
+        self.core = NodeCore("agent", run, session)
+        self.params, self.version = default_params(env), 0
+        self.planner = self._planner(self.params)
+        self.cv = threading.Condition()
+        self.latest: State | None = None
+        self.new_estimate: ParamEstimate | None = None
+        self.decided = self.dropped = self.misses = 0
+        self._ctx = mp.get_context("spawn")
+        self._results: Any = self._ctx.Queue()
+        self._sweep: Any = None
+        self._sweep_started = 0.0
+        self.core.subscribe(keys.state(run), State, self._on_state)
+        self.core.subscribe(keys.estimate(run), ParamEstimate, self._on_estimate)
+        self._recover(recover_timeout_s)
+        self._status()
+
+    def _planner(self, params: Any) -> Planner:
+        search = make_search(self.env, params)
+        search.warm_up()
+        return Planner(search, self.q, self.alpha)
+
+    # -- callbacks ------------------------------------------------------------------------------
+    def _on_state(self, s: State) -> None:
+        if s.env != self.env:
+            self.core.reject("wrong-env", f"state of {s.env}")
+            return
+        with self.cv:
+            if self.latest is not None:
+                self.dropped += 1  # superseded before it was decided
+            self.latest = s
+            self.cv.notify_all()
+
+    def _on_estimate(self, e: ParamEstimate) -> None:
+        if e.env != self.env:
+            self.core.reject("wrong-env", f"estimate for {e.env}")
+            return
+        with self.cv:
+            newest = self.new_estimate.seq if self.new_estimate is not None else self.version
+            if e.seq <= newest:
+                self.core.reject("old-seq", f"estimate seq {e.seq} ≤ {newest}")
+                return
+            self.new_estimate = e
+            self.cv.notify_all()
+
+    def _recover(self, timeout_s: float) -> None:
+        """Ask the detector for its latest estimate (a restarted agent gets the current parameters)."""
+        try:
+            replies = list(self.core.session.get(keys.estimate(self.run), timeout=timeout_s))
+        except Exception as e:
+            log.warning("agent: latest-estimate query failed: %s", e)
+            return
+        for reply in replies:
+            if reply.ok is None:
+                continue
+            try:
+                self._on_estimate(decode(ParamEstimate, reply.ok.payload.to_bytes()))
+            except WireError as e:
+                self.core.reject(e.reason, f"latest estimate: {e.detail}")
+
+    # -- loop -----------------------------------------------------------------------------------
+    def _status(self) -> None:
+        with self.core.lock:
+            self.core.status_fields = {"decisions": self.decided, "deadline_misses": self.misses,
+                                       "params": self.params.to_dict(), "params_version": self.version,
+                                       "alpha": self.alpha}
+            self.core.rejected["dropped-stale-state"] = self.dropped
+
+    def _apply_estimate(self, e: ParamEstimate) -> None:
+        try:
+            params = params_from_dict(self.env, e.params)
+        except ParamError as err:
+            self.core.reject("validation", str(err))
+            return
+        self.params, self.version = params, e.seq
+        self.planner = self._planner(params)  # one assignment: the next decision uses the new model
+        log.info("agent: params version %d: %s", e.seq, params.to_dict())
+        if self.sweep_options is not None:
+            self._start_sweep()
+
+    def _start_sweep(self) -> None:
+        self._stop_sweep()
+        self._sweep = self._ctx.Process(target=_sweep_worker, daemon=True, args=(
+            self.env, self.params.to_dict(), self.sweep_options, self.seed + self.version, self.version,
+            self._results))
+        self._sweep_started = time.perf_counter()
+        self._sweep.start()
+
+    def _stop_sweep(self) -> None:
+        if self._sweep is not None and self._sweep.is_alive():
+            self._sweep.terminate()
+            self._sweep.join(1.0)
+        self._sweep = None
+
+    def _poll_sweep(self) -> None:
+        try:
+            version, res = self._results.get_nowait()
+        except queue.Empty:
+            return
+        if version != self.version:
+            return  # a sweep for params that are no longer in force
+        self.alpha = float(res["alpha"])
+        self.planner.alpha = self.alpha
+        self.core.publish(keys.alpha(self.run), AlphaSelected(
+            run=self.run, alpha=self.alpha, scores=res["scores"],
+            sweep_ms=(time.perf_counter() - self._sweep_started) * 1e3,
+            iterations_per_decision=res["iterations"], params_version=version))
+        log.info("agent: α = %s after the sweep for version %d", self.alpha, version)
+
+    def decide(self, s: State) -> Decision:
+        state = model_state(self.env, s)
+        d = self.planner.decide(state, s.step, self.budget, seed=hash((self.seed, s.episode, s.step)) & 0xFFFFFFFF)
+        g = [None if x != x else float(x) for x in d.g]  # NaN (unvisited) -> None
+        return Decision(run=self.run, episode=s.episode, step=s.step, action=d.action, alpha=d.alpha,
+                        q_values=None if d.q is None else [float(x) for x in d.q], g_values=g,
+                        iterations=d.iterations, decision_ms=d.decision_ms, deadline_met=d.deadline_met,
+                        params_version=self.version)
+
+    def serve(self, stop: threading.Event) -> dict[str, Any]:
+        while not stop.is_set():
+            with self.cv:
+                if self.latest is None and self.new_estimate is None:
+                    self.cv.wait(0.05)
+                s, self.latest = self.latest, None
+                e, self.new_estimate = self.new_estimate, None
+            if e is not None:
+                self._apply_estimate(e)
+            self._poll_sweep()
+            if s is None or s.terminated or s.truncated:
+                continue
+            try:
+                d = self.decide(s)
+            except ValueError as err:
+                self.core.reject("bad-state", str(err))
+                continue
+            self.core.publish(keys.decision(self.run), d)
+            self.decided += 1
+            self.misses += not d.deadline_met
+            self._status()
+        return {"decisions": self.decided, "dropped": self.dropped, "deadline_misses": self.misses,
+                "alpha": self.alpha, "params_version": self.version}
+
+    def close(self) -> None:
+        self._stop_sweep()
+        self.core.close()

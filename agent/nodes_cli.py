@@ -1,0 +1,224 @@
+"""``pamcts simulator|detector|agent|inject``: thin process wrappers around the node classes.
+
+Each opens one Zenoh session (flags, then ``ZENOH_*`` variables), runs the node loop until SIGINT /
+SIGTERM (or its episode count), closes the session and exits 0. Start-up errors exit 2 with a
+message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from agent.models import ENVS, ParamError
+from agent.models.base import Overrides
+
+log = logging.getLogger("pamcts")
+
+
+def add_zenoh_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--run", required=True, help="run name: the key prefix pamcts/<run>/…")
+    p.add_argument("--connect", action="append", default=None, metavar="EP", help="endpoint to connect to (repeat)")
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=None,
+        metavar="EP",
+        help="endpoint to listen on (default tcp/127.0.0.1:0; other interfaces only when given)",
+    )
+    p.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default peer, or ZENOH_MODE)")
+    p.add_argument("--zenoh-config", help="Zenoh JSON5 config file (or ZENOH_CONFIG), e.g. TLS / user-password")
+    p.add_argument("-v", "--verbose", action="store_true")
+
+
+def add_node_parsers(sub: Any) -> None:
+    si = sub.add_parser("simulator", help="the world node")
+    si.add_argument("--env", required=True, choices=ENVS)
+    si.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    si.add_argument("--sim-mode", choices=("realtime", "lockstep"), default="realtime")
+    si.add_argument("--period-ms", type=float, default=50.0)
+    si.add_argument("--agent-budget-ms", type=float, help="refuse to start when this is not below the period")
+    si.add_argument("--episodes", type=int, help="stop after this many episodes")
+    si.add_argument("--seed", type=int, default=0)
+    add_zenoh_args(si)
+
+    de = sub.add_parser("detector", help="the change-detector node")
+    de.add_argument("--env", required=True, choices=ENVS)
+    de.add_argument(
+        "--detect",
+        dest="detect_mode",
+        choices=("noise", "estimate"),
+        default="noise",
+        help="noise: true + N(0, σ); estimate: fitted from observed transitions",
+    )
+    de.add_argument("--sigma", action="append", default=[], metavar="KEY=S", help="noise σ per parameter")
+    de.add_argument("--seed", type=int, default=0)
+    add_zenoh_args(de)
+
+    ag = sub.add_parser("agent", help="the PA-MCTS decision daemon")
+    ag.add_argument("--env", required=True, choices=ENVS)
+    ag.add_argument("--budget-ms", type=float, default=20.0)
+    ag.add_argument("--period-ms", type=float, help="the simulator's period; the budget must be below it")
+    ag.add_argument("--alpha", type=float, default=0.5, help="α until the first sweep ends")
+    ag.add_argument("--no-sweep", action="store_true", help="keep α fixed on changes")
+    ag.add_argument("--seed", type=int, default=0)
+    add_zenoh_args(ag)
+
+    inj = sub.add_parser("inject", help="inject a parameter change into a running simulator")
+    inj.add_argument("--env", required=True, choices=ENVS)
+    inj.add_argument("--set", action="append", required=True, metavar="KEY=VALUE")
+    inj.add_argument("--seq", type=int, help="sequence number (default: the current time in ms)")
+    add_zenoh_args(inj)
+
+
+def _session(args: argparse.Namespace) -> Any:
+    from schemas.transport import open_session, zenoh_config
+
+    return open_session(zenoh_config(args.mode, args.connect, args.listen, args.zenoh_config))
+
+
+def _serve(node: Any, loop: Any) -> Any:
+    """Run ``loop(stop)`` until it returns or a SIGINT / SIGTERM arrives; always close the node."""
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return loop(stop)
+    finally:
+        node.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def run_node(args: argparse.Namespace) -> int:
+    """Entry point of the node sub-commands; returns the exit code."""
+    from schemas.transport import StartupError
+
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        stream=sys.stderr,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )
+    try:
+        if args.cmd == "inject":
+            return _inject(args)
+        session = _session(args)
+        try:
+            node = _make_node(args, session)
+        except BaseException:
+            session.close()
+            raise
+        result = _serve(node, node.serve)
+        if result is not None:
+            print(json.dumps({"node": args.cmd, **result}), flush=True)
+        return 0
+    except (StartupError, ParamError) as e:
+        print(f"pamcts {args.cmd}: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _make_node(args: argparse.Namespace, session: Any) -> Any:
+    sets = Overrides.parse(getattr(args, "set", [])).as_dict()
+    if args.cmd == "simulator":
+        from schemas.transport import StartupError
+        from simulator_node.node import SimulatorNode
+
+        if args.agent_budget_ms is not None and args.agent_budget_ms >= args.period_ms:
+            raise StartupError(f"agent budget {args.agent_budget_ms} ms must be below the period {args.period_ms} ms")
+        return SimulatorNode(
+            args.env,
+            args.run,
+            session,
+            mode=args.sim_mode,
+            period_ms=args.period_ms,
+            episodes=args.episodes,
+            seed=args.seed,
+            sets=sets,
+        )
+    if args.cmd == "detector":
+        from change_detector.node import DetectorNode
+
+        sigma = {}
+        for k, v in Overrides.parse(args.sigma).items:
+            try:
+                sigma[k] = float(v)
+            except ValueError:
+                raise ParamError(f"sigma.{k}", f"expected a number, got {v!r}") from None
+        return DetectorNode(args.env, args.run, session, mode=args.detect_mode, sigma=sigma, seed=args.seed)
+    from agent.daemon import AgentDaemon, SweepOptions
+
+    return AgentDaemon(
+        args.env,
+        args.run,
+        session,
+        budget_ms=args.budget_ms,
+        period_ms=args.period_ms,
+        alpha=args.alpha,
+        sweep=None if args.no_sweep else SweepOptions(),
+        seed=args.seed,
+    )
+
+
+def _sim_status(session: Any, run: str, timeout_s: float) -> Any:
+    """The simulator's NodeStatus, polling its queryable until ``timeout_s`` (None if unreachable)."""
+    from schemas import keys
+    from schemas.messages import NodeStatus
+    from schemas.wire import WireError, decode
+
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        for reply in session.get(keys.status(run, "simulator"), timeout=0.5):
+            if reply.ok is not None:
+                try:
+                    return decode(NodeStatus, reply.ok.payload.to_bytes())
+                except WireError:
+                    pass
+        time.sleep(0.1)
+    return None
+
+
+def _inject(args: argparse.Namespace) -> int:
+    """Send a ChangeCommand once the simulator is reachable, then confirm it was applied."""
+    from schemas import keys
+    from schemas.messages import ChangeCommand
+    from schemas.transport import StartupError
+    from schemas.wire import encode
+
+    sets = Overrides.parse(args.set).as_dict()
+    try:
+        cmd = ChangeCommand(run=args.run, env=args.env, set=sets, seq=args.seq or int(time.time() * 1000))
+    except Exception as e:  # pydantic's message names the key
+        raise ParamError("set", str(e).splitlines()[-1] if str(e) else repr(e)) from None
+    session = _session(args)
+    try:
+        before = _sim_status(session, args.run, 5.0)
+        if before is None:
+            raise StartupError(f"no simulator answers for run {args.run!r}")
+        session.put(keys.change(args.run), encode(cmd), encoding="application/msgpack")
+        after, end = before, time.monotonic() + 5.0
+        while after is not None and after.params_version <= before.params_version and time.monotonic() < end:
+            time.sleep(0.05)
+            after = _sim_status(session, args.run, 1.0)
+    finally:
+        session.close()
+    applied = after is not None and after.params_version > before.params_version
+    print(
+        json.dumps(
+            {
+                "injected": cmd.model_dump(mode="json"),
+                "applied": applied,
+                "params": after.params if after else None,
+                "params_version": after.params_version if after else None,
+            }
+        )
+    )
+    return 0 if applied else 1

@@ -1,0 +1,121 @@
+"""The change detector node: estimates of the current parameters, pushed to the agent.
+
+``noise`` mode (the paper's): on every true-parameter change, publish true + N(0, σ) per named
+parameter, clipped to its valid range. ``estimate`` mode: fit the parameters from the observed
+transitions (never reading the true ones) and publish only when a change test fires
+(:mod:`change_detector.estimators`). The latest estimate is also served by a queryable on the same
+key, so a restarted agent recovers it.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from agent.models import ParamError, default_params
+from change_detector.noise import noisy_estimate
+from schemas import keys
+from schemas.messages import ParamEstimate, State, TrueParams
+from schemas.params import params_from_dict
+from schemas.transport import NodeCore
+from schemas.wire import CONTENT_TYPE, encode
+
+
+class DetectorNode:
+    """Publishes :class:`ParamEstimate` messages; ``serve(stop)`` returns when ``stop`` is set."""
+
+    def __init__(self, env: str, run: str, session: Any, *, mode: str = "noise", sigma: dict[str, float] | None = None,
+                 seed: int = 0) -> None:
+        if mode not in ("noise", "estimate"):
+            raise ParamError("mode", f"{mode!r}; accepted: noise, estimate")
+        self.env, self.run, self.mode = env, run, mode
+        self.sigma = dict(sigma or {})
+        self.rng = np.random.default_rng(seed)
+        self.core = NodeCore("detector", run, session)
+        self.cv = threading.Condition()
+        self.inbox: list[Any] = []
+        self.seq = 0
+        self.true_version = -1
+        self.latest: ParamEstimate | None = None
+        self.estimator = None
+        if mode == "estimate":
+            from change_detector.estimators import make_estimator
+
+            self.estimator = make_estimator(env, default_params(env))
+            self.prev: State | None = None
+            self.core.subscribe(keys.state(run), State, self._enqueue)
+        else:
+            noisy_estimate(env, default_params(env), self.sigma, self.rng)  # validate σ keys now
+            self.core.subscribe(keys.true_params(run), TrueParams, self._enqueue)
+        self._latest_q = session.declare_queryable(keys.estimate(run), self._answer_latest)
+
+    def _enqueue(self, msg: Any) -> None:
+        with self.cv:
+            if len(self.inbox) > 10_000:  # bounded: a flood must not grow memory
+                self.core.reject("inbox-full", "detector inbox full")
+                return
+            self.inbox.append(msg)
+            self.cv.notify_all()
+
+    def _answer_latest(self, query: Any) -> None:
+        est = self.latest
+        if est is not None:
+            query.reply(keys.estimate(self.run), encode(est), encoding=CONTENT_TYPE)
+
+    def _publish(self, params: Any, sigma: dict[str, float], source: str) -> None:
+        self.seq += 1
+        est = ParamEstimate(run=self.run, env=self.env, params=params.to_dict(), sigma=sigma, source=source,
+                            seq=self.seq, wall_time=time.time())
+        self.latest = est
+        self.core.publish(keys.estimate(self.run), est)
+        with self.core.lock:
+            self.core.status_fields = {"params": est.params, "params_version": self.seq}
+
+    def _handle(self, msg: Any) -> None:
+        if isinstance(msg, TrueParams):
+            if msg.env != self.env:
+                self.core.reject("wrong-env", f"params of {msg.env}")
+                return
+            if msg.version <= self.true_version:
+                self.core.reject("old-seq", f"true params version {msg.version} ≤ {self.true_version}")
+                return
+            first = self.true_version < 0
+            self.true_version = msg.version
+            true = params_from_dict(self.env, msg.params)
+            if first and msg.version == 0 and true == default_params(self.env):
+                return  # the stationary start is not a change
+            self._publish(noisy_estimate(self.env, true, self.sigma, self.rng), self.sigma, "noise-model")
+        elif isinstance(msg, State):
+            from agent.daemon import model_state
+
+            prev, self.prev = self.prev, msg
+            if msg.step == 0 or prev is None or prev.episode != msg.episode or prev.step + 1 != msg.step:
+                self.estimator.reset_episode()
+                return
+            if msg.action is None:
+                return
+            est = self.estimator.observe(model_state(self.env, prev), msg.action, model_state(self.env, msg))
+            if est is not None:
+                self._publish(est.params, dict(est.sigma), "transition-estimate")
+
+    def serve(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            with self.cv:
+                if not self.inbox:
+                    self.cv.wait(0.05)
+                batch, self.inbox = self.inbox, []
+            for msg in batch:
+                try:
+                    self._handle(msg)
+                except (ParamError, ValueError) as e:
+                    self.core.reject("validation", str(e))
+
+    def close(self) -> None:
+        try:
+            self._latest_q.undeclare()
+        except Exception:
+            pass
+        self.core.close()

@@ -1,0 +1,180 @@
+"""Zenoh sessions and the node plumbing every node shares.
+
+* :func:`zenoh_config` builds the session config from CLI flags and the ``ZENOH_CONNECT`` /
+  ``ZENOH_MODE`` / ``ZENOH_CONFIG`` environment variables (a JSON5 file, e.g. with TLS or
+  user/password authentication; flags override it). Nodes listen on 127.0.0.1 by default;
+  multicast scouting is off unless the config file turns it on.
+* :class:`NodeCore` owns the session, a liveliness token, a status queryable and the counters of
+  received and rejected messages. Subscriber callbacks only decode, validate and hand the message
+  over (``on_message``); the node's own loop does the work, so a slow step never stalls the session.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from schemas import keys
+from schemas.messages import Message, NodeStatus
+from schemas.wire import CONTENT_TYPE, WireError, decode, encode
+
+log = logging.getLogger("pamcts")
+
+#: Fast reconnection (facts.md: ~0.2 s instead of ~4 s after a peer returns).
+RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}
+
+
+class StartupError(RuntimeError):
+    """A node cannot start (bad configuration, port in use, router unreachable): exit code 2."""
+
+
+def _split(value: str | None) -> list[str]:
+    return [v.strip() for v in (value or "").split(",") if v.strip()]
+
+
+def zenoh_config(mode: str | None = None, connect: list[str] | None = None, listen: list[str] | None = None,
+                 config_file: str | None = None, env: dict[str, str] | None = None) -> Any:
+    """The ``zenoh.Config`` of a node: file (``--config`` / ``ZENOH_CONFIG``), then env, then flags."""
+    import zenoh
+
+    env = dict(os.environ if env is None else env)
+    path = config_file or env.get("ZENOH_CONFIG")
+    if path:
+        try:
+            text = Path(path).read_text()
+            cfg = zenoh.Config.from_json5(text)
+        except OSError as e:
+            raise StartupError(f"ZENOH_CONFIG {path}: {e.strerror}") from None
+        except Exception as e:  # zenoh raises ZError for a bad file
+            raise StartupError(f"ZENOH_CONFIG {path}: not a valid Zenoh JSON5 config ({e})") from None
+    else:
+        cfg = zenoh.Config.from_json5(json.dumps({"scouting": {"multicast": {"enabled": False}}}))
+    mode = mode or env.get("ZENOH_MODE") or (None if path else "peer")
+    connect = connect or _split(env.get("ZENOH_CONNECT")) or None
+    if mode is not None:
+        if mode not in ("peer", "client", "router"):
+            raise StartupError(f"mode: {mode!r}; accepted: peer, client, router")
+        cfg.insert_json5("mode", json.dumps(mode))
+    if connect:
+        cfg.insert_json5("connect/endpoints", json.dumps(connect))
+        cfg.insert_json5("connect/retry", json.dumps(RETRY))
+    if listen is not None:
+        cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    elif not path and mode != "client":
+        cfg.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
+    if mode == "client":
+        cfg.insert_json5("connect/timeout_ms", json.dumps(3000))
+    return cfg
+
+
+def open_session(cfg: Any) -> Any:
+    """``zenoh.open`` with start-up failures turned into :class:`StartupError`."""
+    import zenoh
+
+    try:
+        return zenoh.open(cfg)
+    except Exception as e:
+        text = str(e)
+        if "Address already in use" in text:
+            raise StartupError(f"listen: address already in use ({text.strip()})") from None
+        raise StartupError(f"zenoh: cannot open the session ({text.strip()})") from None
+
+
+class RateLimitedLog:
+    """Log at most one line per reason per ``period_s`` (a flood must not flood the log)."""
+
+    def __init__(self, period_s: float = 5.0) -> None:
+        self.period_s = period_s
+        self.last: dict[str, float] = {}
+        self.suppressed: Counter[str] = Counter()
+
+    def warn(self, reason: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self.last.get(reason, -1e9) >= self.period_s:
+            extra = f" (+{self.suppressed[reason]} more)" if self.suppressed[reason] else ""
+            log.warning("%s%s", text, extra)
+            self.last[reason] = now
+            self.suppressed[reason] = 0
+        else:
+            self.suppressed[reason] += 1
+
+
+class NodeCore:
+    """Session, liveliness token, status queryable, and counted decoding of incoming messages."""
+
+    def __init__(self, node: str, run: str, session: Any) -> None:
+        self.node, self.run, self.session = node, run, session
+        self.lock = threading.Lock()
+        self.received = 0
+        self.rejected: Counter[str] = Counter()
+        self.status_fields: dict[str, Any] = {}
+        self.rlog = RateLimitedLog()
+        self._subs: list[Any] = []
+        self._pubs: dict[str, Any] = {}
+        self.token = session.liveliness().declare_token(keys.alive(run, node))
+        self._status_q = session.declare_queryable(keys.status(run, node), self._answer_status)
+
+    def status(self) -> NodeStatus:
+        with self.lock:
+            return NodeStatus(run=self.run, node=self.node, received=self.received, rejected=dict(self.rejected),
+                              **self.status_fields)
+
+    def _answer_status(self, query: Any) -> None:
+        try:
+            query.reply(keys.status(self.run, self.node), encode(self.status()), encoding=CONTENT_TYPE)
+        except Exception as e:  # a status reply must never take the node down
+            self.rlog.warn("status", f"{self.node}: status reply failed: {e}")
+
+    def reject(self, reason: str, detail: str) -> None:
+        with self.lock:
+            self.rejected[reason] += 1
+        self.rlog.warn(reason, f"{self.node}: rejected message ({reason}): {detail}")
+
+    def subscribe(self, key: str, cls: type[Message], on_message: Callable[[Any], None]) -> None:
+        """Decode and validate on the Zenoh thread; hand valid messages to ``on_message``."""
+
+        def callback(sample: Any) -> None:
+            with self.lock:
+                self.received += 1
+            try:
+                msg = decode(cls, sample.payload.to_bytes())
+            except WireError as e:
+                self.reject(e.reason, e.detail)
+                return
+            if getattr(msg, "run", self.run) != self.run:
+                self.reject("wrong-run", f"run {msg.run!r}")
+                return
+            try:
+                on_message(msg)
+            except Exception as e:  # a handler bug must not kill the subscriber thread
+                self.reject("handler-error", f"{type(e).__name__}: {e}")
+
+        self._subs.append(self.session.declare_subscriber(key, callback))
+
+    def publish(self, key: str, msg: Message) -> None:
+        import zenoh
+
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self._pubs[key] = self.session.declare_publisher(
+                key, encoding=CONTENT_TYPE, congestion_control=zenoh.CongestionControl.BLOCK)
+        pub.put(encode(msg))
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (a session left open hangs the process at exit)."""
+        for obj in [*self._subs, *self._pubs.values(), self._status_q, self.token]:
+            try:
+                obj.undeclare()
+            except Exception:
+                pass
+        try:
+            self.session.close()
+        except Exception:
+            pass

@@ -1,0 +1,189 @@
+"""The simulator node: runs the gymnasium world of one environment and talks over Zenoh.
+
+Publishes every state (``sim/state``) and the true parameters (``sim/params``, on start and on every
+change); applies the agent's decisions (``agent/decision``); applies a :class:`ChangeCommand`
+(``control/change``) at the next step boundary; starts a new episode after termination.
+
+Modes: **realtime** — a fixed tick of ``period_ms``; the action for step k must arrive before tick
+k+1, otherwise the fallback action is applied and a deadline miss counted. **lockstep** — waits for
+each decision (up to ``lockstep_timeout_s``), for experiments.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from agent.models import ParamError, make_model, make_params
+from schemas import keys
+from schemas.messages import ChangeCommand, Decision, State, TrueParams
+from schemas.transport import NodeCore
+from simulator_node.worlds import make_world
+
+
+def observation(env: str, world: Any) -> list[float]:
+    """What goes on the wire: the full planning state (float64) where the agent can plan from it."""
+    if env == "cartpole":
+        return [float(v) for v in world.env.unwrapped.state]
+    if env in ("frozenlake", "cliffwalking"):
+        return [float(world.model_state().cell)]
+    return [float(v) for v in np.asarray(world.obs, dtype=np.float64)]
+
+
+def merge_sets(env: str, current: dict[str, str], new: dict[str, str]) -> dict[str, str]:
+    """Apply a change's ``set`` on top of the sets in force (``p`` and ``slip`` replace each other)."""
+    merged = dict(current)
+    if env == "frozenlake" and ("p" in new or "slip" in new):
+        merged.pop("p", None)
+        merged.pop("slip", None)
+    merged.update(new)
+    return merged
+
+
+class SimulatorNode:
+    """The world loop. ``serve(stop)`` returns when ``stop`` is set or ``episodes`` have finished."""
+
+    def __init__(self, env: str, run: str, session: Any, *, mode: str = "realtime", period_ms: float = 50.0,
+                 episodes: int | None = None, seed: int = 0, sets: dict[str, str] | None = None,
+                 lockstep_timeout_s: float = 10.0, fallback_action: int = 0) -> None:
+        if mode not in ("realtime", "lockstep"):
+            raise ParamError("mode", f"{mode!r}; accepted: realtime, lockstep")
+        if not 1.0 <= period_ms <= 60_000:
+            raise ParamError("period_ms", f"{period_ms!r} is outside the accepted range [1, 60000]")
+        self.env, self.run, self.mode = env, run, mode
+        self.period_s = period_ms / 1000.0
+        self.episodes, self.seed = episodes, seed
+        self.lockstep_timeout_s = lockstep_timeout_s
+        self.sets = dict(sets or {})
+        self.params = make_params(env, self.sets)
+        self.version = 0
+        self.world = make_world(env, self.params)
+        self.n_actions = make_model(env, self.params).n_actions
+        self.fallback_action = fallback_action
+        self.core = NodeCore("simulator", run, session)
+        self.cv = threading.Condition()
+        self.decision: Decision | None = None
+        self.pending: list[ChangeCommand] = []
+        self.last_change_seq = -1
+        self.episode = 0
+        self.applied = 0
+        self.misses = 0
+        self.core.subscribe(keys.decision(run), Decision, self._on_decision)
+        self.core.subscribe(keys.change(run), ChangeCommand, self._on_change)
+        self._update_status()
+
+    # -- Zenoh callbacks: validate, hand over, return -------------------------------------------
+    def _on_decision(self, d: Decision) -> None:
+        with self.cv:
+            ep, k = self.episode, self.world.t
+            if d.action >= self.n_actions:
+                self.core.reject("bad-action", f"action {d.action} for {self.n_actions} actions")
+            elif d.episode != ep or d.step < k:
+                self.core.reject("stale-decision", f"decision for episode {d.episode} step {d.step}; now {ep}/{k}")
+            elif d.step > k:
+                self.core.reject("unknown-step", f"decision for step {d.step}, which does not exist yet ({k})")
+            else:
+                self.decision = d
+                self.cv.notify_all()
+
+    def _on_change(self, c: ChangeCommand) -> None:
+        if c.env != self.env:
+            self.core.reject("wrong-env", f"change for {c.env}, this world is {self.env}")
+            return
+        with self.cv:
+            if c.seq <= self.last_change_seq:
+                self.core.reject("old-seq", f"change seq {c.seq} ≤ last {self.last_change_seq}")
+                return
+            self.last_change_seq = c.seq
+            self.pending.append(c)
+
+    # -- the loop -------------------------------------------------------------------------------
+    def _update_status(self) -> None:
+        with self.core.lock:
+            self.core.status_fields = {"decisions": self.applied, "deadline_misses": self.misses,
+                                       "params": self.params.to_dict(), "params_version": self.version}
+
+    def _publish_params(self) -> None:
+        self.core.publish(keys.true_params(self.run), TrueParams(
+            run=self.run, env=self.env, params=self.params.to_dict(), version=self.version, wall_time=time.time()))
+
+    def _publish_state(self, reward: float, terminated: bool, truncated: bool, action: int | None) -> None:
+        self.core.publish(keys.state(self.run), State(
+            run=self.run, episode=self.episode, step=self.world.t, env=self.env,
+            observation=observation(self.env, self.world), action=action, params_version=self.version,
+            reward=reward, terminated=terminated, truncated=truncated, wall_time=time.time()))
+
+    def _apply_changes(self) -> None:
+        with self.cv:
+            pending, self.pending = self.pending, []
+        for c in pending:
+            try:
+                sets = merge_sets(self.env, self.sets, dict(c.set))
+                params = make_params(self.env, sets)
+            except ParamError as e:  # valid alone, invalid combined with the sets in force
+                self.core.reject("validation", f"change {c.seq}: {e}")
+                continue
+            self.sets, self.params = sets, params
+            self.world.set_params(params)
+            self.version += 1
+            self._publish_params()
+
+    def _take_action(self, deadline: float) -> int:
+        """The decision for the current step if it arrives by ``deadline``, else the fallback."""
+        with self.cv:
+            k = self.world.t
+            while not (self.decision and self.decision.episode == self.episode and self.decision.step == k):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.misses += 1
+                    return self.fallback_action
+                self.cv.wait(left)
+            action = self.decision.action
+            self.decision = None
+            self.applied += 1
+            return action
+
+    def _reset(self) -> None:
+        with self.cv:
+            self.world.reset(self.seed + self.episode)
+            self.decision = None
+        self._publish_state(0.0, False, False, None)
+
+    def serve(self, stop: threading.Event) -> dict[str, Any]:
+        """Run episodes until ``stop`` or ``episodes`` are done; returns a summary."""
+        self._publish_params()
+        self._reset()
+        returns, total = [], 0.0
+        next_tick = time.monotonic()
+        while not stop.is_set():
+            if self.mode == "realtime":
+                next_tick += self.period_s
+                action = self._take_action(next_tick)
+                sleep = next_tick - time.monotonic()  # the step happens on the tick
+                if sleep > 0:
+                    stop.wait(sleep)
+            else:
+                action = self._take_action(time.monotonic() + self.lockstep_timeout_s)
+            self._apply_changes()
+            with self.cv:
+                _, r, term, trunc = self.world.step(action)
+            total += r
+            self._publish_state(r, term, trunc, action)
+            self._update_status()
+            if term or trunc:
+                returns.append(total)
+                total = 0.0
+                with self.cv:
+                    self.episode += 1
+                if self.episodes is not None and self.episode >= self.episodes:
+                    break
+                self._reset()
+                next_tick = time.monotonic()
+        return {"episodes": len(returns), "returns": returns, "decisions": self.applied,
+                "deadline_misses": self.misses, "rejected": dict(self.core.rejected)}
+
+    def close(self) -> None:
+        self.core.close()
