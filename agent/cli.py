@@ -107,7 +107,13 @@ def build_parser() -> argparse.ArgumentParser:
     sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
 
-    de = sub.add_parser("demo", help="an agent planning on CartPole whose gravity changes mid-episode")
+    de = sub.add_parser("demo", help="the three nodes on an embedded Zenoh topology, with a change mid-run")
+    de.add_argument("--env", default="frozenlake", choices=("cartpole", "frozenlake", "cliffwalking"))
+    de.add_argument("--seconds", type=float, default=20.0)
+    de.add_argument("--change-at-s", type=float, default=6.0)
+    de.add_argument("--period-ms", type=float, default=50.0)
+    de.add_argument("--single-process", action="store_true",
+                    help="instead: one process, CartPole whose gravity changes mid-episode (no Zenoh)")
     de.add_argument("--steps", type=int, default=300)
     de.add_argument("--change-at", type=int, default=100)
     de.add_argument("--gravity", type=float, default=50.0)
@@ -195,10 +201,16 @@ def main(argv: list[str] | None = None) -> int:
             for path in write_json_schemas(args.out):
                 print(path)
         elif args.cmd == "demo":
-            from agent.experiments.demo import demo
+            if args.single_process:
+                from agent.experiments.demo import demo
 
-            demo(steps=args.steps, change_at=args.change_at, gravity=args.gravity, budget_ms=args.budget_ms,
-                 seed=args.seed)
+                demo(steps=args.steps, change_at=args.change_at, gravity=args.gravity, budget_ms=args.budget_ms,
+                     seed=args.seed)
+            else:
+                from agent.experiments.zdemo import demo as zdemo
+
+                zdemo(env=args.env, seconds=args.seconds, change_at_s=args.change_at_s, period_ms=args.period_ms,
+                      budget_ms=args.budget_ms)
     except ParamError as e:
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2

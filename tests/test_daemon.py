@@ -1,0 +1,215 @@
+"""The three nodes over real Zenoh sessions on 127.0.0.1 (free ports, multicast scouting off)."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import msgpack
+import pytest
+
+from agent.daemon import AgentDaemon, SweepOptions
+from change_detector.node import DetectorNode
+from schemas import keys
+from schemas.messages import AlphaSelected, ChangeCommand, NodeStatus, ParamEstimate, State
+from schemas.transport import StartupError, open_session, zenoh_config
+from schemas.wire import decode, encode
+from simulator_node.node import SimulatorNode
+
+SMALL_SWEEP = SweepOptions(grid=(0.0, 0.5, 1.0), iterations=5, episodes=2, horizon=20, time_budget_s=20.0)
+
+
+def free_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+class Topology:
+    """A listening simulator session plus any number of connecting peers, all closed at the end."""
+
+    def __init__(self) -> None:
+        self.ep = f"tcp/127.0.0.1:{free_port()}"
+        self.sessions: list = []
+        self.nodes: list = []
+        self.threads: list[threading.Thread] = []
+        self.stop = threading.Event()
+
+    def session(self, listen: bool = False):
+        s = open_session(zenoh_config("peer", None if listen else [self.ep], [self.ep] if listen else None))
+        self.sessions.append(s)
+        return s
+
+    def start(self, node) -> None:
+        self.nodes.append(node)
+        result: dict = {}
+        t = threading.Thread(target=lambda: result.update(node.serve(self.stop) or {}), daemon=True)
+        t.result = result
+        t.start()
+        self.threads.append(t)
+
+    def close(self) -> None:
+        self.stop.set()
+        for t in self.threads:
+            t.join(5)
+        for n in self.nodes:
+            n.close()
+        for s in self.sessions:
+            try:
+                s.close()
+            except Exception:
+                pass
+
+
+@pytest.fixture
+def topo():
+    t = Topology()
+    yield t
+    t.close()
+
+
+def status(session, run: str, node: str) -> NodeStatus:
+    for _ in range(20):
+        for r in session.get(keys.status(run, node), timeout=1.0):
+            if r.ok is not None:
+                return decode(NodeStatus, r.ok.payload.to_bytes())
+        time.sleep(0.1)
+    raise AssertionError(f"no status from {node}")
+
+
+def wait_for(pred, timeout: float = 20.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo) -> None:
+    run = "lock1"
+    sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", episodes=None)
+    det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.02})
+    agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=SMALL_SWEEP)
+    watcher = topo.session()
+    alphas: list[AlphaSelected] = []
+    watcher.declare_subscriber(keys.alpha(run), lambda s: alphas.append(decode(AlphaSelected, s.payload.to_bytes())))
+    for n in (sim, det, agent):
+        topo.start(n)
+    assert wait_for(lambda: sim.applied >= 10), "decisions do not flow"
+    watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.8"}, seq=1)))
+    assert wait_for(lambda: agent.version == 1), "the agent never got the new estimate"
+    assert abs(agent.params.p - 0.8) < 0.2 and sim.params.p == 0.8
+    assert wait_for(lambda: bool(alphas), 60), "no AlphaSelected"
+    assert alphas[0].params_version == 1 and alphas[0].alpha in (0.0, 0.5, 1.0)
+    assert wait_for(lambda: agent.alpha == alphas[0].alpha)
+    st = status(watcher, run, "agent")
+    assert st.params_version == 1 and st.decisions > 0
+    assert status(watcher, run, "simulator").params_version == 1
+
+
+def test_bad_messages_are_counted_and_the_agent_keeps_deciding(topo) -> None:
+    run = "bad1"
+    sim = SimulatorNode("cliffwalking", run, topo.session(listen=True), mode="lockstep")
+    agent = AgentDaemon("cliffwalking", run, topo.session(), budget_ms=5, sweep=None)
+    attacker = topo.session()
+    for n in (sim, agent):
+        topo.start(n)
+    assert wait_for(lambda: sim.applied >= 5)
+    good = State(run=run, episode=0, step=0, env="cliffwalking", observation=[36.0], reward=0.0, terminated=False,
+                 truncated=False, wall_time=0.0).model_dump(mode="json")
+    payloads = [b"", b"\xc1\x00garbage", msgpack.packb([1, 2]), msgpack.packb({**good, "schema_version": 9}),
+                msgpack.packb({**good, "observation": [float("nan")]}), msgpack.packb({**good, "env": "pong"}),
+                msgpack.packb({**good, "step": "zero"}), b"x" * 70_000,
+                msgpack.packb({**good, "env": "cartpole"}), msgpack.packb({**good, "run": "other"})]
+    for p in payloads:
+        attacker.put(keys.state(run), p)
+    est_bad = msgpack.packb({"schema_version": 1, "kind": "param_estimate", "run": run, "env": "cliffwalking",
+                             "params": {"p": 1.5}, "sigma": {}, "source": "noise-model", "seq": 1, "wall_time": 0.0})
+    attacker.put(keys.estimate(run), est_bad)
+    before = sim.applied
+    assert wait_for(lambda: sum(status(attacker, run, "agent").rejected.values()) >= len(payloads))
+    st = status(attacker, run, "agent")
+    for reason in ("empty", "decode", "not-a-map", "schema-version", "validation", "oversized", "wrong-env",
+                   "wrong-run"):
+        assert st.rejected.get(reason, 0) >= 1, (reason, st.rejected)
+    assert agent.version == 0  # the bad estimate changed nothing
+    assert wait_for(lambda: sim.applied > before + 5), "the agent stopped deciding"
+
+
+def test_restarted_agent_recovers_the_estimate(topo) -> None:
+    run = "rec1"
+    det_session = topo.session(listen=True)
+    det = DetectorNode("cartpole", run, det_session, sigma={"gravity": 0.0})
+    topo.start(det)
+    pub = topo.session()
+    from schemas.messages import TrueParams
+
+    pub.put(keys.true_params(run), encode(TrueParams(run=run, env="frozenlake", params={"slip": [0.5, 0.25, 0.25]}, version=1,
+                                                     wall_time=0.0)))  # wrong env: rejected
+    pub.put(keys.true_params(run), encode(TrueParams(run=run, env="cartpole", params={"gravity": 20.0}, version=1,
+                                                     wall_time=0.0)))
+    assert wait_for(lambda: det.latest is not None)
+    replies = [r for r in pub.get(keys.estimate(run), timeout=1.0) if r.ok is not None]
+    est = decode(ParamEstimate, replies[0].ok.payload.to_bytes())
+    assert est.params["gravity"] == 20.0 and est.seq == 1
+    assert det.core.rejected["wrong-env"] == 1
+    # an agent (re)started now asks for the latest estimate and plans on it before any new change
+    agent = AgentDaemon("cliffwalking", run, topo.session(), budget_ms=5, sweep=None)
+    topo.nodes.append(agent)
+    assert agent.core.rejected["wrong-env"] == 1  # a cartpole estimate is not for a cliff agent
+    lake = DetectorNode("frozenlake", "rec2", topo.session(), sigma={"p": 0.0})
+    topo.start(lake)
+    pub.put(keys.true_params("rec2"), encode(TrueParams(run="rec2", env="frozenlake",
+                                                        params={"slip": [0.5, 0.25, 0.25]}, version=1, wall_time=0.0)))
+    assert wait_for(lambda: lake.latest is not None)
+    fresh = AgentDaemon("frozenlake", "rec2", topo.session(), budget_ms=5, sweep=None)
+    topo.start(fresh)
+    assert wait_for(lambda: fresh.version == 1) and fresh.params.p == 0.5
+
+
+def test_budget_must_be_below_the_period(topo) -> None:
+    with pytest.raises(StartupError, match="below"):
+        AgentDaemon("frozenlake", "b1", topo.session(listen=True), budget_ms=50, period_ms=50)
+
+
+def test_realtime_mode_applies_fallback_on_misses(topo) -> None:
+    sim = SimulatorNode("frozenlake", "rt1", topo.session(listen=True), mode="realtime", period_ms=10)
+    topo.start(sim)
+    assert wait_for(lambda: sim.misses >= 5)  # nobody decides: every tick is a miss, the world keeps going
+    assert sim.applied == 0
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "agent.cli", *args], capture_output=True, text=True, timeout=60)
+
+
+def test_startup_errors_exit_2() -> None:
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    port = busy.getsockname()[1]
+    try:
+        p = _cli("simulator", "--env", "frozenlake", "--run", "x", "--listen", f"tcp/127.0.0.1:{port}")
+        assert p.returncode == 2 and "in use" in p.stderr
+    finally:
+        busy.close()
+    p = _cli("simulator", "--env", "frozenlake", "--run", "x", "--period-ms", "20", "--agent-budget-ms", "20")
+    assert p.returncode == 2 and "below" in p.stderr
+    p = _cli("agent", "--env", "frozenlake", "--run", "x", "--budget-ms", "60", "--period-ms", "50")
+    assert p.returncode == 2 and "below" in p.stderr
+
+
+def test_demo_runs_three_nodes_and_leaves_no_orphans() -> None:
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "demo", "--seconds", "9", "--change-at-s", "4"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "injecting change" in p.stdout and "true params v1" in p.stdout and "decisions" in p.stdout
+    left = subprocess.run(["pgrep", "-f", "agent.cli (simulator|detector|agent) --env frozenlake --run demo"],
+                          capture_output=True, text=True)
+    assert left.stdout.strip() == "", "orphan node processes"
