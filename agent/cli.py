@@ -21,8 +21,12 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="changed parameter (cartpole gravity/masspole, frozenlake p or slip=P,Q1,Q2, "
                         "cliffwalking p, lunarlander wind_power)")
-    p.add_argument("--method", default="mcts", choices=("mcts", "pamcts", "optimal"),
-                   help="optimal: the exact optimum by value iteration on the true params (tabular envs)")
+    p.add_argument("--method", default="mcts", choices=("mcts", "pamcts", "dqn", "alphazero", "optimal"),
+                   help="dqn: greedy on the stale DDQN (α = 1); alphazero: PUCT with the shipped network; "
+                        "optimal: the exact optimum by value iteration on the true params (tabular envs)")
+    p.add_argument("--q", dest="q_source", default="dqn", choices=("dqn", "stale-vi"),
+                   help="the stale Q: the shipped DDQN (default) or value iteration on the stationary model")
+    p.add_argument("--checkpoint", help="a DDQN (or AlphaZero) checkpoint instead of the shipped one")
     p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto' "
                                    "(evaluate: run the α-selection sweep on the evaluated setting first)")
     p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole, 1 tabular)")
@@ -138,7 +142,7 @@ def _spec(args: argparse.Namespace, alpha: float | None = None):
     return EvalSpec(env=args.env, sets=Overrides.parse(args.set).as_dict(), method=args.method, alpha=alpha,
                     iterations=args.iterations, budget_ms=args.budget_ms,
                     episodes=getattr(args, "episodes", 1), seed=args.seed, c=args.c, share=args.share,
-                    max_steps=getattr(args, "max_steps", None))
+                    max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint)
 
 
 def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:
@@ -212,6 +216,13 @@ def main(argv: list[str] | None = None) -> int:
                 zdemo(env=args.env, seconds=args.seconds, change_at_s=args.change_at_s, period_ms=args.period_ms,
                       budget_ms=args.budget_ms)
     except ParamError as e:
+        print(f"pamcts: error: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        from agent.policies.checkpoints import CheckpointError  # torch is imported only on this path
+
+        if not isinstance(e, CheckpointError):
+            raise
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -84,7 +84,7 @@ def test_bench_json_contract() -> None:
 
 
 def test_demo_runs_and_changes_gravity() -> None:
-    p = pamcts("demo", "--steps", "30", "--change-at", "10", "--budget-ms", "2")
+    p = pamcts("demo", "--single-process", "--steps", "30", "--change-at", "10", "--budget-ms", "2")
     assert p.returncode == 0, p.stderr
     assert "gravity changed to 50.0" in p.stdout and "return" in p.stdout
 

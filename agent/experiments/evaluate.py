@@ -22,7 +22,8 @@ from agent.models import ParamError, default_params, make_model, make_params
 from agent.pamcts import Planner, check_alpha, make_search
 from agent.search.types import Budget
 
-METHODS = ("mcts", "pamcts", "optimal")
+METHODS = ("mcts", "pamcts", "dqn", "alphazero", "optimal")
+Q_SOURCES = ("dqn", "stale-vi")
 TABULAR = ("frozenlake", "cliffwalking")
 
 
@@ -41,6 +42,8 @@ class EvalSpec:
     c: float | None = None
     share: str | None = None  # tabular transpositions: "none", "cell-step", "cell" (default: per env)
     max_steps: int | None = None  # cap on episode length (default: the environment's limit)
+    q_source: str = "dqn"  # the stale Q: the shipped DDQN, or value iteration on the stationary model
+    checkpoint: str | None = None  # a DDQN / AlphaZero checkpoint other than the shipped one
 
     def validate(self) -> None:
         make_params(self.env, self.sets)
@@ -50,6 +53,12 @@ class EvalSpec:
             check_alpha(self.alpha)
         if self.method == "pamcts" and self.alpha is None:
             raise ParamError("alpha", "--method pamcts needs --alpha A in [0, 1]")
+        if self.q_source not in Q_SOURCES:
+            raise ParamError("q", f"{self.q_source!r}; accepted: {', '.join(Q_SOURCES)}")
+        if self.q_source == "stale-vi" and self.env not in TABULAR:
+            raise ParamError("q", f"stale-vi needs a tabular environment ({', '.join(TABULAR)})")
+        if self.method == "alphazero" and self.env == "lunarlander":
+            raise ParamError("method", "no AlphaZero for lunarlander (its training did not converge; see README)")
         if self.method == "optimal" and self.env not in TABULAR:
             raise ParamError("method", f"optimal needs a tabular environment ({', '.join(TABULAR)}), not {self.env}")
         if self.episodes < 1:
@@ -57,7 +66,7 @@ class EvalSpec:
         self.budget()
 
     def budget(self) -> Budget:
-        if self.method == "optimal" and self.iterations is None and self.budget_ms is None:
+        if self.method in ("optimal", "dqn") and self.iterations is None and self.budget_ms is None:
             return Budget(iterations=0)  # no search runs
         if (self.iterations is None) == (self.budget_ms is None):
             raise ParamError("budget", "give exactly one of --iterations N or --budget-ms MS")
@@ -65,21 +74,22 @@ class EvalSpec:
 
     @property
     def effective_alpha(self) -> float:
-        return {"mcts": 0.0, "optimal": 1.0}.get(self.method, self.alpha)
+        return {"mcts": 0.0, "alphazero": 0.0, "optimal": 1.0, "dqn": 1.0}.get(self.method, self.alpha)
 
 
-def stale_q(env: str) -> Any:
-    """The Q source PA-MCTS mixes in: learned before the change, on the stationary parameters.
+def stale_q(env: str, source: str = "dqn", checkpoint: str | None = None) -> Any:
+    """The Q source PA-MCTS mixes in, learned before the change on the stationary parameters.
 
-    For the tabular environments this is exact value iteration on the stationary model (a stand-in
-    for the stale DDQN, which arrives with the stale-policy issue).
+    ``dqn``: the shipped (or given) Double-DQN checkpoint, evaluated in numpy. ``stale-vi``
+    (tabular only): exact value iteration on the stationary model — the best stale Q there can be.
     """
-    if env in ("frozenlake", "cliffwalking"):
+    if source == "stale-vi":
         from agent.policies.optimal import TabularQ
 
         return TabularQ(make_model(env, default_params(env)))
-    raise ParamError("method", f"pamcts on {env} needs a stale Q-network, which is not shipped yet; "
-                               "use --method mcts (or frozenlake / cliffwalking, whose stale Q is tabular)")
+    from agent.policies.dqn import load_stale_q
+
+    return load_stale_q(env, checkpoint)
 
 
 def optimal_q(env: str, params: Any) -> Any:
@@ -102,8 +112,13 @@ def build_planner(spec: EvalSpec) -> Planner:
     alpha = spec.effective_alpha
     if spec.method == "optimal":  # greedy on the exact Q of the true params: no search runs
         q_fn = optimal_q(spec.env, params)
+    elif spec.method == "alphazero":
+        from agent.policies.alphazero import make_alphazero_search
+
+        search = make_alphazero_search(spec.env, params, spec.checkpoint)
+        q_fn = None
     else:
-        q_fn = stale_q(spec.env) if alpha > 0 else None
+        q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint) if alpha > 0 else None
     search.warm_up()
     return Planner(search, q_fn, alpha)
 

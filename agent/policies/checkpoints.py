@@ -1,0 +1,197 @@
+"""Checkpoints of the stale networks: ``<name>.pt`` (a ``state_dict``) plus a ``<name>.json`` sidecar.
+
+The ``.pt`` file holds only tensors, written with ``torch.save`` and read with
+``torch.load(path, weights_only=True)``, so loading a checkpoint never runs pickled code. The sidecar
+says what the weights are: environment and parameters trained on, discount, layer sizes, observation
+encoding, training steps, seed, wall time, final evaluation, torch version and the SHA-256 of the
+``.pt`` file. Anything wrong — a missing file, garbage or truncated bytes, a sidecar for another
+environment, tensors whose shapes do not match the sidecar — raises :class:`CheckpointError` naming
+the file and the problem.
+
+The shipped checkpoints live in ``<repo>/checkpoints/`` (``agent/../checkpoints``), found relative to
+this package, so no packaging step is needed to use them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+#: Version of the sidecar layout; bumped when fields change meaning.
+FORMAT_VERSION = 1
+
+#: ``<repo>/checkpoints``: agent/policies/checkpoints.py -> agent/ -> the repository root.
+CHECKPOINT_DIR = Path(__file__).resolve().parents[2] / "checkpoints"
+
+#: Fields every sidecar must have (more may be present).
+REQUIRED_FIELDS = ("format_version", "kind", "env", "params", "gamma", "layers", "encoding", "sha256")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint cannot be used. The message names the file and what is wrong with it."""
+
+    def __init__(self, path: Path | str, problem: str) -> None:
+        super().__init__(f"checkpoint {path}: {problem}")
+        self.path = Path(path)
+        self.problem = problem
+
+
+def default_checkpoint(env: str, kind: str = "dqn") -> Path:
+    """The shipped checkpoint of ``env``: ``<repo>/checkpoints/<kind>_<env>.pt`` (sidecar: ``.json``)."""
+    return CHECKPOINT_DIR / f"{kind}_{env}.pt"
+
+
+def checkpoint_paths(path: Path | str) -> tuple[Path, Path]:
+    """``(weights .pt, sidecar .json)`` of ``path``, given as ``name``, ``name.pt`` or ``name.json``."""
+    p = Path(path)
+    if p.suffix in (".pt", ".json"):
+        p = p.with_suffix("")
+    return p.with_name(p.name + ".pt"), p.with_name(p.name + ".json")
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 16), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _json_safe(value: Any) -> Any:
+    """Plain JSON values (tuples to lists, numpy scalars to Python numbers, non-finite floats to None)."""
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if hasattr(value, "item") and callable(value.item) and getattr(value, "ndim", 1) == 0:
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def save_checkpoint(path: Path | str, state_dict: dict[str, torch.Tensor], meta: dict[str, Any]) -> tuple[Path, Path]:
+    """Write ``state_dict`` to ``<path>.pt`` and ``meta`` (plus ``sha256``, ``format_version``) to ``<path>.json``.
+
+    ``meta`` must give at least ``kind``, ``env``, ``params``, ``gamma``, ``layers`` and ``encoding``; the
+    tensors are checked against ``layers`` before anything is written. Both files are written to a
+    temporary name first and then renamed, so a crash never leaves a half-written checkpoint.
+    """
+    pt, side = checkpoint_paths(path)
+    sd = {k: v.detach().cpu().clone().contiguous() for k, v in state_dict.items()}
+    meta = {**_json_safe(meta), "format_version": FORMAT_VERSION, "torch_version": torch.__version__}
+    missing = [f for f in REQUIRED_FIELDS if f not in meta and f != "sha256"]
+    if missing:
+        raise CheckpointError(side, f"sidecar lacks {', '.join(missing)}")
+    check_shapes(pt, sd, meta["layers"])
+    pt.parent.mkdir(parents=True, exist_ok=True)
+    tmp_pt, tmp_side = pt.with_name(pt.name + ".tmp"), side.with_name(side.name + ".tmp")
+    torch.save(sd, tmp_pt)
+    meta["sha256"] = sha256_of(tmp_pt)
+    tmp_side.write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp_pt, pt)
+    os.replace(tmp_side, side)
+    return pt, side
+
+
+def read_sidecar(path: Path | str) -> dict[str, Any]:
+    """The sidecar of checkpoint ``path``, checked for the required fields."""
+    _, side = checkpoint_paths(path)
+    if not side.is_file():
+        raise CheckpointError(side, "sidecar file not found")
+    try:
+        meta = json.loads(side.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CheckpointError(side, f"sidecar is not valid JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(side, f"sidecar must be a JSON object, got {type(meta).__name__}")
+    missing = [f for f in REQUIRED_FIELDS if f not in meta]
+    if missing:
+        raise CheckpointError(side, f"sidecar lacks {', '.join(missing)}")
+    if meta["format_version"] != FORMAT_VERSION:
+        raise CheckpointError(side, f"format_version {meta['format_version']!r}, this code reads {FORMAT_VERSION}")
+    layers = meta["layers"]
+    if not (isinstance(layers, list) and len(layers) >= 2 and all(isinstance(n, int) and n > 0 for n in layers)):
+        raise CheckpointError(side, f"layers must be a list of >= 2 positive ints, got {layers!r}")
+    return meta
+
+
+def check_shapes(path: Path | str, state_dict: Any, layers: list[int]) -> None:
+    """``state_dict`` is an MLP of ``layers``: (weight, bias) pairs in order, finite floating tensors."""
+    if not isinstance(state_dict, dict) or not state_dict:
+        raise CheckpointError(path, f"expected a non-empty state_dict, got {type(state_dict).__name__}")
+    for k, v in state_dict.items():
+        if not isinstance(v, torch.Tensor):
+            raise CheckpointError(path, f"entry {k!r} is a {type(v).__name__}, not a tensor")
+        if not v.is_floating_point():
+            raise CheckpointError(path, f"tensor {k!r} has dtype {v.dtype}, expected floating point")
+        if not bool(torch.isfinite(v).all()):
+            raise CheckpointError(path, f"tensor {k!r} holds non-finite values")
+    tensors = list(state_dict.items())
+    n_lin = len(layers) - 1
+    if len(tensors) != 2 * n_lin:
+        raise CheckpointError(path, f"{len(tensors)} tensors, but layers {layers} need {2 * n_lin} (weight, bias)")
+    for i in range(n_lin):
+        (kw, w), (kb, b) = tensors[2 * i], tensors[2 * i + 1]
+        want_w, want_b = (layers[i + 1], layers[i]), (layers[i + 1],)
+        if tuple(w.shape) != want_w or tuple(b.shape) != want_b:
+            raise CheckpointError(
+                path,
+                f"layer {i} ({kw}, {kb}) has shapes {tuple(w.shape)}, {tuple(b.shape)}; "
+                f"the sidecar's layers {layers} need {want_w}, {want_b}",
+            )
+
+
+def load_checkpoint(
+    path: Path | str, env: str | None = None, kind: str | None = None
+) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """``(state_dict, sidecar)`` of checkpoint ``path``; ``env`` / ``kind``, if given, must match the sidecar.
+
+    Raises :class:`CheckpointError` for a missing or unreadable file, a ``.pt`` whose bytes differ from
+    the sidecar's SHA-256 (truncated, corrupted or replaced), anything ``torch.load(weights_only=True)``
+    refuses (such as pickled objects other than tensors and containers), a sidecar for another
+    environment or kind, and tensors whose shapes do not match the sidecar's ``layers``.
+    """
+    pt, side = checkpoint_paths(path)
+    if not pt.is_file():
+        raise CheckpointError(pt, "weights file not found" + (f" (no shipped checkpoint for {env!r}?)" if env else ""))
+    meta = read_sidecar(pt)
+    if env is not None and meta["env"] != env:
+        raise CheckpointError(side, f"trained on env {meta['env']!r}, but {env!r} was requested")
+    if kind is not None and meta["kind"] != kind:
+        raise CheckpointError(side, f"is a {meta['kind']!r} checkpoint, but {kind!r} was requested")
+    digest = sha256_of(pt)
+    if digest != meta["sha256"]:
+        raise CheckpointError(
+            pt,
+            f"SHA-256 {digest[:12]}… does not match the sidecar's {str(meta['sha256'])[:12]}… "
+            "(truncated, corrupted or replaced file)",
+        )
+    try:
+        sd = torch.load(pt, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - torch raises many types (UnpicklingError, RuntimeError, EOFError, ...)
+        raise CheckpointError(
+            pt,
+            f"cannot be loaded with torch.load(weights_only=True): {type(e).__name__}: "
+            f"{str(e).splitlines()[0] if str(e) else ''}",
+        ) from None
+    check_shapes(pt, sd, meta["layers"])
+    return sd, meta
+
+
+__all__ = [
+    "CHECKPOINT_DIR",
+    "CheckpointError",
+    "check_shapes",
+    "checkpoint_paths",
+    "default_checkpoint",
+    "load_checkpoint",
+    "read_sidecar",
+    "save_checkpoint",
+]
