@@ -150,7 +150,8 @@ def test_restarted_agent_recovers_the_estimate(topo) -> None:
     pub = topo.session()
     from schemas.messages import TrueParams
 
-    pub.put(keys.true_params(run), encode(TrueParams(run=run, env="frozenlake", params={"slip": [0.5, 0.25, 0.25]}, version=1,
+    lake = {"slip": [0.5, 0.25, 0.25]}
+    pub.put(keys.true_params(run), encode(TrueParams(run=run, env="frozenlake", params=lake, version=1,
                                                      wall_time=0.0)))  # wrong env: rejected
     pub.put(keys.true_params(run), encode(TrueParams(run=run, env="cartpole", params={"gravity": 20.0}, version=1,
                                                      wall_time=0.0)))
@@ -171,6 +172,49 @@ def test_restarted_agent_recovers_the_estimate(topo) -> None:
     fresh = AgentDaemon("frozenlake", "rec2", topo.session(), budget_ms=5, sweep=None)
     topo.start(fresh)
     assert wait_for(lambda: fresh.version == 1) and fresh.params.p == 0.5
+
+
+def test_estimate_mode_detects_a_gravity_change_from_transitions(topo) -> None:
+    run = "est1"
+    sim = SimulatorNode("cartpole", run, topo.session(listen=True), mode="lockstep")
+    det = DetectorNode("cartpole", run, topo.session(), mode="estimate")
+    agent = AgentDaemon("cartpole", run, topo.session(), budget_ms=3, sweep=None, alpha=0.5)
+    watcher = topo.session()
+    for n in (sim, det, agent):
+        topo.start(n)
+    assert wait_for(lambda: sim.applied >= 20)
+    assert det.seq == 0  # no change, no announcement
+    watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="cartpole", set={"gravity": "20"}, seq=1)))
+    assert wait_for(lambda: agent.version == 1), "no transition estimate reached the agent"
+    assert abs(agent.params.gravity - 20.0) < 1e-6 and det.latest.source == "transition-estimate"
+
+
+def test_node_honours_a_zenoh_config_file(tmp_path, monkeypatch) -> None:
+    import json
+
+    port = free_port()
+    cfg = tmp_path / "zenoh.json5"
+    cfg.write_text(json.dumps({"mode": "peer", "listen": {"endpoints": [f"tcp/127.0.0.1:{port}"]},
+                               "scouting": {"multicast": {"enabled": False}}}))
+    monkeypatch.setenv("ZENOH_CONFIG", str(cfg))
+    listener = open_session(zenoh_config())
+    try:
+        monkeypatch.delenv("ZENOH_CONFIG")
+        other = open_session(zenoh_config("peer", [f"tcp/127.0.0.1:{port}"], None))
+        try:
+            got = []
+            other.declare_subscriber("cfg/test", lambda smp: got.append(smp.payload.to_bytes()))
+            time.sleep(0.3)
+            listener.put("cfg/test", b"hi")
+            assert wait_for(lambda: got == [b"hi"], 5)
+        finally:
+            other.close()
+    finally:
+        listener.close()
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: ")
+    with pytest.raises(StartupError, match="bad.json5"):
+        zenoh_config(config_file=str(bad))
 
 
 def test_budget_must_be_below_the_period(topo) -> None:
