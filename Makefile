@@ -18,7 +18,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/pamcts demo
+	$(BIN)/pamcts demo --env cartpole --duration 30
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

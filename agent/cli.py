@@ -112,9 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
 
     de = sub.add_parser("demo", help="the three nodes on an embedded Zenoh topology, with a change mid-run")
-    de.add_argument("--env", default="frozenlake", choices=("cartpole", "frozenlake", "cliffwalking"))
-    de.add_argument("--seconds", type=float, default=20.0)
-    de.add_argument("--change-at-s", type=float, default=6.0)
+    de.add_argument("--env", default="cartpole", choices=("cartpole", "frozenlake", "cliffwalking"))
+    de.add_argument("--duration", type=float, default=30.0, help="seconds; the change comes at one third")
+    de.add_argument("--run", default="demo")
+    de.add_argument("--listen", action="append", metavar="EP", help="extra endpoint so outside peers can join")
+    de.add_argument("--topology", choices=("peer", "router"), default="peer")
+    de.add_argument("--json-summary", action="store_true", help="print the summary as one JSON line")
     de.add_argument("--period-ms", type=float, default=50.0)
     de.add_argument("--single-process", action="store_true",
                     help="instead: one process, CartPole whose gravity changes mid-episode (no Zenoh)")
@@ -156,7 +159,7 @@ def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.cmd in ("simulator", "detector", "agent", "inject"):
+    if args.cmd in ("simulator", "detector", "agent", "inject", "router", "watch"):
         from agent.nodes_cli import run_node
 
         return run_node(args)
@@ -213,8 +216,9 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 from agent.experiments.zdemo import demo as zdemo
 
-                zdemo(env=args.env, seconds=args.seconds, change_at_s=args.change_at_s, period_ms=args.period_ms,
-                      budget_ms=args.budget_ms)
+                zdemo(env=args.env, duration_s=args.duration, run=args.run, listen=args.listen,
+                      topology=args.topology, period_ms=args.period_ms, budget_ms=args.budget_ms,
+                      json_summary=args.json_summary)
     except ParamError as e:
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2

@@ -81,8 +81,13 @@ class AgentDaemon:
                                "world's Box2D snapshot, which is not carried on the wire")
         if period_ms is not None and budget_ms >= period_ms:
             raise StartupError(f"budget_ms: {budget_ms} must be below the simulator's period ({period_ms} ms)")
+        import sys
+
         from agent.experiments.evaluate import stale_q
 
+        # The search runs in this thread and Zenoh's callbacks in others: hand the GIL over quickly
+        # (the default 5 ms switch interval would sit inside a 20 ms budget).
+        sys.setswitchinterval(0.0005)
         self.env, self.run, self.seed = env, run, seed
         self.budget = Budget(ms=budget_ms)
         self.q = stale_q(env)
@@ -103,6 +108,7 @@ class AgentDaemon:
         self.core.subscribe(keys.estimate(run), ParamEstimate, self._on_estimate)
         self._recover(recover_timeout_s)
         self._status()
+        self.core.ready()
 
     def _planner(self, params: Any) -> Planner:
         search = make_search(self.env, params)

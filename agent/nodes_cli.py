@@ -45,6 +45,8 @@ def add_node_parsers(sub: Any) -> None:
     si.add_argument("--period-ms", type=float, default=50.0)
     si.add_argument("--agent-budget-ms", type=float, help="refuse to start when this is not below the period")
     si.add_argument("--episodes", type=int, help="stop after this many episodes")
+    si.add_argument("--wait-for-agent", type=float, default=0.0, metavar="S",
+                    help="wait up to S seconds for an agent's liveliness token before the first tick")
     si.add_argument("--seed", type=int, default=0)
     add_zenoh_args(si)
 
@@ -69,6 +71,15 @@ def add_node_parsers(sub: Any) -> None:
     ag.add_argument("--no-sweep", action="store_true", help="keep α fixed on changes")
     ag.add_argument("--seed", type=int, default=0)
     add_zenoh_args(ag)
+
+    ro = sub.add_parser("router", help="a router-mode Zenoh session (there is no zenohd on PyPI)")
+    ro.add_argument("--listen", action="append", required=True, metavar="EP")
+    ro.add_argument("-v", "--verbose", action="store_true")
+
+    wa = sub.add_parser("watch", help="print decisions, estimates and α events of a run as a live table")
+    wa.add_argument("--every", type=int, default=20, help="print every N-th decision (default 20)")
+    wa.add_argument("--seconds", type=float, help="stop after S seconds (default: until Ctrl-C)")
+    add_zenoh_args(wa)
 
     inj = sub.add_parser("inject", help="inject a parameter change into a running simulator")
     inj.add_argument("--env", required=True, choices=ENVS)
@@ -111,6 +122,10 @@ def run_node(args: argparse.Namespace) -> int:
     try:
         if args.cmd == "inject":
             return _inject(args)
+        if args.cmd == "router":
+            return _router(args)
+        if args.cmd == "watch":
+            return _watch(args)
         session = _session(args)
         try:
             node = _make_node(args, session)
@@ -143,6 +158,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
             episodes=args.episodes,
             seed=args.seed,
             sets=sets,
+            wait_for_agent_s=args.wait_for_agent,
         )
     if args.cmd == "detector":
         from change_detector.node import DetectorNode
@@ -222,3 +238,58 @@ def _inject(args: argparse.Namespace) -> int:
         )
     )
     return 0 if applied else 1
+
+
+def _router(args: argparse.Namespace) -> int:
+    """Route between client-mode sessions until SIGINT / SIGTERM."""
+    from schemas.transport import open_session, zenoh_config
+
+    session = open_session(zenoh_config("router", None, args.listen, None, env={}))
+
+    class _Node:
+        def close(self) -> None:
+            session.close()
+
+    print(json.dumps({"router": args.listen}), flush=True)
+    _serve(_Node(), lambda stop: stop.wait())
+    return 0
+
+
+def _watch(args: argparse.Namespace) -> int:
+    """Subscribe to a run's decisions, estimates, true params and α events; print them as they come."""
+    from schemas import keys
+    from schemas.messages import AlphaSelected, Decision, ParamEstimate, TrueParams
+    from schemas.wire import WireError, decode
+
+    session = _session(args)
+    count = [0]
+
+    def sub(key: str, cls: Any, show: Any) -> None:
+        def cb(sample: Any) -> None:
+            try:
+                show(decode(cls, sample.payload.to_bytes()))
+            except WireError as e:
+                print(f"(rejected {key}: {e.reason})", flush=True)
+        session.declare_subscriber(key, cb)
+
+    def decision(d: Any) -> None:
+        count[0] += 1
+        if count[0] % args.every == 1:
+            g = " ".join("   -  " if x is None else f"{x:6.2f}" for x in d.g_values)
+            print(f"{d.episode:>4} {d.step:>6} {d.action:>3} {d.alpha:>5.2f} {d.iterations:>7} {d.decision_ms:>7.2f} "
+                  f"{'yes' if d.deadline_met else 'NO':>4} v{d.params_version:<3} {g}", flush=True)
+
+    print(f"{'ep':>4} {'step':>6} {'act':>3} {'α':>5} {'iters':>7} {'ms':>7} {'met':>4} {'ver':<4} Ḡ per action")
+    sub(keys.decision(args.run), Decision, decision)
+    sub(keys.true_params(args.run), TrueParams, lambda m: print(f"* true params v{m.version}: {m.params}", flush=True))
+    sub(keys.estimate(args.run), ParamEstimate,
+        lambda m: print(f"* estimate #{m.seq} ({m.source}): {m.params}", flush=True))
+    sub(keys.alpha(args.run), AlphaSelected, lambda m: print(
+        f"* α = {m.alpha} for v{m.params_version} (sweep {m.sweep_ms:.0f} ms)", flush=True))
+
+    class _Node:
+        def close(self) -> None:
+            session.close()
+
+    _serve(_Node(), lambda stop: stop.wait(args.seconds))
+    return 0

@@ -51,6 +51,7 @@ class DetectorNode:
             noisy_estimate(env, default_params(env), self.sigma, self.rng)  # validate σ keys now
             self.core.subscribe(keys.true_params(run), TrueParams, self._enqueue)
         self._latest_q = session.declare_queryable(keys.estimate(run), self._answer_latest)
+        self.core.ready()
 
     def _enqueue(self, msg: Any) -> None:
         with self.cv:

@@ -118,8 +118,13 @@ class NodeCore:
         self.rlog = RateLimitedLog()
         self._subs: list[Any] = []
         self._pubs: dict[str, Any] = {}
-        self.token = session.liveliness().declare_token(keys.alive(run, node))
+        self.token: Any = None
         self._status_q = session.declare_queryable(keys.status(run, node), self._answer_status)
+
+    def ready(self) -> None:
+        """Declare the liveliness token: call once the node can do its job (models loaded, warm)."""
+        if self.token is None:
+            self.token = self.session.liveliness().declare_token(keys.alive(self.run, self.node))
 
     def status(self) -> NodeStatus:
         with self.lock:
@@ -169,7 +174,7 @@ class NodeCore:
 
     def close(self) -> None:
         """Undeclare everything and close the session (a session left open hangs the process at exit)."""
-        for obj in [*self._subs, *self._pubs.values(), self._status_q, self.token]:
+        for obj in [*self._subs, *self._pubs.values(), self._status_q, *([self.token] if self.token else [])]:
             try:
                 obj.undeclare()
             except Exception:

@@ -48,7 +48,8 @@ class SimulatorNode:
 
     def __init__(self, env: str, run: str, session: Any, *, mode: str = "realtime", period_ms: float = 50.0,
                  episodes: int | None = None, seed: int = 0, sets: dict[str, str] | None = None,
-                 lockstep_timeout_s: float = 10.0, fallback_action: int = 0) -> None:
+                 lockstep_timeout_s: float = 10.0, fallback_action: int = 0,
+                 wait_for_agent_s: float = 0.0) -> None:
         if mode not in ("realtime", "lockstep"):
             raise ParamError("mode", f"{mode!r}; accepted: realtime, lockstep")
         if not 1.0 <= period_ms <= 60_000:
@@ -63,6 +64,7 @@ class SimulatorNode:
         self.world = make_world(env, self.params)
         self.n_actions = make_model(env, self.params).n_actions
         self.fallback_action = fallback_action
+        self.wait_for_agent_s = wait_for_agent_s
         self.core = NodeCore("simulator", run, session)
         self.cv = threading.Condition()
         self.decision: Decision | None = None
@@ -74,6 +76,7 @@ class SimulatorNode:
         self.core.subscribe(keys.decision(run), Decision, self._on_decision)
         self.core.subscribe(keys.change(run), ChangeCommand, self._on_change)
         self._update_status()
+        self.core.ready()
 
     # -- Zenoh callbacks: validate, hand over, return -------------------------------------------
     def _on_decision(self, d: Decision) -> None:
@@ -152,8 +155,19 @@ class SimulatorNode:
             self.decision = None
         self._publish_state(0.0, False, False, None)
 
+    def agent_alive(self) -> bool:
+        """Whether an agent's liveliness token is visible."""
+        try:
+            return any(r.ok is not None for r in self.core.session.liveliness().get(
+                keys.alive(self.run, "agent"), timeout=0.5))
+        except Exception:
+            return False
+
     def serve(self, stop: threading.Event) -> dict[str, Any]:
         """Run episodes until ``stop`` or ``episodes`` are done; returns a summary."""
+        end = time.monotonic() + self.wait_for_agent_s  # start the clock once an agent is there
+        while self.wait_for_agent_s > 0 and time.monotonic() < end and not stop.is_set() and not self.agent_alive():
+            stop.wait(0.1)
         self._publish_params()
         self._reset()
         returns, total = [], 0.0

@@ -249,11 +249,22 @@ def test_startup_errors_exit_2() -> None:
     assert p.returncode == 2 and "below" in p.stderr
 
 
-def test_demo_runs_three_nodes_and_leaves_no_orphans() -> None:
-    p = subprocess.run([sys.executable, "-m", "agent.cli", "demo", "--seconds", "9", "--change-at-s", "4"],
-                       capture_output=True, text=True, timeout=120)
+@pytest.mark.parametrize("topology", ["peer", "router"])
+def test_demo_end_to_end(topology: str) -> None:
+    """Spawned processes, a change injected, estimate, model version bumped, α sweep, new α published."""
+    import json
+
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "demo", "--env", "frozenlake", "--duration", "12",
+                        "--topology", topology, "--run", f"e2e{topology}", "--json-summary"],
+                       capture_output=True, text=True, timeout=180)
     assert p.returncode == 0, p.stderr[-2000:]
-    assert "injecting change" in p.stdout and "true params v1" in p.stdout and "decisions" in p.stdout
-    left = subprocess.run(["pgrep", "-f", "agent.cli (simulator|detector|agent) --env frozenlake --run demo"],
-                          capture_output=True, text=True)
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["changes_applied"] == 1 and r["alpha_selections"] >= 1 and r["alpha_after"] is not None
+    assert r["decisions"] > 20
+    reasons = {k for by in r["rejected_by_node"].values() for k in by}
+    assert reasons <= {"stale-decision"}, reasons  # nothing malformed; a late decision may be refused
+    # every non-terminal state answered by a decision (or dropped as superseded, counted)
+    terminal = r["episodes"]
+    assert r["decisions"] + r["dropped_states"] >= r["states"] - terminal - 2
+    left = subprocess.run(["pgrep", "-f", f"agent.cli .*--run e2e{topology}"], capture_output=True, text=True)
     assert left.stdout.strip() == "", "orphan node processes"

@@ -44,8 +44,11 @@ def _random_q(seed: int):
 
 
 def test_training_beats_random_on_frozenlake() -> None:
-    cfg = dqn.default_config("frozenlake", steps=2_000, learning_starts=100, eps_fraction=0.5, eval_every=500)
-    res = dqn.train(cfg, seed=0)
+    cfg = dqn.default_config(
+        "frozenlake", steps=1_000, lr=3e-3, learning_starts=100, eps_fraction=0.5, target_every=50, eval_every=250
+    )
+    res = dqn.train(cfg, seed=1)
+    assert res.meta["selection"]["history"][-1]["mean"] == 1.0  # the last network, not only the selected one
     q = dqn.StaleQ(res.state_dict, res.meta)
     trained = dqn.greedy_returns("frozenlake", q, 3, seed=0)
     random = dqn.greedy_returns("frozenlake", _random_q(0), 50, seed=0)

@@ -1,27 +1,32 @@
-"""``pamcts demo``: the three nodes as separate processes on an embedded Zenoh topology.
+"""``pamcts demo``: the three nodes as spawned processes on an embedded Zenoh topology.
 
-No router and no Docker: the simulator listens on a free 127.0.0.1 port, the detector and the agent
-connect to it as peers, and this process joins as a fourth peer to watch and to inject a change.
-All children are stopped with SIGTERM (then SIGKILL) when the demo ends or is interrupted.
+No Docker: ``--topology peer`` — the simulator listens on a free 127.0.0.1 port and the detector and
+agent connect to it as peers; ``--topology router`` — a ``pamcts router`` process listens and every
+node connects to it in client mode (the docker-compose topology). This process joins as one more
+peer to watch and to inject a change at one third of the duration. All children get SIGTERM (then
+SIGKILL) when the demo ends or is interrupted.
 """
 
 from __future__ import annotations
 
+import json
 import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
-from collections import Counter
 from typing import Any
 
+import numpy as np
+
 from schemas import keys
-from schemas.messages import AlphaSelected, ChangeCommand, Decision, ParamEstimate, State, TrueParams
+from schemas.messages import AlphaSelected, ChangeCommand, Decision, NodeStatus, ParamEstimate, State, TrueParams
 from schemas.transport import open_session, zenoh_config
 from schemas.wire import WireError, decode, encode
 
-DEFAULT_CHANGE = {"cartpole": {"gravity": "20"}, "frozenlake": {"p": "19/30"}, "cliffwalking": {"p": "0.2"}}
+DEFAULT_CHANGE = {"cartpole": {"gravity": "50"}, "frozenlake": {"p": "19/30"}, "cliffwalking": {"p": "0.2"}}
+SIGMA = {"cartpole": "gravity=0.5", "frozenlake": "p=0.02", "cliffwalking": "p=0.02"}
 
 
 def free_port() -> int:
@@ -51,80 +56,162 @@ def stop_children(children: list[subprocess.Popen], timeout_s: float = 3.0) -> N
             c.wait()
 
 
-def demo(env: str = "frozenlake", seconds: float = 20.0, change_at_s: float = 6.0, period_ms: float = 50.0,
-         budget_ms: float = 20.0, run: str = "demo", change: dict[str, str] | None = None) -> dict[str, Any]:
-    """Run the demo; prints what happens and returns a summary."""
+def _status(session: Any, run: str, node: str) -> NodeStatus | None:
+    for r in session.get(keys.status(run, node), timeout=1.0):
+        if r.ok is not None:
+            try:
+                return decode(NodeStatus, r.ok.payload.to_bytes())
+            except WireError:
+                return None
+    return None
+
+
+class _Watch:
+    """What the demo's own peer sees: decisions, states, changes, α events (thread-safe)."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.lock = threading.Lock()
+        self.quiet = quiet
+        self.decision_ms: list[float] = []
+        self.e2e_ms: list[float] = []
+        self.state_time: dict[tuple[int, int], float] = {}
+        self.returns: list[float] = []
+        self.ep_return = 0.0
+        self.alphas: list[AlphaSelected] = []
+        self.alpha_seen: list[float] = []
+        self.states = 0
+        self.change_time: float | None = None
+        self.alpha_time: float | None = None
+
+    def say(self, text: str) -> None:
+        if not self.quiet:
+            print(text, flush=True)
+
+    def state(self, s: State) -> None:
+        self.states += 1
+        self.state_time[(s.episode, s.step)] = s.wall_time
+        self.ep_return += s.reward
+        if s.terminated or s.truncated:
+            self.returns.append(self.ep_return)
+            self.say(f"  episode {s.episode} ended at step {s.step}: return {self.ep_return:g}")
+            self.ep_return = 0.0
+
+    def decision(self, d: Decision) -> None:
+        now = time.time()
+        self.decision_ms.append(d.decision_ms)
+        sent = self.state_time.pop((d.episode, d.step), None)
+        if sent is not None:
+            self.e2e_ms.append((now - sent) * 1e3)
+        if not self.alpha_seen or self.alpha_seen[-1] != d.alpha:
+            self.alpha_seen.append(d.alpha)
+        if len(self.decision_ms) % 100 == 1:
+            g = ", ".join("-" if x is None else f"{x:.2f}" for x in d.g_values)
+            self.say(f"  decision ep {d.episode} step {d.step}: action {d.action} α={d.alpha:g} Ḡ=[{g}] "
+                     f"{d.iterations} iterations in {d.decision_ms:.1f} ms (model v{d.params_version})")
+
+    def alpha(self, a: AlphaSelected) -> None:
+        self.alphas.append(a)
+        self.alpha_time = time.monotonic()
+        scores = ", ".join(f"{k}: {v:.2f}" for k, v in a.scores.items())
+        self.say(f"* agent: α sweep for v{a.params_version} done in {a.sweep_ms:.0f} ms -> α = {a.alpha} ({scores})")
+
+
+def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", listen: list[str] | None = None,
+         topology: str = "peer", period_ms: float = 50.0, budget_ms: float = 20.0, alpha: float = 0.5,
+         change: dict[str, str] | None = None, json_summary: bool = False) -> dict[str, Any]:
+    """Run the demo; prints what happens (unless ``json_summary``) and returns the summary."""
     change = change or DEFAULT_CHANGE[env]
     ep = f"tcp/127.0.0.1:{free_port()}"
-    common = ["--env", env, "--run", run]
+    w = _Watch(quiet=json_summary)
     children: list[subprocess.Popen] = []
-    stats: Counter[str] = Counter()
-    returns: list[float] = []
-    lock = threading.Lock()
-    ep_return = [0.0]
-
-    def on(kind: str, cls: Any, fn: Any) -> Any:
-        def cb(sample: Any) -> None:
-            try:
-                msg = decode(cls, sample.payload.to_bytes())
-            except WireError:
-                return
-            with lock:
-                fn(msg)
-        return cb
-
-    def on_state(s: State) -> None:
-        ep_return[0] += s.reward
-        if s.terminated or s.truncated:
-            returns.append(ep_return[0])
-            print(f"  episode {s.episode} ended at step {s.step}: return {ep_return[0]:g}")
-            ep_return[0] = 0.0
-
-    def on_decision(d: Decision) -> None:
-        stats["decisions"] += 1
-        stats["late"] += not d.deadline_met
-        if stats["decisions"] % 50 == 1:
-            g = ", ".join("-" if x is None else f"{x:.3f}" for x in d.g_values)
-            print(f"  decision ep {d.episode} step {d.step}: action {d.action} α={d.alpha:g} Ḡ=[{g}] "
-                  f"{d.iterations} iterations in {d.decision_ms:.1f} ms")
-
-    print(f"pamcts demo: {env}, simulator period {period_ms:g} ms, agent budget {budget_ms:g} ms, peers on {ep}")
+    common = ["--env", env, "--run", run]
+    extra_listen = [x for e in (listen or []) for x in ("--listen", e)]
+    if topology == "router":
+        node_net = ["--mode", "client", "--connect", ep]
+        sim_net = node_net
+        watch_cfg = zenoh_config("client", [ep], None)
+    else:
+        node_net = ["--connect", ep]
+        sim_net = ["--listen", ep, *extra_listen]
+        watch_cfg = zenoh_config("peer", [ep], None)
+    w.say(f"pamcts demo: {env}, {topology} topology on {ep}, simulator period {period_ms:g} ms, "
+          f"agent budget {budget_ms:g} ms, change {change} at {duration_s / 3:.0f} s")
     session = None
+    summary: dict[str, Any] = {}
     try:
-        children.append(_spawn(["simulator", *common, "--listen", ep, "--period-ms", str(period_ms),
-                                "--agent-budget-ms", str(budget_ms)]))
-        time.sleep(1.0)
-        sigma = {"cartpole": "gravity=0.5", "frozenlake": "p=0.02", "cliffwalking": "p=0.02"}[env]
-        children.append(_spawn(["detector", *common, "--connect", ep, "--sigma", sigma]))
-        children.append(_spawn(["agent", *common, "--connect", ep, "--budget-ms", str(budget_ms),
-                                "--period-ms", str(period_ms), "-v"]))
-        session = open_session(zenoh_config("peer", [ep], None))
-        session.declare_subscriber(keys.state(run), on("state", State, on_state))
-        session.declare_subscriber(keys.decision(run), on("decision", Decision, on_decision))
-        session.declare_subscriber(keys.true_params(run), on("params", TrueParams, lambda m: print(
-            f"* simulator: true params v{m.version}: {m.params}")))
-        session.declare_subscriber(keys.estimate(run), on("estimate", ParamEstimate, lambda m: print(
-            f"* detector: estimate #{m.seq} ({m.source}): {m.params}")))
-        session.declare_subscriber(keys.alpha(run), on("alpha", AlphaSelected, lambda m: print(
-            f"* agent: α sweep for v{m.params_version} done in {m.sweep_ms:.0f} ms -> α = {m.alpha} "
-            f"(scores {', '.join(f'{a}: {s:.2f}' for a, s in m.scores.items())})")))
-        start = time.monotonic()
-        injected = False
-        while time.monotonic() - start < seconds:
+        if topology == "router":
+            children.append(_spawn(["router", "--listen", ep, *extra_listen]))
+            time.sleep(0.8)
+        children.append(_spawn(["simulator", *common, *sim_net, "--period-ms", str(period_ms),
+                                "--agent-budget-ms", str(budget_ms), "--wait-for-agent", "60"]))
+        time.sleep(0.8)
+        children.append(_spawn(["detector", *common, *node_net, "--sigma", SIGMA[env]]))
+        children.append(_spawn(["agent", *common, *node_net, "--budget-ms", str(budget_ms), "--period-ms",
+                                str(period_ms), "--alpha", str(alpha)]))
+        session = open_session(watch_cfg)
+
+        def sub(key: str, cls: Any, fn: Any) -> None:
+            def cb(sample: Any) -> None:
+                try:
+                    msg = decode(cls, sample.payload.to_bytes())
+                except WireError:
+                    return
+                with w.lock:
+                    fn(msg)
+            session.declare_subscriber(key, cb)
+
+        sub(keys.state(run), State, w.state)
+        sub(keys.decision(run), Decision, w.decision)
+        sub(keys.alpha(run), AlphaSelected, w.alpha)
+        sub(keys.true_params(run), TrueParams, lambda m: w.say(f"* simulator: true params v{m.version}: {m.params}"))
+        sub(keys.estimate(run), ParamEstimate,
+            lambda m: w.say(f"* detector: estimate #{m.seq} ({m.source}): {m.params}"))
+        while not w.states:  # the simulator starts its clock when the agent is up
             if any(c.poll() is not None for c in children):
                 raise RuntimeError("a node exited early: " + "; ".join(
-                    (c.stderr.read() or "").strip()[-300:] for c in children if c.poll() is not None))
-            if not injected and time.monotonic() - start >= change_at_s:
-                print(f"* injecting change {change}")
+                    (c.stderr.read() or "").strip()[-400:] for c in children if c.poll() is not None))
+            time.sleep(0.05)
+        start = time.monotonic()
+        while time.monotonic() - start < duration_s:
+            if any(c.poll() is not None for c in children):
+                raise RuntimeError("a node exited early: " + "; ".join(
+                    (c.stderr.read() or "").strip()[-400:] for c in children if c.poll() is not None))
+            if w.change_time is None and time.monotonic() - start >= duration_s / 3:
+                w.say(f"* injecting change {change}")
                 session.put(keys.change(run), encode(ChangeCommand(run=run, env=env, set=change, seq=1)))
-                injected = True
-            time.sleep(0.1)
+                w.change_time = time.monotonic()
+            time.sleep(0.05)
+        statuses = {n: _status(session, run, n) for n in ("simulator", "detector", "agent")}
+        with w.lock:
+            sim = statuses["simulator"]
+            agent = statuses["agent"]
+            rejected = {n: {k: v for k, v in (st.rejected if st else {}).items() if k != "dropped-stale-state"}
+                        for n, st in statuses.items()}
+            summary = {
+                "env": env, "topology": topology, "duration_s": duration_s,
+                "decisions": len(w.decision_ms), "states": w.states,
+                "deadline_misses": sim.deadline_misses if sim else None,
+                "changes_applied": sim.params_version if sim else None,
+                "alpha_selections": len(w.alphas), "alpha_before": alpha,
+                "alpha_after": agent.alpha if agent else None,
+                "change_to_alpha_s": (w.alpha_time - w.change_time) if w.alpha_time and w.change_time else None,
+                "episodes": len(w.returns), "episode_returns": w.returns,
+                "decision_ms_p50": float(np.percentile(w.decision_ms, 50)) if w.decision_ms else None,
+                "decision_ms_p99": float(np.percentile(w.decision_ms, 99)) if w.decision_ms else None,
+                "e2e_ms_p99": float(np.percentile(w.e2e_ms, 99)) if w.e2e_ms else None,
+                "rejected_messages": sum(sum(r.values()) for r in rejected.values()),
+                "rejected_by_node": rejected,
+                "dropped_states": agent.rejected.get("dropped-stale-state", 0) if agent else None,
+            }
     finally:
         if session is not None:
             session.close()
         stop_children(children)
-    summary = {"env": env, "decisions": stats["decisions"], "late_decisions": stats["late"],
-               "episodes": len(returns), "returns": returns}
-    print(f"done: {summary['decisions']} decisions ({summary['late_decisions']} over budget), "
-          f"{len(returns)} episodes, mean return {sum(returns) / max(1, len(returns)):.3f}")
+    if json_summary:
+        print(json.dumps(summary))
+    else:
+        print(f"done: {summary.get('decisions')} decisions, {summary.get('deadline_misses')} deadline misses, "
+              f"{summary.get('episodes')} episodes (returns {summary.get('episode_returns')}), α "
+              f"{alpha} -> {summary.get('alpha_after')}, decision p99 {summary.get('decision_ms_p99'):.1f} ms, "
+              f"state→decision p99 {summary.get('e2e_ms_p99'):.1f} ms")
     return summary

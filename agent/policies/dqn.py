@@ -292,8 +292,8 @@ def export_weights(state_dict: dict[str, torch.Tensor]) -> list[tuple[np.ndarray
 
 
 def pack_weights(weights: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-    """``(flat, sizes)``: every layer's row-major W then b in one float64 vector, and the layer sizes."""
-    flat = np.concatenate([np.concatenate([w.ravel(), b]) for w, b in weights]).astype(np.float64)
+    """``(flat, sizes)``: per layer ``W.T`` (row i: the weights out of input i) then ``b``, in one float64 vector."""
+    flat = np.concatenate([np.concatenate([w.T.ravel(), b]) for w, b in weights]).astype(np.float64)
     sizes = np.array([weights[0][0].shape[1], *(b.shape[0] for _, b in weights)], dtype=np.int64)
     return flat, sizes
 
@@ -303,7 +303,9 @@ def mlp_single(x: np.ndarray, flat: np.ndarray, sizes: np.ndarray) -> np.ndarray
     """One input through the ReLU MLP packed by :func:`pack_weights` (compiled; no BLAS, no threads).
 
     numpy's ``W @ x`` on a 64x64 layer goes through OpenBLAS, which may wake its thread pool for a
-    single matrix-vector product; on a busy machine that costs tens of µs. These loops take ~2 µs.
+    single matrix-vector product; on a busy machine that costs tens of µs. Here the inner loop runs
+    over the outputs (independent sums, so it vectorises) and each output still adds its inputs in
+    order 0..n_in-1.
     """
     n_layers = sizes.size - 1
     width = sizes.max()
@@ -313,15 +315,18 @@ def mlp_single(x: np.ndarray, flat: np.ndarray, sizes: np.ndarray) -> np.ndarray
     off = 0
     for layer in range(n_layers):
         n_in, n_out = sizes[layer], sizes[layer + 1]
-        bias = off + n_out * n_in
+        bias = off + n_in * n_out
         for j in range(n_out):
-            acc = flat[bias + j]
-            row = off + j * n_in
-            for i in range(n_in):
-                acc += flat[row + i] * cur[i]
-            if layer < n_layers - 1 and acc < 0.0:
-                acc = 0.0
-            nxt[j] = acc
+            nxt[j] = flat[bias + j]
+        for i in range(n_in):
+            xi = cur[i]
+            row = off + i * n_out
+            for j in range(n_out):
+                nxt[j] += flat[row + j] * xi
+        if layer < n_layers - 1:
+            for j in range(n_out):
+                if nxt[j] < 0.0:
+                    nxt[j] = 0.0
         off = bias + n_out
         cur, nxt = nxt, cur
     return cur[: sizes[n_layers]].copy()

@@ -161,7 +161,7 @@ def select_ucb1(node, node_n, edge_n, edge_w, c, n_actions):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # nogil: Zenoh callback threads keep running during a search
 def run_iterations(kind, fp, probs, nxt, rbase, rstep, done,
                    node_state, node_t, node_term, node_reward, node_n, edge_n, edge_w, child, counts,
                    n_iter, c, gamma, max_depth, max_steps, sel_mode, leaf_mode, roll_mode, policy,
