@@ -57,14 +57,18 @@ def model_state(env: str, msg: State) -> Any:
     raise ValueError(f"env: the daemon cannot plan {env} from the wire observation")
 
 
-def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, version: int, out: Any) -> None:
+def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, version: int, out: Any,
+                  checkpoint: str | None = None) -> None:
     """Child process: the α sweep for one params version; puts ``(version, result dict)`` on ``out``."""
+    import os
+
     from agent.alpha import select_alpha
     from agent.experiments.evaluate import stale_q
 
+    os.nice(10)  # the decision loop has priority over the sweep on a shared core
     search = make_search(env, params_from_dict(env, params))
     search.warm_up()
-    res = select_alpha(search, stale_q(env), grid=options.grid, iterations=options.iterations,
+    res = select_alpha(search, stale_q(env, checkpoint=checkpoint), grid=options.grid, iterations=options.iterations,
                        episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
                        seed=seed)
     out.put((version, res.to_dict()))
@@ -75,7 +79,7 @@ class AgentDaemon:
 
     def __init__(self, env: str, run: str, session: Any, *, budget_ms: float = 20.0, period_ms: float | None = None,
                  alpha: float = 0.5, sweep: SweepOptions | None = SweepOptions(), seed: int = 0,
-                 recover_timeout_s: float = 1.0) -> None:
+                 recover_timeout_s: float = 1.0, checkpoint: str | None = None) -> None:
         if env not in ("cartpole", "frozenlake", "cliffwalking"):
             raise StartupError(f"env: the daemon plans cartpole, frozenlake and cliffwalking; {env} needs the "
                                "world's Box2D snapshot, which is not carried on the wire")
@@ -90,7 +94,8 @@ class AgentDaemon:
         sys.setswitchinterval(0.0005)
         self.env, self.run, self.seed = env, run, seed
         self.budget = Budget(ms=budget_ms)
-        self.q = stale_q(env)
+        self.checkpoint = checkpoint
+        self.q = stale_q(env, checkpoint=checkpoint)  # CheckpointError for a missing / corrupt / wrong file
         self.alpha = float(alpha)
         self.sweep_options = sweep
         self.core = NodeCore("agent", run, session)
@@ -177,7 +182,7 @@ class AgentDaemon:
         self._stop_sweep()
         self._sweep = self._ctx.Process(target=_sweep_worker, daemon=True, args=(
             self.env, self.params.to_dict(), self.sweep_options, self.seed + self.version, self.version,
-            self._results))
+            self._results, self.checkpoint))
         self._sweep_started = time.perf_counter()
         self._sweep.start()
 

@@ -69,6 +69,7 @@ def add_node_parsers(sub: Any) -> None:
     ag.add_argument("--period-ms", type=float, help="the simulator's period; the budget must be below it")
     ag.add_argument("--alpha", type=float, default=0.5, help="α until the first sweep ends")
     ag.add_argument("--no-sweep", action="store_true", help="keep α fixed on changes")
+    ag.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one for the env)")
     ag.add_argument("--seed", type=int, default=0)
     add_zenoh_args(ag)
 
@@ -139,6 +140,13 @@ def run_node(args: argparse.Namespace) -> int:
     except (StartupError, ParamError) as e:
         print(f"pamcts {args.cmd}: error: {e}", file=sys.stderr)
         return 2
+    except ValueError as e:
+        from agent.policies.checkpoints import CheckpointError
+
+        if not isinstance(e, CheckpointError):
+            raise
+        print(f"pamcts {args.cmd}: error: {e}", file=sys.stderr)
+        return 2
 
 
 def _make_node(args: argparse.Namespace, session: Any) -> Any:
@@ -181,6 +189,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         alpha=args.alpha,
         sweep=None if args.no_sweep else SweepOptions(),
         seed=args.seed,
+        checkpoint=args.checkpoint,
     )
 
 

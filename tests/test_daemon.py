@@ -268,3 +268,45 @@ def test_demo_end_to_end(topology: str) -> None:
     assert r["decisions"] + r["dropped_states"] >= r["states"] - terminal - 2
     left = subprocess.run(["pgrep", "-f", f"agent.cli .*--run e2e{topology}"], capture_output=True, text=True)
     assert left.stdout.strip() == "", "orphan node processes"
+
+
+def test_bad_checkpoints_and_unreachable_router_exit_2(tmp_path) -> None:
+    garbage = tmp_path / "bad.pt"
+    garbage.write_bytes(b"not a checkpoint")
+    (tmp_path / "bad.json").write_text("{}")
+    for ckpt, needle in ((str(tmp_path / "missing.pt"), "not found"), (str(garbage), "bad"),
+                         ("checkpoints/dqn_cartpole.pt", "cartpole")):
+        p = _cli("agent", "--env", "frozenlake", "--run", "x", "--checkpoint", ckpt)
+        assert p.returncode == 2 and needle in p.stderr, p.stderr
+    p = _cli("agent", "--env", "frozenlake", "--run", "x", "--mode", "client", "--connect",
+             f"tcp/127.0.0.1:{free_port()}")
+    assert p.returncode == 2 and "connect" in p.stderr
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_nodes_exit_0_within_a_second_of_a_signal(sig: str) -> None:
+    import signal
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    procs = [subprocess.Popen([sys.executable, "-m", "agent.cli", "simulator", "--env", "frozenlake", "--run", "sg",
+                               "--listen", ep], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)]
+    time.sleep(1.0)
+    for node in ("detector", "agent"):
+        procs.append(subprocess.Popen([sys.executable, "-m", "agent.cli", node, "--env", "frozenlake", "--run", "sg",
+                                       "--connect", ep], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    watcher = open_session(zenoh_config("peer", [ep], None))
+    try:
+        assert wait_for(lambda: any(r.ok is not None for r in watcher.liveliness().get(
+            keys.alive("sg", "agent"), timeout=0.5)), 60), "agent never came up"
+        watcher.put(keys.change("sg"), encode(ChangeCommand(run="sg", env="frozenlake", set={"p": "0.5"}, seq=1)))
+        time.sleep(1.0)  # the agent's α sweep process is running now
+    finally:
+        watcher.close()
+    for p in procs:
+        t0 = time.monotonic()
+        p.send_signal(getattr(signal, sig))
+        rc = p.wait(10)
+        assert rc == 0, p.stderr.read()[-1000:]
+        assert time.monotonic() - t0 < 1.5
+    left = subprocess.run(["pgrep", "-f", "agent.cli .*--run sg"], capture_output=True, text=True)
+    assert left.stdout.strip() == ""
