@@ -104,9 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--json", action="store_true")
 
+    from agent.experiments.train import add_train_parser
     from agent.nodes_cli import add_node_parsers
 
     add_node_parsers(sub)
+    add_train_parser(sub)
 
     sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
@@ -159,6 +161,10 @@ def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.cmd == "train":
+        from agent.experiments.train import run_train
+
+        return run_train(args)
     if args.cmd in ("simulator", "detector", "agent", "inject", "router", "watch"):
         from agent.nodes_cli import run_node
 

@@ -113,6 +113,7 @@ class AgentDaemon:
         self.core.subscribe(keys.estimate(run), ParamEstimate, self._on_estimate)
         self._recover(recover_timeout_s)
         self._status()
+        self.core.watch_peers()
         self.core.ready()
 
     def _planner(self, params: Any) -> Planner:

@@ -51,7 +51,31 @@ class DetectorNode:
             noisy_estimate(env, default_params(env), self.sigma, self.rng)  # validate σ keys now
             self.core.subscribe(keys.true_params(run), TrueParams, self._enqueue)
         self._latest_q = session.declare_queryable(keys.estimate(run), self._answer_latest)
+        if mode == "noise":
+            self._recover()
+        self.core.watch_peers()
         self.core.ready()
+
+    def _recover(self) -> None:
+        """A (re)started detector asks the simulator for the true params in force and estimates them."""
+        from schemas.messages import NodeStatus
+        from schemas.wire import WireError, decode
+
+        try:
+            replies = list(self.core.session.get(keys.status(self.run, "simulator"), timeout=1.0))
+        except Exception:
+            return
+        for r in replies:
+            if r.ok is None:
+                continue
+            try:
+                st = decode(NodeStatus, r.ok.payload.to_bytes())
+            except WireError:
+                continue
+            if st.params is not None:
+                self._enqueue(TrueParams(run=self.run, env=self.env, params=st.params, version=st.params_version,
+                                         wall_time=time.time()))
+            return
 
     def _enqueue(self, msg: Any) -> None:
         with self.cv:
@@ -67,7 +91,9 @@ class DetectorNode:
             query.reply(keys.estimate(self.run), encode(est), encoding=CONTENT_TYPE)
 
     def _publish(self, params: Any, sigma: dict[str, float], source: str) -> None:
-        self.seq += 1
+        # Sequence numbers are wall-clock milliseconds (strictly increasing), so a restarted detector
+        # still numbers above what the agent has seen.
+        self.seq = max(self.seq + 1, int(time.time() * 1000))
         est = ParamEstimate(run=self.run, env=self.env, params=params.to_dict(), sigma=sigma, source=source,
                             seq=self.seq, wall_time=time.time())
         self.latest = est

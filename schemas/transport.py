@@ -126,6 +126,24 @@ class NodeCore:
         if self.token is None:
             self.token = self.session.liveliness().declare_token(keys.alive(self.run, self.node))
 
+    def watch_peers(self, on_change: Callable[[str, bool], None] | None = None) -> None:
+        """Log (and report to ``on_change(node, alive)``) when another node of the run appears or dies."""
+
+        def callback(sample: Any) -> None:
+            node = str(sample.key_expr).rsplit("/", 1)[-1]
+            if node == self.node:
+                return
+            alive = str(sample.kind).endswith("PUT")
+            log.warning("%s: %s %s", self.node, node, "is up" if alive else "is gone")
+            with self.lock:
+                self.peers[node] = alive
+            if on_change is not None:
+                on_change(node, alive)
+
+        self.peers: dict[str, bool] = {}
+        self._subs.append(self.session.liveliness().declare_subscriber(f"pamcts/{self.run}/alive/*", callback,
+                                                                        history=True))
+
     def status(self) -> NodeStatus:
         with self.lock:
             return NodeStatus(run=self.run, node=self.node, received=self.received, rejected=dict(self.rejected),

@@ -76,6 +76,7 @@ class SimulatorNode:
         self.core.subscribe(keys.decision(run), Decision, self._on_decision)
         self.core.subscribe(keys.change(run), ChangeCommand, self._on_change)
         self._update_status()
+        self.core.watch_peers()
         self.core.ready()
 
     # -- Zenoh callbacks: validate, hand over, return -------------------------------------------

@@ -103,13 +103,14 @@ def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo) -> None:
         topo.start(n)
     assert wait_for(lambda: sim.applied >= 10), "decisions do not flow"
     watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.8"}, seq=1)))
-    assert wait_for(lambda: agent.version == 1), "the agent never got the new estimate"
+    assert wait_for(lambda: agent.version > 0), "the agent never got the new estimate"
     assert abs(agent.params.p - 0.8) < 0.2 and sim.params.p == 0.8
+    assert agent.version == det.seq  # the model version is the estimate's sequence number
     assert wait_for(lambda: bool(alphas), 60), "no AlphaSelected"
-    assert alphas[0].params_version == 1 and alphas[0].alpha in (0.0, 0.5, 1.0)
+    assert alphas[0].params_version == agent.version and alphas[0].alpha in (0.0, 0.5, 1.0)
     assert wait_for(lambda: agent.alpha == alphas[0].alpha)
     st = status(watcher, run, "agent")
-    assert st.params_version == 1 and st.decisions > 0
+    assert st.params_version == agent.version and st.decisions > 0
     assert status(watcher, run, "simulator").params_version == 1
 
 
@@ -158,7 +159,7 @@ def test_restarted_agent_recovers_the_estimate(topo) -> None:
     assert wait_for(lambda: det.latest is not None)
     replies = [r for r in pub.get(keys.estimate(run), timeout=1.0) if r.ok is not None]
     est = decode(ParamEstimate, replies[0].ok.payload.to_bytes())
-    assert est.params["gravity"] == 20.0 and est.seq == 1
+    assert est.params["gravity"] == 20.0 and est.seq == det.seq > 0
     assert det.core.rejected["wrong-env"] == 1
     # an agent (re)started now asks for the latest estimate and plans on it before any new change
     agent = AgentDaemon("cliffwalking", run, topo.session(), budget_ms=5, sweep=None)
@@ -171,7 +172,7 @@ def test_restarted_agent_recovers_the_estimate(topo) -> None:
     assert wait_for(lambda: lake.latest is not None)
     fresh = AgentDaemon("frozenlake", "rec2", topo.session(), budget_ms=5, sweep=None)
     topo.start(fresh)
-    assert wait_for(lambda: fresh.version == 1) and fresh.params.p == 0.5
+    assert wait_for(lambda: fresh.version == lake.seq) and fresh.params.p == 0.5
 
 
 def test_estimate_mode_detects_a_gravity_change_from_transitions(topo) -> None:
@@ -185,7 +186,7 @@ def test_estimate_mode_detects_a_gravity_change_from_transitions(topo) -> None:
     assert wait_for(lambda: sim.applied >= 20)
     assert det.seq == 0  # no change, no announcement
     watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="cartpole", set={"gravity": "20"}, seq=1)))
-    assert wait_for(lambda: agent.version == 1), "no transition estimate reached the agent"
+    assert wait_for(lambda: agent.version > 0), "no transition estimate reached the agent"
     assert abs(agent.params.gravity - 20.0) < 1e-6 and det.latest.source == "transition-estimate"
 
 

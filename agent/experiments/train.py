@@ -37,7 +37,8 @@ def train_dqn(
     """Train, evaluate over ``eval_episodes`` greedy episodes and save; returns the sidecar (plus ``paths``).
 
     ``steps`` (default: the environment's configured budget) caps environment steps; ``out`` is the
-    checkpoint path without suffix (default: :func:`~agent.policies.checkpoints.default_checkpoint`).
+    checkpoint path without suffix (default: ``runs/dqn_ENV``; pass ``checkpoints/dqn_ENV`` to replace
+    the shipped one).
     """
     from agent.policies import dqn
     from agent.policies.checkpoints import default_checkpoint, load_checkpoint, save_checkpoint
@@ -45,7 +46,8 @@ def train_dqn(
     if eval_episodes < 1:
         raise ParamError("eval_episodes", f"{eval_episodes!r} is outside the accepted range [1, inf)")
     cfg = dqn.default_config(env) if steps is None else dqn.default_config(env, steps=int(steps))
-    out = Path(out) if out is not None else default_checkpoint(env, "dqn")
+    # Default: runs/dqn_ENV in the working directory — never silently overwrite a shipped checkpoint.
+    out = Path(out) if out is not None else Path("runs") / default_checkpoint(env, "dqn").stem
     bar = _Bar(progress, cfg.steps, env)
     try:
         result = dqn.train(cfg, seed, progress=bar.update)
@@ -127,7 +129,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     dq.add_argument("--env", required=True, choices=ENVS)
     dq.add_argument("--steps", type=int, help="environment steps (default: the env's configured budget)")
     dq.add_argument("--seed", type=int, default=0)
-    dq.add_argument("--out", help="checkpoint path without suffix (default: the shipped checkpoints/dqn_ENV)")
+    dq.add_argument("--out", help="checkpoint path without suffix (default: runs/dqn_ENV; checkpoints/dqn_ENV replaces the shipped one)")
     dq.add_argument("--eval-episodes", type=int, default=30, help="greedy evaluation episodes (default 30)")
     dq.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return tr

@@ -437,15 +437,23 @@ class TrainConfig:
 
 
 def default_train_config(env: str, iterations: int | None = None) -> TrainConfig:
+    """Per-environment self-play settings (the shipped checkpoints were trained with these).
+
+    Tabular: no weight decay (with it the 5-layer ReLU net on one-hot inputs collapsed to a constant on
+    some seeds), a small replay buffer (stale targets from early failing episodes biased values down),
+    5-step targets bootstrapped with the search value, and exploring starts (half of the episodes start
+    from a random cell) so that the sparse goal reward is found at all.
+    """
     if env == "cartpole":
         cfg = TrainConfig(iterations=20, episodes_per_iter=2, simulations=50, max_episode_steps=500,
                           temperature_moves=20, grad_steps_per_iter=150, dirichlet_alpha=1.0)
     elif env == "frozenlake":
         cfg = TrainConfig(iterations=10, episodes_per_iter=8, simulations=25, temperature_moves=3,
-                          grad_steps_per_iter=100)
+                          grad_steps_per_iter=100, weight_decay=0.0, buffer_size=3000, td_steps=5)
     elif env == "cliffwalking":
-        cfg = TrainConfig(iterations=20, episodes_per_iter=8, simulations=50, temperature_moves=5,
-                          grad_steps_per_iter=100, exploring_starts=0.5)
+        cfg = TrainConfig(iterations=60, episodes_per_iter=8, simulations=100, temperature_moves=5,
+                          grad_steps_per_iter=100, exploring_starts=0.5, weight_decay=0.0, buffer_size=3000,
+                          td_steps=5)
     else:
         raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(AZ_ENVS)}")
     if iterations is not None:

@@ -521,7 +521,6 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
     decay_steps = max(1, int(cfg.eps_fraction * cfg.steps))
     t0 = time.perf_counter()
     step = 0
-    last_eval = None
 
     def report(eval_now: dict | None = None) -> None:
         if progress is not None:
