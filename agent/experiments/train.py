@@ -129,7 +129,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     dq.add_argument("--env", required=True, choices=ENVS)
     dq.add_argument("--steps", type=int, help="environment steps (default: the env's configured budget)")
     dq.add_argument("--seed", type=int, default=0)
-    dq.add_argument("--out", help="path without suffix (default runs/dqn_ENV; checkpoints/dqn_ENV replaces the shipped one)")
+    dq.add_argument("--out", help="path without suffix (default runs/dqn_ENV; checkpoints/dqn_ENV: the shipped one)")
     dq.add_argument("--eval-episodes", type=int, default=30, help="greedy evaluation episodes (default 30)")
     dq.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return tr
