@@ -1,0 +1,20 @@
+"""kill -9 of each node during a run, then a restart: the system resumes by itself."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+
+from restarts import measure  # noqa: E402
+
+
+def test_each_node_killed_and_restarted_resumes() -> None:
+    r = measure("frozenlake", run="restart-test")
+    assert r["agent"]["kill_to_liveliness_delete_s"] is not None  # the others notice through liveliness
+    assert r["agent"]["recovered_estimate"], r  # the change injected while it was down is in force
+    assert r["agent"]["params"]["slip"][0] == 0.8
+    assert r["agent"]["ready_to_first_decision_s"] is not None and r["agent"]["ready_to_first_decision_s"] < 5
+    assert r["detector"]["ready_to_agent_updated_s"] is not None
+    assert r["simulator"]["new_episode"] and r["simulator"]["ready_to_first_decision_s"] < 5
