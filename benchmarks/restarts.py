@@ -127,7 +127,8 @@ def measure(env: str = "frozenlake", run: str = "restart") -> dict[str, Any]:
         first = wait(lambda: any(t > (up or 0) for t, _ in r.decisions[n_before:]), 30)
         new_ep = [s for t, s in r.states if t > t_kill]
         out["simulator"] = {"ready_to_first_decision_s": round(first - up, 3) if first and up else None,
-                            "new_episode": bool(new_ep) and new_ep[0].episode == 0 and new_ep[0].step == 0}
+                            "new_episode": bool(new_ep) and new_ep[0].episode == 0,
+                            "first_state_seen": [new_ep[0].episode, new_ep[0].step] if new_ep else None}
     finally:
         w.close()
         r.stop_all()
