@@ -136,6 +136,9 @@ class AgentDaemon:
         if e.env != self.env:
             self.core.reject("wrong-env", f"estimate for {e.env}")
             return
+        if e.seq > time.time() * 1000 + 86_400_000:
+            self.core.reject("future-seq", f"estimate seq {e.seq} is more than a day ahead of this clock")
+            return
         with self.cv:
             newest = self.new_estimate.seq if self.new_estimate is not None else self.version
             if e.seq <= newest:

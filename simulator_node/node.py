@@ -24,6 +24,10 @@ from schemas.transport import NodeCore
 from simulator_node.worlds import make_world
 
 
+#: Sequence numbers are wall-clock milliseconds at most; one more than a day ahead is hostile or broken.
+FUTURE_MS = 86_400_000
+
+
 def observation(env: str, world: Any) -> list[float]:
     """What goes on the wire: the full planning state (float64) where the agent can plan from it."""
     if env == "cartpole":
@@ -96,6 +100,9 @@ class SimulatorNode:
     def _on_change(self, c: ChangeCommand) -> None:
         if c.env != self.env:
             self.core.reject("wrong-env", f"change for {c.env}, this world is {self.env}")
+            return
+        if c.seq > time.time() * 1000 + FUTURE_MS:
+            self.core.reject("future-seq", f"change seq {c.seq} is more than a day ahead of this clock")
             return
         with self.cv:
             if c.seq <= self.last_change_seq:

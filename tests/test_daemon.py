@@ -143,6 +143,44 @@ def test_bad_messages_are_counted_and_the_agent_keeps_deciding(topo) -> None:
     assert wait_for(lambda: sim.applied > before + 5), "the agent stopped deciding"
 
 
+def test_hostile_decisions_and_changes_change_nothing(topo) -> None:
+    from schemas.messages import Decision
+
+    run = "hostile1"
+    sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", lockstep_timeout_s=0.2)
+    det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.0})
+    attacker = topo.session()
+    for n in (sim, det):
+        topo.start(n)
+    assert wait_for(lambda: sim.misses >= 2)  # nobody decides: lock-step falls back after its timeout
+
+    def decision(**kw) -> bytes:
+        base = dict(run=run, episode=sim.episode, step=sim.world.t, action=1, alpha=0.5, g_values=[None] * 4,
+                    iterations=1, decision_ms=1.0, deadline_met=True, params_version=0)
+        base.update(kw)
+        return encode(Decision(**base))
+
+    attacker.put(keys.decision(run), decision(step=10**6))  # a step that does not exist
+    attacker.put(keys.decision(run), decision(episode=10**6))
+    attacker.put(keys.decision(run), decision(action=7))  # FrozenLake has 4 actions
+    attacker.put(keys.decision(run), b"\x00\x01")
+    change = ChangeCommand(run=run, env="frozenlake", set={"p": "0.5"}, seq=10)
+    attacker.put(keys.change(run), encode(change))
+    assert wait_for(lambda: sim.version == 1)
+    attacker.put(keys.change(run), encode(change))  # duplicate
+    attacker.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.9"}, seq=5)))
+    attacker.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.9"}, seq=10**15)))
+    attacker.put(keys.change(run), encode(ChangeCommand(run=run, env="cartpole", set={"gravity": "1"}, seq=11)))
+    attacker.put(keys.true_params(run), b"garbage")
+    want = {"unknown-step": 1, "stale-decision": 1, "bad-action": 1, "decode": 1, "old-seq": 2, "future-seq": 1,
+            "wrong-env": 1}
+    assert wait_for(lambda: all(sim.core.rejected.get(k, 0) >= v for k, v in want.items())), sim.core.rejected
+    assert sim.version == 1 and sim.params.p == 0.5  # only the one good change was applied
+    assert wait_for(lambda: det.core.rejected.get("decode", 0) >= 1)
+    before = sim.misses
+    assert wait_for(lambda: sim.misses > before + 2)  # and the world keeps running
+
+
 def test_restarted_agent_recovers_the_estimate(topo) -> None:
     run = "rec1"
     det_session = topo.session(listen=True)

@@ -103,6 +103,7 @@ def train_alphazero(env: str, iterations: int | None = None, seed: int = 0, out:
             raise ParamError("simulations", f"{simulations!r} is outside the accepted range [1, 100000]")
         tcfg = az.TrainConfig(**{**asdict(tcfg), "simulations": int(simulations)})
     out = Path(out) if out is not None else az.default_checkpoint(env)
+    search_cfg = az.AlphaZeroConfig(c_puct=tcfg.c_puct, normalize=tcfg.normalize)  # evaluation: no root noise
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     params = default_params(env)
@@ -113,7 +114,8 @@ def train_alphazero(env: str, iterations: int | None = None, seed: int = 0, out:
         net, log = az.train(env, model, tcfg, seed, on_iteration=bar.train_update)
         train_wall = time.perf_counter() - t0
         bar.start_eval()
-        ev = evaluate_alphazero(env, net, eval_iterations, eval_episodes, EVAL_SEED, progress=bar.eval_update)
+        ev = evaluate_alphazero(env, net, eval_iterations, eval_episodes, EVAL_SEED, config=search_cfg,
+                                progress=bar.eval_update)
     finally:
         bar.close()
         torch.set_num_threads(threads)
@@ -124,7 +126,7 @@ def train_alphazero(env: str, iterations: int | None = None, seed: int = 0, out:
         "seed": int(seed),
         "train_wall_s": train_wall,
         "train_config": asdict(tcfg),
-        "search_config": asdict(az.AlphaZeroConfig(c_puct=tcfg.c_puct)),
+        "search_config": asdict(search_cfg),
         "history": log["iterations"],
         "eval": ev,
         "torch_threads": 1,

@@ -707,9 +707,15 @@ def load_planner(env: str, params: Any = None, path: str | Path | None = None,
     where transitions come from the up-to-date model."""
     from agent.models import default_params, make_model
 
-    net, _ = load_checkpoint(path, env=env)
+    net, meta = load_checkpoint(path, env=env)
     model = make_model(env, params if params is not None else default_params(env))
-    return make_planner(model, net, config)
+    return make_planner(model, net, config or search_config_of(meta))
+
+
+def search_config_of(meta: dict) -> AlphaZeroConfig:
+    """The evaluation search settings a sidecar records (``search_config``; defaults where absent)."""
+    known = AlphaZeroConfig.__dataclass_fields__
+    return AlphaZeroConfig(**{k: v for k, v in (meta.get("search_config") or {}).items() if k in known})
 
 
 __all__ = [
@@ -731,6 +737,7 @@ __all__ = [
     "make_planner",
     "load_planner",
     "save_checkpoint",
+    "search_config_of",
     "self_play_episode",
     "train",
 ]
