@@ -23,7 +23,6 @@ from schemas.messages import ChangeCommand, Decision, State, TrueParams
 from schemas.transport import NodeCore
 from simulator_node.worlds import make_world
 
-
 #: Sequence numbers are wall-clock milliseconds at most; one more than a day ahead is hostile or broken.
 FUTURE_MS = 86_400_000
 

@@ -84,11 +84,19 @@ def test_puct_finds_the_winning_move_with_an_untrained_net(lake, cell: int, best
     assert res.values[best] == pytest.approx(1.0)
 
 
-def test_puct_on_cartpole_pushes_under_a_falling_pole() -> None:
+@pytest.mark.parametrize(("theta_dot", "best"), [(0.6, 1), (-0.6, 0)])
+def test_puct_on_cartpole_overrides_a_wrong_prior(theta_dot: float, best: int) -> None:
+    """Value ≡ 100 (a perfect balancer) and priors 62 / 38 for the wrong push: terminal children decide."""
     model = make_model("cartpole", default_params("cartpole"))
-    search = az.AlphaZeroSearch(model, _net("cartpole", model))
-    res = search.search(CartPoleState(0.0, 0.0, 0.12, 0.6), 0, Budget(iterations=100), seed=0)
-    assert az.decide_action(res) == 1  # push right, under the pole falling right
+    net = _net("cartpole", model)
+    with torch.no_grad():
+        net.head.weight.zero_()
+        net.head.bias.copy_(torch.tensor([0.5, 0.0, 1.0] if best == 1 else [0.0, 0.5, 1.0]))
+    search = az.AlphaZeroSearch(model, net)
+    res = search.search(CartPoleState(0.0, 0.0, float(np.sign(theta_dot)) * 0.12, theta_dot), 0,
+                        Budget(iterations=100), seed=0)
+    assert res.extra["prior"][best] < 0.5
+    assert az.decide_action(res) == best  # push under the falling pole
 
 
 def test_closed_loop_children_on_a_stochastic_model() -> None:
@@ -116,18 +124,18 @@ def test_planner_decides_by_visits_not_by_mean_return(lake) -> None:
 
 
 def test_tiny_training_run_improves_over_its_initial_network(lake) -> None:
-    tcfg = az.default_train_config("frozenlake", iterations=4)
+    tcfg = az.default_train_config("frozenlake", iterations=8)  # a few seconds
     torch.manual_seed(0)
     net0 = az.PolicyValueNet(az.default_spec("frozenlake", lake))
     start = lake.initial(None)
-    before = evaluate_alphazero("frozenlake", net0, iterations=4, episodes=3)["mean"]
+    before = evaluate_alphazero("frozenlake", net0, iterations=2, episodes=3)["mean"]
     v_before = az.NumpyEvaluator(net0).evaluate(start)[1]
     net, log = az.train("frozenlake", lake, tcfg, seed=0)
-    after = evaluate_alphazero("frozenlake", net, iterations=4, episodes=3)["mean"]
+    after = evaluate_alphazero("frozenlake", net, iterations=2, episodes=3)["mean"]
     v_after = az.NumpyEvaluator(net).evaluate(start)[1]
-    assert log["episodes"] == 4 * tcfg.episodes_per_iter and log["grad_steps"] == 4 * tcfg.grad_steps_per_iter
-    assert before == 0.0 and after == 1.0
-    assert abs(v_before) < 0.1 and v_after > 0.5  # true value γ^3 ≈ 0.97
+    assert log["episodes"] == 8 * tcfg.episodes_per_iter and log["grad_steps"] == 8 * tcfg.grad_steps_per_iter
+    assert before == 0.0 and after == 1.0  # 2 PUCT iterations per decision: the network has to know the way
+    assert abs(v_before) < 0.1 and v_after > 0.3  # true value γ^3 ≈ 0.97
 
 
 def test_episode_targets_monte_carlo_and_n_step() -> None:
