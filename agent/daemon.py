@@ -141,6 +141,8 @@ class AgentDaemon:
             return
         with self.cv:
             newest = self.new_estimate.seq if self.new_estimate is not None else self.version
+            if e.seq == newest and (self.new_estimate is None or self.new_estimate == e):
+                return  # the same estimate again (start-up query and publication overlap): idempotent
             if e.seq <= newest:
                 self.core.reject("old-seq", f"estimate seq {e.seq} ≤ {newest}")
                 return

@@ -39,6 +39,7 @@ class DetectorNode:
         self.inbox: list[Any] = []
         self.seq = 0
         self.true_version = -1
+        self.true_params: dict | None = None
         self.latest: ParamEstimate | None = None
         self.estimator = None
         if mode == "estimate":
@@ -106,11 +107,14 @@ class DetectorNode:
             if msg.env != self.env:
                 self.core.reject("wrong-env", f"params of {msg.env}")
                 return
+            if msg.version == self.true_version and msg.params == self.true_params:
+                return  # the same params again (start-up query and publication overlap): idempotent
             if msg.version <= self.true_version:
                 self.core.reject("old-seq", f"true params version {msg.version} ≤ {self.true_version}")
                 return
             first = self.true_version < 0
             self.true_version = msg.version
+            self.true_params = msg.params
             true = params_from_dict(self.env, msg.params)
             if first and msg.version == 0 and true == default_params(self.env):
                 return  # the stationary start is not a change
