@@ -108,7 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     from agent.nodes_cli import add_node_parsers
 
     add_node_parsers(sub)
-    add_train_parser(sub)
+    from agent.experiments.train_alphazero import add_train_parser as add_az_parser
+
+    add_az_parser(add_train_parser(sub))
 
     sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
@@ -162,9 +164,12 @@ def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.cmd == "train":
-        from agent.experiments.train import run_train
+        if args.kind == "alphazero":
+            from agent.experiments.train_alphazero import run_train as run_az
+        else:
+            from agent.experiments.train import run_train as run_az
 
-        return run_train(args)
+        return run_az(args)
     if args.cmd in ("simulator", "detector", "agent", "inject", "router", "watch"):
         from agent.nodes_cli import run_node
 

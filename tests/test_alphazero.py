@@ -40,16 +40,20 @@ def test_network_shape_and_numpy_inference_match_torch() -> None:
         assert net.layers[-1] == model.n_actions + 1
         ev = az.NumpyEvaluator(net)
         rng = np.random.default_rng(1)
-        states = ([CartPoleState(*rng.uniform(-0.1, 0.1, 4)) for _ in range(3)] if env == "cartpole"
-                  else [TabularState(c, 0) for c in (0, 3, 5)])
+        states = (
+            [CartPoleState(*rng.uniform(-0.1, 0.1, 4)) for _ in range(3)]
+            if env == "cartpole"
+            else [TabularState(c, 0) for c in (0, 3, 5)]
+        )
         for s in states:
             prior, value = ev.evaluate(s)
             with torch.no_grad():
                 logits, v = net(torch.from_numpy(az.encode(net.spec, s))[None])
             np.testing.assert_allclose(prior, torch.softmax(logits, -1)[0].numpy(), rtol=1e-4, atol=1e-6)
             assert value == pytest.approx(float(v[0]) * net.spec.value_scale, rel=1e-4, abs=1e-5)
-    assert az.default_spec("cartpole", make_model("cartpole", default_params("cartpole"))).value_scale == \
-        pytest.approx(100.0)
+    assert az.default_spec("cartpole", make_model("cartpole", default_params("cartpole"))).value_scale == pytest.approx(
+        100.0
+    )
 
 
 def test_puct_respects_its_iteration_budget_and_is_seeded(lake) -> None:
@@ -93,8 +97,9 @@ def test_puct_on_cartpole_overrides_a_wrong_prior(theta_dot: float, best: int) -
         net.head.weight.zero_()
         net.head.bias.copy_(torch.tensor([0.5, 0.0, 1.0] if best == 1 else [0.0, 0.5, 1.0]))
     search = az.AlphaZeroSearch(model, net)
-    res = search.search(CartPoleState(0.0, 0.0, float(np.sign(theta_dot)) * 0.12, theta_dot), 0,
-                        Budget(iterations=100), seed=0)
+    res = search.search(
+        CartPoleState(0.0, 0.0, float(np.sign(theta_dot)) * 0.12, theta_dot), 0, Budget(iterations=100), seed=0
+    )
     assert res.extra["prior"][best] < 0.5
     assert az.decide_action(res) == best  # push under the falling pole
 
@@ -110,7 +115,9 @@ def test_closed_loop_children_on_a_stochastic_model() -> None:
 def test_decision_rule_is_most_visited() -> None:
     res = SearchResult(np.array([5, 9, 9, 1]), np.array([0.9, 0.2, 0.3, 1.0]), 24, 0.0)
     assert az.decide_action(res) == 2  # most visited, the tie broken by the higher mean return
-    empty = SearchResult(np.zeros(4, np.int64), np.full(4, np.nan), 0, 0.0, extra={"prior": np.array([.1, .2, .6, .1])})
+    empty = SearchResult(
+        np.zeros(4, np.int64), np.full(4, np.nan), 0, 0.0, extra={"prior": np.array([0.1, 0.2, 0.6, 0.1])}
+    )
     assert az.decide_action(empty) == 2  # no search: the highest prior
 
 
@@ -143,8 +150,9 @@ def test_episode_targets_monte_carlo_and_n_step() -> None:
     np.testing.assert_allclose(az.episode_targets(ep, 0.9, 1.0), [0.81, 0.9, 1.0], rtol=1e-6)
     np.testing.assert_allclose(az.episode_targets(ep, 0.9, 1.0, td_steps=1), [0.54, 0.63, 1.0], rtol=1e-6)
     cut = az.Episode(rewards=[1.0, 1.0], bootstrap=50.0)
-    np.testing.assert_allclose(az.episode_targets(cut, 0.9, 100.0), [(1 + 0.9 + 0.81 * 50) / 100, (1 + 45) / 100],
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        az.episode_targets(cut, 0.9, 100.0), [(1 + 0.9 + 0.81 * 50) / 100, (1 + 45) / 100], rtol=1e-6
+    )
 
 
 def test_checkpoint_round_trip_and_errors(tmp_path, lake) -> None:
@@ -156,8 +164,19 @@ def test_checkpoint_round_trip_and_errors(tmp_path, lake) -> None:
     for k, v in net.state_dict().items():
         torch.testing.assert_close(net2.state_dict()[k], v)
     assert net2.spec == net.spec
-    for key in ("env", "params", "gamma", "layers", "encoding", "steps", "seed", "train_wall_s", "eval", "value_scale",
-                "sha256"):
+    for key in (
+        "env",
+        "params",
+        "gamma",
+        "layers",
+        "encoding",
+        "steps",
+        "seed",
+        "train_wall_s",
+        "eval",
+        "value_scale",
+        "sha256",
+    ):
         assert key in meta2
     assert meta2["kind"] == "alphazero" and meta2["gamma"] == pytest.approx(0.99)
     assert torch.load(pt, weights_only=True).keys() == net.state_dict().keys()
@@ -203,8 +222,23 @@ def test_cli_trains_evaluates_and_saves(tmp_path, capsys) -> None:
     train = ap.add_subparsers(dest="cmd").add_parser("train")
     add_train_parser(train)  # the train parser itself (its kinds are created)
     out = tmp_path / "az_lake"
-    args = ap.parse_args(["train", "alphazero", "--env", "frozenlake", "--iterations", "2", "--out", str(out),
-                          "--eval-episodes", "2", "--eval-iterations", "20", "--no-progress"])
+    args = ap.parse_args(
+        [
+            "train",
+            "alphazero",
+            "--env",
+            "frozenlake",
+            "--iterations",
+            "2",
+            "--out",
+            str(out),
+            "--eval-episodes",
+            "2",
+            "--eval-iterations",
+            "20",
+            "--no-progress",
+        ]
+    )
     assert run_train(args) == 0
     last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert last["env"] == "frozenlake" and last["eval"]["episodes"] == 2

@@ -112,11 +112,10 @@ def build_planner(spec: EvalSpec) -> Planner:
     alpha = spec.effective_alpha
     if spec.method == "optimal":  # greedy on the exact Q of the true params: no search runs
         q_fn = optimal_q(spec.env, params)
-    elif spec.method == "alphazero":
-        from agent.policies.alphazero import make_alphazero_search
+    elif spec.method == "alphazero":  # the shipped network's priors and values, the up-to-date model
+        from agent.policies.alphazero import load_planner
 
-        search = make_alphazero_search(spec.env, params, spec.checkpoint)
-        q_fn = None
+        return load_planner(spec.env, params, spec.checkpoint)
     else:
         q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint) if alpha > 0 else None
     search.warm_up()

@@ -39,9 +39,16 @@ EVAL_EPISODES = {"cartpole": 10, "frozenlake": 30, "cliffwalking": 30}
 EVAL_ITERATIONS = 100
 
 
-def evaluate_alphazero(env: str, net: Any, iterations: int = EVAL_ITERATIONS, episodes: int = 10,
-                       seed: int = EVAL_SEED, sets: dict[str, str] | None = None, config: Any = None,
-                       progress: Any = None) -> dict[str, Any]:
+def evaluate_alphazero(
+    env: str,
+    net: Any,
+    iterations: int = EVAL_ITERATIONS,
+    episodes: int = 10,
+    seed: int = EVAL_SEED,
+    sets: dict[str, str] | None = None,
+    config: Any = None,
+    progress: Any = None,
+) -> dict[str, Any]:
     """Play ``episodes`` episodes in the world of ``env`` (params from ``sets``; default stationary).
 
     Each decision runs ``iterations`` PUCT iterations on the model of those params and takes the
@@ -78,9 +85,17 @@ def evaluate_alphazero(env: str, net: Any, iterations: int = EVAL_ITERATIONS, ep
     }
 
 
-def train_alphazero(env: str, iterations: int | None = None, seed: int = 0, out: str | Path | None = None,
-                    progress: bool = True, *, simulations: int | None = None, eval_episodes: int | None = None,
-                    eval_iterations: int = EVAL_ITERATIONS) -> dict[str, Any]:
+def train_alphazero(
+    env: str,
+    iterations: int | None = None,
+    seed: int = 0,
+    out: str | Path | None = None,
+    progress: bool = True,
+    *,
+    simulations: int | None = None,
+    eval_episodes: int | None = None,
+    eval_iterations: int = EVAL_ITERATIONS,
+) -> dict[str, Any]:
     """Train AlphaZero on ``env``'s stationary params, evaluate and save; returns the sidecar (plus ``paths``).
 
     ``iterations``: self-play + training rounds (default per environment); ``out``: checkpoint path
@@ -114,8 +129,9 @@ def train_alphazero(env: str, iterations: int | None = None, seed: int = 0, out:
         net, log = az.train(env, model, tcfg, seed, on_iteration=bar.train_update)
         train_wall = time.perf_counter() - t0
         bar.start_eval()
-        ev = evaluate_alphazero(env, net, eval_iterations, eval_episodes, EVAL_SEED, config=search_cfg,
-                                progress=bar.eval_update)
+        ev = evaluate_alphazero(
+            env, net, eval_iterations, eval_episodes, EVAL_SEED, config=search_cfg, progress=bar.eval_update
+        )
     finally:
         bar.close()
         torch.set_num_threads(threads)
@@ -148,21 +164,29 @@ class _Bar:
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-        self.p = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                          TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=Console(file=sys.stderr))
+        self.p = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[info]}"),
+            TimeElapsedColumn(),
+            console=Console(file=sys.stderr),
+        )
+        self.env, self.episodes = env, episodes
         self.train_task = self.p.add_task(f"az {env} train", total=iterations, info="")
-        self.eval_task = self.p.add_task(f"az {env} eval", total=episodes, info="", visible=False)
         self.p.start()
 
     def train_update(self, it: int, row: dict) -> None:
         if self.p is not None:
-            self.p.update(self.train_task, completed=it + 1,
-                          info=f"return {row['mean_return']:.4g} loss π {row['policy_loss']:.3f} "
-                               f"v {row['value_loss']:.4f}")
+            self.p.update(
+                self.train_task,
+                completed=it + 1,
+                info=f"return {row['mean_return']:.4g} loss π {row['policy_loss']:.3f} v {row['value_loss']:.4f}",
+            )
 
     def start_eval(self) -> None:
         if self.p is not None:
-            self.p.update(self.eval_task, visible=True)
+            self.eval_task = self.p.add_task(f"az {self.env} eval", total=self.episodes, info="")
 
     def eval_update(self, res: dict) -> None:
         self.sum += res["return"]
@@ -187,16 +211,24 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         subparsers = acts[0] if acts else subparsers.add_subparsers(dest="kind", required=True)
     from agent.policies.alphazero import AZ_ENVS
 
-    az = subparsers.add_parser("alphazero", help="AlphaZero (PUCT self-play), saved as PATH.pt + PATH.json",
-                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    az = subparsers.add_parser(
+        "alphazero",
+        help="AlphaZero (PUCT self-play), saved as PATH.pt + PATH.json",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     az.add_argument("--env", required=True, choices=AZ_ENVS)
     az.add_argument("--iterations", type=int, help="self-play + training rounds (default: per environment)")
     az.add_argument("--seed", type=int, default=0)
     az.add_argument("--out", help="checkpoint path without suffix (default: the shipped checkpoints/az_ENV)")
     az.add_argument("--simulations", type=int, help="PUCT iterations per self-play decision (default: per env)")
     az.add_argument("--eval-episodes", type=int, help="final evaluation episodes (default: cartpole 10, else 30)")
-    az.add_argument("--eval-iterations", type=int, default=EVAL_ITERATIONS,
-                    help=f"PUCT iterations per decision in the final evaluation (default {EVAL_ITERATIONS})")
+    az.add_argument(
+        "--eval-iterations",
+        type=int,
+        default=EVAL_ITERATIONS,
+        help=f"PUCT iterations per decision in the final evaluation (default {EVAL_ITERATIONS})",
+    )
     az.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     az.set_defaults(run=run_train)
     return az
@@ -209,9 +241,16 @@ def run_train(args: argparse.Namespace) -> int:
     try:
         if args.iterations is not None and args.iterations < 0:
             raise ParamError("iterations", f"{args.iterations!r} is outside the accepted range [0, inf)")
-        res = train_alphazero(args.env, args.iterations, args.seed, args.out, progress=not args.no_progress,
-                              simulations=args.simulations, eval_episodes=args.eval_episodes,
-                              eval_iterations=args.eval_iterations)
+        res = train_alphazero(
+            args.env,
+            args.iterations,
+            args.seed,
+            args.out,
+            progress=not args.no_progress,
+            simulations=args.simulations,
+            eval_episodes=args.eval_episodes,
+            eval_iterations=args.eval_iterations,
+        )
     except (ParamError, CheckpointError) as e:
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2
@@ -219,11 +258,15 @@ def run_train(args: argparse.Namespace) -> int:
     tc = res["train_config"]
     print(f"{'env':>16}: {res['env']}")
     print(f"{'layers':>16}: {res['layers']}")
-    print(f"{'self-play':>16}: {tc['iterations']} rounds x {tc['episodes_per_iter']} episodes, "
-          f"{tc['simulations']} simulations per decision, {res['env_steps']} env steps, {res['steps']} grad steps")
+    print(
+        f"{'self-play':>16}: {tc['iterations']} rounds x {tc['episodes_per_iter']} episodes, "
+        f"{tc['simulations']} simulations per decision, {res['env_steps']} env steps, {res['steps']} grad steps"
+    )
     print(f"{'train wall s':>16}: {res['train_wall_s']:.1f}")
-    print(f"{'eval return':>16}: {ev['mean']:.4g} ± {ev['stderr']:.2g} over {ev['episodes']} episodes "
-          f"({ev['iterations_per_decision']} iterations per decision, most-visited action)")
+    print(
+        f"{'eval return':>16}: {ev['mean']:.4g} ± {ev['stderr']:.2g} over {ev['episodes']} episodes "
+        f"({ev['iterations_per_decision']} iterations per decision, most-visited action)"
+    )
     print(f"{'eval wall s':>16}: {ev['wall_s']:.1f} ({ev['mean_decision_ms']:.2f} ms per decision)")
     print(f"{'checkpoint':>16}: {res['paths']['weights']}")
     slim = {k: v for k, v in res.items() if k != "history"}
@@ -232,5 +275,12 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["EVAL_EPISODES", "EVAL_ITERATIONS", "EVAL_SEED", "add_train_parser", "evaluate_alphazero", "run_train",
-           "train_alphazero"]
+__all__ = [
+    "EVAL_EPISODES",
+    "EVAL_ITERATIONS",
+    "EVAL_SEED",
+    "add_train_parser",
+    "evaluate_alphazero",
+    "run_train",
+    "train_alphazero",
+]

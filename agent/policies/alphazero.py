@@ -76,8 +76,8 @@ class NetSpec:
 def default_spec(env: str, model: Any, hidden: tuple[int, ...] | None = None) -> NetSpec:
     """The network of ``env`` for ``model``: 5 hidden layers (64 wide for CartPole, 32 for tabular)."""
     if env == "cartpole":
-        return NetSpec(env, 4, model.n_actions, hidden or (64,) * 5, CARTPOLE_ENCODING, 1.0 / (1.0 - GAMMA),
-                       CARTPOLE_SCALE)
+        scale = round(1.0 / (1.0 - GAMMA), 9)  # 100 (1/(1-γ) is 99.99999999999991 in floating point)
+        return NetSpec(env, 4, model.n_actions, hidden or (64,) * 5, CARTPOLE_ENCODING, scale, CARTPOLE_SCALE)
     if env in ("frozenlake", "cliffwalking"):
         return NetSpec(env, model.tables.n_cells, model.n_actions, hidden or (32,) * 5, ONEHOT_ENCODING, 1.0)
     raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(AZ_ENVS)}")
@@ -129,7 +129,7 @@ class NumpyEvaluator:
     every cell once; CartPole results are cached per state (bounded).
     """
 
-    CACHE_MAX = 200_000
+    CACHE_MAX = 50_000
 
     def __init__(self, net: PolicyValueNet) -> None:
         self.spec = net.spec
@@ -250,8 +250,7 @@ class AlphaZeroSearch:
     ``prior`` (root priors, after noise), ``root_value`` and ``net_value`` (return units).
     """
 
-    def __init__(self, model: Any, net: PolicyValueNet | NumpyEvaluator, config: AlphaZeroConfig | None = None
-                 ) -> None:
+    def __init__(self, model: Any, net: PolicyValueNet | NumpyEvaluator, config: AlphaZeroConfig | None = None) -> None:
         self.model = model
         self.evaluator = net if isinstance(net, NumpyEvaluator) else NumpyEvaluator(net)
         if self.evaluator.spec.n_actions != model.n_actions:
@@ -364,10 +363,18 @@ class AlphaZeroSearch:
             values = np.where(visits > 0, w / np.maximum(visits, 1), np.nan)
         total = visits.sum()
         policy = visits / total if total > 0 else np.asarray(root_prior)
-        res = SearchResult(visits=visits, values=values, iterations=iters, elapsed_ms=(now() - start) * 1e3,
-                           model_steps=steps, nodes=nodes + 1, max_depth=max_d)
-        res.extra.update(prior=np.asarray(root_prior), policy=policy, root_value=root.vsum / root.n,
-                         net_value=net_value)
+        res = SearchResult(
+            visits=visits,
+            values=values,
+            iterations=iters,
+            elapsed_ms=(now() - start) * 1e3,
+            model_steps=steps,
+            nodes=nodes + 1,
+            max_depth=max_d,
+        )
+        res.extra.update(
+            prior=np.asarray(root_prior), policy=policy, root_value=root.vsum / root.n, net_value=net_value
+        )
         res.extra["action"] = decide_action(res)
         return res
 
@@ -403,8 +410,18 @@ class AlphaZeroPlanner(Planner):
         action = decide_action(res)
         elapsed = (now() - start) * 1e3
         met = budget.ms is None or elapsed <= budget.ms
-        return Decision(action, 0.0, None, res.values, res.visits, res.iterations, elapsed, met,
-                        bool(res.visits.sum() == 0), res.model_steps)
+        return Decision(
+            action,
+            0.0,
+            None,
+            res.values,
+            res.visits,
+            res.iterations,
+            elapsed,
+            met,
+            bool(res.visits.sum() == 0),
+            res.model_steps,
+        )
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -445,15 +462,38 @@ def default_train_config(env: str, iterations: int | None = None) -> TrainConfig
     from a random cell) so that the sparse goal reward is found at all.
     """
     if env == "cartpole":
-        cfg = TrainConfig(iterations=20, episodes_per_iter=2, simulations=50, max_episode_steps=500,
-                          temperature_moves=20, grad_steps_per_iter=150, dirichlet_alpha=1.0)
+        cfg = TrainConfig(
+            iterations=20,
+            episodes_per_iter=2,
+            simulations=50,
+            max_episode_steps=500,
+            temperature_moves=20,
+            grad_steps_per_iter=150,
+            dirichlet_alpha=1.0,
+        )
     elif env == "frozenlake":
-        cfg = TrainConfig(iterations=10, episodes_per_iter=8, simulations=25, temperature_moves=3,
-                          grad_steps_per_iter=100, weight_decay=0.0, buffer_size=3000, td_steps=5)
+        cfg = TrainConfig(
+            iterations=10,
+            episodes_per_iter=8,
+            simulations=25,
+            temperature_moves=3,
+            grad_steps_per_iter=100,
+            weight_decay=0.0,
+            buffer_size=3000,
+            td_steps=5,
+        )
     elif env == "cliffwalking":
-        cfg = TrainConfig(iterations=60, episodes_per_iter=8, simulations=100, temperature_moves=5,
-                          grad_steps_per_iter=100, exploring_starts=0.5, weight_decay=0.0, buffer_size=3000,
-                          td_steps=5)
+        cfg = TrainConfig(
+            iterations=60,
+            episodes_per_iter=8,
+            simulations=100,
+            temperature_moves=5,
+            grad_steps_per_iter=100,
+            exploring_starts=0.5,
+            weight_decay=0.0,
+            buffer_size=3000,
+            td_steps=5,
+        )
     else:
         raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(AZ_ENVS)}")
     if iterations is not None:
@@ -504,8 +544,9 @@ def self_play_episode(model: Any, evaluator: NumpyEvaluator, tcfg: TrainConfig, 
     """One episode on ``model``: PUCT with root noise, sampled moves first, then most-visited moves."""
     rng = np.random.default_rng(_seed(seed, 0))
     explore = tcfg.exploring_starts > 0.0 and rng.random() < tcfg.exploring_starts
-    cfg = AlphaZeroConfig(c_puct=tcfg.c_puct, dirichlet_alpha=tcfg.dirichlet_alpha, noise_frac=tcfg.noise_frac,
-                          normalize=tcfg.normalize)
+    cfg = AlphaZeroConfig(
+        c_puct=tcfg.c_puct, dirichlet_alpha=tcfg.dirichlet_alpha, noise_frac=tcfg.noise_frac, normalize=tcfg.normalize
+    )
     search = AlphaZeroSearch(model, evaluator, cfg)
     cap = min(model.max_steps, tcfg.max_episode_steps or model.max_steps)
     budget = Budget(iterations=tcfg.simulations)
@@ -557,13 +598,18 @@ def episode_targets(ep: Episode, gamma: float, scale: float, td_steps: int | Non
     z = mc.copy()
     disc = gamma ** np.arange(n)
     for i in range(max(0, n_steps - n)):
-        z[i] = float(disc @ rewards[i:i + n]) + gamma**n * ep.search_values[i + n]
+        z[i] = float(disc @ rewards[i : i + n]) + gamma**n * ep.search_values[i + n]
     return (z / scale).astype(np.float32)
 
 
-def train(env: str, model: Any, tcfg: TrainConfig, seed: int,
-          on_iteration: Callable[[int, dict], None] | None = None,
-          net: PolicyValueNet | None = None) -> tuple[PolicyValueNet, dict]:
+def train(
+    env: str,
+    model: Any,
+    tcfg: TrainConfig,
+    seed: int,
+    on_iteration: Callable[[int, dict], None] | None = None,
+    net: PolicyValueNet | None = None,
+) -> tuple[PolicyValueNet, dict]:
     """Self-play training on ``model`` (the stationary one); returns the network and a log."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(_seed(seed, 99))
@@ -605,8 +651,14 @@ def train(env: str, model: Any, tcfg: TrainConfig, seed: int,
         net.eval()
         log["grad_steps"] += tcfg.grad_steps_per_iter
         k = max(1, tcfg.grad_steps_per_iter)
-        row = {"iteration": it, "mean_return": float(np.mean(rets)), "policy_loss": pl / k, "value_loss": vl / k,
-               "buffer": len(zs), "wall_s": time.perf_counter() - t0}
+        row = {
+            "iteration": it,
+            "mean_return": float(np.mean(rets)),
+            "policy_loss": pl / k,
+            "value_loss": vl / k,
+            "buffer": len(zs),
+            "wall_s": time.perf_counter() - t0,
+        }
         log["iterations"].append(row)
         if on_iteration is not None:
             on_iteration(it, row)
@@ -646,8 +698,11 @@ def sidecar_fields(net: PolicyValueNet, params: Any) -> dict:
 
 def _encoding_doc(spec: NetSpec) -> dict:
     if spec.encoding == CARTPOLE_ENCODING:
-        return {"from": "model state", "fields": ["x", "x_dot", "theta", "theta_dot"],
-                "divided_by": list(spec.obs_scale)}
+        return {
+            "from": "model state",
+            "fields": ["x", "x_dot", "theta", "theta_dot"],
+            "divided_by": list(spec.obs_scale),
+        }
     return {"from": "model state", "one_hot_of": "cell", "size": spec.obs_dim}
 
 
@@ -658,15 +713,20 @@ def spec_from_sidecar(meta: dict, path: Any = "") -> NetSpec:
         n_a = int(meta["n_actions"])
         if layers[-1] != n_a + 1:
             raise ValueError(f"last layer {layers[-1]} is not n_actions + 1 = {n_a + 1}")
-        return NetSpec(env=str(meta["env"]), obs_dim=layers[0], n_actions=n_a, hidden=tuple(layers[1:-1]),
-                       encoding=str(meta["encoding"]), value_scale=float(meta["value_scale"]),
-                       obs_scale=tuple(float(v) for v in meta.get("obs_scale") or ()))
+        return NetSpec(
+            env=str(meta["env"]),
+            obs_dim=layers[0],
+            n_actions=n_a,
+            hidden=tuple(layers[1:-1]),
+            encoding=str(meta["encoding"]),
+            value_scale=float(meta["value_scale"]),
+            obs_scale=tuple(float(v) for v in meta.get("obs_scale") or ()),
+        )
     except (KeyError, TypeError, ValueError) as e:
         raise CheckpointError(path, f"sidecar does not describe an AlphaZero network ({e})") from None
 
 
-def save_checkpoint(path: str | Path, net: PolicyValueNet, params: Any, meta: dict | None = None
-                    ) -> tuple[Path, Path]:
+def save_checkpoint(path: str | Path, net: PolicyValueNet, params: Any, meta: dict | None = None) -> tuple[Path, Path]:
     """Write ``<path>.pt`` (state_dict) and ``<path>.json`` (network fields + ``meta``); see
     :func:`agent.policies.checkpoints.save_checkpoint` (atomic, SHA-256 recorded)."""
     return ckpt.save_checkpoint(path, net.state_dict(), {**sidecar_fields(net, params), **(meta or {})})
@@ -700,8 +760,9 @@ def make_planner(model: Any, net: PolicyValueNet, config: AlphaZeroConfig | None
     return AlphaZeroPlanner(search)
 
 
-def load_planner(env: str, params: Any = None, path: str | Path | None = None,
-                 config: AlphaZeroConfig | None = None) -> AlphaZeroPlanner:
+def load_planner(
+    env: str, params: Any = None, path: str | Path | None = None, config: AlphaZeroConfig | None = None
+) -> AlphaZeroPlanner:
     """The AlphaZero planner of ``env``: the network of ``path`` (default: the shipped checkpoint), trained
     on the stationary params, searching the model of ``params`` (default: stationary) — the paper's set-up,
     where transitions come from the up-to-date model."""
