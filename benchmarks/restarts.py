@@ -16,7 +16,7 @@ import sys
 import time
 from typing import Any
 
-from agent.experiments.zdemo import free_port
+from agent.experiments.zdemo import free_port, wait_for_port
 from schemas import keys
 from schemas.messages import ChangeCommand, Decision, NodeStatus, State
 from schemas.transport import open_session, zenoh_config
@@ -68,7 +68,7 @@ def measure(env: str = "frozenlake", run: str = "restart") -> dict[str, Any]:
     r = Run(env, run)
     out: dict[str, Any] = {"env": env}
     r.start("simulator")
-    time.sleep(1.0)
+    wait_for_port(r.ep)
     r.start("detector")
     r.start("agent")
     w = open_session(zenoh_config("peer", [r.ep], None))
@@ -122,6 +122,7 @@ def measure(env: str = "frozenlake", run: str = "restart") -> dict[str, Any]:
         time.sleep(0.5)
         n_before = len(r.decisions)
         r.start("simulator")
+        wait_for_port(r.ep)
         up = wait(lambda: r.alive.get("simulator", [(0, False)])[-1][1] is True
                   and r.alive["simulator"][-1][0] > t_kill, 60)
         first = wait(lambda: any(t > (up or 0) for t, _ in r.decisions[n_before:]), 30)

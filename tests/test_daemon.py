@@ -12,6 +12,7 @@ import msgpack
 import pytest
 
 from agent.daemon import AgentDaemon, SweepOptions
+from agent.experiments.zdemo import wait_for_port
 from change_detector.node import DetectorNode
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, NodeStatus, ParamEstimate, State
@@ -329,7 +330,7 @@ def test_nodes_exit_0_within_a_second_of_a_signal(sig: str) -> None:
     ep = f"tcp/127.0.0.1:{free_port()}"
     procs = [subprocess.Popen([sys.executable, "-m", "agent.cli", "simulator", "--env", "frozenlake", "--run", "sg",
                                "--listen", ep], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)]
-    time.sleep(1.0)
+    wait_for_port(ep)
     for node in ("detector", "agent"):
         procs.append(subprocess.Popen([sys.executable, "-m", "agent.cli", node, "--env", "frozenlake", "--run", "sg",
                                        "--connect", ep], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))

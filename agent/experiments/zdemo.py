@@ -37,6 +37,20 @@ def free_port() -> int:
     return port
 
 
+def wait_for_port(ep: str, timeout_s: float = 60.0) -> None:
+    """Block until something accepts TCP connections on ``tcp/HOST:PORT`` (a node still importing
+    its libraries on a busy machine can take seconds to listen)."""
+    host, port = ep.split("/", 1)[1].rsplit(":", 1)
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        try:
+            with socket.create_connection((host, int(port)), timeout=0.5):
+                return
+        except OSError:
+            time.sleep(0.1)
+    raise RuntimeError(f"nothing listens on {ep} after {timeout_s:.0f} s")
+
+
 def _spawn(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "agent.cli", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -141,10 +155,11 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
     try:
         if topology == "router":
             children.append(_spawn(["router", "--listen", ep, *extra_listen]))
-            time.sleep(0.8)
+            wait_for_port(ep)
         children.append(_spawn(["simulator", *common, *sim_net, "--period-ms", str(period_ms),
                                 "--agent-budget-ms", str(budget_ms), "--wait-for-agent", "60"]))
-        time.sleep(0.8)
+        if topology == "peer":
+            wait_for_port(ep)
         children.append(_spawn(["detector", *common, *node_net, "--sigma", SIGMA[env]]))
         children.append(_spawn(["agent", *common, *node_net, "--budget-ms", str(budget_ms), "--period-ms",
                                 str(period_ms), "--alpha", str(alpha)]))
