@@ -246,4 +246,33 @@ def test_cli_trains_evaluates_and_saves(tmp_path, capsys) -> None:
     bad = ap.parse_args(["train", "alphazero", "--env", "frozenlake", "--iterations", "-1", "--no-progress"])
     assert run_train(bad) == 2
     with pytest.raises(ParamError):
-        train_alphazero("lunarlander", 1, 0, tmp_path / "x", progress=False)
+        train_alphazero("nosuchenv", 1, 0, tmp_path / "x", progress=False)
+
+
+def test_lunarlander_net_and_search_run_a_few_iterations() -> None:
+    """LunarLander: the 8-dim scaled encoding, numpy == torch, PUCT on a real state; the shipped attempt
+    (if present) loads and plays a few decisions through ``pamcts evaluate``'s path."""
+    model = make_model("lunarlander", default_params("lunarlander"))
+    net = _net("lunarlander", model)
+    spec = net.spec
+    assert spec.encoding == az.LUNAR_ENCODING and spec.obs_dim == 8 and spec.value_scale == az.LUNAR_VALUE_SCALE
+    state = model.initial(np.random.default_rng(3))
+    x = az.encode(spec, state)
+    np.testing.assert_allclose(x, model.state_vector(state) / np.asarray(az.LUNAR_SCALE), rtol=1e-6)
+    ev = az.NumpyEvaluator(net)
+    prior, value = ev.evaluate(state)
+    with torch.no_grad():
+        logits, v = net(torch.from_numpy(x)[None])
+    np.testing.assert_allclose(prior, torch.softmax(logits, -1)[0].numpy(), atol=1e-5)
+    assert value == pytest.approx(float(v[0]) * spec.value_scale, abs=1e-4)
+    res = az.AlphaZeroSearch(model, ev).search(state, 0, Budget(iterations=12), seed=1)
+    assert res.iterations == 12 and res.visits.sum() == 12 and res.model_steps >= 12
+    assert 0 <= res.extra["action"] < 4
+    EvalSpec(env="lunarlander", method="alphazero", iterations=5, episodes=1).validate()  # no refusal
+    if not az.default_checkpoint("lunarlander").is_file():
+        pytest.skip("no shipped checkpoints/az_lunarlander")
+    _, meta = az.load_checkpoint(env="lunarlander")
+    assert meta["encoding"] == az.LUNAR_ENCODING and "eval" in meta
+    planner = az.load_planner("lunarlander")
+    out = run_episode(EvalSpec(env="lunarlander", method="alphazero", iterations=5, episodes=1, max_steps=10), planner, 0)
+    assert len(out["decision_ms"]) <= 10

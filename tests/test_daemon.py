@@ -135,11 +135,9 @@ def test_bad_messages_are_counted_and_the_agent_keeps_deciding(topo) -> None:
                              "params": {"p": 1.5}, "sigma": {}, "source": "noise-model", "seq": 1, "wall_time": 0.0})
     attacker.put(keys.estimate(run), est_bad)
     before = sim.applied
-    assert wait_for(lambda: sum(status(attacker, run, "agent").rejected.values()) >= len(payloads))
-    st = status(attacker, run, "agent")
-    for reason in ("empty", "decode", "not-a-map", "schema-version", "validation", "oversized", "wrong-env",
-                   "wrong-run"):
-        assert st.rejected.get(reason, 0) >= 1, (reason, st.rejected)
+    reasons = ("empty", "decode", "not-a-map", "schema-version", "validation", "oversized", "wrong-env", "wrong-run")
+    assert wait_for(lambda: all(status(attacker, run, "agent").rejected.get(r, 0) >= 1 for r in reasons)), \
+        status(attacker, run, "agent").rejected
     assert agent.version == 0  # the bad estimate changed nothing
     assert wait_for(lambda: sim.applied > before + 5), "the agent stopped deciding"
 
