@@ -129,8 +129,10 @@ def test_bad_messages_are_counted_and_the_agent_keeps_deciding(topo) -> None:
                 msgpack.packb({**good, "observation": [float("nan")]}), msgpack.packb({**good, "env": "pong"}),
                 msgpack.packb({**good, "step": "zero"}), b"x" * 70_000,
                 msgpack.packb({**good, "env": "cartpole"}), msgpack.packb({**good, "run": "other"})]
-    for p in payloads:
-        attacker.put(keys.state(run), p)
+    import zenoh
+
+    for p in payloads:  # BLOCK: the default DROP may shed a 70 kB payload on a loaded machine
+        attacker.put(keys.state(run), p, congestion_control=zenoh.CongestionControl.BLOCK)
     est_bad = msgpack.packb({"schema_version": 1, "kind": "param_estimate", "run": run, "env": "cliffwalking",
                              "params": {"p": 1.5}, "sigma": {}, "source": "noise-model", "seq": 1, "wall_time": 0.0})
     attacker.put(keys.estimate(run), est_bad)
