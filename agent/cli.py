@@ -230,13 +230,10 @@ def main(argv: list[str] | None = None) -> int:
                 zdemo(env=args.env, duration_s=args.duration, run=args.run, listen=args.listen,
                       topology=args.topology, period_ms=args.period_ms, budget_ms=args.budget_ms,
                       json_summary=args.json_summary)
-    except ParamError as e:
-        print(f"pamcts: error: {e}", file=sys.stderr)
-        return 2
-    except ValueError as e:
-        from agent.policies.checkpoints import CheckpointError  # torch is imported only on this path
+    except (ValueError, RuntimeError) as e:
+        from agent.errors import is_user_error
 
-        if not isinstance(e, CheckpointError):
+        if not is_user_error(e):
             raise
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2

@@ -113,7 +113,6 @@ def _serve(node: Any, loop: Any) -> Any:
 
 def run_node(args: argparse.Namespace) -> int:
     """Entry point of the node sub-commands; returns the exit code."""
-    from schemas.transport import StartupError
 
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
@@ -137,13 +136,10 @@ def run_node(args: argparse.Namespace) -> int:
         if result is not None:
             print(json.dumps({"node": args.cmd, **result}), flush=True)
         return 0
-    except (StartupError, ParamError) as e:
-        print(f"pamcts {args.cmd}: error: {e}", file=sys.stderr)
-        return 2
-    except ValueError as e:
-        from agent.policies.checkpoints import CheckpointError
+    except (ValueError, RuntimeError) as e:
+        from agent.errors import is_user_error
 
-        if not isinstance(e, CheckpointError):
+        if not is_user_error(e):
             raise
         print(f"pamcts {args.cmd}: error: {e}", file=sys.stderr)
         return 2

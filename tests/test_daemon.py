@@ -12,7 +12,7 @@ import msgpack
 import pytest
 
 from agent.daemon import AgentDaemon, SweepOptions
-from agent.experiments.zdemo import wait_for_port
+from agent.experiments.zdemo import free_port, wait_for_port
 from change_detector.node import DetectorNode
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, NodeStatus, ParamEstimate, State
@@ -23,12 +23,6 @@ from simulator_node.node import SimulatorNode
 SMALL_SWEEP = SweepOptions(grid=(0.0, 0.5, 1.0), iterations=5, episodes=2, horizon=20, time_budget_s=20.0)
 
 
-def free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class Topology:
