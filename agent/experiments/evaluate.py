@@ -57,8 +57,6 @@ class EvalSpec:
             raise ParamError("q", f"{self.q_source!r}; accepted: {', '.join(Q_SOURCES)}")
         if self.q_source == "stale-vi" and self.env not in TABULAR:
             raise ParamError("q", f"stale-vi needs a tabular environment ({', '.join(TABULAR)})")
-        if self.method == "alphazero" and self.env == "lunarlander":
-            raise ParamError("method", "no AlphaZero for lunarlander (its training did not converge; see README)")
         if self.method == "optimal" and self.env not in TABULAR:
             raise ParamError("method", f"optimal needs a tabular environment ({', '.join(TABULAR)}), not {self.env}")
         if self.episodes < 1:

@@ -1,7 +1,8 @@
 """``pamcts train alphazero``: self-play AlphaZero on the stationary environment, evaluate it, save it.
 
-    pamcts train alphazero --env {cartpole,frozenlake,cliffwalking} [--iterations N] [--seed S] [--out PATH]
-                           [--simulations K] [--eval-episodes E] [--eval-iterations M] [--no-progress]
+    pamcts train alphazero --env {cartpole,frozenlake,cliffwalking,lunarlander} [--iterations N] [--seed S]
+                           [--out PATH] [--simulations K] [--eval-episodes E] [--eval-iterations M]
+                           [--max-wall-s T] [--no-progress]
 
 Training plays self-play episodes with PUCT on the stationary model (``agent.models.default_params``)
 and fits the policy / value network to the root visit distributions and the discounted returns
@@ -33,7 +34,7 @@ from agent.models import ParamError, default_params, make_model, make_params
 EVAL_SEED = 0
 
 #: Final-evaluation episodes per environment (CartPole episodes are 2500 decisions each).
-EVAL_EPISODES = {"cartpole": 10, "frozenlake": 30, "cliffwalking": 30}
+EVAL_EPISODES = {"cartpole": 10, "frozenlake": 30, "cliffwalking": 30, "lunarlander": 5}
 
 #: PUCT iterations per decision in the final evaluation (the paper's AlphaZero used <= 100).
 EVAL_ITERATIONS = 100
@@ -95,11 +96,13 @@ def train_alphazero(
     simulations: int | None = None,
     eval_episodes: int | None = None,
     eval_iterations: int = EVAL_ITERATIONS,
+    max_wall_s: float | None = None,
 ) -> dict[str, Any]:
     """Train AlphaZero on ``env``'s stationary params, evaluate and save; returns the sidecar (plus ``paths``).
 
     ``iterations``: self-play + training rounds (default per environment); ``out``: checkpoint path
-    without suffix (default :func:`agent.policies.alphazero.default_checkpoint`).
+    without suffix (default :func:`agent.policies.alphazero.default_checkpoint`); ``max_wall_s``: stop
+    self-play after the first round that ends past this many seconds (recorded as ``stopped_early``).
     """
     import torch
 
@@ -126,7 +129,7 @@ def train_alphazero(
     bar = _Bar(progress, env, tcfg.iterations, eval_episodes)
     try:
         t0 = time.perf_counter()
-        net, log = az.train(env, model, tcfg, seed, on_iteration=bar.train_update)
+        net, log = az.train(env, model, tcfg, seed, on_iteration=bar.train_update, max_wall_s=max_wall_s)
         train_wall = time.perf_counter() - t0
         bar.start_eval()
         ev = evaluate_alphazero(
@@ -143,6 +146,9 @@ def train_alphazero(
         "train_wall_s": train_wall,
         "train_config": asdict(tcfg),
         "search_config": asdict(search_cfg),
+        "rounds_done": len(log["iterations"]),
+        "max_wall_s": max_wall_s,
+        "stopped_early": log["stopped_early"],
         "history": log["iterations"],
         "eval": ev,
         "torch_threads": 1,
@@ -229,6 +235,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=EVAL_ITERATIONS,
         help=f"PUCT iterations per decision in the final evaluation (default {EVAL_ITERATIONS})",
     )
+    az.add_argument("--max-wall-s", type=float, help="stop self-play after the round that ends past T seconds")
     az.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     az.set_defaults(run=run_train)
     return az
@@ -250,6 +257,7 @@ def run_train(args: argparse.Namespace) -> int:
             simulations=args.simulations,
             eval_episodes=args.eval_episodes,
             eval_iterations=args.eval_iterations,
+            max_wall_s=args.max_wall_s,
         )
     except (ParamError, CheckpointError) as e:
         print(f"pamcts: error: {e}", file=sys.stderr)
@@ -259,7 +267,7 @@ def run_train(args: argparse.Namespace) -> int:
     print(f"{'env':>16}: {res['env']}")
     print(f"{'layers':>16}: {res['layers']}")
     print(
-        f"{'self-play':>16}: {tc['iterations']} rounds x {tc['episodes_per_iter']} episodes, "
+        f"{'self-play':>16}: {res.get('rounds_done', tc['iterations'])} rounds x {tc['episodes_per_iter']} episodes, "
         f"{tc['simulations']} simulations per decision, {res['env_steps']} env steps, {res['steps']} grad steps"
     )
     print(f"{'train wall s':>16}: {res['train_wall_s']:.1f}")

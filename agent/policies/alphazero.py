@@ -1,10 +1,13 @@
 """AlphaZero baseline: a policy + value network, PUCT search over a generative model, self-play training.
 
 * :class:`PolicyValueNet` — torch MLP (5 hidden ReLU layers by default) with a softmax policy head over
-  the actions and a scalar value head. The value head predicts the discounted return (γ = 0.99) divided
-  by ``value_scale`` (CartPole: 1/(1-γ) = 100, so targets lie in [0, 1]; tabular: 1).
+  the actions and a scalar value head (one linear layer with n_actions + 1 outputs, so the state_dict is
+  a plain MLP chain for :mod:`agent.policies.checkpoints`). The value head predicts the discounted return
+  (γ = 0.99) divided by ``value_scale`` (CartPole: 1/(1-γ) = 100, so targets lie in [0, 1]; tabular: 1;
+  LunarLander: 100, the size of its terminal rewards, so targets are O(1)).
 * Observation encoding from **model** states (:func:`encode`): CartPole the 4 floats, divided by
-  fixed scales; FrozenLake / Cliff a one-hot of the cell.
+  fixed scales; LunarLander the 8-dim observation (``state_vector``) divided by :data:`LUNAR_SCALE`;
+  FrozenLake / Cliff a one-hot of the cell.
 * :class:`AlphaZeroSearch` — PUCT (``argmax Q̂ + c·P(s,a)·sqrt(N(s))/(1+N(s,a))`` with Q̂ min-max
   normalised over the tree, MuZero style; unvisited actions take the node's mean value). A new leaf is
   evaluated by the network (priors + value, no rollout); discounted returns with the rewards along the
@@ -16,8 +19,10 @@
   result, or :class:`AlphaZeroPlanner`, a drop-in :class:`~agent.pamcts.Planner` that decides by visits.
   ``SearchResult.values`` stays the honest mean return per root action (NaN where unvisited).
 * :func:`train` — self-play on the stationary model (Dirichlet noise at the root, temperature for the
-  first moves), targets = root visit distribution and the Monte Carlo discounted return (bootstrapped by
-  the network where a self-play episode is cut at its cap), Adam on cross-entropy + MSE.
+  first moves), targets = root visit distribution and the discounted return: Monte Carlo (bootstrapped by
+  the network where a self-play episode is cut at its cap; CartPole) or 5-step returns bootstrapped with
+  the search value (tabular), Adam on cross-entropy + MSE. Tabular self-play also uses exploring starts
+  (see :func:`default_train_config`).
 * :func:`save_checkpoint` / :func:`load_checkpoint` — state_dict ``.pt`` plus a JSON sidecar, through
   :mod:`agent.policies.checkpoints` (kind ``alphazero``; shipped as ``checkpoints/az_<env>``).
 """
@@ -42,8 +47,8 @@ from agent.policies import checkpoints as ckpt
 from agent.policies.checkpoints import CheckpointError
 from agent.search.types import Budget, SearchResult, now
 
-#: Environments AlphaZero is trained for (LunarLander is not attempted).
-AZ_ENVS = ("cartpole", "frozenlake", "cliffwalking")
+#: Environments AlphaZero is trained for (LunarLander: a short attempt; the paper's did not converge).
+AZ_ENVS = ("cartpole", "frozenlake", "cliffwalking", "lunarlander")
 
 #: CartPole observation scales: x / 2.4, x_dot / 3, theta / 0.21, theta_dot / 3.5 (all roughly in [-1, 1]).
 CARTPOLE_SCALE = (2.4, 3.0, 0.2095, 3.5)
@@ -52,6 +57,14 @@ CARTPOLE_SCALE = (2.4, 3.0, 0.2095, 3.5)
 KIND = "alphazero"
 
 CARTPOLE_ENCODING = "cartpole-state4-scaled"
+LUNAR_ENCODING = "lunarlander-obs8-scaled"
+
+#: LunarLander: gymnasium's 8-dim observation (the model's ``state_vector``) divided by these
+#: (x, y, vx, vy, angle, angular velocity, leg contacts), roughly into [-1, 1].
+LUNAR_SCALE = (1.0, 1.5, 2.0, 2.0, 1.0, 2.0, 1.0, 1.0)
+
+#: LunarLander value scale: discounted returns are O(100) (±100 at termination plus the shaping).
+LUNAR_VALUE_SCALE = 100.0
 ONEHOT_ENCODING = "onehot-cell"
 
 
@@ -78,6 +91,8 @@ def default_spec(env: str, model: Any, hidden: tuple[int, ...] | None = None) ->
     if env == "cartpole":
         scale = round(1.0 / (1.0 - GAMMA), 9)  # 100 (1/(1-γ) is 99.99999999999991 in floating point)
         return NetSpec(env, 4, model.n_actions, hidden or (64,) * 5, CARTPOLE_ENCODING, scale, CARTPOLE_SCALE)
+    if env == "lunarlander":
+        return NetSpec(env, 8, model.n_actions, hidden or (64,) * 5, LUNAR_ENCODING, LUNAR_VALUE_SCALE, LUNAR_SCALE)
     if env in ("frozenlake", "cliffwalking"):
         return NetSpec(env, model.tables.n_cells, model.n_actions, hidden or (32,) * 5, ONEHOT_ENCODING, 1.0)
     raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(AZ_ENVS)}")
@@ -87,6 +102,10 @@ def encode(spec: NetSpec, state: Any) -> np.ndarray:
     """The network input of a model state (float32)."""
     if spec.encoding == CARTPOLE_ENCODING:
         return np.asarray(state, dtype=np.float64).astype(np.float32) / np.asarray(spec.obs_scale, np.float32)
+    if spec.encoding == LUNAR_ENCODING:
+        from agent.models.lunarlander import observation
+
+        return observation(state) / np.asarray(spec.obs_scale, np.float32)
     x = np.zeros(spec.obs_dim, np.float32)
     x[int(state.cell)] = 1.0
     return x
@@ -151,6 +170,11 @@ class NumpyEvaluator:
             self._table = (pri.tolist(), val.tolist())
         else:
             self._inv = 1.0 / np.asarray(self.spec.obs_scale, np.float64)
+        self._obs: Callable[[Any], Any] | None = None
+        if self.spec.encoding == LUNAR_ENCODING:
+            from agent.models.lunarlander import observation
+
+            self._obs = observation
 
     def _forward_batch(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = x
@@ -170,7 +194,8 @@ class NumpyEvaluator:
         hit = self._cache.get(state)
         if hit is not None:
             return hit
-        h = np.asarray(state, dtype=np.float64) * self._inv
+        raw = state if self._obs is None else self._obs(state)
+        h = np.asarray(raw, dtype=np.float64) * self._inv
         for w, b in self.layers:
             h = w @ h
             h += b
@@ -494,6 +519,16 @@ def default_train_config(env: str, iterations: int | None = None) -> TrainConfig
             buffer_size=3000,
             td_steps=5,
         )
+    elif env == "lunarlander":  # a short attempt (the paper's AlphaZero did not converge here)
+        cfg = TrainConfig(
+            iterations=100,
+            episodes_per_iter=4,
+            simulations=32,
+            max_episode_steps=300,
+            temperature_moves=30,
+            grad_steps_per_iter=100,
+            dirichlet_alpha=0.5,
+        )
     else:
         raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(AZ_ENVS)}")
     if iterations is not None:
@@ -609,8 +644,13 @@ def train(
     seed: int,
     on_iteration: Callable[[int, dict], None] | None = None,
     net: PolicyValueNet | None = None,
+    max_wall_s: float | None = None,
 ) -> tuple[PolicyValueNet, dict]:
-    """Self-play training on ``model`` (the stationary one); returns the network and a log."""
+    """Self-play training on ``model`` (the stationary one); returns the network and a log.
+
+    ``max_wall_s``: stop after the first round that ends past this many seconds (``log["stopped_early"]``).
+    """
+    t_start = time.perf_counter()
     torch.manual_seed(seed)
     rng = np.random.default_rng(_seed(seed, 99))
     net = net or PolicyValueNet(default_spec(env, model, tcfg.hidden))
@@ -619,7 +659,7 @@ def train(
     buf_obs: deque = deque(maxlen=tcfg.buffer_size)
     buf_pi: deque = deque(maxlen=tcfg.buffer_size)
     buf_z: deque = deque(maxlen=tcfg.buffer_size)
-    log: dict = {"iterations": [], "env_steps": 0, "grad_steps": 0, "episodes": 0}
+    log: dict = {"iterations": [], "env_steps": 0, "grad_steps": 0, "episodes": 0, "stopped_early": False}
     for it in range(tcfg.iterations):
         t0 = time.perf_counter()
         evaluator = NumpyEvaluator(net)
@@ -662,6 +702,9 @@ def train(
         log["iterations"].append(row)
         if on_iteration is not None:
             on_iteration(it, row)
+        if max_wall_s is not None and time.perf_counter() - t_start > max_wall_s and it + 1 < tcfg.iterations:
+            log["stopped_early"] = True
+            break
     return net, log
 
 
@@ -701,6 +744,12 @@ def _encoding_doc(spec: NetSpec) -> dict:
         return {
             "from": "model state",
             "fields": ["x", "x_dot", "theta", "theta_dot"],
+            "divided_by": list(spec.obs_scale),
+        }
+    if spec.encoding == LUNAR_ENCODING:
+        return {
+            "from": "model state_vector (gymnasium's 8-dim observation)",
+            "fields": ["x", "y", "vx", "vy", "angle", "angular_velocity", "leg0_contact", "leg1_contact"],
             "divided_by": list(spec.obs_scale),
         }
     return {"from": "model state", "one_hot_of": "cell", "size": spec.obs_dim}
@@ -795,8 +844,8 @@ __all__ = [
     "default_train_config",
     "encode",
     "load_checkpoint",
-    "make_planner",
     "load_planner",
+    "make_planner",
     "save_checkpoint",
     "search_config_of",
     "self_play_episode",
