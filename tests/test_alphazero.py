@@ -274,5 +274,7 @@ def test_lunarlander_net_and_search_run_a_few_iterations() -> None:
     _, meta = az.load_checkpoint(env="lunarlander")
     assert meta["encoding"] == az.LUNAR_ENCODING and "eval" in meta
     planner = az.load_planner("lunarlander")
-    out = run_episode(EvalSpec(env="lunarlander", method="alphazero", iterations=5, episodes=1, max_steps=10), planner, 0)
+    out = run_episode(
+        EvalSpec(env="lunarlander", method="alphazero", iterations=5, episodes=1, max_steps=10), planner, 0
+    )
     assert len(out["decision_ms"]) <= 10
