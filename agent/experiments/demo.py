@@ -40,7 +40,7 @@ def demo(steps: int = 300, change_at: int = 100, gravity: float = 50.0, budget_m
         ms.append(d.decision_ms)
         misses += not d.deadline_met
         if k % every == 0 or k == change_at:
-            g = np.nan_to_num(d.g, nan=float("nan"))
+            g = d.g  # NaN where an action was not tried
             print(f"{k:>5} {d.action:>6} {g[0]:>9.2f} {g[1]:>9.2f} {d.iterations:>7} {d.decision_ms:>6.2f}  "
                   f"{world.params.gravity}")
         _, r, term, trunc = world.step(d.action)
