@@ -27,6 +27,8 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--q", dest="q_source", default="dqn", choices=("dqn", "stale-vi"),
                    help="the stale Q: the shipped DDQN (default) or value iteration on the stationary model")
     p.add_argument("--checkpoint", help="a DDQN (or AlphaZero) checkpoint instead of the shipped one")
+    p.add_argument("--rollout", choices=("uniform", "stale-q"), default="uniform",
+                   help="rollout policy: uniform (the paper's) or ε-greedy on the stale Q (tabular; beyond the paper)")
     p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto' "
                                    "(evaluate: run the α-selection sweep on the evaluated setting first)")
     p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole, 1 tabular)")
@@ -149,7 +151,8 @@ def _spec(args: argparse.Namespace, alpha: float | None = None):
     return EvalSpec(env=args.env, sets=Overrides.parse(args.set).as_dict(), method=args.method, alpha=alpha,
                     iterations=args.iterations, budget_ms=args.budget_ms,
                     episodes=getattr(args, "episodes", 1), seed=args.seed, c=args.c, share=args.share,
-                    max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint)
+                    max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint,
+                    rollout=args.rollout)
 
 
 def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:

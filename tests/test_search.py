@@ -153,3 +153,16 @@ def test_value_iteration_matches_monte_carlo_play() -> None:
                 break
         total += g
     assert total / n == pytest.approx(q.value(TabularState(0, 0)), abs=0.02)
+
+
+def test_stale_q_rollout_policy_and_option() -> None:
+    from agent.experiments.evaluate import EvalSpec, evaluate, stale_rollout_policy
+
+    pol = stale_rollout_policy("cliffwalking", "stale-vi")
+    np.testing.assert_allclose(pol.sum(axis=1), 1.0)
+    assert int(np.argmax(pol[36])) == 0 and pol[36].max() == pytest.approx(0.85)  # UP from the start
+    r = evaluate(EvalSpec("cliffwalking", {"p": "0.1"}, "mcts", iterations=50, episodes=3, rollout="stale-q",
+                          q_source="stale-vi"), workers=1, progress=False)
+    assert r["decisions"] > 0
+    with pytest.raises(ParamError, match="rollout"):
+        EvalSpec("cartpole", {}, "mcts", iterations=5, rollout="stale-q").validate()

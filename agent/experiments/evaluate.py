@@ -44,6 +44,7 @@ class EvalSpec:
     max_steps: int | None = None  # cap on episode length (default: the environment's limit)
     q_source: str = "dqn"  # the stale Q: the shipped DDQN, or value iteration on the stationary model
     checkpoint: str | None = None  # a DDQN / AlphaZero checkpoint other than the shipped one
+    rollout: str = "uniform"  # "uniform" (the paper's) or "stale-q": ε-greedy on the stale Q (tabular)
 
     def validate(self) -> None:
         make_params(self.env, self.sets)
@@ -57,6 +58,10 @@ class EvalSpec:
             raise ParamError("q", f"{self.q_source!r}; accepted: {', '.join(Q_SOURCES)}")
         if self.q_source == "stale-vi" and self.env not in TABULAR:
             raise ParamError("q", f"stale-vi needs a tabular environment ({', '.join(TABULAR)})")
+        if self.rollout not in ("uniform", "stale-q"):
+            raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, stale-q")
+        if self.rollout == "stale-q" and self.env not in TABULAR:
+            raise ParamError("rollout", f"stale-q rollouts need a tabular environment ({', '.join(TABULAR)})")
         if self.method == "optimal" and self.env not in TABULAR:
             raise ParamError("method", f"optimal needs a tabular environment ({', '.join(TABULAR)}), not {self.env}")
         if self.episodes < 1:
@@ -97,6 +102,20 @@ def optimal_q(env: str, params: Any) -> Any:
     return TabularQ(make_model(env, params), gamma=1.0)
 
 
+def stale_rollout_policy(env: str, source: str = "dqn", checkpoint: str | None = None,
+                         epsilon: float = 0.2) -> np.ndarray:
+    """``policy[cell, action]``: ε-greedy on the stale Q (what the rollouts of ``--rollout stale-q`` follow)."""
+    from agent.models.tabular import TabularState
+
+    q = stale_q(env, source, checkpoint)
+    model = make_model(env, default_params(env))
+    n_a = model.n_actions
+    policy = np.full((model.tables.n_cells, n_a), epsilon / n_a)
+    for cell in range(model.tables.n_cells):
+        policy[cell, int(np.argmax(q(TabularState(cell, 0))))] += 1.0 - epsilon
+    return policy
+
+
 def build_planner(spec: EvalSpec) -> Planner:
     """The planner of ``spec``: the search on the evaluated params, and the stale Q for PA-MCTS."""
     from agent.pamcts import default_config
@@ -106,7 +125,14 @@ def build_planner(spec: EvalSpec) -> Planner:
     overrides = {k: v for k, v in (("c", spec.c), ("share", spec.share)) if v is not None}
     if overrides:
         cfg = type(cfg)(**{**asdict(cfg), **overrides})
-    search = make_search(spec.env, params, cfg)
+    if spec.rollout == "stale-q":  # an option beyond the paper: rollouts guided by the stale Q
+        from agent.search.uct import UCTSearch
+
+        cfg = type(cfg)(**{**asdict(cfg), "rollout": "table"})
+        search = UCTSearch(make_model(spec.env, params), cfg,
+                           rollout_policy=stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint))
+    else:
+        search = make_search(spec.env, params, cfg)
     alpha = spec.effective_alpha
     if spec.method == "optimal":  # greedy on the exact Q of the true params: no search runs
         q_fn = optimal_q(spec.env, params)
