@@ -189,29 +189,11 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
     )
 
 
-def _sim_status(session: Any, run: str, timeout_s: float) -> Any:
-    """The simulator's NodeStatus, polling its queryable until ``timeout_s`` (None if unreachable)."""
-    from schemas import keys
-    from schemas.messages import NodeStatus
-    from schemas.wire import WireError, decode
-
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        for reply in session.get(keys.status(run, "simulator"), timeout=0.5):
-            if reply.ok is not None:
-                try:
-                    return decode(NodeStatus, reply.ok.payload.to_bytes())
-                except WireError:
-                    pass
-        time.sleep(0.1)
-    return None
-
-
 def _inject(args: argparse.Namespace) -> int:
     """Send a ChangeCommand once the simulator is reachable, then confirm it was applied."""
     from schemas import keys
     from schemas.messages import ChangeCommand
-    from schemas.transport import StartupError
+    from schemas.transport import StartupError, query_status
     from schemas.wire import encode
 
     sets = Overrides.parse(args.set).as_dict()
@@ -221,14 +203,14 @@ def _inject(args: argparse.Namespace) -> int:
         raise ParamError("set", str(e).splitlines()[-1] if str(e) else repr(e)) from None
     session = _session(args)
     try:
-        before = _sim_status(session, args.run, 5.0)
+        before = query_status(session, args.run, "simulator", 5.0)
         if before is None:
             raise StartupError(f"no simulator answers for run {args.run!r}")
         session.put(keys.change(args.run), encode(cmd), encoding="application/msgpack")
         after, end = before, time.monotonic() + 5.0
         while after is not None and after.params_version <= before.params_version and time.monotonic() < end:
             time.sleep(0.05)
-            after = _sim_status(session, args.run, 1.0)
+            after = query_status(session, args.run, "simulator", 1.0)
     finally:
         session.close()
     applied = after is not None and after.params_version > before.params_version

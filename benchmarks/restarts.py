@@ -19,7 +19,7 @@ from typing import Any
 from agent.experiments.zdemo import free_port, wait_for_port
 from schemas import keys
 from schemas.messages import ChangeCommand, Decision, NodeStatus, State
-from schemas.transport import open_session, zenoh_config
+from schemas.transport import open_session, query_status, zenoh_config
 from schemas.wire import decode, encode
 
 
@@ -86,10 +86,7 @@ def measure(env: str = "frozenlake", run: str = "restart") -> dict[str, Any]:
         assert wait(lambda: len(r.decisions) > 20, 90), "decisions never started"
 
         def status(node: str) -> NodeStatus | None:
-            for rep in w.get(keys.status(run, node), timeout=1.0):
-                if rep.ok is not None:
-                    return decode(NodeStatus, rep.ok.payload.to_bytes())
-            return None
+            return query_status(w, run, node)
 
         # 1. the agent: killed, a change injected while it is down, restarted
         t_kill = time.monotonic()

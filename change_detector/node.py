@@ -20,7 +20,7 @@ from change_detector.noise import noisy_estimate
 from schemas import keys
 from schemas.messages import ParamEstimate, State, TrueParams
 from schemas.params import params_from_dict
-from schemas.transport import NodeCore
+from schemas.transport import NodeCore, query_status
 from schemas.wire import CONTENT_TYPE, encode
 
 
@@ -59,24 +59,10 @@ class DetectorNode:
 
     def _recover(self) -> None:
         """A (re)started detector asks the simulator for the true params in force and estimates them."""
-        from schemas.messages import NodeStatus
-        from schemas.wire import WireError, decode
-
-        try:
-            replies = list(self.core.session.get(keys.status(self.run, "simulator"), timeout=1.0))
-        except Exception:
-            return
-        for r in replies:
-            if r.ok is None:
-                continue
-            try:
-                st = decode(NodeStatus, r.ok.payload.to_bytes())
-            except WireError:
-                continue
-            if st.params is not None:
-                self._enqueue(TrueParams(run=self.run, env=self.env, params=st.params, version=st.params_version,
-                                         wall_time=time.time()))
-            return
+        st = query_status(self.core.session, self.run, "simulator", 1.0)
+        if st is not None and st.params is not None:
+            self._enqueue(TrueParams(run=self.run, env=self.env, params=st.params, version=st.params_version,
+                                     wall_time=time.time()))
 
     def _enqueue(self, msg: Any) -> None:
         with self.cv:

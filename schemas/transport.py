@@ -87,6 +87,25 @@ def open_session(cfg: Any) -> Any:
         raise StartupError(f"zenoh: cannot open the session ({text.strip()})") from None
 
 
+def query_status(session: Any, run: str, node: str, timeout_s: float = 1.0) -> NodeStatus | None:
+    """Ask ``node``'s status queryable, retrying until ``timeout_s``; None if nobody answers validly."""
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            replies = list(session.get(keys.status(run, node), timeout=min(1.0, max(0.1, timeout_s))))
+        except Exception:
+            replies = []
+        for reply in replies:
+            if reply.ok is not None:
+                try:
+                    return decode(NodeStatus, reply.ok.payload.to_bytes())
+                except WireError:
+                    pass
+        if time.monotonic() >= end:
+            return None
+        time.sleep(0.1)
+
+
 class RateLimitedLog:
     """Log at most one line per reason per ``period_s`` (a flood must not flood the log)."""
 

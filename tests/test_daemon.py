@@ -16,7 +16,7 @@ from agent.experiments.zdemo import free_port, wait_for_port
 from change_detector.node import DetectorNode
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, NodeStatus, ParamEstimate, State
-from schemas.transport import StartupError, open_session, zenoh_config
+from schemas.transport import StartupError, open_session, query_status, zenoh_config
 from schemas.wire import decode, encode
 from simulator_node.node import SimulatorNode
 
@@ -69,12 +69,9 @@ def topo():
 
 
 def status(session, run: str, node: str) -> NodeStatus:
-    for _ in range(20):
-        for r in session.get(keys.status(run, node), timeout=1.0):
-            if r.ok is not None:
-                return decode(NodeStatus, r.ok.payload.to_bytes())
-        time.sleep(0.1)
-    raise AssertionError(f"no status from {node}")
+    st = query_status(session, run, node, timeout_s=20.0)
+    assert st is not None, f"no status from {node}"
+    return st
 
 
 def wait_for(pred, timeout: float = 20.0) -> bool:
@@ -344,3 +341,18 @@ def test_nodes_exit_0_within_a_second_of_a_signal(sig: str) -> None:
         assert time.monotonic() - t0 < 1.5
     left = subprocess.run(["pgrep", "-f", "agent.cli .*--run sg"], capture_output=True, text=True)
     assert left.stdout.strip() == ""
+
+
+def test_inject_confirms_the_change_or_says_why_not(topo) -> None:
+    import json
+
+    sim = SimulatorNode("frozenlake", "inj1", topo.session(listen=True), mode="realtime", period_ms=20)
+    topo.start(sim)
+    p = _cli("inject", "--env", "frozenlake", "--run", "inj1", "--connect", topo.ep, "--set", "p=0.7")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["applied"] and out["params"]["slip"][0] == 0.7 and sim.params.p == 0.7
+    p = _cli("inject", "--env", "frozenlake", "--run", "nobody", "--connect", topo.ep, "--set", "p=0.7")
+    assert p.returncode == 2 and "no simulator" in p.stderr
+    p = _cli("inject", "--env", "frozenlake", "--run", "inj1", "--connect", topo.ep, "--set", "p=1.7")
+    assert p.returncode == 2 and "p" in p.stderr

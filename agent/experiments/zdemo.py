@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from schemas import keys
-from schemas.messages import AlphaSelected, ChangeCommand, Decision, NodeStatus, ParamEstimate, State, TrueParams
-from schemas.transport import open_session, zenoh_config
+from schemas.messages import AlphaSelected, ChangeCommand, Decision, ParamEstimate, State, TrueParams
+from schemas.transport import open_session, query_status, zenoh_config
 from schemas.wire import WireError, decode, encode
 
 DEFAULT_CHANGE = {"cartpole": {"gravity": "50"}, "frozenlake": {"p": "19/30"}, "cliffwalking": {"p": "0.2"}}
@@ -68,16 +68,6 @@ def stop_children(children: list[subprocess.Popen], timeout_s: float = 3.0) -> N
         except subprocess.TimeoutExpired:
             c.kill()
             c.wait()
-
-
-def _status(session: Any, run: str, node: str) -> NodeStatus | None:
-    for r in session.get(keys.status(run, node), timeout=1.0):
-        if r.ok is not None:
-            try:
-                return decode(NodeStatus, r.ok.payload.to_bytes())
-            except WireError:
-                return None
-    return None
 
 
 class _Watch:
@@ -196,7 +186,7 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
                 session.put(keys.change(run), encode(ChangeCommand(run=run, env=env, set=change, seq=1)))
                 w.change_time = time.monotonic()
             time.sleep(0.05)
-        statuses = {n: _status(session, run, n) for n in ("simulator", "detector", "agent")}
+        statuses = {n: query_status(session, run, n) for n in ("simulator", "detector", "agent")}
         with w.lock:
             sim = statuses["simulator"]
             agent = statuses["agent"]
