@@ -45,9 +45,13 @@ class EvalSpec:
     q_source: str = "dqn"  # the stale Q: the shipped DDQN, or value iteration on the stationary model
     checkpoint: str | None = None  # a DDQN / AlphaZero checkpoint other than the shipped one
     rollout: str = "uniform"  # "uniform" (the paper's) or "stale-q": ε-greedy on the stale Q (tabular)
+    max_depth: int | None = None  # search depth cap, tree + rollout (default: the config's 500)
+    world_sets: dict[str, str] | None = None  # the world's true params when the model's (``sets``) differ
 
     def validate(self) -> None:
         make_params(self.env, self.sets)
+        if self.world_sets is not None:
+            make_params(self.env, self.world_sets)
         if self.method not in METHODS:
             raise ParamError("method", f"{self.method!r}; accepted: {', '.join(METHODS)}")
         if self.alpha is not None:
@@ -122,7 +126,8 @@ def build_planner(spec: EvalSpec) -> Planner:
 
     params = make_params(spec.env, spec.sets)
     cfg = default_config(spec.env)
-    overrides = {k: v for k, v in (("c", spec.c), ("share", spec.share)) if v is not None}
+    overrides = {k: v for k, v in (("c", spec.c), ("share", spec.share), ("max_depth", spec.max_depth))
+                 if v is not None}
     if overrides:
         cfg = type(cfg)(**{**asdict(cfg), **overrides})
     if spec.rollout == "stale-q":  # an option beyond the paper: rollouts guided by the stale Q
@@ -154,7 +159,7 @@ def run_episode(spec: EvalSpec, planner: Planner, index: int) -> dict:
     """Play episode ``index`` of ``spec`` in the world; returns its return and decision timings."""
     from simulator_node.worlds import make_world
 
-    world = make_world(spec.env, make_params(spec.env, spec.sets))
+    world = make_world(spec.env, make_params(spec.env, spec.world_sets or spec.sets))
     world.reset(int(np.random.SeedSequence([spec.seed, index]).generate_state(1)[0]))
     budget = spec.budget()
     limit = spec.max_steps or planner.search.model.max_steps
@@ -205,7 +210,7 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) 
     bar.close()
     returns = np.array([r["return"] for r in results])
     ms = np.concatenate([np.asarray(r["decision_ms"]) for r in results])
-    params = make_params(spec.env, spec.sets)
+    params = make_params(spec.env, spec.world_sets or spec.sets)
     extra = {}
     if spec.env in TABULAR:  # the ceiling every method is measured against
         q = optimal_q(spec.env, params)

@@ -483,10 +483,16 @@ ProgressFn = Callable[[dict[str, Any]], None]
 TRAIN_STREAM, SELECT_STREAM = 1, 2
 
 
-def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, report_every: int = 250) -> TrainResult:
-    """Train Double DQN on the stationary ``config.env``; returns the best network by greedy evaluation.
+def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, report_every: int = 250,
+          params: Any = None, init: dict[str, torch.Tensor] | None = None,
+          max_wall_s: float | None = None) -> TrainResult:
+    """Train Double DQN on ``config.env``; returns the best network by greedy evaluation.
 
-    ``progress``, if given, is called every ``report_every`` steps (and after each evaluation) with
+    By default it trains from scratch on the stationary params. Fine-tuning (the paper's "re-train
+    the stale DDQN on the changed environment"): ``params`` are the changed params, ``init`` the
+    shipped network's weights, and ``max_wall_s`` stops the run after that many seconds (checked
+    every step). ``progress``, if given, is called every ``report_every`` steps (and after each
+    evaluation) with
     ``{"step", "steps", "steps_per_s", "episodes", "recent_return", "epsilon", "eval", "best_eval"}``.
     """
     from simulator_node.worlds import make_world
@@ -496,10 +502,12 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
     torch.set_num_threads(1)
     torch.manual_seed(seed)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0]))
-    params = default_params(env)
+    params = params if params is not None else default_params(env)
     enc = make_encoder(env, params)
     layers = layer_sizes(env, cfg.hidden, params)
     online = mlp(layers)
+    if init is not None:
+        online.load_state_dict(init)
     target = copy.deepcopy(online)
     for p in target.parameters():
         p.requires_grad_(False)
@@ -604,6 +612,8 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
                 break
         elif step % report_every == 0:
             report()
+        if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
+            break
 
     wall = time.perf_counter() - t0
     meta = {

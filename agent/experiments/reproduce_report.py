@@ -1,0 +1,396 @@
+"""The outputs of ``pamcts reproduce``: CSV files, markdown tables and matplotlib figures.
+
+Everything here is computed from the finished chunks; nothing is run. Kept apart from the driver
+so that a report can be rewritten from a results folder without re-running a cell.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent.experiments.evaluate import TABULAR
+from agent.experiments.reproduce import PAPER, SETTINGS, Cell, mean_se, optimum, rows_of
+
+#: The paper's runtime tables (seconds, PA-MCTS with α-selection per iteration count; re-training).
+PAPER_RUNTIME: dict[str, dict[str, float]] = {
+    "cartpole": {"5": 2.57, "10": 4.35, "15": 3.51, "25": 9.60, "50": 25.50, "100": 48.73, "200": 100.0,
+                 "300": 248.8, "Re-train DDQN": 430.0, "Re-train AlphaZero": 31800.0},
+    "frozenlake": {"5": 0.001, "10": 0.002, "15": 0.005, "25": 0.006, "50": 0.007, "100": 0.012, "200": 0.029,
+                   "500": 0.08, "1000": 0.3, "1500": 0.41, "2000": 0.645, "3000": 0.856,
+                   "Re-train DDQN": 1865.75, "Re-train AlphaZero": 3900.0},
+    "cliffwalking": {"5": 0.019, "10": 0.032, "15": 0.038, "20": 0.392, "25": 0.401, "50": 0.071, "100": 0.113,
+                     "200": 0.218, "500": 0.570, "1000": 0.919, "Re-train DDQN": 2916.864,
+                     "Re-train AlphaZero": 6097.156},
+}
+
+METHOD_NAMES = {"dqn": "DDQN", "mcts": "MCTS", "alphazero": "AlphaZero", "pamcts": "PA-MCTS", "optimal": "optimum"}
+
+
+def _fmt(m: float, se: float, env: str) -> str:
+    digits = 3 if env in TABULAR else 1
+    return f"{m:.{digits}f} ± {se:.{digits}f}"
+
+
+def _paper_mean(text: str) -> float:
+    return float(text.split("±")[0])
+
+
+def write_outputs(out: Path, cells: list[Cell], results: dict[str, dict[int, dict]], summary: dict,
+                  sweep_of: Callable[[Cell], dict]) -> list[str]:
+    """Write every output file of a run under ``out``; returns their paths."""
+    files = [_episodes_csv(out, cells, results, sweep_of), _sweeps_csv(out, cells, results)]
+    tables = _table1(out, cells, results, sweep_of, summary)
+    files.append(tables)
+    files.append(_runtime(out, cells, results, sweep_of))
+    noisy = _noisy(out, cells, results)
+    if noisy:
+        files.extend(noisy)
+    files.extend(_figures(out, cells, results, sweep_of))
+    return [str(f) for f in files if f]
+
+
+def _alpha_of(cell: Cell, sweep_of: Callable[[Cell], dict]) -> float | None:
+    if cell.kind == "eval" and cell.auto:
+        return float(sweep_of(cell)["alpha"])
+    if cell.spec.method == "pamcts":
+        return cell.spec.alpha
+    return cell.spec.effective_alpha if cell.kind == "eval" else None
+
+
+def _episodes_csv(out: Path, cells: list[Cell], results: dict, sweep_of: Callable) -> Path:
+    path = out / "episodes.csv"
+    cols = ["cell", "kind", "tags", "env", "setting", "method", "alpha", "alpha_auto", "iterations", "budget_ms",
+            "rollout", "sigma", "perceived_gravity", "episode", "return", "steps", "decisions", "mean_decision_ms",
+            "max_decision_ms", "deadline_misses", "search_iterations", "wall_s"]
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for c in cells:
+            if c.kind not in ("eval", "noisy"):
+                continue
+            alpha = _alpha_of(c, sweep_of)
+            for r in rows_of(c, results):
+                w.writerow([c.id, c.kind, "+".join(sorted(c.tags)), c.spec.env, c.label, c.spec.method,
+                            r.get("alpha", alpha), c.auto, c.spec.iterations, c.spec.budget_ms, c.spec.rollout,
+                            c.sigma, r.get("perceived_gravity", ""), r["episode"], r["return"], r["steps"],
+                            r["decisions"], f"{r['mean_decision_ms']:.4f}", f"{r['max_decision_ms']:.4f}",
+                            r["deadline_misses"], r["iterations"], f"{r['wall_s']:.4f}"])
+    return path
+
+
+def _sweeps_csv(out: Path, cells: list[Cell], results: dict) -> Path:
+    path = out / "sweeps.csv"
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["env", "setting", "alpha", "mean_return", "stderr", "episodes", "chosen", "sweep_iterations",
+                    "wall_s"])
+        for c in cells:
+            if c.kind != "sweep":
+                continue
+            s = results[c.id][0]["sweep"]
+            for a, sc in s["scores"].items():
+                w.writerow([c.spec.env, c.label, a, sc, s["stderr"][a], s["episodes"][a],
+                            float(a) == float(s["alpha"]), s["iterations"], f"{s['wall_s']:.3f}"])
+    return path
+
+
+def _stat(cell: Cell | None, results: dict) -> tuple[float, float, int] | None:
+    if cell is None:
+        return None
+    rows = rows_of(cell, results)
+    if not rows:
+        return None
+    m, se = mean_se([r["return"] for r in rows])
+    return m, se, len(rows)
+
+
+def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, summary: dict) -> Path:
+    """``table1.md``: Table 1's shape, ours beside the paper's; the target checks; tabular extras."""
+    lines = ["# Table 1, reproduced", "",
+             f"Run: `{summary.get('command', '')}` on {summary.get('date', '')}, {summary['workers']} workers, "
+             f"backend {summary['backend']}, {summary['wall_s']:.0f} s wall for this invocation ({summary['run']} "
+             f"chunks run, {summary['skipped']} resumed); {summary['compute_s']:.0f} s of worker time over all "
+             "chunks.", "",
+             "Mean return ± standard error. Each cell: **ours** / paper. PA-MCTS uses the α chosen by the "
+             "α-selection sweep (shown in brackets).", ""]
+    checks: list[str] = []
+    data: dict[str, Any] = {}
+    envs = sorted({c.spec.env for c in cells if c.kind == "eval"}, key=list(SETTINGS).index)
+    for env in envs:
+        labels = [lab for lab in SETTINGS[env] if any(c.label == lab and c.spec.env == env for c in cells)]
+        sample = next(c for c in cells if c.spec.env == env and c.kind == "eval" and "table" in c.tags
+                      and c.spec.method == "mcts")
+        wall = next(c for c in cells if c.spec.env == env and c.kind == "eval" and "wall" in c.tags)
+        az = next(c for c in cells if c.spec.env == env and c.kind == "eval" and c.spec.method == "alphazero")
+        n_it, ms, n_az = sample.spec.iterations, wall.spec.budget_ms, az.spec.iterations
+        head = (f"| {env} | DDQN | MCTS {n_it} it | AlphaZero {n_az} it | PA-MCTS {n_it} it | MCTS {ms:g} ms "
+                f"| PA-MCTS {ms:g} ms |" + (" optimum |" if env in TABULAR else ""))
+        lines += [f"## {env}", "", head, "|" + "---|" * (head.count("|") - 1)]
+        for lab in labels:
+            paper = PAPER[env].get(lab)
+            row = [lab]
+            stats: dict[str, Any] = {}
+            for i, (method, tag) in enumerate((("dqn", "table"), ("mcts", "table"), ("alphazero", "table"),
+                                               ("pamcts", "table"), ("mcts", "wall"), ("pamcts", "wall"))):
+                c = next((c for c in cells if c.kind == "eval" and tag in c.tags and c.spec.env == env
+                          and c.label == lab and c.spec.method == method and (method != "pamcts" or c.auto)), None)
+                st = _stat(c, results)
+                if st is None:
+                    row.append("—")
+                    continue
+                txt = _fmt(st[0], st[1], env)
+                if method == "pamcts":
+                    txt += f" [α={sweep_of(c)['alpha']:g}]"
+                if st[2] != c.spec.episodes or (sample.spec.episodes != st[2]):
+                    txt += f" ({st[2]} ep)"
+                if tag == "table" and paper is not None:
+                    txt = f"**{txt}** / {paper[i]}"
+                row.append(txt)
+                stats[f"{method}_{tag}"] = {"mean": st[0], "se": st[1], "episodes": st[2]}
+            if env in TABULAR:
+                opt = optimum(env, SETTINGS[env][lab])
+                row.append(f"{opt:.4f}")
+                stats["optimum"] = opt
+            lines.append("| " + " | ".join(row) + " |")
+            data.setdefault(env, {})[lab] = stats
+            if paper is not None and "pamcts_table" in stats:
+                ours, theirs = stats["pamcts_table"], _paper_mean(paper[3])
+                ok = ours["mean"] >= theirs or ours["mean"] + ours["se"] >= theirs
+                checks.append(f"- {env} {lab}: PA-MCTS {ours['mean']:.4g} ± {ours['se']:.2g} vs paper {theirs:g} "
+                              f"— {'met' if ours['mean'] >= theirs else ('within 1 s.e.' if ok else 'NOT met')}")
+        lines.append("")
+        if env in TABULAR:
+            lines += _tabular_extra(env, labels, cells, results, sweep_of, data)
+    lines += ["## Target: every PA-MCTS cell ≥ the paper's", "", *checks, ""]
+    path = out / "table1.md"
+    path.write_text("\n".join(lines))
+    (out / "table1.json").write_text(json.dumps(data, indent=1))
+    return path
+
+
+def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict, sweep_of: Callable,
+                   data: dict) -> list[str]:
+    """PA-MCTS (α-selection) per iteration count, as % of the exact optimum; uniform vs stale-Q rollouts."""
+    its = sorted({c.spec.iterations for c in cells if c.kind == "eval" and c.spec.env == env and c.auto
+                  and c.spec.iterations is not None})
+    if not its:
+        return []
+    head = "| setting | optimum | " + " | ".join(f"{it} it" for it in its) + " | stale-Q rollouts | "
+    head += "smallest budget ≥ 97 % |"
+    out = [f"PA-MCTS with α-selection against the exact optimum ({env}; % of optimum; stale-Q rollouts: "
+           "ε-greedy on the stale Q, an option beyond the paper):", "", head, "|" + "---|" * (head.count("|") - 1)]
+    for lab in labels:
+        opt = optimum(env, SETTINGS[env][lab])
+        row, need = [lab, f"{opt:.4f}"], "—"
+        sq = []
+        for it in its:
+            c = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab and c.auto
+                      and c.spec.iterations == it and c.spec.rollout == "uniform"), None)
+            st = _stat(c, results)
+            if st is None:
+                row.append("—")
+                continue
+            pct = 100 * st[0] / opt if opt > 0 else float("nan")
+            row.append(f"{st[0]:.3f} ({pct:.0f} %)")
+            if need == "—" and st[0] >= 0.97 * opt:
+                need = f"{it} it"
+            data[env][lab][f"pamcts_auto_{it}"] = {"mean": st[0], "se": st[1], "pct_of_optimum": pct}
+            c2 = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab and c.auto
+                       and c.spec.iterations == it and c.spec.rollout == "stale-q"), None)
+            st2 = _stat(c2, results)
+            if st2 is not None:
+                sq.append(f"{it} it: {st2[0]:.3f} ({100 * st2[0] / opt:.0f} %)" if opt > 0 else f"{st2[0]:.3f}")
+                data[env][lab][f"pamcts_auto_{it}_stale_q"] = {"mean": st2[0], "se": st2[1]}
+        wall = next((c for c in cells if c.kind == "eval" and "wall" in c.tags and c.spec.env == env
+                     and c.label == lab and c.spec.method == "pamcts"), None)
+        st = _stat(wall, results)
+        if need == "—" and st is not None and st[0] >= 0.97 * opt:
+            need = f"{wall.spec.budget_ms:g} ms"
+        row += ["; ".join(sq) or "—", need]
+        out.append("| " + " | ".join(row) + " |")
+    return [*out, ""]
+
+
+def _runtime(out: Path, cells: list[Cell], results: dict, sweep_of: Callable) -> Path:
+    """``runtime.md``: PA-MCTS with α-selection per iteration count vs fine-tuning the stale DDQN."""
+    lines = ["# Runtime: PA-MCTS with α-selection vs re-training the stale DDQN", "",
+             "PA-MCTS time = the α sweep (one core) + one episode at the given "
+             "iteration count (mean over the evaluated episodes, one core). Re-training = fine-tuning the "
+             "shipped DDQN on the changed environment until its greedy return reaches the PA-MCTS return of "
+             "Table 1 (or the cap). The paper's numbers are whole runs on 32–96 cores.", ""]
+    for c in cells:
+        if c.kind != "finetune":
+            continue
+        env, lab = c.spec.env, c.label
+        sweep = next(s for s in cells if s.kind == "sweep" and s.spec.env == env and s.label == lab)
+        sw = results[sweep.id][0]["sweep"]
+        lines += [f"## {env} {lab}", "", "| method | iterations | ours (s) | paper (s) |", "|---|---|---|---|"]
+        rows = []
+        for e in cells:
+            if (e.kind == "eval" and e.auto and e.spec.env == env and e.label == lab and e.spec.iterations
+                    and e.spec.rollout == "uniform"):
+                eps = rows_of(e, results)
+                if eps:
+                    rows.append((e.spec.iterations, sw["wall_s"] + float(np.mean([r["wall_s"] for r in eps])),
+                                 float(np.mean([r["mean_decision_ms"] for r in eps]))))
+        for it, s, ms in sorted(set(rows)):
+            paper = PAPER_RUNTIME.get(env, {}).get(str(it))
+            lines.append(f"| PA-MCTS (α-selection {sw['wall_s']:.2f} s + episode; {ms:.2f} ms/decision) | {it} "
+                         f"| {s:.2f} | {paper if paper is not None else '—'} |")
+        ft = results[c.id][0]["finetune"]
+        reached = "reached" if ft["reached"] else f"not reached within the {ft['cap_s']:.0f} s cap"
+        best = ft["best_eval"]["mean"] if ft["best_eval"] else float("nan")
+        lines.append(f"| Re-train DDQN (fine-tune; target {ft['target']:.4g} {reached}, best {best:.4g} over "
+                     f"{ft['eval_episodes']} ep) | {ft['steps']} steps | {ft['wall_s']:.1f} | "
+                     f"{PAPER_RUNTIME.get(env, {}).get('Re-train DDQN', '—')} |")
+        lines.append("")
+    path = out / "runtime.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _noisy(out: Path, cells: list[Cell], results: dict) -> list[Path]:
+    noisy = [c for c in cells if c.kind == "noisy"]
+    if not noisy:
+        return []
+    methods = ["pamcts", "alphazero", "mcts", "dqn"]
+    labels = sorted({c.label for c in noisy}, key=list(SETTINGS["cartpole"]).index)
+    sigmas = sorted({c.sigma for c in noisy})
+    table: dict[tuple[str, float, str], tuple[float, float]] = {}
+    for c in noisy:
+        rows = rows_of(c, results)
+        if rows:
+            table[(c.label, c.sigma, c.spec.method)] = mean_se([r["return"] for r in rows])
+    it = next(c.spec.iterations for c in noisy if c.spec.method == "mcts")
+    lines = ["# Noisy model (CartPole): perceived gravity = true + N(0, σ) per episode", "",
+             f"Search methods plan with the perceived gravity ({it} iterations per decision; PA-MCTS picks α by a "
+             "sweep on the perceived model); the world keeps the true one. DDQN does not use the model.", "",
+             "| setting | σ | " + " | ".join(METHOD_NAMES[m] for m in methods) + " |",
+             "|---|---|" + "---|" * len(methods)]
+    for lab in labels:
+        for s in sigmas:
+            cellsx = [table.get((lab, s, m)) for m in methods]
+            lines.append(f"| {lab} | {s:g} | " + " | ".join(_fmt(*x, "cartpole") if x else "—" for x in cellsx)
+                         + " |")
+    path = out / "noisy.md"
+    path.write_text("\n".join(lines) + "\n")
+    files = [path]
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(labels), figsize=(5 * len(labels), 3.6), squeeze=False)
+    for ax, lab in zip(axes[0], labels, strict=True):
+        x = np.arange(len(sigmas))
+        w = 0.8 / len(methods)
+        for k, m in enumerate(methods):
+            vals = [table.get((lab, s, m), (np.nan, 0.0)) for s in sigmas]
+            ax.bar(x + k * w, [v[0] for v in vals], w, yerr=[v[1] for v in vals], label=METHOD_NAMES[m])
+        ax.set_xticks(x + 0.4 - w / 2, [f"σ={s:g}" for s in sigmas])
+        ax.set_title(f"CartPole {lab}")
+        ax.set_ylabel("return")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    files.append(_save(fig, out / "figures" / "noisy_model.png"))
+    return files
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
+def _figures(out: Path, cells: list[Cell], results: dict, sweep_of: Callable) -> list[Path]:
+    """Reward vs iterations per α for each setting, and the α heat-map (setting x iterations)."""
+    plt = _plt()
+    files = []
+    by_env: dict[str, list[Cell]] = defaultdict(list)
+    for c in cells:
+        if c.kind == "eval" and "fig" in c.tags:
+            by_env[c.spec.env].append(c)
+    for env, fc in by_env.items():
+        labels = [lab for lab in SETTINGS[env] if any(c.label == lab for c in fc)]
+        its = sorted({c.spec.iterations for c in fc if c.spec.iterations})
+        alphas = sorted({c.spec.effective_alpha for c in fc if not c.auto and c.spec.method != "dqn"})
+        ncol = min(4, len(labels))
+        nrow = -(-len(labels) // ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False)
+        best = np.full((len(labels), len(its)), np.nan)
+        for k, lab in enumerate(labels):
+            ax = axes[k // ncol][k % ncol]
+            cand: dict[int, dict[float, float]] = defaultdict(dict)
+            for a in alphas:
+                pts = []
+                for it in its:
+                    c = next((c for c in fc if c.label == lab and not c.auto and c.spec.iterations == it
+                              and c.spec.effective_alpha == a and c.spec.method != "dqn"), None)
+                    st = _stat(c, results)
+                    if st:
+                        pts.append((it, st[0], st[1]))
+                        cand[it][a] = st[0]
+                if pts:
+                    x, y, e = zip(*pts, strict=True)
+                    ax.errorbar(x, y, yerr=e, marker="o", ms=3, capsize=2, label=f"α={a:g}" if a else "MCTS (α=0)")
+            d = next((c for c in fc if c.label == lab and c.spec.method == "dqn"), None)
+            st = _stat(d, results)
+            if st:
+                ax.axhline(st[0], color="k", ls="--", lw=1, label="DDQN (α=1)")
+                for it in its:
+                    cand[it][1.0] = st[0]
+            pts = []
+            for it in its:
+                c = next((c for c in fc if c.label == lab and c.auto and c.spec.iterations == it), None)
+                st = _stat(c, results)
+                if st:
+                    pts.append((it, st[0]))
+            if pts:
+                x, y = zip(*pts, strict=True)
+                ax.plot(x, y, "k-", marker="*", ms=7, lw=1.5, label="PA-MCTS, α-selection")
+            if env in TABULAR:
+                ax.axhline(optimum(env, SETTINGS[env][lab]), color="g", ls=":", lw=1, label="optimum")
+            ax.set_xscale("log")
+            ax.set_title(f"{env} {lab}", fontsize=9)
+            ax.set_xlabel("iterations per decision")
+            ax.set_ylabel("return")
+            for j, it in enumerate(its):
+                if cand[it]:
+                    best[k, j] = max(cand[it], key=lambda a, it=it: (cand[it][a], a))
+        for k in range(len(labels), nrow * ncol):
+            axes[k // ncol][k % ncol].axis("off")
+        axes[0][0].legend(fontsize=7)
+        fig.tight_layout()
+        files.append(_save(fig, out / "figures" / f"reward_vs_iterations_{env}.png"))
+        # The α heat-map: the best α of the figure grid per (setting, iterations), and the sweep's choice.
+        sweep_alpha = []
+        for lab in labels:
+            s = next((c for c in cells if c.kind == "sweep" and c.spec.env == env and c.label == lab), None)
+            sweep_alpha.append(float(results[s.id][0]["sweep"]["alpha"]) if s else np.nan)
+        grid = np.column_stack([best, np.asarray(sweep_alpha)])
+        fig, ax = plt.subplots(figsize=(1.2 * (len(its) + 1) + 2, 0.45 * len(labels) + 1.5))
+        im = ax.imshow(grid, cmap="viridis", vmin=0, vmax=1, aspect="auto")
+        ax.set_xticks(range(len(its) + 1), [str(i) for i in its] + ["sweep (25 it)"])
+        ax.set_yticks(range(len(labels)), labels)
+        ax.set_xlabel("iterations per decision")
+        for (i, j), v in np.ndenumerate(grid):
+            if np.isfinite(v):
+                ax.text(j, i, f"{v:g}", ha="center", va="center", color="w" if v < 0.6 else "k", fontsize=8)
+        fig.colorbar(im, ax=ax, label="best α")
+        ax.set_title(f"{env}: best α per setting and budget")
+        fig.tight_layout()
+        files.append(_save(fig, out / "figures" / f"alpha_heatmap_{env}.png"))
+    return files

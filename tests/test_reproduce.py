@@ -1,0 +1,136 @@
+"""``pamcts reproduce``: the quick grid end to end, resume, Ray == local, and α-selection's picks."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from agent.alpha import select_alpha
+from agent.experiments.evaluate import stale_q
+from agent.experiments.reproduce import Store, build_cells, chunks, reproduce
+from agent.models import ParamError, make_params
+from agent.pamcts import make_search
+
+EXPECTED = ["episodes.csv", "sweeps.csv", "table1.md", "table1.json", "runtime.md", "noisy.md", "summary.json",
+            "figures/noisy_model.png", "figures/reward_vs_iterations_cartpole.png",
+            "figures/alpha_heatmap_cartpole.png", "figures/reward_vs_iterations_frozenlake.png",
+            "figures/alpha_heatmap_frozenlake.png"]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory) -> tuple[Path, dict]:
+    """``pamcts reproduce --quick`` through the real CLI, all four environments."""
+    out = tmp_path_factory.mktemp("repro") / "results"
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "reproduce", "--quick", "--out", str(out), "--workers", "2",
+                        "--no-progress", "--json"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return out, json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def _returns(out: Path) -> dict[tuple[str, str], str]:
+    """(cell, episode) -> return, for the cells with an iteration budget (wall-clock cells are not repeatable)."""
+    with (out / "episodes.csv").open() as f:
+        return {(r["cell"], r["episode"]): r["return"] for r in csv.DictReader(f) if r["budget_ms"] == ""}
+
+
+def test_quick_end_to_end(quick_run) -> None:
+    out, summary = quick_run
+    for name in EXPECTED:
+        assert (out / name).stat().st_size > 0, name
+    assert summary["run"] == summary["chunks"] and summary["skipped"] == 0
+    table = (out / "table1.md").read_text()
+    for env in ("cartpole", "frozenlake", "cliffwalking", "lunarlander"):
+        assert f"## {env}" in table
+    assert "optimum" in table and "0.936 ± 0.009" in table  # the paper's number beside ours
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert {r["method"] for r in rows} == {"dqn", "mcts", "alphazero", "pamcts", "optimal"}
+    assert any(r["sigma"] == "1.0" and r["perceived_gravity"] for r in rows)  # the noisy-model cells
+    data = json.loads((out / "table1.json").read_text())
+    assert data["frozenlake"]["p=1"]["optimum"] == pytest.approx(1.0)
+    assert "Re-train DDQN" in (out / "runtime.md").read_text()
+    # The figure PNGs are real images.
+    assert (out / "figures/alpha_heatmap_frozenlake.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_resume_skips_finished_cells(quick_run) -> None:
+    out, first = quick_run
+    before = _returns(out)
+    again = reproduce(out, quick=True, workers=1, progress=False)
+    assert again["run"] == 0 and again["skipped"] == first["chunks"]
+    # Delete one finished chunk: exactly that one is run again, with the same numbers.
+    cell = next(c for c in build_cells(["frozenlake"], quick=True) if c.kind == "eval" and c.spec.method == "mcts"
+                and c.spec.iterations)
+    Store(out).path(cell, 0).unlink()
+    third = reproduce(out, quick=True, workers=1, progress=False)
+    assert third["run"] == 1
+    assert _returns(out) == before
+
+
+def test_changed_grid_does_not_reuse_stale_numbers(tmp_path) -> None:
+    cell = next(c for c in build_cells(["cliffwalking"], quick=True) if c.kind == "eval")
+    store = Store(tmp_path)
+    store.put(cell, 0, {"rows": []})
+    assert store.get(cell, 0) == {"rows": []}
+    p = store.path(cell, 0)
+    d = json.loads(p.read_text())
+    d["ident"]["spec"]["episodes"] = 999  # a file whose definition no longer matches is ignored
+    p.write_text(json.dumps(d))
+    assert store.get(cell, 0) is None
+
+
+def test_ray_and_local_give_identical_numbers(tmp_path) -> None:
+    pytest.importorskip("ray")
+    local = reproduce(tmp_path / "local", quick=True, only=["frozenlake"], workers=2, progress=False)
+    ray = reproduce(tmp_path / "ray", quick=True, only=["frozenlake"], workers=2, backend="ray", progress=False)
+    assert local["chunks"] == ray["chunks"] and ray["backend"] == "ray"
+    a, b = _returns(tmp_path / "local"), _returns(tmp_path / "ray")
+    assert a and a == b
+    assert (tmp_path / "local/sweeps.csv").read_text().count("\n") > 1
+    strip = [line.rsplit(",", 1)[0] for line in (tmp_path / "local/sweeps.csv").read_text().splitlines()]
+    assert strip == [line.rsplit(",", 1)[0] for line in (tmp_path / "ray/sweeps.csv").read_text().splitlines()]
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ParamError, match="only"):
+        reproduce("/tmp/never", only=["pong"], progress=False)
+    with pytest.raises(ParamError, match="backend"):
+        reproduce("/tmp/never", backend="spark", progress=False)
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "reproduce", "--workers", "0", "--out", "/tmp/never"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "workers" in p.stderr
+
+
+def test_grid_shape() -> None:
+    cells = build_cells(["frozenlake", "cliffwalking", "cartpole", "lunarlander"], quick=False)
+    ids = [c.id for c in cells]
+    assert len(ids) == len(set(ids))
+    table = [c for c in cells if "table" in c.tags]
+    # Table 1: every setting of the paper with DDQN, MCTS, AlphaZero and PA-MCTS (α chosen by the sweep).
+    assert {(c.spec.env, c.label) for c in table} == {
+        (e, lab) for e, labs in (("cartpole", 8), ("frozenlake", 5), ("cliffwalking", 4), ("lunarlander", 4))
+        for lab in __import__("agent.experiments.reproduce", fromlist=["SETTINGS"]).SETTINGS[e]} and len(table) > 80
+    eps = {c.spec.env: c.spec.episodes for c in table if c.spec.method == "pamcts"}
+    assert eps == {"cartpole": 30, "frozenlake": 100, "cliffwalking": 100, "lunarlander": 30}
+    assert any(c.kind == "noisy" and c.sigma == 10.0 for c in cells)
+    assert all(lo < hi for c in cells for lo, hi in chunks(c))
+
+
+def test_selection_stationary_lake_picks_one() -> None:
+    search = make_search("frozenlake", make_params("frozenlake", {}))
+    res = select_alpha(search, stale_q("frozenlake"), seed=0)  # the default grid 0, 0.05, ..., 1
+    assert res.alpha == 1.0
+
+
+def test_selection_uniform_lake_picks_near_zero() -> None:
+    # At p = 1/3 the stale policy walks into the holes: the sweep must lean on the search. At 25
+    # iterations per decision the faithful search cannot tell α apart here (every α scores
+    # 0.1–0.2), so the tabular sweep runs at 100 (what reproduce uses; README).
+    search = make_search("frozenlake", make_params("frozenlake", {"p": "1/3"}))
+    res = select_alpha(search, stale_q("frozenlake"), iterations=100, seed=0)
+    assert res.alpha <= 0.25
+    assert res.scores[res.alpha] > res.scores[1.0]
