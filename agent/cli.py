@@ -32,8 +32,13 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto' "
                                    "(evaluate: run the α-selection sweep on the evaluated setting first)")
     p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole, 1 tabular)")
+    p.add_argument("--backup", choices=("mean", "bellman"), default="mean",
+                   help="tabular: averaged rollout returns (the paper's) or Bellman backups over the known model "
+                        "(beyond the paper)")
     p.add_argument("--share", choices=("none", "cell-step", "cell"),
                    help="tabular only: share statistics between transpositions (default: none, a closed-loop tree)")
+    p.add_argument("--gamma", type=float, help="the search's discount (default 0.99, as the stale Q; 1 = the "
+                                               "undiscounted episode return — with --backup bellman, beyond the paper)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
@@ -62,17 +67,22 @@ def _grid(text: str) -> list[float]:
 
 
 def _sweep(env: str, sets: dict[str, str], args: argparse.Namespace) -> dict:
-    """Run the α sweep for ``env`` with ``sets`` (the stale Q of the env, the up-to-date model)."""
-    from agent.alpha import select_alpha
-    from agent.experiments.evaluate import stale_q
-    from agent.models import make_params
-    from agent.pamcts import make_search
+    """Run the α sweep for ``env`` with ``sets`` (the stale Q of the env, the up-to-date model).
 
-    search = make_search(env, make_params(env, sets))
-    search.warm_up()
-    res = select_alpha(search, stale_q(env), grid=_grid(args.grid), iterations=args.sweep_iterations,
-                       episodes=args.sweep_episodes, horizon=args.horizon, time_budget_s=args.time_budget,
-                       seed=args.seed, halving=not args.no_halving)
+    The sweep searches as the evaluated planner will: the command's backup, rollout, c, share and γ.
+    """
+    from agent.alpha import select_alpha
+    from agent.experiments.evaluate import EvalSpec, build_planner, stale_q
+    from agent.models import make_params
+
+    opt = {k: getattr(args, k, None) for k in ("c", "share", "gamma", "checkpoint")}
+    spec = EvalSpec(env=env, sets=sets, method="mcts", iterations=1, backup=getattr(args, "backup", "mean"),
+                    rollout=getattr(args, "rollout", "uniform"), q_source=getattr(args, "q_source", "dqn"), **opt)
+    spec.validate()
+    search = build_planner(spec).search  # warmed up
+    res = select_alpha(search, stale_q(env, spec.q_source, spec.checkpoint), grid=_grid(args.grid),
+                       iterations=args.sweep_iterations, episodes=args.sweep_episodes, horizon=args.horizon,
+                       time_budget_s=args.time_budget, seed=args.seed, halving=not args.no_halving)
     return {"env": env, "params": make_params(env, sets).to_dict(), **res.to_dict()}
 
 
@@ -103,6 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--env", required=True, choices=ENVS)
     sa.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     _sweep_args(sa, iterations_flag=True)
+    sa.add_argument("--backup", choices=("mean", "bellman"), default="mean",
+                    help="the swept search: averaged rollout returns (the paper's) or Bellman backups (tabular)")
+    sa.add_argument("--gamma", type=float, help="the search's discount (default 0.99)")
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--json", action="store_true")
 
@@ -163,7 +176,7 @@ def _spec(args: argparse.Namespace, alpha: float | None = None):
                     iterations=args.iterations, budget_ms=args.budget_ms,
                     episodes=getattr(args, "episodes", 1), seed=args.seed, c=args.c, share=args.share,
                     max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint,
-                    rollout=args.rollout)
+                    rollout=args.rollout, backup=args.backup, gamma=args.gamma)
 
 
 def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:

@@ -1,8 +1,10 @@
 """The agent daemon: a PA-MCTS decision for every state, within its budget, over Zenoh.
 
 * Decides on the **latest** state only (a one-slot mailbox; superseded states are dropped and
-  counted), publishes a :class:`Decision` for each; always on time — if the search has nothing at
-  the deadline the decision is greedy on the stale Q.
+  counted; a duplicate or replay of a state no newer than the latest one is rejected, ``old-state``,
+  and so is an observation the planner cannot use, ``bad-state``), publishes a :class:`Decision`
+  for each; always on time — if the search has nothing at the deadline the decision is greedy on
+  the stale Q.
 * On a newer :class:`ParamEstimate` it swaps in a model of the new params value (versioned) and
   starts a quick low-iteration α sweep (:func:`agent.alpha.select_alpha`) in a **spawned** process
   (forking after a Zenoh session deadlocks), so decisions go on with the current α. When the sweep
@@ -46,14 +48,19 @@ class SweepOptions:
     time_budget_s: float = 30.0
 
 
-def model_state(env: str, msg: State) -> Any:
-    """The planning state the simulator's observation stands for."""
+def model_state(env: str, msg: State, n_cells: int | None = None) -> Any:
+    """The planning state the simulator's observation stands for (``n_cells``: the map's size, if known)."""
     if env == "cartpole":
         if len(msg.observation) != 4:
             raise ValueError(f"observation: cartpole needs 4 values, got {len(msg.observation)}")
         return CartPoleState(*msg.observation)
     if env in ("frozenlake", "cliffwalking"):
-        return TabularState(int(msg.observation[0]), msg.step)
+        # a cell outside the map would index the model's tables out of bounds (an IndexError, not a rejection)
+        cell = msg.observation[0]
+        if len(msg.observation) != 1 or cell != int(cell) or cell < 0 or (n_cells is not None and cell >= n_cells):
+            raise ValueError(f"observation: {env} needs one cell index in [0, {n_cells or '?'}), "
+                             f"got {msg.observation[:4]}")
+        return TabularState(int(cell), msg.step)
     raise ValueError(f"env: the daemon cannot plan {env} from the wire observation")
 
 
@@ -72,6 +79,13 @@ def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, vers
                        episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
                        seed=seed)
     out.put((version, res.to_dict()))
+
+
+def _not_newer(s: State, ref: State | None) -> bool:
+    """Whether ``s`` is a duplicate or a replay of something no newer than ``ref``: an earlier or equal
+    (episode, step) *and* an earlier or equal simulator wall time. (Either alone is not enough: a
+    restarted simulator starts again at episode 0, and wall clocks are the simulator's own.)"""
+    return ref is not None and (s.episode, s.step) <= (ref.episode, ref.step) and s.wall_time <= ref.wall_time
 
 
 class AgentDaemon:
@@ -102,7 +116,8 @@ class AgentDaemon:
         self.params, self.version = default_params(env), 0
         self.planner = self._planner(self.params)
         self.cv = threading.Condition()
-        self.latest: State | None = None
+        self.latest: State | None = None  # the one-slot mailbox
+        self.taken: State | None = None  # the state last taken from it
         self.new_estimate: ParamEstimate | None = None
         self.decided = self.dropped = self.misses = 0
         self._ctx = mp.get_context("spawn")
@@ -126,11 +141,27 @@ class AgentDaemon:
         if s.env != self.env:
             self.core.reject("wrong-env", f"state of {s.env}")
             return
+        try:  # checked here, so that a state the planner cannot use never displaces a good one
+            model_state(self.env, s, self._n_cells())
+            limit = self.planner.search.model.max_steps
+            if s.step > limit:  # no world of this env gets there: a forged far-future step
+                raise ValueError(f"step {s.step} is beyond the episode limit {limit}")
+        except ValueError as err:
+            self.core.reject("bad-state", str(err))
+            return
         with self.cv:
-            if self.latest is not None:
-                self.dropped += 1  # superseded before it was decided
-            self.latest = s
-            self.cv.notify_all()
+            ref = next((r for r in (self.latest, self.taken) if _not_newer(s, r)), None)
+            if ref is None:
+                if self.latest is not None:
+                    self.dropped += 1  # superseded before it was decided
+                self.latest = s
+                self.cv.notify_all()
+        if ref is not None:  # a duplicate or a replay: deciding it would delay (or displace) the newest state
+            self.core.reject("old-state", f"state {s.episode}/{s.step} is not newer than {ref.episode}/{ref.step}")
+
+    def _n_cells(self) -> int | None:
+        tables = getattr(self.planner.search.model, "tables", None)
+        return None if tables is None else tables.n_cells
 
     def _on_estimate(self, e: ParamEstimate) -> None:
         if e.env != self.env:
@@ -214,7 +245,7 @@ class AgentDaemon:
         log.info("agent: α = %s after the sweep for version %d", self.alpha, version)
 
     def decide(self, s: State) -> Decision:
-        state = model_state(self.env, s)
+        state = model_state(self.env, s, self._n_cells())
         d = self.planner.decide(state, s.step, self.budget, seed=hash((self.seed, s.episode, s.step)) & 0xFFFFFFFF)
         g = [None if x != x else float(x) for x in d.g]  # NaN (unvisited) -> None
         return Decision(run=self.run, episode=s.episode, step=s.step, action=d.action, alpha=d.alpha,
@@ -228,6 +259,8 @@ class AgentDaemon:
                 if self.latest is None and self.new_estimate is None:
                     self.cv.wait(0.05)
                 s, self.latest = self.latest, None
+                if s is not None:
+                    self.taken = s
                 e, self.new_estimate = self.new_estimate, None
             if e is not None:
                 self._apply_estimate(e)

@@ -39,6 +39,7 @@ class DetectorNode:
         self.inbox: list[Any] = []
         self.seq = 0
         self.true_version = -1
+        self.true_wall_time = float("-inf")
         self.true_params: dict | None = None
         self.latest: ParamEstimate | None = None
         self.estimator = None
@@ -95,11 +96,14 @@ class DetectorNode:
                 return
             if msg.version == self.true_version and msg.params == self.true_params:
                 return  # the same params again (start-up query and publication overlap): idempotent
-            if msg.version <= self.true_version:
+            # Old only if older in both version and the simulator's wall time: a restarted simulator counts
+            # from 0 again, and one forged far-future version must not make the detector deaf for good.
+            if msg.version <= self.true_version and msg.wall_time <= self.true_wall_time:
                 self.core.reject("old-seq", f"true params version {msg.version} ≤ {self.true_version}")
                 return
             first = self.true_version < 0
             self.true_version = msg.version
+            self.true_wall_time = msg.wall_time
             self.true_params = msg.params
             true = params_from_dict(self.env, msg.params)
             if first and msg.version == 0 and true == default_params(self.env):

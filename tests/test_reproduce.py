@@ -74,13 +74,14 @@ def test_resume_skips_finished_cells(quick_run) -> None:
 def test_changed_grid_does_not_reuse_stale_numbers(tmp_path) -> None:
     cell = next(c for c in build_cells(["cliffwalking"], quick=True) if c.kind == "eval")
     store = Store(tmp_path)
-    store.put(cell, 0, {"rows": []})
-    assert store.get(cell, 0) == {"rows": []}
+    store.put(cell, 0, {"rows": [], "hi": 3})
+    assert store.get(cell, 0, 3) == {"rows": [], "hi": 3}
+    assert store.get(cell, 0, 2) is None  # another episode range
     p = store.path(cell, 0)
     d = json.loads(p.read_text())
-    d["ident"]["spec"]["episodes"] = 999  # a file whose definition no longer matches is ignored
+    d["ident"]["spec"]["iterations"] = 999  # a file whose definition no longer matches is ignored
     p.write_text(json.dumps(d))
-    assert store.get(cell, 0) is None
+    assert store.get(cell, 0, 3) is None
 
 
 def test_ray_and_local_give_identical_numbers(tmp_path) -> None:
@@ -114,7 +115,7 @@ def test_grid_shape() -> None:
     assert {(c.spec.env, c.label) for c in table} == {
         (e, lab) for e, labs in (("cartpole", 8), ("frozenlake", 5), ("cliffwalking", 4), ("lunarlander", 4))
         for lab in __import__("agent.experiments.reproduce", fromlist=["SETTINGS"]).SETTINGS[e]} and len(table) > 80
-    eps = {c.spec.env: c.spec.episodes for c in table if c.spec.method == "pamcts"}
+    eps = {c.spec.env: c.spec.episodes for c in table if c.spec.method == "pamcts" and c.auto and "table" in c.tags}
     assert eps == {"cartpole": 30, "frozenlake": 100, "cliffwalking": 100, "lunarlander": 30}
     assert any(c.kind == "noisy" and c.sigma == 10.0 for c in cells)
     assert all(lo < hi for c in cells for lo, hi in chunks(c))

@@ -25,6 +25,7 @@ from agent.search.types import Budget
 METHODS = ("mcts", "pamcts", "dqn", "alphazero", "optimal")
 Q_SOURCES = ("dqn", "stale-vi")
 TABULAR = ("frozenlake", "cliffwalking")
+BACKUPS = ("mean", "bellman")
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,8 @@ class EvalSpec:
     rollout: str = "uniform"  # "uniform" (the paper's) or "stale-q": ε-greedy on the stale Q (tabular)
     max_depth: int | None = None  # search depth cap, tree + rollout (default: the config's 500)
     world_sets: dict[str, str] | None = None  # the world's true params when the model's (``sets``) differ
+    backup: str = "mean"  # "mean": the paper's averaged rollout returns; "bellman": Bellman backups (tabular)
+    gamma: float | None = None  # the search's discount (default 0.99, the stale Q's; 1 = the undiscounted return)
 
     def validate(self) -> None:
         make_params(self.env, self.sets)
@@ -66,6 +69,18 @@ class EvalSpec:
             raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, stale-q")
         if self.rollout == "stale-q" and self.env not in TABULAR:
             raise ParamError("rollout", f"stale-q rollouts need a tabular environment ({', '.join(TABULAR)})")
+        if self.backup not in BACKUPS:
+            raise ParamError("backup", f"{self.backup!r}; accepted: {', '.join(BACKUPS)}")
+        if self.backup == "bellman":
+            if self.env not in TABULAR:
+                raise ParamError("backup", f"bellman backups need a tabular environment ({', '.join(TABULAR)}), "
+                                           f"not {self.env}")
+            if self.share is not None:
+                raise ParamError("share", "--share applies to --backup mean; bellman backups always key nodes "
+                                          "by (cell, step)")
+            if self.rollout != "uniform":
+                raise ParamError("rollout", "--rollout stale-q applies to --backup mean; bellman backups start "
+                                            "leaves from the determinization bound, not rollouts")
         if self.method == "optimal" and self.env not in TABULAR:
             raise ParamError("method", f"optimal needs a tabular environment ({', '.join(TABULAR)}), not {self.env}")
         if self.episodes < 1:
@@ -126,11 +141,16 @@ def build_planner(spec: EvalSpec) -> Planner:
 
     params = make_params(spec.env, spec.sets)
     cfg = default_config(spec.env)
-    overrides = {k: v for k, v in (("c", spec.c), ("share", spec.share), ("max_depth", spec.max_depth))
-                 if v is not None}
+    overrides = {k: v for k, v in (("c", spec.c), ("share", spec.share), ("max_depth", spec.max_depth),
+                                   ("gamma", spec.gamma)) if v is not None}
     if overrides:
         cfg = type(cfg)(**{**asdict(cfg), **overrides})
-    if spec.rollout == "stale-q":  # an option beyond the paper: rollouts guided by the stale Q
+    if spec.backup == "bellman":  # an option beyond the paper: Bellman backups over the known tables
+        from agent.search.dp import DEFAULT_C, BellmanSearch
+
+        cfg = type(cfg)(**{**asdict(cfg), "c": DEFAULT_C if spec.c is None else spec.c})
+        search = BellmanSearch(make_model(spec.env, params), cfg)
+    elif spec.rollout == "stale-q":  # an option beyond the paper: rollouts guided by the stale Q
         from agent.search.uct import UCTSearch
 
         cfg = type(cfg)(**{**asdict(cfg), "rollout": "table"})

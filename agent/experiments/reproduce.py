@@ -118,24 +118,30 @@ class EnvGrid:
     fig_episodes: int | None = None
     extra_iterations: tuple[int, ...] = ()
     baseline_episodes: int | None = None
+    az_episodes: int | None = None  # AlphaZero's episodes when its Python search is too slow for ``episodes``
     max_depth: int | None = None
     sweep: SweepOpts = SweepOpts()
     stale_q_rollouts: bool = False  # also PA-MCTS with rollouts ε-greedy on the stale Q (beyond the paper)
+    bellman: bool = False  # also MCTS / PA-MCTS with Bellman backups, γ = 1 (beyond the paper)
     runtime_setting: str | None = None  # the changed setting of the runtime table / DDQN fine-tuning
     finetune_max_s: float = 600.0
     settings: tuple[str, ...] | None = None  # a subset of SETTINGS (None: all)
 
 
 FULL: dict[str, EnvGrid] = {
-    "cartpole": EnvGrid(episodes=30, table_iterations=300, az_iterations=100, wall_ms=1.0,
+    "cartpole": EnvGrid(episodes=30, table_iterations=300, az_iterations=100, az_episodes=10, wall_ms=1.0,
                         fig_iterations=(25, 100, 300), fig_episodes=10, extra_iterations=(25, 100),
-                        sweep=SweepOpts(episodes=4, horizon=200), runtime_setting="g=50", finetune_max_s=900.0),
+                        sweep=SweepOpts(episodes=4, horizon=200), runtime_setting="g=50", finetune_max_s=600.0),
     "frozenlake": EnvGrid(episodes=100, table_iterations=3000, az_iterations=100, wall_ms=10.0,
                           fig_iterations=(25, 100, 500, 3000), fig_episodes=100, extra_iterations=(25, 100, 500),
-                          stale_q_rollouts=True, runtime_setting="p=19/30", sweep=SweepOpts(iterations=100)),
+                          stale_q_rollouts=True, bellman=True, runtime_setting="p=19/30",
+                          sweep=SweepOpts(iterations=100),
+                          finetune_max_s=300.0),
     "cliffwalking": EnvGrid(episodes=100, table_iterations=1000, az_iterations=100, wall_ms=10.0,
                             fig_iterations=(25, 100, 1000), fig_episodes=100, extra_iterations=(25, 100),
-                            stale_q_rollouts=True, runtime_setting="p=0.2", sweep=SweepOpts(iterations=100)),
+                            stale_q_rollouts=True, bellman=True, runtime_setting="p=0.2",
+                            sweep=SweepOpts(iterations=100),
+                            finetune_max_s=300.0),
     "lunarlander": EnvGrid(episodes=30, table_iterations=20, az_iterations=20, wall_ms=20.0, fig_iterations=(),
                            baseline_episodes=5, max_depth=30,
                            sweep=SweepOpts(grid=(0.0, 0.5, 0.9, 1.0), iterations=5, episodes=2, horizon=60)),
@@ -148,7 +154,7 @@ QUICK: dict[str, EnvGrid] = {
                         sweep=SweepOpts(grid=(0.0, 0.5, 1.0), iterations=5, episodes=1, horizon=20),
                         runtime_setting="g=50", finetune_max_s=5.0, settings=("g=9.8", "g=50")),
     "frozenlake": EnvGrid(episodes=4, table_iterations=50, az_iterations=10, wall_ms=1.0, fig_iterations=(10, 50),
-                          fig_alphas=(0.0, 0.5), extra_iterations=(10,), stale_q_rollouts=True,
+                          fig_alphas=(0.0, 0.5), extra_iterations=(10,), stale_q_rollouts=True, bellman=True,
                           sweep=SweepOpts(grid=(0.0, 0.5, 1.0), iterations=10, episodes=2, horizon=30),
                           runtime_setting="p=1/3", finetune_max_s=5.0, settings=("p=1", "p=1/3")),
     "cliffwalking": EnvGrid(episodes=3, table_iterations=20, az_iterations=10, wall_ms=1.0, fig_iterations=(20,),
@@ -171,7 +177,7 @@ class NoisyGrid:
     sigmas: tuple[float, ...] = NOISE_SIGMAS
     iterations: int = 100
     az_iterations: int = 50
-    episodes: int = 30
+    episodes: int = 10
     sweep: SweepOpts = SweepOpts(grid=tuple(round(0.1 * i, 1) for i in range(11)), episodes=4, horizon=100)
 
 
@@ -202,8 +208,11 @@ class Cell:
     tags: frozenset[str] = field(default_factory=frozenset, compare=False)
 
     def ident(self) -> dict[str, Any]:
-        # Only the spec's non-default fields: a new EvalSpec option leaves finished cells valid.
-        spec = {k: v for k, v in asdict(self.spec).items() if v != _SPEC_DEFAULTS.get(k, object())}
+        # Only the spec's non-default fields: a new EvalSpec option leaves finished cells valid. The
+        # episode count is not part of it either: a chunk is defined by its episode range, so more or
+        # fewer episodes keep the chunks already run.
+        spec = {k: v for k, v in asdict(self.spec).items()
+                if k != "episodes" and v != _SPEC_DEFAULTS.get(k, object())}
         d = {"kind": self.kind, "spec": spec, "auto": self.auto, "sigma": self.sigma, "cap_s": self.cap_s,
              "sweep": asdict(self.sweep) if self.sweep else None}
         return json.loads(json.dumps(d, sort_keys=True, default=str))
@@ -232,7 +241,11 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
     cells: dict[str, Cell] = {}
 
     def add(cell: Cell, *tags: str) -> None:
+        # The same cell wanted by two outputs (e.g. Table 1 and a figure) runs once, with the larger
+        # episode count (chunks are episode ranges, so the smaller count is a prefix of it).
         old = cells.get(cell.id)
+        if old is not None and old.spec.episodes > cell.spec.episodes:
+            cell = replace(cell, spec=old.spec)
         cells[cell.id] = replace(cell, tags=frozenset(tags) | (old.tags if old else frozenset()))
 
     for env in envs:
@@ -242,17 +255,17 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
             sets = SETTINGS[env][label]
             base = EvalSpec(env=env, sets=sets, episodes=g.episodes, seed=seed, max_depth=g.max_depth)
             base_eps = g.baseline_episodes or g.episodes
-            add(Cell("sweep", replace(base, method="pamcts", episodes=1), sweep=g.sweep, label=label), "sweep")
-
             def ev(method: str, *tags: str, auto: bool = False, _base: EvalSpec = base, _g: EnvGrid = g,
                    _label: str = label, **kw: Any) -> None:
                 alpha = kw.pop("alpha", None)
                 spec = replace(_base, method=method, alpha=alpha, **kw)
                 add(Cell("eval", spec, auto=auto, sweep=_g.sweep if auto else None, label=_label), *tags)
+                if auto:  # its α sweep searches as the evaluation will (backup, rollout, γ, depth)
+                    add(Cell("sweep", sweep_spec(spec), sweep=_g.sweep, label=_label), "sweep")
 
             ev("dqn", "table")
             ev("mcts", "table", iterations=g.table_iterations, episodes=base_eps)
-            ev("alphazero", "table", iterations=g.az_iterations, episodes=base_eps)
+            ev("alphazero", "table", iterations=g.az_iterations, episodes=g.az_episodes or base_eps)
             ev("pamcts", "table", auto=True, iterations=g.table_iterations)
             ev("mcts", "wall", budget_ms=g.wall_ms, episodes=base_eps)
             ev("pamcts", "wall", auto=True, budget_ms=g.wall_ms)
@@ -262,6 +275,9 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                 ev("pamcts", "extra", auto=True, iterations=it)
                 if g.stale_q_rollouts:
                     ev("pamcts", "extra", auto=True, iterations=it, rollout="stale-q")
+                if g.bellman:  # beyond the paper: Bellman backups over the known tables, undiscounted
+                    ev("pamcts", "extra", auto=True, iterations=it, backup="bellman", gamma=1.0)
+                    ev("mcts", "extra", iterations=it, backup="bellman", gamma=1.0)
             for it in g.fig_iterations:
                 for a in g.fig_alphas:
                     kw = {"episodes": g.fig_episodes or g.episodes, "iterations": it}
@@ -294,18 +310,18 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
 # Running one chunk (in a worker process or a Ray task)
 
 
+def sweep_spec(spec: EvalSpec) -> EvalSpec:
+    """The spec of the α sweep an auto-α evaluation needs: its setting and search options, nothing else."""
+    keep = {k: getattr(spec, k) for k in ("env", "sets", "seed", "c", "share", "max_depth", "q_source", "checkpoint",
+                                          "rollout", "backup", "gamma")}
+    return EvalSpec(**keep, method="mcts", episodes=1, iterations=1)
+
+
 def _sweep(spec: EvalSpec, opts: SweepOpts) -> dict[str, Any]:
+    """The α sweep on ``spec``'s model, searching as its planner does."""
     from agent.alpha import select_alpha
-    from agent.pamcts import make_search
-    from agent.search.types import SearchConfig
 
-    cfg = None
-    if spec.max_depth is not None:
-        from agent.pamcts import default_config
-
-        cfg = SearchConfig(**{**asdict(default_config(spec.env)), "max_depth": spec.max_depth})
-    search = make_search(spec.env, make_params(spec.env, spec.sets), cfg)
-    search.warm_up()
+    search = build_planner(sweep_spec(spec)).search  # warmed up
     res = select_alpha(search, stale_q(spec.env, spec.q_source, spec.checkpoint), grid=opts.grid,
                        iterations=opts.iterations, episodes=opts.episodes, horizon=opts.horizon, seed=spec.seed)
     return res.to_dict()
@@ -472,12 +488,13 @@ class Store:
     def path(self, cell: Cell, lo: int) -> Path:
         return self.out / "cells" / f"{cell.id}-{lo}.json"
 
-    def get(self, cell: Cell, lo: int) -> dict | None:
+    def get(self, cell: Cell, lo: int, hi: int) -> dict | None:
         p = self.path(cell, lo)
         if not p.exists():
             return None
         d = json.loads(p.read_text())
-        return d["result"] if d.get("ident") == cell.ident() else None
+        ok = d.get("ident") == cell.ident() and d["result"].get("hi") == hi
+        return d["result"] if ok else None
 
     def put(self, cell: Cell, lo: int, result: dict) -> None:
         p = self.path(cell, lo)
@@ -505,12 +522,11 @@ def reproduce(out: str | Path, quick: bool = False, only: Iterable[str] | None =
     t0 = time.perf_counter()
     results: dict[str, dict[int, dict]] = defaultdict(dict)  # cell id -> lo -> chunk result
     stats = {"chunks": 0, "skipped": 0, "run": 0}
-    sweeps = {c.spec.env + json.dumps(c.spec.sets, sort_keys=True) + json.dumps(asdict(c.sweep)): c
-              for c in cells if c.kind == "sweep"}
+    sweeps = {c.id: c for c in cells if c.kind == "sweep"}
 
     def sweep_of(cell: Cell) -> dict:
-        key = cell.spec.env + json.dumps(cell.spec.sets, sort_keys=True) + json.dumps(asdict(cell.sweep))
-        return results[sweeps[key].id][0]["sweep"]
+        sid = Cell("sweep", sweep_spec(cell.spec), sweep=cell.sweep).id
+        return results[sweeps[sid].id][0]["sweep"]
 
     def target_of(cell: Cell) -> float:
         for c in cells:
@@ -530,7 +546,7 @@ def reproduce(out: str | Path, quick: bool = False, only: Iterable[str] | None =
             for cell in phase:
                 for lo, hi in chunks(cell):
                     stats["chunks"] += 1
-                    done = store.get(cell, lo)
+                    done = store.get(cell, lo, hi)
                     if done is not None:
                         results[cell.id][lo] = done
                         stats["skipped"] += 1

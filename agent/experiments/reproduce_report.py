@@ -101,6 +101,12 @@ def _sweeps_csv(out: Path, cells: list[Cell], results: dict) -> Path:
     return path
 
 
+def _table_pamcts(cells: list[Cell], env: str, label: str) -> Cell | None:
+    """The Table 1 PA-MCTS cell (α-selection, fixed iterations) of a setting."""
+    return next((c for c in cells if c.kind == "eval" and "table" in c.tags and c.spec.env == env
+                 and c.label == label and c.spec.method == "pamcts" and c.auto), None)
+
+
 def _stat(cell: Cell | None, results: dict) -> tuple[float, float, int] | None:
     if cell is None:
         return None
@@ -169,10 +175,43 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
         if env in TABULAR:
             lines += _tabular_extra(env, labels, cells, results, sweep_of, data)
     lines += ["## Target: every PA-MCTS cell ≥ the paper's", "", *checks, ""]
+    lines += _selection_quality(cells, results, sweep_of, data)
     path = out / "table1.md"
     path.write_text("\n".join(lines))
     (out / "table1.json").write_text(json.dumps(data, indent=1))
     return path
+
+
+def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, data: dict) -> list[str]:
+    """The chosen α's return against the best fixed α of the figure grid, per setting and budget."""
+    out = ["## α-selection: the chosen α against the best fixed α", "",
+           "Per setting and iteration count of the figure grid: PA-MCTS with the α the sweep chose, and the "
+           "best of the fixed α (0, 0.25, 0.5, 0.75 and 1 = DDQN) on the same episodes.", "",
+           "| env | setting | iterations | chosen α | its return | best fixed α | its return | within 1 s.e. |",
+           "|---|---|---|---|---|---|---|---|"]
+    n_ok = n_all = 0
+    for auto in cells:
+        if not (auto.kind == "eval" and auto.auto and "fig" in auto.tags and auto.spec.backup == "mean"
+                and auto.spec.rollout == "uniform"):
+            continue
+        env, lab, it = auto.spec.env, auto.label, auto.spec.iterations
+        st = _stat(auto, results)
+        fixed = [c for c in cells if c.kind == "eval" and "fig" in c.tags and c.spec.env == env and c.label == lab
+                 and not c.auto and (c.spec.iterations == it or c.spec.method == "dqn")]
+        best = None
+        for c in fixed:
+            sc = _stat(c, results)
+            if sc is not None and (best is None or sc[0] > best[1][0]):
+                best = (c.spec.effective_alpha, sc)
+        if st is None or best is None:
+            continue
+        ok = st[0] + st[1] >= best[1][0] - best[1][1]
+        n_ok += ok
+        n_all += 1
+        out.append(f"| {env} | {lab} | {it} | {sweep_of(auto)['alpha']:g} | {_fmt(st[0], st[1], env)} | "
+                   f"{best[0]:g} | {_fmt(best[1][0], best[1][1], env)} | {'yes' if ok else 'no'} |")
+    data["alpha_selection_within_1se"] = {"ok": n_ok, "of": n_all}
+    return [*out, "", f"Within one standard error (the intervals overlap): {n_ok} of {n_all}.", ""]
 
 
 def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict, sweep_of: Callable,
@@ -183,16 +222,26 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
     if not its:
         return []
     head = "| setting | optimum | " + " | ".join(f"{it} it" for it in its) + " | stale-Q rollouts | "
-    head += "smallest budget ≥ 97 % |"
-    out = [f"PA-MCTS with α-selection against the exact optimum ({env}; % of optimum; stale-Q rollouts: "
-           "ε-greedy on the stale Q, an option beyond the paper):", "", head, "|" + "---|" * (head.count("|") - 1)]
+    head += "smallest budget ≥ 97 % | Bellman backups, γ = 1: PA-MCTS / MCTS |"
+    out = [f"PA-MCTS with α-selection against the exact optimum ({env}; % of optimum). The paper's search at "
+           "each iteration count; stale-Q rollouts: ε-greedy on the stale Q; Bellman backups: `--backup bellman "
+           "--gamma 1` — both options beyond the paper:", "", head, "|" + "---|" * (head.count("|") - 1)]
     for lab in labels:
         opt = optimum(env, SETTINGS[env][lab])
         row, need = [lab, f"{opt:.4f}"], "—"
         sq = []
+        bell = []
         for it in its:
             c = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab and c.auto
-                      and c.spec.iterations == it and c.spec.rollout == "uniform"), None)
+                      and c.spec.iterations == it and c.spec.rollout == "uniform" and c.spec.backup == "mean"), None)
+            for m in ("pamcts", "mcts"):
+                cb = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab
+                           and c.spec.iterations == it and c.spec.backup == "bellman" and c.spec.method == m), None)
+                stb = _stat(cb, results)
+                if stb is not None:
+                    bell.append((it, m, stb[0]))
+                    data[env][lab][f"{m}_bellman_{it}"] = {"mean": stb[0], "se": stb[1],
+                                                           "pct_of_optimum": 100 * stb[0] / opt if opt else None}
             st = _stat(c, results)
             if st is None:
                 row.append("—")
@@ -213,7 +262,9 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
         st = _stat(wall, results)
         if need == "—" and st is not None and st[0] >= 0.97 * opt:
             need = f"{wall.spec.budget_ms:g} ms"
-        row += ["; ".join(sq) or "—", need]
+        btxt = "; ".join(f"{it} it: " + " / ".join(f"{v:.3f} ({100 * v / opt:.0f} %)" for i2, _, v in bell if i2 == it)
+                         for it in sorted({b[0] for b in bell}))
+        row += ["; ".join(sq) or "—", need, btxt or "—"]
         out.append("| " + " | ".join(row) + " |")
     return [*out, ""]
 
@@ -229,8 +280,7 @@ def _runtime(out: Path, cells: list[Cell], results: dict, sweep_of: Callable) ->
         if c.kind != "finetune":
             continue
         env, lab = c.spec.env, c.label
-        sweep = next(s for s in cells if s.kind == "sweep" and s.spec.env == env and s.label == lab)
-        sw = results[sweep.id][0]["sweep"]
+        sw = sweep_of(_table_pamcts(cells, env, lab))
         lines += [f"## {env} {lab}", "", "| method | iterations | ours (s) | paper (s) |", "|---|---|---|---|"]
         rows = []
         for e in cells:
@@ -378,8 +428,8 @@ def _figures(out: Path, cells: list[Cell], results: dict, sweep_of: Callable) ->
         # The α heat-map: the best α of the figure grid per (setting, iterations), and the sweep's choice.
         sweep_alpha = []
         for lab in labels:
-            s = next((c for c in cells if c.kind == "sweep" and c.spec.env == env and c.label == lab), None)
-            sweep_alpha.append(float(results[s.id][0]["sweep"]["alpha"]) if s else np.nan)
+            t = _table_pamcts(cells, env, lab)
+            sweep_alpha.append(float(sweep_of(t)["alpha"]) if t else np.nan)
         grid = np.column_stack([best, np.asarray(sweep_alpha)])
         fig, ax = plt.subplots(figsize=(1.2 * (len(its) + 1) + 2, 0.45 * len(labels) + 1.5))
         im = ax.imshow(grid, cmap="viridis", vmin=0, vmax=1, aspect="auto")

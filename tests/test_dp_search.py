@@ -1,0 +1,150 @@
+"""Bellman-backup tabular search (``--backup bellman``): exact backups, budgets, quality and wiring."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from agent.cli import _spec, build_parser
+from agent.experiments.evaluate import EvalSpec, build_planner, evaluate
+from agent.models import ParamError, make_model, make_params
+from agent.models.tabular import TabularModel, TabularState
+from agent.pamcts import make_search
+from agent.policies.optimal import q_values
+from agent.search.dp import DEFAULT_C, BellmanSearch, determinization_bound
+from agent.search.types import Budget, SearchConfig
+from agent.search.uct import UCTSearch
+
+
+def _model(env: str, p: str) -> TabularModel:
+    return make_model(env, make_params(env, {"p": p}))
+
+
+@pytest.fixture(scope="module")
+def lake() -> TabularModel:
+    return _model("frozenlake", "1/3")
+
+
+@pytest.fixture(scope="module")
+def lake_search(lake: TabularModel) -> BellmanSearch:
+    s = BellmanSearch(lake, SearchConfig(c=DEFAULT_C))
+    s.warm_up()
+    return s
+
+
+def test_same_seed_same_result(lake: TabularModel, lake_search: BellmanSearch) -> None:
+    state = lake.initial(None)
+    a = lake_search.search(state, 0, Budget(iterations=300), seed=3)
+    b = lake_search.search(state, 0, Budget(iterations=300), seed=3)
+    c = lake_search.search(state, 0, Budget(iterations=300), seed=4)
+    assert a.iterations == 300 and a.visits.sum() == 300
+    np.testing.assert_array_equal(a.visits, b.visits)
+    np.testing.assert_array_equal(a.values, b.values)
+    assert a.nodes == b.nodes and a.model_steps == b.model_steps
+    assert not np.array_equal(a.values, c.values)
+
+
+def test_untried_root_actions_are_nan(lake: TabularModel, lake_search: BellmanSearch) -> None:
+    r = lake_search.search(lake.initial(None), 0, Budget(iterations=1), seed=0)
+    assert r.visits.sum() == 1 and np.isnan(r.values).sum() == lake.n_actions - 1
+    over = lake_search.search(TabularState(0, lake.max_steps), lake.max_steps, Budget(iterations=10), seed=0)
+    assert over.iterations == 0 and np.isnan(over.values).all()
+
+
+@pytest.mark.parametrize("env", ["frozenlake", "cliffwalking"])
+def test_time_budget_returns_by_its_deadline(env: str) -> None:
+    m = _model(env, "1/3" if env == "frozenlake" else "0.3")
+    s = BellmanSearch(m, SearchConfig(c=DEFAULT_C))
+    s.warm_up()
+    for budget_ms in (1.0, 5.0):
+        t0 = time.perf_counter()
+        r = s.search(m.initial(None), 0, Budget(ms=budget_ms), seed=1)
+        wall = (time.perf_counter() - t0) * 1e3
+        assert r.iterations > 0 and np.isfinite(r.values).any()
+        assert wall < budget_ms + 15.0  # generous slack: this machine is shared
+    # a deadline already passed: no trial, no exception
+    r = s.search(m.initial(None), 0, Budget(ms=5.0), seed=1, deadline=time.perf_counter())
+    assert r.iterations == 0
+
+
+@pytest.mark.parametrize(("env", "p", "cell"), [("frozenlake", "1/3", 7), ("frozenlake", "19/30", 5),
+                                                ("cliffwalking", "0.3", 35), ("cliffwalking", "0.1", 35)])
+def test_one_step_before_the_limit_values_are_exact(env: str, p: str, cell: int) -> None:
+    """Next to the goal at the last step only the immediate reward counts: Q is exact after one try each."""
+    m = _model(env, p)
+    t = m.max_steps - 1
+    s = BellmanSearch(m, SearchConfig(c=DEFAULT_C))
+    r = s.search(TabularState(cell, t), t, Budget(iterations=m.n_actions), seed=0)
+    exact = q_values(m.tables, m.max_steps)[t, cell]
+    assert (r.visits == 1).all()
+    np.testing.assert_allclose(r.values, exact, rtol=0, atol=1e-12)
+    assert exact.max() > 0  # the goal is one step away
+
+
+@pytest.mark.parametrize(("env", "p", "cell", "left"), [("frozenlake", "1/3", 7, 3), ("frozenlake", "1/3", 4, 6),
+                                                        ("cliffwalking", "0.3", 35, 4),
+                                                        ("cliffwalking", "0.2", 22, 12)])
+def test_values_converge_to_the_exact_q_near_the_limit(env: str, p: str, cell: int, left: int) -> None:
+    """With every action kept in play (c = 1), trials sweep the small graph and the backups become exact."""
+    m = _model(env, p)
+    t = m.max_steps - left
+    s = BellmanSearch(m, SearchConfig(c=1.0))
+    r = s.search(TabularState(cell, t), t, Budget(iterations=20_000), seed=2)
+    np.testing.assert_allclose(r.values, q_values(m.tables, m.max_steps)[t, cell], rtol=0, atol=1e-9)
+
+
+def test_deterministic_model_is_exact_at_once() -> None:
+    """On the Cliff with p = 0 the determinization bound is the exact value, so the root Q is too."""
+    m = _model("cliffwalking", "0")
+    q = q_values(m.tables, m.max_steps)
+    s = BellmanSearch(m, SearchConfig(c=DEFAULT_C))
+    for cell, t in ((36, 0), (24, 5), (34, 50), (35, 99)):
+        r = s.search(TabularState(cell, t), t, Budget(iterations=m.n_actions), seed=1)
+        np.testing.assert_allclose(r.values, q[t, cell], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("env", "p"), [("frozenlake", "1/3"), ("cliffwalking", "0.3")])
+def test_determinization_bound_is_admissible(env: str, p: str) -> None:
+    m = _model(env, p)
+    h = determinization_bound(m.tables.probs, m.tables.nxt, m.tables.rbase, m.tables.rstep, m.tables.done,
+                              m.max_steps, 0.99)
+    v = q_values(m.tables, m.max_steps).max(axis=2)
+    assert (h >= v - 1e-12).all()
+    assert h[m.max_steps].max() == 0.0
+
+
+def test_quality_far_above_the_faithful_search() -> None:
+    """FrozenLake p = 1/3 at 100 iterations: the averaged-rollout UCT succeeds ~0.3 of the time, this ~1.0."""
+    res = evaluate(EvalSpec(env="frozenlake", sets={"p": "1/3"}, method="mcts", iterations=100, episodes=30,
+                            seed=5, backup="bellman"), workers=1, progress=False)
+    assert res["mean_return"] >= 0.9
+
+
+def test_bad_backup_names_the_field() -> None:
+    with pytest.raises(ParamError) as e:
+        EvalSpec(env="frozenlake", iterations=10, backup="max").validate()
+    assert e.value.field == "backup" and "mean, bellman" in str(e.value)
+    with pytest.raises(ParamError) as e:
+        EvalSpec(env="cartpole", iterations=10, backup="bellman").validate()
+    assert e.value.field == "backup"
+    with pytest.raises(ParamError) as e:
+        EvalSpec(env="cliffwalking", iterations=10, backup="bellman", share="cell").validate()
+    assert e.value.field == "share"
+
+
+def test_wiring_keeps_the_default_and_mixes_with_q() -> None:
+    assert EvalSpec(env="frozenlake").backup == "mean"
+    assert type(build_planner(EvalSpec(env="frozenlake", iterations=10)).search) is UCTSearch
+    assert type(make_search("frozenlake", make_params("frozenlake", {}))) is UCTSearch
+    args = build_parser().parse_args(["evaluate", "--env", "cliffwalking", "--set", "p=0.2", "--method", "pamcts",
+                                      "--alpha", "0.5", "--q", "stale-vi", "--iterations", "50", "--backup", "bellman"])
+    spec = _spec(args)
+    assert spec.backup == "bellman"
+    planner = build_planner(spec)
+    assert isinstance(planner.search, BellmanSearch) and planner.search.config.c == DEFAULT_C
+    m = planner.search.model
+    d = planner.decide(m.initial(None), 0, spec.budget(), seed=0)
+    assert d.iterations == 50 and d.q is not None and 0 <= d.action < m.n_actions
+    assert build_parser().parse_args(["bench", "--env", "frozenlake", "--iterations", "5"]).backup == "mean"
