@@ -758,6 +758,7 @@ class Sampler(threading.Thread):
             if st is not None:
                 row[f"{n}_decisions"] = st.decisions
                 row[f"{n}_misses"] = st.deadline_misses
+                row[f"{n}_overruns"] = st.overruns
                 row[f"{n}_rejected"] = sum(v for k, v in st.rejected.items() if k != "dropped-stale-state")
                 if n == "agent":
                     row["agent_dropped"] = st.rejected.get("dropped-stale-state", 0)
@@ -955,6 +956,7 @@ def _deadline_report(cfg: dict[str, Any], w: Watcher, nodes: Nodes, flooder: Flo
         "deadline_misses": {
             "agent": agent_st.deadline_misses if agent_st else None,  # decision took longer than the budget
             "simulator": sim_st.deadline_misses if sim_st else None,  # no decision by the next tick
+            "simulator_overruns": sim_st.overruns if sim_st else None,  # the simulator itself late for a tick
             "decisions_over_budget_seen": sum(not d[4] for d in dec),
             "e2e_over_period": sum(x > cfg["period_ms"] for x in e2e),
         },

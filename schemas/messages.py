@@ -160,6 +160,7 @@ class NodeStatus(Message):
     rejected: dict[str, Count] = Field(default_factory=dict)  # reason -> count
     decisions: Count = 0
     deadline_misses: Count = 0
+    overruns: Count = 0  # simulator: ticks it was itself too late for (its schedule re-anchored, no miss counted)
     params: dict[str, Any] | None = None
     params_version: Count = 0
     alpha: Prob | None = None

@@ -5,7 +5,9 @@ change); applies the agent's decisions (``agent/decision``); applies a :class:`C
 (``control/change``) at the next step boundary; starts a new episode after termination.
 
 Modes: **realtime** — a fixed tick of ``period_ms``; the action for step k must arrive before tick
-k+1, otherwise the fallback action is applied and a deadline miss counted. **lockstep** — waits for
+k+1, otherwise the fallback action is applied and a deadline miss counted; when the simulator itself
+was descheduled past a tick it re-anchors its schedule (an *overrun*, counted apart) instead of firing
+a burst of ticks nobody could answer. **lockstep** — waits for
 each decision (up to ``lockstep_timeout_s``), for experiments.
 """
 
@@ -76,6 +78,7 @@ class SimulatorNode:
         self.episode = 0
         self.applied = 0
         self.misses = 0
+        self.overruns = 0
         self.core.subscribe(keys.decision(run), Decision, self._on_decision)
         self.core.subscribe(keys.change(run), ChangeCommand, self._on_change)
         self._update_status()
@@ -114,7 +117,8 @@ class SimulatorNode:
     def _update_status(self) -> None:
         with self.core.lock:
             self.core.status_fields = {"decisions": self.applied, "deadline_misses": self.misses,
-                                       "params": self.params.to_dict(), "params_version": self.version}
+                                       "overruns": self.overruns, "params": self.params.to_dict(),
+                                       "params_version": self.version}
 
     def _publish_params(self) -> None:
         self.core.publish(keys.true_params(self.run), TrueParams(
@@ -182,6 +186,13 @@ class SimulatorNode:
         while not stop.is_set():
             if self.mode == "realtime":
                 next_tick += self.period_s
+                now = time.monotonic()
+                if next_tick < now + 0.2 * self.period_s:
+                    # The simulator itself was descheduled past this tick: re-anchor the schedule. Catching
+                    # up would fire a burst of ticks no agent could answer (each a "miss", each a fallback
+                    # action); a late tick is the simulator's overrun, counted apart.
+                    self.overruns += 1
+                    next_tick = now + self.period_s
                 action = self._take_action(next_tick)
                 sleep = next_tick - time.monotonic()  # the step happens on the tick
                 if sleep > 0:
@@ -204,7 +215,7 @@ class SimulatorNode:
                 self._reset()
                 next_tick = time.monotonic()
         return {"episodes": len(returns), "returns": returns, "decisions": self.applied,
-                "deadline_misses": self.misses, "rejected": dict(self.core.rejected)}
+                "deadline_misses": self.misses, "overruns": self.overruns, "rejected": dict(self.core.rejected)}
 
     def close(self) -> None:
         self.core.close()
