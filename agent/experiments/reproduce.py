@@ -130,8 +130,9 @@ class EnvGrid:
 
 FULL: dict[str, EnvGrid] = {
     "cartpole": EnvGrid(episodes=30, table_iterations=300, az_iterations=100, az_episodes=10, wall_ms=1.0,
-                        fig_iterations=(25, 100, 300), fig_episodes=10, extra_iterations=(25, 100),
-                        sweep=SweepOpts(episodes=4, horizon=200), runtime_setting="g=50", finetune_max_s=600.0),
+                        fig_iterations=(25, 100, 300), fig_alphas=(0.0, 0.5), fig_episodes=10,
+                        extra_iterations=(25, 100), sweep=SweepOpts(episodes=4, horizon=200), runtime_setting="g=50",
+                        finetune_max_s=300.0),
     "frozenlake": EnvGrid(episodes=100, table_iterations=3000, az_iterations=100, wall_ms=10.0,
                           fig_iterations=(25, 100, 500, 3000), fig_episodes=100, extra_iterations=(25, 100, 500),
                           stale_q_rollouts=True, bellman=True, runtime_setting="p=19/30",
@@ -256,12 +257,13 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
             base = EvalSpec(env=env, sets=sets, episodes=g.episodes, seed=seed, max_depth=g.max_depth)
             base_eps = g.baseline_episodes or g.episodes
             def ev(method: str, *tags: str, auto: bool = False, _base: EvalSpec = base, _g: EnvGrid = g,
-                   _label: str = label, **kw: Any) -> None:
+                   _label: str = label, sweep: SweepOpts | None = None, **kw: Any) -> None:
                 alpha = kw.pop("alpha", None)
                 spec = replace(_base, method=method, alpha=alpha, **kw)
-                add(Cell("eval", spec, auto=auto, sweep=_g.sweep if auto else None, label=_label), *tags)
+                opts = sweep or _g.sweep
+                add(Cell("eval", spec, auto=auto, sweep=opts if auto else None, label=_label), *tags)
                 if auto:  # its α sweep searches as the evaluation will (backup, rollout, γ, depth)
-                    add(Cell("sweep", sweep_spec(spec), sweep=_g.sweep, label=_label), "sweep")
+                    add(Cell("sweep", sweep_spec(spec), sweep=opts, label=_label), "sweep")
 
             ev("dqn", "table")
             ev("mcts", "table", iterations=g.table_iterations, episodes=base_eps)
@@ -271,6 +273,9 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
             ev("pamcts", "wall", auto=True, budget_ms=g.wall_ms)
             if env in TABULAR:
                 ev("optimal", "table")
+                # Beyond the paper's low-iteration sweep: α swept at the evaluated budget itself.
+                ev("pamcts", "matched", auto=True, iterations=g.table_iterations,
+                   sweep=replace(g.sweep, iterations=g.table_iterations))
             for it in g.extra_iterations:
                 ev("pamcts", "extra", auto=True, iterations=it)
                 if g.stale_q_rollouts:
@@ -376,9 +381,11 @@ def _finetune(cell: Cell, target: float) -> dict[str, Any]:
     base = dqn.default_config(spec.env)
     cap = cell.cap_s
     # Fine-tuning keeps exploring a little (the network already acts well) and checks often.
+    # Tabular worlds are stochastic once changed: judge the greedy policy on 30 episodes, not 1.
     cfg = replace(base, steps=10 ** 7, eps_start=0.1, eps_end=0.02, eps_fraction=0.01,
                   learning_starts=min(base.learning_starts, 500), target_return=float(target),
-                  eval_every=max(250, base.eval_every // 5))
+                  eval_every=max(250, base.eval_every // 5),
+                  eval_episodes=30 if spec.env in TABULAR else base.eval_episodes)
     torch.manual_seed(spec.seed)
     t0 = time.perf_counter()
     res = dqn.train(cfg, spec.seed, params=params, init={k: torch.as_tensor(v) for k, v in sd.items()},
@@ -529,11 +536,14 @@ def reproduce(out: str | Path, quick: bool = False, only: Iterable[str] | None =
         return results[sweeps[sid].id][0]["sweep"]
 
     def target_of(cell: Cell) -> float:
-        for c in cells:
-            if (c.kind == "eval" and "table" in c.tags and c.spec.method == "pamcts" and c.label == cell.label
-                    and c.spec.env == cell.spec.env):
-                return float(np.mean([r["return"] for r in rows_of(c, results)]))
-        raise RuntimeError(f"no PA-MCTS table cell for {cell.label}")
+        # The best PA-MCTS return of the setting's Table 1 cells (fixed iterations, equal wall clock,
+        # α swept at the evaluated budget), with the paper's search.
+        best = [float(np.mean([r["return"] for r in rows_of(c, results)])) for c in cells
+                if c.kind == "eval" and {"table", "wall", "matched"} & c.tags and c.spec.method == "pamcts"
+                and c.auto and c.label == cell.label and c.spec.env == cell.spec.env and c.spec.backup == "mean"]
+        if not best:
+            raise RuntimeError(f"no PA-MCTS table cell for {cell.label}")
+        return max(best)
 
     phases = [[c for c in cells if c.kind == "sweep"], [c for c in cells if c.kind in ("eval", "noisy")],
               [c for c in cells if c.kind == "finetune"]]

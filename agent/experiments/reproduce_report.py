@@ -137,7 +137,8 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
         az = next(c for c in cells if c.spec.env == env and c.kind == "eval" and c.spec.method == "alphazero")
         n_it, ms, n_az = sample.spec.iterations, wall.spec.budget_ms, az.spec.iterations
         head = (f"| {env} | DDQN | MCTS {n_it} it | AlphaZero {n_az} it | PA-MCTS {n_it} it | MCTS {ms:g} ms "
-                f"| PA-MCTS {ms:g} ms |" + (" optimum |" if env in TABULAR else ""))
+                f"| PA-MCTS {ms:g} ms |" + (f" PA-MCTS {n_it} it, α swept at {n_it} it | optimum |"
+                                             if env in TABULAR else ""))
         lines += [f"## {env}", "", head, "|" + "---|" * (head.count("|") - 1)]
         for lab in labels:
             paper = PAPER[env].get(lab)
@@ -146,7 +147,8 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
             for i, (method, tag) in enumerate((("dqn", "table"), ("mcts", "table"), ("alphazero", "table"),
                                                ("pamcts", "table"), ("mcts", "wall"), ("pamcts", "wall"))):
                 c = next((c for c in cells if c.kind == "eval" and tag in c.tags and c.spec.env == env
-                          and c.label == lab and c.spec.method == method and (method != "pamcts" or c.auto)), None)
+                          and c.label == lab and c.spec.method == method and (method != "pamcts" or c.auto)
+                          and c.spec.backup == "mean" and c.spec.rollout == "uniform"), None)
                 st = _stat(c, results)
                 if st is None:
                     row.append("—")
@@ -161,6 +163,14 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                 row.append(txt)
                 stats[f"{method}_{tag}"] = {"mean": st[0], "se": st[1], "episodes": st[2]}
             if env in TABULAR:
+                m = next((c for c in cells if c.kind == "eval" and "matched" in c.tags and c.spec.env == env
+                          and c.label == lab), None)
+                st = _stat(m, results)
+                if st is not None:
+                    row.append(f"{_fmt(st[0], st[1], env)} [α={sweep_of(m)['alpha']:g}]")
+                    stats["pamcts_matched"] = {"mean": st[0], "se": st[1], "episodes": st[2]}
+                else:
+                    row.append("—")
                 opt = optimum(env, SETTINGS[env][lab])
                 row.append(f"{opt:.4f}")
                 stats["optimum"] = opt
@@ -169,8 +179,13 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
             if paper is not None and "pamcts_table" in stats:
                 ours, theirs = stats["pamcts_table"], _paper_mean(paper[3])
                 ok = ours["mean"] >= theirs or ours["mean"] + ours["se"] >= theirs
+                verdict = "met" if ours["mean"] >= theirs else ("within 1 s.e." if ok else "NOT met")
+                extra = ""
+                if "pamcts_matched" in stats:
+                    mm = stats["pamcts_matched"]["mean"]
+                    extra = f"; with α swept at the evaluated budget {mm:.4g} — {'met' if mm >= theirs else 'NOT met'}"
                 checks.append(f"- {env} {lab}: PA-MCTS {ours['mean']:.4g} ± {ours['se']:.2g} vs paper {theirs:g} "
-                              f"— {'met' if ours['mean'] >= theirs else ('within 1 s.e.' if ok else 'NOT met')}")
+                              f"— {verdict}{extra}")
         lines.append("")
         if env in TABULAR:
             lines += _tabular_extra(env, labels, cells, results, sweep_of, data)
@@ -285,7 +300,8 @@ def _runtime(out: Path, cells: list[Cell], results: dict, sweep_of: Callable) ->
         rows = []
         for e in cells:
             if (e.kind == "eval" and e.auto and e.spec.env == env and e.label == lab and e.spec.iterations
-                    and e.spec.rollout == "uniform"):
+                    and e.spec.rollout == "uniform" and e.spec.backup == "mean" and e.sweep == _table_pamcts(
+                        cells, env, lab).sweep):
                 eps = rows_of(e, results)
                 if eps:
                     rows.append((e.spec.iterations, sw["wall_s"] + float(np.mean([r["wall_s"] for r in eps])),
