@@ -604,15 +604,19 @@ def rows_of(cell: Cell, results: dict[str, dict[int, dict]]) -> list[dict]:
 
 
 def _cost_hint(cell: Cell) -> float:
-    s = cell.spec
-    per_step = (s.iterations or 0) + 40 * (s.budget_ms or 0) * 100
-    length = {"cartpole": 2500, "lunarlander": 1000}.get(s.env, 50)
-    if cell.kind == "noisy" or cell.auto:
-        per_step += 50
+    """A rough relative cost of one chunk, to start the slow ones first (idle workers at a phase's end
+    cost more than a good order saves). Units: iterations-equivalent model steps."""
     if cell.kind == "finetune":
         return 1e9
-    mult = 20 if s.method == "alphazero" else 1
-    return mult * per_step * length * (s.env == "lunarlander" and 30 or 1)
+    s = cell.spec
+    per_step = (s.iterations or 0) + 4000 * (s.budget_ms or 0)  # ~4k iterations per ms
+    if cell.kind == "noisy" or cell.auto:
+        per_step += 50  # the α sweep
+    length = {"cartpole": 2500, "lunarlander": 1000}.get(s.env, 50)
+    mult = 20 if s.method == "alphazero" else 1  # Python PUCT with network calls
+    if s.env == "lunarlander":
+        mult *= 30  # Box2D stepped from Python
+    return mult * per_step * length
 
 
 class _Bar:
