@@ -54,7 +54,7 @@ from numba import njit
 
 from agent.models.tabular import TabularModel
 from agent.search import kernel as K
-from agent.search.types import Budget, SearchConfig, SearchResult, now
+from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
 
 LEAF_BOUND = 0
 LEAF_ROLLOUT = 1
@@ -70,10 +70,6 @@ DEFAULT_C = 0.1
 #: Below the root the constant is ``c * INNER_SCALE``: deep trials mostly refine the best line.
 INNER_SCALE = 0.2
 
-#: Target wall time of one kernel call under a time budget (seconds), as in :mod:`agent.search.uct`.
-_CHUNK_S = 0.0005
-#: Time kept free before the deadline for the caller's own work (mixing, publishing).
-_MARGIN_S = 0.0005
 
 
 def determinization_bound(probs: np.ndarray, nxt: np.ndarray, rbase: np.ndarray, rstep: np.ndarray,
@@ -356,24 +352,8 @@ class BellmanSearch:
         self.epoch += 1  # invalidates every node and ratio of the previous search
         root = cell * (self.max_steps + 1) + t
         limit = budget.iterations if budget.iterations is not None else 1 << 62
-        timed = deadline != float("inf")
-        while self.counts[1] < limit:
-            todo = limit - int(self.counts[1])
-            if timed:
-                t0 = now()
-                left = deadline - t0 - _MARGIN_S
-                if left <= 1.0 / self._rate:
-                    break
-                # A chunk that fits in half the time left, and not longer than _CHUNK_S.
-                todo = min(todo, max(1, int(self._rate * min(_CHUNK_S, left * 0.5))))
-                before = int(self.counts[1])
-                self._run(cell, t, todo)
-                dt = now() - t0
-                ran = int(self.counts[1]) - before
-                if ran > 0 and dt > 0:
-                    self._rate = 0.7 * self._rate + 0.3 * ran / dt
-            else:
-                self._run(cell, t, todo)
+        self._rate = run_anytime(lambda n: self._run(cell, t, n), lambda: int(self.counts[1]), limit, deadline,
+                                 self._rate)
         expanded = self.xstamp[root] == self.epoch
         visits = self.n[root].copy() if expanded else np.zeros(n_a, np.int64)
         values = np.where(visits > 0, self.q[root], np.nan)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,3 +76,40 @@ class SearchResult:
 
 def now() -> float:
     return time.perf_counter()
+
+
+#: Target wall time of one compiled-kernel call under a time budget (seconds).
+CHUNK_S = 0.0005
+#: Time kept free before the deadline for the caller's own work (mixing, publishing).
+MARGIN_S = 0.0005
+
+
+def run_anytime(run: Callable[[int], None], done: Callable[[], int], limit: int, deadline: float, rate: float,
+                after: Callable[[], None] | None = None) -> float:
+    """Run a compiled search ``run(n)`` (n more iterations) until ``done() >= limit`` or the deadline.
+
+    numba has no clock, so under a time budget the kernel runs in chunks that fit in half the time
+    left (and in :data:`CHUNK_S`), sized by the measured iteration rate, and stops :data:`MARGIN_S`
+    before the deadline. ``after`` runs after every chunk (e.g. to grow the arrays). Returns the
+    updated rate (iterations/s) for the next search.
+    """
+    timed = deadline != float("inf")
+    while done() < limit:
+        todo = limit - done()
+        if timed:
+            t0 = now()
+            left = deadline - t0 - MARGIN_S
+            if left <= 1.0 / rate:
+                break
+            todo = min(todo, max(1, int(rate * min(CHUNK_S, left * 0.5))))
+            before = done()
+            run(todo)
+            dt = now() - t0
+            ran = done() - before
+            if ran > 0 and dt > 0:
+                rate = 0.7 * rate + 0.3 * ran / dt
+        else:
+            run(todo)
+        if after is not None:
+            after()
+    return rate

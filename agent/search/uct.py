@@ -12,17 +12,13 @@ import numpy as np
 from agent.models.cartpole import CartPoleModel
 from agent.models.tabular import TabularModel
 from agent.search import kernel as K
-from agent.search.types import Budget, SearchConfig, SearchResult, now
+from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
 
 _SEL = {"ucb1": K.SEL_UCB1}
 _LEAF = {"rollout": K.LEAF_ROLLOUT, "zero": K.LEAF_ZERO}
 _ROLL = {"uniform": K.ROLL_UNIFORM, "table": K.ROLL_TABLE}
 _SHARE = {"none": K.SHARE_NONE, "cell-step": K.SHARE_CELL_T, "cell": K.SHARE_CELL}
 
-#: Target wall time of one kernel call under a time budget (seconds).
-_CHUNK_S = 0.0005
-#: Time kept free before the deadline for the caller's own work (mixing, publishing).
-_MARGIN_S = 0.0005
 
 
 class UCTSearch:
@@ -132,26 +128,12 @@ class UCTSearch:
             cell = int(self.node_state[0, 0])
             self.tt[cell if self.share == K.SHARE_CELL else cell * (self.model.max_steps + 1) + t] = 0
         limit = budget.iterations if budget.iterations is not None else 1 << 62
-        timed = deadline != float("inf")
-        while self.counts[1] < limit:
-            todo = limit - int(self.counts[1])
-            if timed:
-                t0 = now()
-                left = deadline - t0 - _MARGIN_S
-                if left <= 1.0 / self._rate:
-                    break
-                # A chunk that fits in half the time left, and not longer than _CHUNK_S.
-                todo = min(todo, max(1, int(self._rate * min(_CHUNK_S, left * 0.5))))
-                before = int(self.counts[1])
-                self._run(todo)
-                dt = now() - t0
-                done = int(self.counts[1]) - before
-                if done > 0 and dt > 0:
-                    self._rate = 0.7 * self._rate + 0.3 * done / dt
-            else:
-                self._run(todo)
+
+        def grow() -> None:
             if self.counts[0] >= self.node_state.shape[0]:
                 self._grow()
+
+        self._rate = run_anytime(self._run, lambda: int(self.counts[1]), limit, deadline, self._rate, grow)
         visits = self.edge_n[0].copy()
         with np.errstate(invalid="ignore", divide="ignore"):
             values = np.where(visits > 0, self.edge_w[0] / np.maximum(visits, 1), np.nan)
