@@ -442,14 +442,17 @@ def _figures(out: Path, cells: list[Cell], results: dict, sweep_of: Callable) ->
         fig.tight_layout()
         files.append(_save(fig, out / "figures" / f"reward_vs_iterations_{env}.png"))
         # The α heat-map: the best α of the figure grid per (setting, iterations), and the sweep's choice.
-        sweep_alpha = []
+        sweep_alpha, sweep_its = [], set()
         for lab in labels:
             t = _table_pamcts(cells, env, lab)
             sweep_alpha.append(float(sweep_of(t)["alpha"]) if t else np.nan)
+            if t:
+                sweep_its.add(int(sweep_of(t)["iterations"]))
         grid = np.column_stack([best, np.asarray(sweep_alpha)])
         fig, ax = plt.subplots(figsize=(1.2 * (len(its) + 1) + 2, 0.45 * len(labels) + 1.5))
         im = ax.imshow(grid, cmap="viridis", vmin=0, vmax=1, aspect="auto")
-        ax.set_xticks(range(len(its) + 1), [str(i) for i in its] + ["sweep (25 it)"])
+        sweep_label = "sweep (" + "/".join(str(i) for i in sorted(sweep_its)) + " it)"
+        ax.set_xticks(range(len(its) + 1), [str(i) for i in its] + [sweep_label])
         ax.set_yticks(range(len(labels)), labels)
         ax.set_xlabel("iterations per decision")
         for (i, j), v in np.ndenumerate(grid):
