@@ -246,6 +246,22 @@ class Nodes:
         return None
 
 
+def teardown(threads: tuple[Any, ...], watcher: Any, sessions: tuple[Any, ...], nodes: Nodes) -> None:
+    """Stop the load threads, the watcher and the benchmark's Zenoh sessions, then every node."""
+    for thread in threads:
+        if thread is not None and thread.is_alive():
+            thread.stop()
+    if watcher is not None:
+        watcher.close()
+    for s in sessions:
+        if s is not None:
+            try:
+                s.close()
+            except Exception:  # a session already closed by a signal: nothing left to release
+                pass
+    nodes.stop_all()
+
+
 def await_first_decision(nodes: Nodes, watcher: Watcher, timeout_s: float) -> None:
     """Block until the watcher saw a decision; raise if a node exits first or nothing comes in time."""
     end = time.monotonic() + timeout_s
@@ -905,18 +921,7 @@ def measure(decisions: int = 10_000, budget_ms: float = 20.0, period_ms: float =
         report = _deadline_report(cfg, watcher, nodes, flooder, injector, sampler, sim_st, agent_st, det_st, t0, t1,
                                   crashes, stalled)
     finally:
-        for thread in (flooder, injector, sampler):
-            if thread is not None and thread.is_alive():
-                thread.stop()
-        if watcher is not None:
-            watcher.close()
-        for s in (flood_session, session):
-            if s is not None:
-                try:
-                    s.close()
-                except Exception:
-                    pass
-        nodes.stop_all()
+        teardown((flooder, injector, sampler), watcher, (flood_session, session), nodes)
     out_json = out / "deadlines.json"
     out_json.write_text(json.dumps(report, indent=1) + "\n")
     _write_decisions_csv(watcher, out / "deadlines_decisions.csv")

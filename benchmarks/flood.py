@@ -57,6 +57,7 @@ from deadlines import (  # noqa: E402
     exit_on_sigterm,
     kinds_for,
     rss_mb,
+    teardown,
 )
 
 from agent.experiments.zdemo import wait_for_port  # noqa: E402
@@ -219,18 +220,7 @@ def measure(env: str = "cartpole", baseline_s: float = 20.0, flood_s: float = 30
         report = _report(env, detect, rate, seed, sweep, alpha, (baseline_s, flood_s, recovery_s), snaps, final,
                          flooder, poller, nodes, crashes, after, t0, (t_flood0, t_flood1), settled)
     finally:
-        for th in (flooder, poller):
-            if th is not None and th.is_alive():
-                th.stop()
-        if watcher is not None:
-            watcher.close()
-        for s in (flood_session, session):
-            if s is not None:
-                try:
-                    s.close()
-                except Exception:
-                    pass
-        nodes.stop_all()
+        teardown((flooder, poller), watcher, (flood_session, session), nodes)
     path = out / "flood.json"
     path.write_text(json.dumps(report, indent=1) + "\n")
     if figures:
