@@ -1038,6 +1038,14 @@ def _plt() -> Any:
     return plt
 
 
+def save_figure(fig: Any, path: str) -> str:
+    """Lay out, write (110 dpi) and close one figure; returns its path."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
 def deadline_figures(report: dict[str, Any], w: Watcher, out: Path) -> list[str]:
     """Decision-time histogram + CDF with the budget line, e2e latency CDF, RSS over time; returns the paths."""
     plt = _plt()
@@ -1062,10 +1070,7 @@ def deadline_figures(report: dict[str, Any], w: Watcher, out: Path) -> list[str]
     a1.set_ylabel("decisions")
     a2.set_ylabel("CDF")
     fig.suptitle(f"Decision time, {ms.size} decisions — {title}", fontsize=9)
-    fig.tight_layout()
-    paths.append(str(out / "deadlines_decision_ms.png"))
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, str(out / "deadlines_decision_ms.png")))
 
     fig, a = plt.subplots(figsize=(6.5, 4))
     if e2e.size:
@@ -1078,10 +1083,7 @@ def deadline_figures(report: dict[str, Any], w: Watcher, out: Path) -> list[str]
     a.set_ylabel("CDF")
     a.legend()
     a.set_title(f"End-to-end latency — p99 {report['e2e_ms']['p99']} ms", fontsize=9)
-    fig.tight_layout()
-    paths.append(str(out / "deadlines_e2e_cdf.png"))
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, str(out / "deadlines_e2e_cdf.png")))
 
     fig, a = plt.subplots(figsize=(8, 4))
     series = report["rss_series"]
@@ -1093,10 +1095,7 @@ def deadline_figures(report: dict[str, Any], w: Watcher, out: Path) -> list[str]
     a.set_ylim(bottom=0)
     a.legend()
     a.set_title(f"RSS of the nodes — {title}", fontsize=9)
-    fig.tight_layout()
-    paths.append(str(out / "deadlines_rss.png"))
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, str(out / "deadlines_rss.png")))
     return paths
 
 
@@ -1239,11 +1238,7 @@ def burst_figures(report: dict[str, Any], out: Path) -> list[str]:
     fig.suptitle(f"Burst: a state every {report['interval_ms']:g} ms, budget {report['budget_ms']:g} ms — "
                  f"{report['published']} states, {report['decisions']} decided, "
                  f"{report['dropped_stale_states']} dropped", fontsize=9)
-    fig.tight_layout()
-    path = str(out / "burst.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, str(out / "burst.png"))]
 
 
 # -------------------------------------------------------------------------------------------- CLI

@@ -53,10 +53,12 @@ from deadlines import (  # noqa: E402
     Watcher,
     _plt,
     await_first_decision,
+    brief,
     cpu_s,
     exit_on_sigterm,
     kinds_for,
     rss_mb,
+    save_figure,
     teardown,
 )
 
@@ -366,16 +368,7 @@ def flood_figure(report: dict[str, Any], out: Path) -> list[str]:
     a1.set_title(f"{report['env']} flood: {m['total']} hostile messages ({m['achieved_rate']:.0f}/s), "
                  f"crashes {len(report['crashes'])}; decisions/s {d['before']} / {d['during']} / {d['after']}",
                  fontsize=9)
-    fig.tight_layout()
-    path = str(out / "flood.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
-
-
-def brief(report: dict[str, Any]) -> dict[str, Any]:
-    """The report without its time series (what ``--json`` prints)."""
-    return {k: v for k, v in report.items() if k != "series"}
+    return [save_figure(fig, str(out / "flood.png"))]
 
 
 def main(argv: list[str] | None = None) -> int:
