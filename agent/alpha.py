@@ -38,12 +38,15 @@ class SweepResult:
     rounds: int
     cancelled: bool = False
     history: list[list[float]] = field(default_factory=list)  # survivors of each round
+    searches: int = 0  # searches run
+    shared: int = 0  # decisions that reused a search of another α (see :class:`SharedSearch`)
 
     def to_dict(self) -> dict[str, Any]:
         return {"alpha": self.alpha, "scores": {str(a): s for a, s in self.scores.items()},
                 "stderr": {str(a): s for a, s in self.stderr.items()},
                 "episodes": {str(a): n for a, n in self.episodes.items()}, "iterations": self.iterations,
-                "wall_s": self.wall_s, "rounds": self.rounds, "cancelled": self.cancelled}
+                "wall_s": self.wall_s, "rounds": self.rounds, "cancelled": self.cancelled,
+                "searches": self.searches, "shared": self.shared}
 
 
 def _seed(*xs: int) -> int:
@@ -53,6 +56,36 @@ def _seed(*xs: int) -> int:
         h = (h ^ (x & 0xFFFFFFFFFFFFFFFF)) * 0xBF58476D1CE4E5B9 & 0xFFFFFFFFFFFFFFFF
         h ^= h >> 31
     return h & 0xFFFFFFFF
+
+
+class SharedSearch:
+    """A search whose results are shared by every α of one sweep.
+
+    PA-MCTS mixes Q into the search's root returns outside the tree, so the search itself does not
+    depend on α: at the same state, step and decision seed (common random numbers) it returns the
+    same Ḡ for every α. Where the trajectories of two α coincide — the tabular envs revisit cells, and
+    every α plays the same opening until their actions differ — one search serves all of them. The
+    numbers are exactly those of unshared searches; only the time changes. Needs an iteration budget
+    (a wall-clock budget would make the result depend on timing, not only on the key).
+    """
+
+    def __init__(self, search: Any) -> None:
+        self.inner = search
+        self.model = search.model
+        self._cache: dict[tuple, Any] = {}
+        self.hits = 0
+        self.misses = 0
+
+    def search(self, state: Any, t: int, budget: Budget, seed: int, deadline: float | None = None) -> Any:
+        """The inner search's result for ``(state, t, seed)``, computed once per sweep."""
+        key = (self.model.key(state), t, seed, budget.iterations)
+        res = self._cache.get(key)
+        if res is None:
+            self.misses += 1
+            res = self._cache[key] = self.inner.search(state, t, budget, seed, deadline=deadline)
+        else:
+            self.hits += 1
+        return res
 
 
 def play(planner: Planner, episode: int, seed: int, horizon: int, budget: Budget,
@@ -99,7 +132,8 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
         raise ParamError("episodes" if episodes < 1 else "horizon", "must be ≥ 1")
     t0 = time.perf_counter()
     budget = Budget(iterations=iterations)
-    planners = {a: Planner(search, q_fn if a > 0 else None, a) for a in grid}
+    shared = SharedSearch(search)
+    planners = {a: Planner(shared, q_fn if a > 0 else None, a) for a in grid}
     returns: dict[float, list[float]] = {a: [] for a in grid}
     alive, n_target, rounds, stop = list(grid), episodes, 0, False
     history = []
@@ -132,4 +166,5 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     ses = {a: float(np.std(r, ddof=1) / math.sqrt(len(r))) if len(r) > 1 else float("nan") for a, r in scored.items()}
     return SweepResult(alpha=best, scores=means, stderr=ses, episodes={a: len(r) for a, r in scored.items()},
                        iterations=iterations, wall_s=time.perf_counter() - t0, rounds=rounds,
-                       cancelled=bool(cancelled is not None and cancelled()), history=history)
+                       cancelled=bool(cancelled is not None and cancelled()), history=history,
+                       searches=shared.misses, shared=shared.hits)

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from agent.alpha import play, select_alpha
+from agent.alpha import SharedSearch, play, select_alpha
 from agent.experiments.evaluate import stale_q
 from agent.models import ParamError, make_params
 from agent.pamcts import Planner, make_search
@@ -37,6 +37,31 @@ def test_common_random_numbers(lake_search) -> None:
     r1 = [play(p1, i, 7, 200, Budget(iterations=10)) for i in range(10)]
     r2 = [play(p1, i, 7, 200, Budget(iterations=10)) for i in range(10)]
     assert r1 == r2 and 0 < sum(r1) < 10  # the episodes differ from each other, not between runs
+
+
+@pytest.mark.parametrize("env,sets", [("frozenlake", {"p": "19/30"}), ("cartpole", {"gravity": "50"})])
+def test_shared_search_gives_the_unshared_numbers(env, sets) -> None:
+    # One search per (state, step, seed) serves every α: the sweep's scores must be exactly those of
+    # α played one by one on the plain search, and the sharing must actually happen.
+    search = make_search(env, make_params(env, sets))
+    q, grid = stale_q(env), [0.0, 0.5, 0.9, 1.0]
+    res = select_alpha(search, q, grid=grid, iterations=10, episodes=3, horizon=60, seed=5, halving=False)
+    for a in grid:
+        planner = Planner(search, q if a > 0 else None, a)
+        alone = [play(planner, i, 5, 60, Budget(iterations=10)) for i in range(3)]
+        assert res.scores[a] == pytest.approx(float(np.mean(alone)), abs=0.0), a
+    assert res.shared > 0 and res.searches > 0
+
+
+def test_shared_search_keys_on_state_step_and_seed(lake_search) -> None:
+    shared = SharedSearch(lake_search)
+    model, b = lake_search.model, Budget(iterations=20)
+    s0 = model.initial(np.random.default_rng(0))
+    first = shared.search(s0, 0, b, seed=1)
+    assert shared.search(s0, 0, b, seed=1) is first and shared.hits == 1
+    shared.search(s0, 0, b, seed=2)
+    shared.search(s0, 1, b, seed=1)
+    assert shared.misses == 3  # another seed or step is another search
 
 
 def test_halving_prunes_and_keeps_the_best(lake_search) -> None:
