@@ -115,13 +115,14 @@ def play(planner: Planner, episode: int, seed: int, horizon: int, budget: Budget
 def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID, iterations: int = 25,
                  episodes: int = 8, horizon: int = 200, time_budget_s: float | None = None, seed: int = 0,
                  halving: bool = True, start: tuple[Any, int] | None = None,
-                 cancelled: Callable[[], bool] | None = None) -> SweepResult:
+                 cancelled: Callable[[], bool] | None = None, share: bool = True) -> SweepResult:
     """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
 
     ``episodes`` are played per survivor per round (survivors keep all their episodes),
     ``horizon`` caps each simulated episode, ``time_budget_s`` stops the sweep early (the best α so
     far is returned), ``start`` plays every episode from a given ``(state, t)`` instead of the start
     state, and ``cancelled()`` is polled between episodes (a newer change cancels a running sweep).
+    ``share=False`` runs a search for every decision of every α (the same numbers, slower: a baseline).
     """
     grid = sorted({float(a) for a in grid})
     if not grid or any(not 0.0 <= a <= 1.0 for a in grid):
@@ -133,7 +134,7 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     t0 = time.perf_counter()
     budget = Budget(iterations=iterations)
     shared = SharedSearch(search)
-    planners = {a: Planner(shared, q_fn if a > 0 else None, a) for a in grid}
+    planners = {a: Planner(shared if share else search, q_fn if a > 0 else None, a) for a in grid}
     returns: dict[float, list[float]] = {a: [] for a in grid}
     alive, n_target, rounds, stop = list(grid), episodes, 0, False
     history = []

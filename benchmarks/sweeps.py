@@ -1,0 +1,69 @@
+"""α-sweep wall time (issue 5 §1 targets: ≤ 2 s FrozenLake / Cliff, ≤ 10 s CartPole, one core).
+
+Run: ``.venv/bin/python benchmarks/sweeps.py [--env ENV ...] [--unshared] [--out results/sweep_times.json]``.
+Every Table 1 setting is swept exactly as ``pamcts reproduce`` sweeps it for the PA-MCTS column (the same
+search options, grid, iterations, episodes and horizon; seed 0), in this one process, one after the other.
+``--unshared`` also times the sweep with a search for every decision of every α (the baseline that
+:class:`agent.alpha.SharedSearch` replaces) and checks that both choose the same α with the same scores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from agent.alpha import select_alpha
+from agent.experiments.evaluate import EvalSpec, build_planner, stale_q
+from agent.experiments.reproduce import FULL, SETTINGS, sweep_spec
+
+TARGET_S = {"cartpole": 10.0, "frozenlake": 2.0, "cliffwalking": 2.0}
+
+
+def sweep_once(env: str, label: str, share: bool) -> dict:
+    """One sweep of ``env``'s setting ``label`` with the reproduce grid's options; its timing and choice."""
+    opts = FULL[env].sweep
+    spec = sweep_spec(EvalSpec(env=env, sets=SETTINGS[env][label], method="pamcts", seed=0))
+    search = build_planner(spec).search  # compiled and warmed up before the clock starts
+    q = stale_q(env)
+    t0 = time.perf_counter()
+    res = select_alpha(search, q, grid=opts.grid, iterations=opts.iterations, episodes=opts.episodes,
+                       horizon=opts.horizon, seed=0, share=share)
+    wall = time.perf_counter() - t0
+    return {"env": env, "setting": label, "shared": share, "alpha": res.alpha, "wall_s": wall,
+            "iterations": opts.iterations, "episodes_per_round": opts.episodes, "horizon": opts.horizon,
+            "searches": res.searches if share else None, "reused": res.shared if share else None,
+            "scores": {str(a): s for a, s in res.scores.items()}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", action="append", choices=sorted(TARGET_S), help="default: all three")
+    ap.add_argument("--unshared", action="store_true", help="also time the unshared baseline")
+    ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
+    args = ap.parse_args()
+    rows = []
+    for env in args.env or list(TARGET_S):
+        for label in SETTINGS[env]:
+            row = sweep_once(env, label, share=True)
+            if args.unshared:
+                base = sweep_once(env, label, share=False)
+                row["unshared_wall_s"] = base["wall_s"]
+                row["same_choice"] = base["alpha"] == row["alpha"] and base["scores"] == row["scores"]
+            row["target_s"] = TARGET_S[env]
+            rows.append(row)
+            extra = f"  unshared {row['unshared_wall_s']:6.2f} s  same: {row['same_choice']}" if args.unshared else ""
+            print(f"{env:13s} {label:8s} α={row['alpha']:<5} {row['wall_s']:6.2f} s (target ≤ {TARGET_S[env]:g} s)"
+                  f"  searches {row['searches']}, reused {row['reused']}{extra}", flush=True)
+    worst = {env: max(r["wall_s"] for r in rows if r["env"] == env) for env in {r["env"] for r in rows}}
+    print("slowest sweep per env:", {e: round(w, 2) for e, w in sorted(worst.items())},
+          "— all within target" if all(w <= TARGET_S[e] for e, w in worst.items()) else "— NOT all within target")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+                                        "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
