@@ -67,12 +67,11 @@ def model_state(env: str, msg: State, n_cells: int | None = None) -> Any:
 def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, version: int, out: Any,
                   checkpoint: str | None = None) -> None:
     """Child process: the α sweep for one params version; puts ``(version, result dict)`` on ``out``."""
-    import os
-
     from agent.alpha import select_alpha
     from agent.experiments.evaluate import stale_q
+    from agent.realtime import background_priority
 
-    os.nice(10)  # the decision loop has priority over the sweep on a shared core
+    background_priority()  # the decision loop (and the other nodes) always come first on a shared core
     search = make_search(env, params_from_dict(env, params))
     search.warm_up()
     res = select_alpha(search, stale_q(env, checkpoint=checkpoint), grid=options.grid, iterations=options.iterations,

@@ -132,6 +132,9 @@ def run_node(args: argparse.Namespace) -> int:
         except BaseException:
             session.close()
             raise
+        from agent.realtime import settle_gc
+
+        settle_gc()  # start-up is done: no full-collection pauses of its ~250k objects from now on
         result = _serve(node, node.serve)
         if result is not None:
             print(json.dumps({"node": args.cmd, **result}), flush=True)

@@ -12,7 +12,7 @@ import pytest
 
 from agent.alpha import select_alpha
 from agent.experiments.evaluate import stale_q
-from agent.experiments.reproduce import Store, build_cells, chunks, reproduce
+from agent.experiments.reproduce import Store, build_cells, cell_nets, chunks, reproduce
 from agent.models import ParamError, make_params
 from agent.pamcts import make_search
 
@@ -82,6 +82,28 @@ def test_changed_grid_does_not_reuse_stale_numbers(tmp_path) -> None:
     d["ident"]["spec"]["iterations"] = 999  # a file whose definition no longer matches is ignored
     p.write_text(json.dumps(d))
     assert store.get(cell, 0, 3) is None
+
+
+def test_retrained_network_or_new_alpha_does_not_reuse_stale_numbers(tmp_path) -> None:
+    cells = build_cells(["frozenlake"], quick=True)
+    auto = next(c for c in cells if c.kind == "eval" and c.auto)
+    assert set(cell_nets(auto)) == {"dqn"}  # PA-MCTS depends on the stale DDQN's weights
+    az = next(c for c in cells if c.kind == "eval" and c.spec.method == "alphazero")
+    assert set(cell_nets(az)) == {"alphazero"}
+    mcts = next(c for c in cells if c.kind == "eval" and c.spec.method == "mcts" and c.spec.rollout == "uniform")
+    assert cell_nets(mcts) == {}
+    store = Store(tmp_path)
+    store.put(auto, 0, {"rows": [], "hi": 4, "alpha": 0.5})
+    assert store.get(auto, 0, 4, {"alpha": 0.5}) is not None
+    assert store.get(auto, 0, 4, {"alpha": 0.55}) is None  # its sweep now picks another α
+    p = store.path(auto, 0)
+    d = json.loads(p.read_text())
+    d["nets"]["dqn"] = "0" * 64  # run with other weights than the shipped checkpoint's
+    p.write_text(json.dumps(d))
+    assert store.get(auto, 0, 4, {"alpha": 0.5}) is None
+    del d["nets"]  # or with unrecorded ones
+    p.write_text(json.dumps(d))
+    assert store.get(auto, 0, 4, {"alpha": 0.5}) is None
 
 
 def test_ray_and_local_give_identical_numbers(tmp_path) -> None:

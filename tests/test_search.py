@@ -46,6 +46,28 @@ def test_time_budget_returns_by_its_deadline(env: str) -> None:
         assert wall < budget_ms + 15.0
 
 
+def test_a_stale_rate_cannot_overrun_the_budget(monkeypatch) -> None:
+    # A simulated clock: iterations cost 1/175k s (CartPole at an episode's start), but the rate carried
+    # over from the previous search is 13M/s (the end of the previous episode, rollouts cut at once).
+    from agent.search import types
+
+    clock = [0.0]
+    monkeypatch.setattr(types, "now", lambda: clock[0])
+    done, calls = [0], []
+
+    def run(n: int) -> None:
+        calls.append(n)
+        done[0] += n
+        clock[0] += n / 175_000 + 5e-6  # + the call's own overhead
+
+    deadline = 0.020
+    rate = types.run_anytime(run, lambda: done[0], 1 << 62, deadline, 13e6)
+    assert calls[0] == types.PROBE
+    assert clock[0] <= deadline  # no chunk ran past the deadline
+    assert done[0] > 0.8 * 175_000 * deadline  # and the budget was still used
+    assert 50_000 < rate < 200_000  # the real rate (call overheads included), not the stale one
+
+
 def test_tree_grows_past_its_capacity() -> None:
     m = make_model("cartpole", make_params("cartpole", {}))
     s = UCTSearch(m, SearchConfig(c=50), capacity=16)

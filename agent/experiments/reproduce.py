@@ -21,6 +21,7 @@ envs), ``runtime.md``, ``noisy.md``, ``summary.json`` and ``figures/*.png``.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -410,6 +411,8 @@ def run_chunk(task: dict[str, Any]) -> dict[str, Any]:
     else:
         spec = cell.spec if not cell.auto else replace(cell.spec, alpha=task["alpha"])
         out = {"rows": _episodes(spec, task["lo"], task["hi"])}
+        if cell.auto:
+            out["alpha"] = task["alpha"]
     return {**out, "chunk_wall_s": time.perf_counter() - t0, "lo": task.get("lo", 0), "hi": task.get("hi", 1)}
 
 
@@ -486,6 +489,28 @@ def _ray_chunk(task: dict[str, Any]) -> dict[str, Any]:
 # Driver
 
 
+@functools.cache
+def _weights_sha(path: str) -> str:
+    """The sha256 of a checkpoint's weights, as its sidecar records it (loading checks it matches)."""
+    from agent.policies.checkpoints import checkpoint_paths
+
+    return str(json.loads(checkpoint_paths(path)[1].read_text()).get("sha256", "?"))
+
+
+def cell_nets(cell: Cell) -> dict[str, str]:
+    """The networks a cell's numbers depend on, by weights sha256: a retrained checkpoint is a new
+    definition even though the cell's spec is unchanged."""
+    from agent.policies.checkpoints import default_checkpoint
+
+    spec, nets = cell.spec, {}
+    uses_q = spec.method in ("dqn", "pamcts") or spec.rollout == "stale-q" or cell.kind in ("sweep", "finetune")
+    if uses_q and spec.q_source == "dqn":
+        nets["dqn"] = _weights_sha(str(spec.checkpoint or default_checkpoint(spec.env, "dqn")))
+    if spec.method == "alphazero":
+        nets["alphazero"] = _weights_sha(str(spec.checkpoint or default_checkpoint(spec.env, "az")))
+    return nets
+
+
 @dataclass
 class Store:
     """Finished chunks on disk: ``OUT/cells/<cell id>-<lo>.json``."""
@@ -495,19 +520,27 @@ class Store:
     def path(self, cell: Cell, lo: int) -> Path:
         return self.out / "cells" / f"{cell.id}-{lo}.json"
 
-    def get(self, cell: Cell, lo: int, hi: int) -> dict | None:
+    def get(self, cell: Cell, lo: int, hi: int, task: dict[str, Any] | None = None) -> dict | None:
+        """The finished chunk, if it was run with this definition, these networks and these inputs
+        (the α an auto-α cell took from its sweep, the target of a fine-tuning run)."""
         p = self.path(cell, lo)
         if not p.exists():
             return None
         d = json.loads(p.read_text())
-        ok = d.get("ident") == cell.ident() and d["result"].get("hi") == hi
-        return d["result"] if ok else None
+        res = d["result"]
+        ok = d.get("ident") == cell.ident() and res.get("hi") == hi and d.get("nets") == cell_nets(cell)
+        if ok and task is not None and "alpha" in task:
+            ok = res.get("alpha") == task["alpha"]
+        if ok and task is not None and "target" in task:
+            ok = res.get("finetune", {}).get("target") == task["target"]
+        return res if ok else None
 
     def put(self, cell: Cell, lo: int, result: dict) -> None:
         p = self.path(cell, lo)
         p.parent.mkdir(parents=True, exist_ok=True)
         tmp = p.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"ident": cell.ident(), "label": cell.label, "result": result}))
+        tmp.write_text(json.dumps({"ident": cell.ident(), "nets": cell_nets(cell), "label": cell.label,
+                                   "result": result}))
         tmp.replace(p)  # atomic: a killed run never leaves half a chunk
 
 
@@ -556,17 +589,17 @@ def reproduce(out: str | Path, quick: bool = False, only: Iterable[str] | None =
             for cell in phase:
                 for lo, hi in chunks(cell):
                     stats["chunks"] += 1
-                    done = store.get(cell, lo, hi)
-                    if done is not None:
-                        results[cell.id][lo] = done
-                        stats["skipped"] += 1
-                        bar.advance(skipped=True)
-                        continue
                     task: dict[str, Any] = {"cell": cell, "lo": lo, "hi": hi}
                     if cell.kind == "eval" and cell.auto:
                         task["alpha"] = sweep_of(cell)["alpha"]
                     if cell.kind == "finetune":
                         task["target"] = target_of(cell)
+                    done = store.get(cell, lo, hi, task)
+                    if done is not None:
+                        results[cell.id][lo] = done
+                        stats["skipped"] += 1
+                        bar.advance(skipped=True)
+                        continue
                     tasks.append(task)
             if not tasks:
                 continue

@@ -82,6 +82,8 @@ def now() -> float:
 CHUNK_S = 0.0005
 #: Time kept free before the deadline for the caller's own work (mixing, publishing).
 MARGIN_S = 0.0005
+#: Iterations of the first kernel call of a timed search, which measures this state's rate.
+PROBE = 32
 
 
 def run_anytime(run: Callable[[int], None], done: Callable[[], int], limit: int, deadline: float, rate: float,
@@ -92,8 +94,15 @@ def run_anytime(run: Callable[[int], None], done: Callable[[], int], limit: int,
     left (and in :data:`CHUNK_S`), sized by the measured iteration rate, and stops :data:`MARGIN_S`
     before the deadline. ``after`` runs after every chunk (e.g. to grow the arrays). Returns the
     updated rate (iterations/s) for the next search.
+
+    The rate carried over from the previous search can be far off: near CartPole's 2500-step limit
+    rollouts are truncated at once and iterations run ~75x faster than at the start of the next
+    episode. So each search first runs a :data:`PROBE` of a few iterations; when that measures less
+    than half the carried rate, the chunks are sized on the measurement instead — a stale rate can no
+    longer make one chunk overrun the budget.
     """
     timed = deadline != float("inf")
+    first = True
     while done() < limit:
         todo = limit - done()
         if timed:
@@ -101,13 +110,17 @@ def run_anytime(run: Callable[[int], None], done: Callable[[], int], limit: int,
             left = deadline - t0 - MARGIN_S
             if left <= 1.0 / rate:
                 break
-            todo = min(todo, max(1, int(rate * min(CHUNK_S, left * 0.5))))
+            n = PROBE if first else int(rate * min(CHUNK_S, left * 0.5))
+            todo = min(todo, max(1, n))
             before = done()
             run(todo)
             dt = now() - t0
             ran = done() - before
             if ran > 0 and dt > 0:
-                rate = 0.7 * rate + 0.3 * ran / dt
+                measured = ran / dt
+                # A probe far slower than the carried rate replaces it; otherwise smooth (noisy chunks).
+                rate = measured if (first and measured < 0.5 * rate) else 0.7 * rate + 0.3 * measured
+            first = False
         else:
             run(todo)
         if after is not None:
