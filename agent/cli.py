@@ -28,15 +28,18 @@ def _env_args(p: argparse.ArgumentParser) -> None:
                    help="the stale Q: the shipped DDQN (default) or value iteration on the stationary model")
     p.add_argument("--checkpoint", help="a DDQN (or AlphaZero) checkpoint instead of the shipped one")
     p.add_argument("--rollout", choices=("uniform", "stale-q"), default="uniform",
-                   help="rollout policy: uniform (the paper's) or ε-greedy on the stale Q (tabular; beyond the paper)")
+                   help="rollout policy: uniform (the paper's) or, beyond the paper, stale-q: ε-greedy on the stale "
+                        "Q (tabular), greedy on it with its value at the depth cut (lunarlander)")
     p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto' "
                                    "(evaluate: run the α-selection sweep on the evaluated setting first)")
-    p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole, 1 tabular)")
+    p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole / lunarlander, 3 "
+                                           "frozenlake, 1 cliffwalking)")
     p.add_argument("--backup", choices=("mean", "bellman"), default="mean",
                    help="tabular: averaged rollout returns (the paper's) or Bellman backups over the known model "
                         "(beyond the paper)")
     p.add_argument("--share", choices=("none", "cell-step", "cell"),
-                   help="tabular only: share statistics between transpositions (default: none, a closed-loop tree)")
+                   help="tabular only: share statistics between transpositions (default: cell, as the paper's "
+                        "tabular code; none: a closed-loop tree)")
     p.add_argument("--gamma", type=float, help="the search's discount (default 0.99, as the stale Q; 1 = the "
                                                "undiscounted episode return — with --backup bellman, beyond the paper)")
     p.add_argument("--seed", type=int, default=0)

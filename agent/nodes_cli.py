@@ -37,6 +37,12 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="store_true")
 
 
+def add_rt_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rt-priority", type=int, metavar="N",
+                   help="run under SCHED_FIFO at priority N (1-99; needs root or CAP_SYS_NICE): no ordinary "
+                        "process can delay this node")
+
+
 def add_node_parsers(sub: Any) -> None:
     si = sub.add_parser("simulator", help="the world node")
     si.add_argument("--env", required=True, choices=ENVS)
@@ -49,6 +55,7 @@ def add_node_parsers(sub: Any) -> None:
                     help="wait up to S seconds for an agent's liveliness token before the first tick")
     si.add_argument("--seed", type=int, default=0)
     add_zenoh_args(si)
+    add_rt_arg(si)
 
     de = sub.add_parser("detector", help="the change-detector node")
     de.add_argument("--env", required=True, choices=ENVS)
@@ -62,6 +69,7 @@ def add_node_parsers(sub: Any) -> None:
     de.add_argument("--sigma", action="append", default=[], metavar="KEY=S", help="noise σ per parameter")
     de.add_argument("--seed", type=int, default=0)
     add_zenoh_args(de)
+    add_rt_arg(de)
 
     ag = sub.add_parser("agent", help="the PA-MCTS decision daemon")
     ag.add_argument("--env", required=True, choices=ENVS)
@@ -72,6 +80,7 @@ def add_node_parsers(sub: Any) -> None:
     ag.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one for the env)")
     ag.add_argument("--seed", type=int, default=0)
     add_zenoh_args(ag)
+    add_rt_arg(ag)
 
     ro = sub.add_parser("router", help="a router-mode Zenoh session (there is no zenohd on PyPI)")
     ro.add_argument("--listen", action="append", required=True, metavar="EP")
@@ -126,16 +135,17 @@ def run_node(args: argparse.Namespace) -> int:
             return _router(args)
         if args.cmd == "watch":
             return _watch(args)
+        if getattr(args, "rt_priority", None) is not None:
+            from agent.realtime import realtime_priority
+
+            log.info("%s: %s", args.cmd, realtime_priority(args.rt_priority))  # before Zenoh starts its threads
         session = _session(args)
         try:
             node = _make_node(args, session)
         except BaseException:
             session.close()
             raise
-        from agent.realtime import settle_gc
-
-        settle_gc()  # start-up is done: no full-collection pauses of its ~250k objects from now on
-        result = _serve(node, node.serve)
+        result = _serve(node, node.serve)  # (the node froze its start-up objects out of the GC when ready)
         if result is not None:
             print(json.dumps({"node": args.cmd, **result}), flush=True)
         return 0

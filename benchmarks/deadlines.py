@@ -116,6 +116,29 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
+def steal_s() -> float | None:
+    """CPU time the hypervisor took from this VM since boot (``/proc/stat`` steal, all cores), seconds."""
+    try:
+        with open("/proc/stat") as f:
+            return int(f.readline().split()[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def steal_report(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Hypervisor steal over the run, and in each sampling interval where the simulator counted a miss."""
+    pts = [(r["t"], r.get("steal_s"), r.get("simulator_misses")) for r in rows]
+    pts = [p for p in pts if p[1] is not None and p[2] is not None]
+    if len(pts) < 2:
+        return {"total_s": None}
+    deltas = [(b[0], b[1] - a[1], b[2] - a[2]) for a, b in zip(pts, pts[1:], strict=False)]
+    steals = sorted(d[1] for d in deltas)
+    return {"total_s": round(pts[-1][1] - pts[0][1], 3),
+            "per_interval_ms_p50": round(1e3 * steals[len(steals) // 2], 1),
+            "per_interval_ms_max": round(1e3 * steals[-1], 1),
+            "miss_intervals": [{"t": t, "misses": m, "steal_ms": round(1e3 * st, 1)} for t, st, m in deltas if m > 0]}
+
+
 def cpu_s(pid: int) -> float | None:
     """CPU time (user + system, seconds) used so far by process ``pid``, None if gone."""
     try:
@@ -764,7 +787,7 @@ class Sampler(threading.Thread):
         self.sweep_rss_max = 0.0
 
     def sample(self) -> None:
-        row: dict[str, Any] = {"t": round(time.monotonic() - self.t0, 3)}
+        row: dict[str, Any] = {"t": round(time.monotonic() - self.t0, 3), "steal_s": steal_s()}
         for n in self.nodes.procs:
             pid = self.nodes.pid(n)
             row[f"rss_{n}"] = rss_mb(pid) if pid else None
@@ -840,8 +863,11 @@ def measure(decisions: int = 10_000, budget_ms: float = 20.0, period_ms: float =
             flood: bool = True, sweep_load: bool = True, soak_s: float = 0.0, out: str | Path = "results/daemon",
             seed: int = 0, run: str = "deadlines", figures: bool = True, sample_s: float = 2.0,
             startup_timeout_s: float = 180.0, stall_timeout_s: float = 60.0,
-            progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+            progress: Callable[[str], None] | None = None, rt_priority: int | None = None) -> dict[str, Any]:
     """Run the deadlines benchmark; writes ``OUT/deadlines.json`` (+ CSV, figures) and returns the report.
+
+    ``rt_priority``: run the nodes under SCHED_FIFO (the simulator one level above the agent and the
+    detector), as ``--rt-priority`` does; None: the normal policy.
 
     Ends once ``decisions`` decisions have arrived and at least ``soak_s`` seconds have passed since the
     first one (or when a node exits, or no decision arrives for ``stall_timeout_s``).
@@ -851,8 +877,13 @@ def measure(decisions: int = 10_000, budget_ms: float = 20.0, period_ms: float =
     sys.setswitchinterval(0.0005)  # this process timestamps decisions: keep its GIL hand-overs short
     say = progress or (lambda s: None)
     cfg = dict(env="cartpole", decisions_target=decisions, budget_ms=budget_ms, period_ms=period_ms, flood=flood,
-               flood_rate=flood_rate if flood else 0.0, sweep_load=sweep_load, soak_s=soak_s, seed=seed, run=run)
+               flood_rate=flood_rate if flood else 0.0, sweep_load=sweep_load, soak_s=soak_s, seed=seed, run=run,
+               rt_priority=rt_priority)
     nodes = Nodes("cartpole", run, out / "logs" / run)
+
+    def rt(level: int) -> list[str]:
+        return [] if rt_priority is None else ["--rt-priority", str(min(99, rt_priority + level))]
+
     session = flood_session = None
     watcher: Watcher | None = None
     flooder: Flooder | None = None
@@ -860,13 +891,14 @@ def measure(decisions: int = 10_000, budget_ms: float = 20.0, period_ms: float =
     sampler: Sampler | None = None
     try:
         nodes.start("simulator", "--sim-mode", "realtime", "--period-ms", str(period_ms), "--agent-budget-ms",
-                    str(budget_ms), "--wait-for-agent", str(startup_timeout_s), "--seed", str(seed))
+                    str(budget_ms), "--wait-for-agent", str(startup_timeout_s), "--seed", str(seed), *rt(1))
         wait_for_port(nodes.ep)
         session = open_session(zenoh_config("peer", [nodes.ep], None))
         watcher = Watcher(session, run, "cartpole")
         watcher.subscribe()
-        nodes.start("detector", "--sigma", "gravity=0.5", "--seed", str(seed))
-        nodes.start("agent", "--budget-ms", str(budget_ms), "--period-ms", str(period_ms), "--seed", str(seed))
+        nodes.start("detector", "--sigma", "gravity=0.5", "--seed", str(seed), *rt(0))
+        nodes.start("agent", "--budget-ms", str(budget_ms), "--period-ms", str(period_ms), "--seed", str(seed),
+                    *rt(0))
         say(f"nodes started on {nodes.ep}; waiting for the first decision")
         await_first_decision(nodes, watcher, startup_timeout_s)
         t0 = time.monotonic()
@@ -1007,6 +1039,7 @@ def _deadline_report(cfg: dict[str, Any], w: Watcher, nodes: Nodes, flooder: Flo
         "rss_mb": {n: sampler.rss(n) for n in ("agent", "simulator", "detector")},
         "rss_series": [[r["t"], r.get("rss_agent"), r.get("rss_simulator"), r.get("rss_detector")]
                        for r in sampler.rows],
+        "steal": steal_report(sampler.rows),
         "status_series": [{k: v for k, v in r.items() if not k.startswith("rss_")} for r in sampler.rows],
         "crashes": crashes,
         "stalled": stalled,
@@ -1274,6 +1307,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="results/daemon")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--json", action="store_true", help="print one JSON line (the report without time series)")
+    ap.add_argument("--rt-priority", type=int, metavar="N",
+                    help="run the nodes under SCHED_FIFO N (the simulator N+1; needs root or CAP_SYS_NICE)")
     args = ap.parse_args(argv)
     exit_on_sigterm()
     say = None if args.json else (lambda s: print(f"  {s}", file=sys.stderr, flush=True))
@@ -1291,7 +1326,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if not r["crashes"] else 1
     rate = args.flood_rate if args.flood_rate is not None else 10 * 1000.0 / args.period_ms
     r = measure(args.decisions, args.budget_ms, args.period_ms, rate, not args.no_flood, not args.no_sweep_load,
-                args.soak_s, args.out, args.seed, figures=not args.no_figures, sample_s=args.sample_s, progress=say)
+                args.soak_s, args.out, args.seed, figures=not args.no_figures, sample_s=args.sample_s, progress=say,
+                rt_priority=args.rt_priority)
     if args.json:
         print(json.dumps(brief(r)))
     else:

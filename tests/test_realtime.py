@@ -35,3 +35,38 @@ def test_background_priority_in_a_child() -> None:
     else:
         assert int(out[-1]) == 19
     assert os.sched_getscheduler(0) != os.SCHED_IDLE  # the caller is untouched
+
+
+def test_rt_priority_range_and_refusal_are_clear() -> None:
+    from agent.realtime import realtime_priority
+    from schemas.transport import StartupError
+
+    for bad in (0, 100, -3):
+        with pytest.raises(StartupError, match=r"rt-priority: .* \[1, 99\]"):
+            realtime_priority(bad)
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "agent", "--env", "cartpole", "--run", "x",
+                        "--rt-priority", "0"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "rt-priority" in p.stderr
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="scheduling policies are Linux's")
+def test_rt_priority_in_a_child_and_its_children_reset() -> None:
+    # Where the OS allows SCHED_FIFO the process gets it and a process it spawns does not (the α sweep
+    # must never compete at real-time priority); where it refuses, the error says what is needed.
+    code = (
+        "import os, subprocess, sys\n"
+        "from agent.realtime import realtime_priority\n"
+        "from schemas.transport import StartupError\n"
+        "try:\n"
+        "    realtime_priority(3)\n"
+        "except StartupError as e:\n"
+        "    print('refused', e); sys.exit(0)\n"
+        "child = subprocess.run([sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))'],\n"
+        "                       capture_output=True, text=True).stdout.strip()\n"
+        "print('fifo', os.sched_getscheduler(0) & 0xff == os.SCHED_FIFO, int(child) == os.SCHED_OTHER)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=os.path.dirname(os.path.dirname(__file__)), timeout=60).stdout
+    if out.startswith("refused"):
+        assert "CAP_SYS_NICE" in out
+    else:
+        assert out.split() == ["fifo", "True", "True"], out
