@@ -206,8 +206,8 @@ CONFIGS: dict[str, DQNConfig] = {
     ),
     "lunarlander": DQNConfig(
         env="lunarlander",
-        hidden=(64, 64),
-        steps=500_000,
+        hidden=(128, 128),
+        steps=1_000_000,
         lr=5e-4,
         lr_final=5e-5,
         batch_size=64,
@@ -220,7 +220,7 @@ CONFIGS: dict[str, DQNConfig] = {
         eps_end=0.01,
         eps_fraction=0.2,
         eval_every=10_000,
-        eval_episodes=10,
+        eval_episodes=20,
     ),
 }
 
