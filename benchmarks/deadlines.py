@@ -954,13 +954,9 @@ def measure(decisions: int = 10_000, budget_ms: float = 20.0, period_ms: float =
                                   crashes, stalled)
     finally:
         teardown((flooder, injector, sampler), watcher, (flood_session, session), nodes)
-    out_json = out / "deadlines.json"
-    out_json.write_text(json.dumps(report, indent=1) + "\n")
     _write_decisions_csv(watcher, out / "deadlines_decisions.csv")
-    if figures:
-        report["figures"] = deadline_figures(report, watcher, out)
-        out_json.write_text(json.dumps(report, indent=1) + "\n")
-    return report
+    return write_report(report, out / "deadlines.json",
+                        (lambda: deadline_figures(report, watcher, out)) if figures else None)
 
 
 def _deadline_report(cfg: dict[str, Any], w: Watcher, nodes: Nodes, flooder: Flooder | None,
@@ -1069,6 +1065,16 @@ def _plt() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def write_report(report: dict[str, Any], path: Path, figures: Callable[[], list[str]] | None) -> dict[str, Any]:
+    """Write ``report`` as JSON to ``path``; then, if ``figures`` is given, draw them and write it again with
+    their paths (the numbers are on disk even if drawing fails). Returns ``report``."""
+    path.write_text(json.dumps(report, indent=1) + "\n")
+    if figures is not None:
+        report["figures"] = figures()
+        path.write_text(json.dumps(report, indent=1) + "\n")
+    return report
 
 
 def save_figure(fig: Any, path: str) -> str:
@@ -1245,12 +1251,7 @@ def measure_burst(burst_s: float = 30.0, interval_ms: float = 2.0, budget_ms: fl
         "crashes": crashes,
         "exit_codes": dict(nodes.exit_codes),
     }
-    path = out / "burst.json"
-    path.write_text(json.dumps(report, indent=1) + "\n")
-    if figures:
-        report["figures"] = burst_figures(report, out)
-        path.write_text(json.dumps(report, indent=1) + "\n")
-    return report
+    return write_report(report, out / "burst.json", (lambda: burst_figures(report, out)) if figures else None)
 
 
 def burst_figures(report: dict[str, Any], out: Path) -> list[str]:

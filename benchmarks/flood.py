@@ -60,6 +60,7 @@ from deadlines import (  # noqa: E402
     rss_mb,
     save_figure,
     teardown,
+    write_report,
 )
 
 from agent.experiments.zdemo import wait_for_port  # noqa: E402
@@ -223,12 +224,7 @@ def measure(env: str = "cartpole", baseline_s: float = 20.0, flood_s: float = 30
                          flooder, poller, nodes, crashes, after, t0, (t_flood0, t_flood1), settled)
     finally:
         teardown((flooder, poller), watcher, (flood_session, session), nodes)
-    path = out / "flood.json"
-    path.write_text(json.dumps(report, indent=1) + "\n")
-    if figures:
-        report["figures"] = flood_figure(report, out)
-        path.write_text(json.dumps(report, indent=1) + "\n")
-    return report
+    return write_report(report, out / "flood.json", (lambda: flood_figure(report, out)) if figures else None)
 
 
 def _wait(pred: Callable[[], bool], timeout_s: float, nodes: Nodes) -> bool:
