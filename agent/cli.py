@@ -27,8 +27,9 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--q", dest="q_source", default="dqn", choices=("dqn", "stale-vi"),
                    help="the stale Q: the shipped DDQN (default) or value iteration on the stationary model")
     p.add_argument("--checkpoint", help="a DDQN (or AlphaZero) checkpoint instead of the shipped one")
-    p.add_argument("--rollout", choices=("uniform", "stale-q"), default="uniform",
-                   help="rollout policy: uniform (the paper's) or ε-greedy on the stale Q (tabular; beyond the paper)")
+    p.add_argument("--rollout", choices=("uniform", "paper", "stale-q"), default="uniform",
+                   help="rollout policy (tabular for all but uniform): uniform random; paper = the hand-written "
+                        "per-cell policy of the paper's code; stale-q = ε-greedy on the stale Q (beyond the paper)")
     p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto' "
                                    "(evaluate: run the α-selection sweep on the evaluated setting first)")
     p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole / lunarlander, 3 "

@@ -188,3 +188,35 @@ def test_stale_q_rollout_policy_and_option() -> None:
     assert r["decisions"] > 0
     with pytest.raises(ParamError, match="rollout"):
         EvalSpec("cartpole", {}, "mcts", iterations=5, rollout="stale-q").validate()
+
+
+def test_paper_rollout_policies() -> None:
+    """The hand-written rollout policies of the paper's code: the cliff's is the stationary shortest path."""
+    from agent.experiments.evaluate import EvalSpec, evaluate
+    from agent.models import make_model, make_params
+    from agent.models.tabular import TabularState
+    from agent.policies.paper_rollouts import paper_rollout_policy
+
+    lake = paper_rollout_policy("frozenlake")
+    np.testing.assert_allclose(lake.sum(axis=1), 1.0)
+    np.testing.assert_allclose(lake[5], [0.25, 0.25, 0.33, 0.17])  # LEFT, DOWN, RIGHT, UP
+    assert [int(np.argmax(lake[c])) for c in (0, 2, 3, 4, 7)] == [0, 2, 3, 1, 2]
+    cliff = paper_rollout_policy("cliffwalking")
+    np.testing.assert_allclose(cliff.sum(axis=1), 1.0)
+    # Following it on the stationary cliff walks the 13-move path above the cliff and pays 0.88.
+    model = make_model("cliffwalking", make_params("cliffwalking", {"p": "0"}))
+    state, total, rng = model.initial(np.random.default_rng(0)), 0.0, np.random.default_rng(0)
+    for _ in range(20):
+        state, r, done = model.step(state, int(np.argmax(cliff[state.cell])), rng)
+        total += r
+        if done:
+            break
+    assert done and state.moves == 13 and total == pytest.approx(0.88)
+    assert isinstance(state, TabularState)
+    r = evaluate(EvalSpec("cliffwalking", {"p": "0.1"}, "mcts", iterations=50, episodes=3, rollout="paper"),
+                 workers=1, progress=False)
+    assert r["decisions"] > 0
+    with pytest.raises(ParamError, match="rollout"):
+        EvalSpec("cartpole", {}, "mcts", iterations=5, rollout="paper").validate()
+    with pytest.raises(ParamError, match="rollout"):
+        paper_rollout_policy("frozenlake", make_params("frozenlake", {"map": "SFF/FHF/FFG"}))

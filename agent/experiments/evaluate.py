@@ -26,6 +26,7 @@ METHODS = ("mcts", "pamcts", "dqn", "alphazero", "optimal")
 Q_SOURCES = ("dqn", "stale-vi")
 TABULAR = ("frozenlake", "cliffwalking")
 BACKUPS = ("mean", "bellman")
+ROLLOUTS = ("uniform", "paper", "stale-q")
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,7 @@ class EvalSpec:
     max_steps: int | None = None  # cap on episode length (default: the environment's limit)
     q_source: str = "dqn"  # the stale Q: the shipped DDQN, or value iteration on the stationary model
     checkpoint: str | None = None  # a DDQN / AlphaZero checkpoint other than the shipped one
-    rollout: str = "uniform"  # "uniform" (the paper's) or "stale-q": ε-greedy on the stale Q (tabular)
+    rollout: str = "uniform"  # "uniform", "paper" (the paper's code's per-cell rollout policy) or "stale-q" (tabular)
     max_depth: int | None = None  # search depth cap, tree + rollout (default: the config's 500)
     world_sets: dict[str, str] | None = None  # the world's true params when the model's (``sets``) differ
     backup: str = "mean"  # "mean": the paper's averaged rollout returns; "bellman": Bellman backups (tabular)
@@ -65,10 +66,10 @@ class EvalSpec:
             raise ParamError("q", f"{self.q_source!r}; accepted: {', '.join(Q_SOURCES)}")
         if self.q_source == "stale-vi" and self.env not in TABULAR:
             raise ParamError("q", f"stale-vi needs a tabular environment ({', '.join(TABULAR)})")
-        if self.rollout not in ("uniform", "stale-q"):
-            raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, stale-q")
-        if self.rollout == "stale-q" and self.env not in TABULAR:
-            raise ParamError("rollout", f"stale-q rollouts need a tabular environment ({', '.join(TABULAR)})")
+        if self.rollout not in ROLLOUTS:
+            raise ParamError("rollout", f"{self.rollout!r}; accepted: {', '.join(ROLLOUTS)}")
+        if self.rollout != "uniform" and self.env not in TABULAR:
+            raise ParamError("rollout", f"{self.rollout} rollouts need a tabular environment ({', '.join(TABULAR)})")
         if self.backup not in BACKUPS:
             raise ParamError("backup", f"{self.backup!r}; accepted: {', '.join(BACKUPS)}")
         if self.backup == "bellman":
@@ -79,7 +80,7 @@ class EvalSpec:
                 raise ParamError("share", "--share applies to --backup mean; bellman backups always key nodes "
                                           "by (cell, step)")
             if self.rollout != "uniform":
-                raise ParamError("rollout", "--rollout stale-q applies to --backup mean; bellman backups start "
+                raise ParamError("rollout", f"--rollout {self.rollout} applies to --backup mean; bellman backups start "
                                             "leaves from the determinization bound, not rollouts")
         if self.method == "optimal" and self.env not in TABULAR:
             raise ParamError("method", f"optimal needs a tabular environment ({', '.join(TABULAR)}), not {self.env}")
@@ -150,12 +151,14 @@ def build_planner(spec: EvalSpec) -> Planner:
 
         cfg = type(cfg)(**{**asdict(cfg), "c": DEFAULT_C if spec.c is None else spec.c})
         search = BellmanSearch(make_model(spec.env, params), cfg)
-    elif spec.rollout == "stale-q":  # an option beyond the paper: rollouts guided by the stale Q
+    elif spec.rollout in ("stale-q", "paper"):  # rollouts that follow a per-cell policy table
+        from agent.policies.paper_rollouts import paper_rollout_policy
         from agent.search.uct import UCTSearch
 
         cfg = type(cfg)(**{**asdict(cfg), "rollout": "table"})
-        search = UCTSearch(make_model(spec.env, params), cfg,
-                           rollout_policy=stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint))
+        table = (paper_rollout_policy(spec.env, params) if spec.rollout == "paper"  # the paper's code's
+                 else stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint))  # beyond the paper
+        search = UCTSearch(make_model(spec.env, params), cfg, rollout_policy=table)
     else:
         search = make_search(spec.env, params, cfg)
     alpha = spec.effective_alpha

@@ -98,6 +98,11 @@ class SweepOpts:
     horizon: int = 200
 
 
+#: UCB1 c of the search with the paper's rollout policies (``--rollout paper``), tuned on held-out
+#: episodes (``--seed 7``) over c ∈ {1, 3, 10, 30}; see the README.
+PAPER_ROLLOUT_C = {"frozenlake": 3.0, "cliffwalking": 30.0}
+
+
 @dataclass(frozen=True)
 class EnvGrid:
     """What is run for one environment.
@@ -124,6 +129,9 @@ class EnvGrid:
     sweep: SweepOpts = SweepOpts()
     stale_q_rollouts: bool = False  # also PA-MCTS with rollouts ε-greedy on the stale Q (beyond the paper)
     bellman: bool = False  # also MCTS / PA-MCTS with Bellman backups, γ = 1 (beyond the paper)
+    # Also MCTS / PA-MCTS with the hand-written rollout policy of the paper's code (tabular), at this c
+    # (tuned on held-out episodes, see the README); None: not run.
+    paper_rollout_c: float | None = None
     runtime_setting: str | None = None  # the changed setting of the runtime table / DDQN fine-tuning
     finetune_max_s: float = 600.0
     settings: tuple[str, ...] | None = None  # a subset of SETTINGS (None: all)
@@ -137,12 +145,12 @@ FULL: dict[str, EnvGrid] = {
     "frozenlake": EnvGrid(episodes=100, table_iterations=3000, az_iterations=100, wall_ms=10.0,
                           fig_iterations=(25, 100, 500, 3000), fig_episodes=100, extra_iterations=(25, 100, 500),
                           stale_q_rollouts=True, bellman=True, runtime_setting="p=19/30",
-                          sweep=SweepOpts(iterations=100),
+                          sweep=SweepOpts(iterations=100), paper_rollout_c=PAPER_ROLLOUT_C["frozenlake"],
                           finetune_max_s=300.0),
     "cliffwalking": EnvGrid(episodes=100, table_iterations=1000, az_iterations=100, wall_ms=10.0,
                             fig_iterations=(25, 100, 1000), fig_episodes=100, extra_iterations=(25, 100),
                             stale_q_rollouts=True, bellman=True, runtime_setting="p=0.2",
-                            sweep=SweepOpts(iterations=100),
+                            sweep=SweepOpts(iterations=100), paper_rollout_c=PAPER_ROLLOUT_C["cliffwalking"],
                             finetune_max_s=300.0),
     "lunarlander": EnvGrid(episodes=30, table_iterations=20, az_iterations=20, wall_ms=20.0, fig_iterations=(),
                            baseline_episodes=5, max_depth=30,
@@ -157,6 +165,7 @@ QUICK: dict[str, EnvGrid] = {
                         runtime_setting="g=50", finetune_max_s=5.0, settings=("g=9.8", "g=50")),
     "frozenlake": EnvGrid(episodes=4, table_iterations=50, az_iterations=10, wall_ms=1.0, fig_iterations=(10, 50),
                           fig_alphas=(0.0, 0.5), extra_iterations=(10,), stale_q_rollouts=True, bellman=True,
+                          paper_rollout_c=3.0,
                           sweep=SweepOpts(grid=(0.0, 0.5, 1.0), iterations=10, episodes=2, horizon=30),
                           runtime_setting="p=1/3", finetune_max_s=5.0, settings=("p=1", "p=1/3")),
     "cliffwalking": EnvGrid(episodes=3, table_iterations=20, az_iterations=10, wall_ms=1.0, fig_iterations=(20,),
@@ -277,8 +286,14 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                 # Beyond the paper's low-iteration sweep: α swept at the evaluated budget itself.
                 ev("pamcts", "matched", auto=True, iterations=g.table_iterations,
                    sweep=replace(g.sweep, iterations=g.table_iterations))
+            if env in TABULAR and g.paper_rollout_c is not None:  # the paper's code's rollout policy
+                pr = {"rollout": "paper", "c": g.paper_rollout_c}
+                ev("mcts", "paperroll", iterations=g.table_iterations, **pr)
+                ev("pamcts", "paperroll", auto=True, iterations=g.table_iterations, **pr)
             for it in g.extra_iterations:
                 ev("pamcts", "extra", auto=True, iterations=it)
+                if g.paper_rollout_c is not None:
+                    ev("pamcts", "extra", auto=True, iterations=it, rollout="paper", c=g.paper_rollout_c)
                 if g.stale_q_rollouts:
                     ev("pamcts", "extra", auto=True, iterations=it, rollout="stale-q")
                 if g.bellman:  # beyond the paper: Bellman backups over the known tables, undiscounted

@@ -137,7 +137,8 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
         az = next(c for c in cells if c.spec.env == env and c.kind == "eval" and c.spec.method == "alphazero")
         n_it, ms, n_az = sample.spec.iterations, wall.spec.budget_ms, az.spec.iterations
         head = (f"| {env} | DDQN | MCTS {n_it} it | AlphaZero {n_az} it | PA-MCTS {n_it} it | MCTS {ms:g} ms "
-                f"| PA-MCTS {ms:g} ms |" + (f" PA-MCTS {n_it} it, α swept at {n_it} it | optimum |"
+                f"| PA-MCTS {ms:g} ms |" + (f" PA-MCTS {n_it} it, α swept at {n_it} it | MCTS {n_it} it, the paper's "
+                                             f"rollouts | PA-MCTS {n_it} it, the paper's rollouts | optimum |"
                                              if env in TABULAR else ""))
         lines += [f"## {env}", "", head, "|" + "---|" * (head.count("|") - 1)]
         for lab in labels:
@@ -171,6 +172,17 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                     stats["pamcts_matched"] = {"mean": st[0], "se": st[1], "episodes": st[2]}
                 else:
                     row.append("—")
+                for method in ("mcts", "pamcts"):  # the hand-written rollout policy of the paper's code
+                    pc = next((c for c in cells if c.kind == "eval" and "paperroll" in c.tags and c.spec.env == env
+                               and c.label == lab and c.spec.method == method), None)
+                    st = _stat(pc, results)
+                    if st is None:
+                        row.append("—")
+                        continue
+                    txt = _fmt(st[0], st[1], env)
+                    row.append(f"{txt} [α={sweep_of(pc)['alpha']:g}]" if method == "pamcts" else txt)
+                    stats[f"{method}_paper_rollouts"] = {"mean": st[0], "se": st[1], "episodes": st[2],
+                                                         "c": pc.spec.c}
                 opt = optimum(env, SETTINGS[env][lab])
                 row.append(f"{opt:.4f}")
                 stats["optimum"] = opt
@@ -184,6 +196,11 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                 if "pamcts_matched" in stats:
                     mm = stats["pamcts_matched"]["mean"]
                     extra = f"; with α swept at the evaluated budget {mm:.4g} — {'met' if mm >= theirs else 'NOT met'}"
+                if "pamcts_paper_rollouts" in stats:
+                    pr = stats["pamcts_paper_rollouts"]
+                    pv = "met" if pr["mean"] >= theirs else ("within 1 s.e." if pr["mean"] + pr["se"] >= theirs
+                                                             else "NOT met")
+                    extra += f"; with the paper's rollout policy {pr['mean']:.4g} ± {pr['se']:.2g} — {pv}"
                 checks.append(f"- {env} {lab}: PA-MCTS {ours['mean']:.4g} ± {ours['se']:.2g} vs paper {theirs:g} "
                               f"— {verdict}{extra}")
         lines.append("")
@@ -236,15 +253,18 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
                   and c.spec.iterations is not None})
     if not its:
         return []
-    head = "| setting | optimum | " + " | ".join(f"{it} it" for it in its) + " | stale-Q rollouts | "
+    head = ("| setting | optimum | " + " | ".join(f"{it} it" for it in its) + " | the paper's rollouts | "
+            "stale-Q rollouts | ")
     head += "smallest budget ≥ 97 % | Bellman backups, γ = 1: PA-MCTS / MCTS |"
     out = [f"PA-MCTS with α-selection against the exact optimum ({env}; % of optimum). The paper's search at "
-           "each iteration count; stale-Q rollouts: ε-greedy on the stale Q; Bellman backups: `--backup bellman "
-           "--gamma 1` — both options beyond the paper:", "", head, "|" + "---|" * (head.count("|") - 1)]
+           "each iteration count (uniform rollouts); the paper's rollouts: the hand-written per-cell policy of the "
+           "paper's code (`--rollout paper`); stale-Q rollouts: ε-greedy on the stale Q; Bellman backups: "
+           "`--backup bellman --gamma 1` — the last two options beyond the paper:", "", head,
+           "|" + "---|" * (head.count("|") - 1)]
     for lab in labels:
         opt = optimum(env, SETTINGS[env][lab])
         row, need = [lab, f"{opt:.4f}"], "—"
-        sq = []
+        sq, pr = [], []
         bell = []
         for it in its:
             c = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab and c.auto
@@ -268,6 +288,12 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
             data[env][lab][f"pamcts_auto_{it}"] = {"mean": st[0], "se": st[1], "pct_of_optimum": pct}
             c2 = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab and c.auto
                        and c.spec.iterations == it and c.spec.rollout == "stale-q"), None)
+            c3 = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab and c.auto
+                       and c.spec.iterations == it and c.spec.rollout == "paper" and "extra" in c.tags), None)
+            st3 = _stat(c3, results)
+            if st3 is not None:
+                pr.append(f"{it} it: {st3[0]:.3f} ({100 * st3[0] / opt:.0f} %)" if opt > 0 else f"{st3[0]:.3f}")
+                data[env][lab][f"pamcts_auto_{it}_paper_rollouts"] = {"mean": st3[0], "se": st3[1]}
             st2 = _stat(c2, results)
             if st2 is not None:
                 sq.append(f"{it} it: {st2[0]:.3f} ({100 * st2[0] / opt:.0f} %)" if opt > 0 else f"{st2[0]:.3f}")
@@ -279,7 +305,7 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
             need = f"{wall.spec.budget_ms:g} ms"
         btxt = "; ".join(f"{it} it: " + " / ".join(f"{v:.3f} ({100 * v / opt:.0f} %)" for i2, _, v in bell if i2 == it)
                          for it in sorted({b[0] for b in bell}))
-        row += ["; ".join(sq) or "—", need, btxt or "—"]
+        row += ["; ".join(pr) or "—", "; ".join(sq) or "—", need, btxt or "—"]
         out.append("| " + " | ".join(row) + " |")
     return [*out, ""]
 

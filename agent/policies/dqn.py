@@ -19,7 +19,9 @@ evaluation, the training loop, and :class:`StaleQ` (the Q source PA-MCTS mixes i
   averaging with ``tau < 1``), ε-greedy exploration decayed linearly.
 * **Model selection.** Every ``eval_every`` steps the greedy policy is evaluated on held-out episode
   seeds; the best network so far (ties: the later one) is the result. Training may stop early
-  once that evaluation reaches ``target_return``.
+  once that evaluation reaches ``target_return``. With ``reselect_top`` = K, the K best-screened
+  networks are re-evaluated at the end on ``reselect_episodes`` fresh episodes and the best of those
+  wins: the maximum of ~100 noisy 20-episode screening means is biased upwards.
 * **Seeded.** ``torch.manual_seed(seed)``, one ``numpy.random.Generator`` for exploration and replay
   sampling, and episode seeds from ``SeedSequence([seed, stream, episode])``; with one torch thread
   the same seed gives bit-identical weights.
@@ -127,6 +129,8 @@ class DQNConfig:
     eval_every: int = 5_000  # env steps between greedy model-selection evaluations
     eval_episodes: int = 10
     target_return: float | None = None  # stop once the selection evaluation's mean reaches this
+    reselect_top: int = 0  # keep this many best-screened networks and re-evaluate them at the end (0: off)
+    reselect_episodes: int = 100  # fresh held-out episodes of that final re-evaluation
     gamma: float = GAMMA
 
     def __post_init__(self) -> None:
@@ -143,9 +147,12 @@ class DQNConfig:
             "target_every",
             "eval_every",
             "eval_episodes",
+            "reselect_episodes",
         ):
             if int(getattr(self, name)) < 1:
                 raise ParamError(name, f"{getattr(self, name)!r} is outside the accepted range [1, inf)")
+        if not 0 <= int(self.reselect_top) <= 100:
+            raise ParamError("reselect_top", f"{self.reselect_top!r} is outside the accepted range [0, 100]")
         if self.loss not in ("huber", "mse"):
             raise ParamError("loss", f"{self.loss!r}; accepted: huber, mse")
         if not 0.0 < self.tau <= 1.0:
@@ -221,6 +228,8 @@ CONFIGS: dict[str, DQNConfig] = {
         eps_fraction=0.2,
         eval_every=10_000,
         eval_episodes=20,
+        reselect_top=8,
+        reselect_episodes=100,
     ),
 }
 
@@ -479,8 +488,9 @@ class TrainResult:
 
 ProgressFn = Callable[[dict[str, Any]], None]
 
-#: Streams of ``SeedSequence([seed, stream, episode])``: training episodes and selection episodes.
-TRAIN_STREAM, SELECT_STREAM = 1, 2
+#: Streams of ``SeedSequence([seed, stream, episode])``: training episodes, selection (screening)
+#: episodes and the final re-selection's episodes — none of them the evaluation's (``EVAL_SEED``).
+TRAIN_STREAM, SELECT_STREAM, RESELECT_STREAM = 1, 2, 3
 
 
 def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, report_every: int = 250,
@@ -525,6 +535,7 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
     ep_return, recent = 0.0, deque(maxlen=20)
     best: dict[str, Any] | None = None
     best_sd = copy.deepcopy(online.state_dict())
+    top: list[tuple[float, int, dict[str, torch.Tensor]]] = []  # (screen mean, step, weights), best first
     history: list[dict[str, Any]] = []
     decay_steps = max(1, int(cfg.eps_fraction * cfg.steps))
     t0 = time.perf_counter()
@@ -607,6 +618,10 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
             if best is None or last_eval["mean"] >= best["mean"]:
                 best = last_eval
                 best_sd = copy.deepcopy(online.state_dict())
+            if cfg.reselect_top and (len(top) < cfg.reselect_top or last_eval["mean"] >= top[-1][0]):
+                top.append((last_eval["mean"], step, copy.deepcopy(online.state_dict())))
+                top.sort(key=lambda x: (-x[0], -x[1]))  # ties: the later network first
+                del top[cfg.reselect_top:]
             report(last_eval)
             if cfg.target_return is not None and best["mean"] >= cfg.target_return:
                 break
@@ -615,6 +630,20 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
         if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
             break
 
+    reselect = None
+    if top:
+        # The screening's best is biased upwards (the maximum of noisy means): re-evaluate the best
+        # few on many fresh episodes and keep the best of those.
+        reselect = []
+        for screen, at, sd in top:
+            w = export_weights(sd)
+            rets = greedy_returns(env, lambda s, w=w: forward(w, enc(s)), cfg.reselect_episodes,
+                                  episode_seed(seed, RESELECT_STREAM), params)
+            reselect.append({"step": at, "screen_mean": screen, "mean": float(rets.mean()),
+                             "stderr": float(rets.std(ddof=1) / math.sqrt(len(rets))) if len(rets) > 1 else 0.0})
+        pick = max(range(len(top)), key=lambda i: (reselect[i]["mean"], top[i][1]))
+        best = next(h for h in history if h["step"] == top[pick][1])
+        best_sd = top[pick][2]
     wall = time.perf_counter() - t0
     meta = {
         "kind": "dqn",
@@ -630,7 +659,9 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
         "seed": int(seed),
         "train_wall_s": wall,
         "config": asdict(cfg),
-        "selection": {"episodes": cfg.eval_episodes, "best": best, "history": history},
+        "selection": {"episodes": cfg.eval_episodes, "best": best, "history": history,
+                      **({"reselect": {"episodes": cfg.reselect_episodes, "candidates": reselect}}
+                         if reselect else {})},
         "torch_threads": torch.get_num_threads(),
     }
     return TrainResult(best_sd, meta, history)
