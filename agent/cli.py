@@ -119,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--backup", choices=("mean", "bellman"), default="mean",
                     help="the swept search: averaged rollout returns (the paper's) or Bellman backups (tabular)")
     sa.add_argument("--gamma", type=float, help="the search's discount (default 0.99)")
+    sa.add_argument("--rollout", choices=("uniform", "paper", "stale-q"), default="uniform",
+                    help="the swept search's rollout policy (see evaluate --rollout)")
+    sa.add_argument("--c", type=float, help="the swept search's UCB1 constant (default: per environment)")
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--json", action="store_true")
 

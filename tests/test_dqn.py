@@ -70,6 +70,25 @@ def test_same_seed_same_weights(tiny_cartpole: dqn.TrainResult) -> None:
     )
 
 
+def test_reselection_keeps_the_best_of_the_top_k_on_fresh_episodes() -> None:
+    """``reselect_top``: the K best-screened networks are re-evaluated; the best re-evaluated one wins."""
+    cfg = dqn.default_config("cartpole", **{**TINY, "steps": 600, "eval_every": 100, "reselect_top": 3,
+                                            "reselect_episodes": 2})
+    res = dqn.train(cfg, seed=3)
+    sel = res.meta["selection"]
+    cands = sel["reselect"]["candidates"]
+    screened = sorted(sel["history"], key=lambda h: (-h["mean"], -h["step"]))[:3]
+    assert [c["step"] for c in cands] == [h["step"] for h in screened]  # the top 3 of the screening, best first
+    best = max(cands, key=lambda c: (c["mean"], c["step"]))
+    assert res.meta["selected_step"] == best["step"] == sel["best"]["step"]
+    # The weights returned are that network's: their greedy return on the re-selection episodes matches.
+    q = dqn.StaleQ(res.state_dict, res.meta)
+    again = dqn.greedy_returns("cartpole", q, 2, dqn.episode_seed(3, dqn.RESELECT_STREAM))
+    assert again.mean() == pytest.approx(best["mean"])
+    with pytest.raises(dqn.ParamError, match="reselect_top"):
+        dqn.default_config("cartpole", reselect_top=-1)
+
+
 def test_sidecar_records_the_run(saved: Path) -> None:
     meta = json.loads(checkpoint_paths(saved)[1].read_text())
     assert meta["env"] == "cartpole" and meta["kind"] == "dqn" and meta["gamma"] == GAMMA

@@ -101,6 +101,10 @@ class SweepOpts:
 #: UCB1 c of the search with the paper's rollout policies (``--rollout paper``), tuned on held-out
 #: episodes (``--seed 7``) over c ∈ {1, 3, 10, 30}; see the README.
 PAPER_ROLLOUT_C = {"frozenlake": 3.0, "cliffwalking": 30.0}
+#: ... and its discount: the paper's code backs up the undiscounted return; on the held-out episodes
+#: γ = 1 was better on FrozenLake and not on the Cliff (None: the default 0.99).
+PAPER_ROLLOUT_GAMMA: dict[str, float | None] = {"frozenlake": 1.0, "cliffwalking": None}
+PAPER_ROLLOUT_SWEEP_EPISODES = 32  # episodes per round of that column's α sweep (at the evaluated budget)
 
 
 @dataclass(frozen=True)
@@ -154,7 +158,7 @@ FULL: dict[str, EnvGrid] = {
                             finetune_max_s=300.0),
     "lunarlander": EnvGrid(episodes=30, table_iterations=20, az_iterations=20, wall_ms=20.0, fig_iterations=(),
                            baseline_episodes=5, max_depth=30,
-                           sweep=SweepOpts(grid=(0.0, 0.5, 0.9, 1.0), iterations=5, episodes=2, horizon=60)),
+                           sweep=SweepOpts(grid=(0.0, 0.5, 0.9, 1.0), iterations=5, episodes=4, horizon=1000)),
 }
 
 #: ``--quick``: a minutes-long subset with the same code paths (used by the tests).
@@ -287,13 +291,17 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                 ev("pamcts", "matched", auto=True, iterations=g.table_iterations,
                    sweep=replace(g.sweep, iterations=g.table_iterations))
             if env in TABULAR and g.paper_rollout_c is not None:  # the paper's code's rollout policy
-                pr = {"rollout": "paper", "c": g.paper_rollout_c}
+                pr = {"rollout": "paper", "c": g.paper_rollout_c, "gamma": PAPER_ROLLOUT_GAMMA.get(env)}
                 ev("mcts", "paperroll", iterations=g.table_iterations, **pr)
-                ev("pamcts", "paperroll", auto=True, iterations=g.table_iterations, **pr)
+                # Its α is swept at the evaluated budget with 32 episodes a round: at 100 iterations the
+                # sweep prefers the middle α that mix the stale Q with a weak search (see the README).
+                ev("pamcts", "paperroll", auto=True, iterations=g.table_iterations,
+                   sweep=replace(g.sweep, iterations=g.table_iterations, episodes=PAPER_ROLLOUT_SWEEP_EPISODES), **pr)
             for it in g.extra_iterations:
                 ev("pamcts", "extra", auto=True, iterations=it)
                 if g.paper_rollout_c is not None:
-                    ev("pamcts", "extra", auto=True, iterations=it, rollout="paper", c=g.paper_rollout_c)
+                    ev("pamcts", "extra", auto=True, iterations=it, rollout="paper", c=g.paper_rollout_c,
+                       gamma=PAPER_ROLLOUT_GAMMA.get(env))
                 if g.stale_q_rollouts:
                     ev("pamcts", "extra", auto=True, iterations=it, rollout="stale-q")
                 if g.bellman:  # beyond the paper: Bellman backups over the known tables, undiscounted
