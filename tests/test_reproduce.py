@@ -114,8 +114,12 @@ def test_ray_and_local_give_identical_numbers(tmp_path) -> None:
     a, b = _returns(tmp_path / "local"), _returns(tmp_path / "ray")
     assert a and a == b
     assert (tmp_path / "local/sweeps.csv").read_text().count("\n") > 1
-    strip = [line.rsplit(",", 1)[0] for line in (tmp_path / "local/sweeps.csv").read_text().splitlines()]
-    assert strip == [line.rsplit(",", 1)[0] for line in (tmp_path / "ray/sweeps.csv").read_text().splitlines()]
+
+    def sweeps(root: str) -> list[dict[str, str]]:  # every column but the wall time
+        return [{k: v for k, v in r.items() if k != "wall_s"}
+                for r in csv.DictReader((tmp_path / root / "sweeps.csv").open())]
+
+    assert sweeps("local") == sweeps("ray") and {r["rollout"] for r in sweeps("local")} >= {"uniform", "paper"}
 
 
 def test_bad_arguments() -> None:

@@ -90,14 +90,16 @@ def _sweeps_csv(out: Path, cells: list[Cell], results: dict) -> Path:
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["env", "setting", "alpha", "mean_return", "stderr", "episodes", "chosen", "sweep_iterations",
-                    "wall_s"])
+                    "wall_s", "episodes_per_round", "rollout", "backup", "c", "gamma"])
         for c in cells:
             if c.kind != "sweep":
                 continue
             s = results[c.id][0]["sweep"]
             for a, sc in s["scores"].items():
                 w.writerow([c.spec.env, c.label, a, sc, s["stderr"][a], s["episodes"][a],
-                            float(a) == float(s["alpha"]), s["iterations"], f"{s['wall_s']:.3f}"])
+                            float(a) == float(s["alpha"]), s["iterations"], f"{s['wall_s']:.3f}", c.sweep.episodes,
+                            c.spec.rollout, c.spec.backup, "" if c.spec.c is None else c.spec.c,
+                            "" if c.spec.gamma is None else c.spec.gamma])
     return path
 
 
