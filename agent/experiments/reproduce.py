@@ -169,7 +169,7 @@ QUICK: dict[str, EnvGrid] = {
                         runtime_setting="g=50", finetune_max_s=5.0, settings=("g=9.8", "g=50")),
     "frozenlake": EnvGrid(episodes=4, table_iterations=50, az_iterations=10, wall_ms=1.0, fig_iterations=(10, 50),
                           fig_alphas=(0.0, 0.5), extra_iterations=(10,), stale_q_rollouts=True, bellman=True,
-                          paper_rollout_c=3.0,
+                          paper_rollout_c=PAPER_ROLLOUT_C["frozenlake"],
                           sweep=SweepOpts(grid=(0.0, 0.5, 1.0), iterations=10, episodes=2, horizon=30),
                           runtime_setting="p=1/3", finetune_max_s=5.0, settings=("p=1", "p=1/3")),
     "cliffwalking": EnvGrid(episodes=3, table_iterations=20, az_iterations=10, wall_ms=1.0, fig_iterations=(20,),
