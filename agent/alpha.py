@@ -70,6 +70,8 @@ class SharedSearch:
     """
 
     def __init__(self, search: Any) -> None:
+        if getattr(search, "reuse", False):  # its results depend on the decisions before, not only on the key
+            raise ValueError("a search that keeps its graph between decisions (reuse=True) cannot be shared")
         self.inner = search
         self.model = search.model
         self._cache: dict[tuple, Any] = {}

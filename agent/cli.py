@@ -37,6 +37,9 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backup", choices=("mean", "bellman"), default="mean",
                    help="tabular: averaged rollout returns (the paper's) or Bellman backups over the known model "
                         "(beyond the paper)")
+    p.add_argument("--reuse", action="store_true",
+                   help="with --backup bellman: keep the search graph between the decisions of one episode "
+                        "(beyond the paper; the α sweep still searches afresh at every decision)")
     p.add_argument("--share", choices=("none", "cell-step", "cell"),
                    help="tabular only: share statistics between transpositions (default: cell, as the paper's "
                         "tabular code; none: a closed-loop tree)")
@@ -182,7 +185,7 @@ def _spec(args: argparse.Namespace, alpha: float | None = None):
                     iterations=args.iterations, budget_ms=args.budget_ms,
                     episodes=getattr(args, "episodes", 1), seed=args.seed, c=args.c, share=args.share,
                     max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint,
-                    rollout=args.rollout, backup=args.backup, gamma=args.gamma)
+                    rollout=args.rollout, backup=args.backup, gamma=args.gamma, reuse=args.reuse)
 
 
 def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:

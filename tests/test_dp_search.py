@@ -148,3 +148,47 @@ def test_wiring_keeps_the_default_and_mixes_with_q() -> None:
     d = planner.decide(m.initial(None), 0, spec.budget(), seed=0)
     assert d.iterations == 50 and d.q is not None and 0 <= d.action < m.n_actions
     assert build_parser().parse_args(["bench", "--env", "frozenlake", "--iterations", "5"]).backup == "mean"
+
+
+def test_graph_reuse_keeps_the_episode_graph_and_resets_at_a_new_episode() -> None:
+    """``reuse=True``: a later step of the same episode starts from the graph the earlier decisions built."""
+    m = _model("cliffwalking", "0.3")
+    fresh, keep = BellmanSearch(m, SearchConfig(c=DEFAULT_C)), BellmanSearch(m, SearchConfig(c=DEFAULT_C), reuse=True)
+    start = m.initial(None)
+    for s in (fresh, keep):  # the same first decision: nothing to reuse yet
+        first = s.search(start, 0, Budget(iterations=200), seed=1)
+        assert first.visits.sum() == 200
+    up = TabularState(24, 1)  # the cell above the start, one step later: visited by the first search's trials
+    a = fresh.search(up, 1, Budget(iterations=50), seed=2)
+    b = keep.search(up, 1, Budget(iterations=50), seed=2)
+    assert a.visits.sum() == 50 and a.iterations == b.iterations == 50
+    assert b.visits.sum() > 50  # the first decision's trials through (24, 1) count too
+    assert b.nodes < a.nodes  # nodes already in the graph are not created again
+    # A step not after the previous one is a new episode: the same numbers as a fresh search.
+    c = keep.search(start, 0, Budget(iterations=200), seed=1)
+    np.testing.assert_array_equal(c.visits, first.visits)
+    np.testing.assert_array_equal(c.values, first.values)
+
+
+def test_graph_reuse_reaches_the_optimum_where_a_fresh_graph_does_not() -> None:
+    """Cliff p = 0.3, MCTS at 100 iterations, 500 held-out episodes: 91 % of the optimum fresh, 100 % with reuse."""
+    base = dict(env="cliffwalking", sets={"p": "0.3"}, method="mcts", iterations=100, episodes=500, seed=7,
+                backup="bellman", gamma=1.0)
+    fresh = evaluate(EvalSpec(**base), workers=1, progress=False)
+    keep = evaluate(EvalSpec(**base, reuse=True), workers=1, progress=False)
+    assert keep["mean_return"] >= 0.95 * keep["optimal_value"]
+    assert keep["mean_return"] > fresh["mean_return"]
+
+
+def test_graph_reuse_is_validated_and_never_shared() -> None:
+    from agent.alpha import SharedSearch
+
+    with pytest.raises(ParamError) as e:
+        EvalSpec(env="frozenlake", iterations=10, reuse=True).validate()
+    assert e.value.field == "reuse" and "bellman" in str(e.value)
+    args = build_parser().parse_args(["evaluate", "--env", "cliffwalking", "--iterations", "5", "--backup", "bellman",
+                                      "--reuse"])
+    planner = build_planner(_spec(args))
+    assert planner.search.reuse
+    with pytest.raises(ValueError, match="reuse"):
+        SharedSearch(planner.search)

@@ -51,6 +51,7 @@ class EvalSpec:
     world_sets: dict[str, str] | None = None  # the world's true params when the model's (``sets``) differ
     backup: str = "mean"  # "mean": the paper's averaged rollout returns; "bellman": Bellman backups (tabular)
     gamma: float | None = None  # the search's discount (default 0.99, the stale Q's; 1 = the undiscounted return)
+    reuse: bool = False  # bellman backups: keep the search graph between the decisions of one episode
 
     def validate(self) -> None:
         make_params(self.env, self.sets)
@@ -82,6 +83,8 @@ class EvalSpec:
             if self.rollout != "uniform":
                 raise ParamError("rollout", f"--rollout {self.rollout} applies to --backup mean; bellman backups start "
                                             "leaves from the determinization bound, not rollouts")
+        if self.reuse and self.backup != "bellman":
+            raise ParamError("reuse", "--reuse applies to --backup bellman (the graph of (cell, step) nodes)")
         if self.method == "optimal" and self.env not in TABULAR:
             raise ParamError("method", f"optimal needs a tabular environment ({', '.join(TABULAR)}), not {self.env}")
         if self.episodes < 1:
@@ -150,7 +153,7 @@ def build_planner(spec: EvalSpec) -> Planner:
         from agent.search.dp import DEFAULT_C, BellmanSearch
 
         cfg = type(cfg)(**{**asdict(cfg), "c": DEFAULT_C if spec.c is None else spec.c})
-        search = BellmanSearch(make_model(spec.env, params), cfg)
+        search = BellmanSearch(make_model(spec.env, params), cfg, reuse=spec.reuse)
     elif spec.rollout in ("stale-q", "paper"):  # rollouts that follow a per-cell policy table
         from agent.policies.paper_rollouts import paper_rollout_policy
         from agent.search.uct import UCTSearch

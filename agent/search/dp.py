@@ -41,6 +41,14 @@ Leaf estimates (``leaf``):
 * ``"rollout"`` — one rollout return (uniform, or ``rollout_policy`` with ``config.rollout="table"``).
 * ``"zero"`` — 0.
 
+Graph reuse (``reuse=True``, an option): the model does not change between the decisions of one
+episode, and a node's value depends only on the model and its (cell, t), so the next decision of the
+same episode (a later step, the same horizon) keeps the graph — values, counts and ratios — the
+previous decisions built, and its trials start from what they learned (as AlphaGo keeps the subtree
+of the move played). A decision at a step not after the previous one (a new episode) or with another
+horizon starts afresh, so episodes stay independent and the same seeds give the same numbers. The
+root's ``visits`` then count the earlier decisions' trials too.
+
 Backups are exact given the children's values, so a node whose reachable sub-graph has been expanded
 and swept by trials holds its exact finite-horizon γ-value (the tests check this near the step limit).
 With the small default ``c`` UCB1 soon stops trying an action whose (optimistic) Q is below the best
@@ -273,10 +281,12 @@ class BellmanSearch:
     counts. From ``config`` it uses ``c``, ``gamma``, ``max_depth`` and ``rollout`` (``"table"``
     needs ``rollout_policy[cell, action]``; rollouts only run with ``leaf="rollout"``); ``share``
     and ``leaf`` of the config belong to UCT and are not used (nodes are always (cell, t)).
+    ``reuse=True`` keeps the graph between the decisions of one episode (see the module docstring).
     """
 
     def __init__(self, model: TabularModel, config: SearchConfig | None = None, leaf: str = "bound",
-                 rollout_policy: np.ndarray | None = None, inner_scale: float = INNER_SCALE) -> None:
+                 rollout_policy: np.ndarray | None = None, inner_scale: float = INNER_SCALE,
+                 reuse: bool = False) -> None:
         if not isinstance(model, TabularModel):
             raise TypeError(f"Bellman backups need a tabular model, not {type(model).__name__}")
         if leaf not in _LEAF:
@@ -285,6 +295,8 @@ class BellmanSearch:
         self.config = config or SearchConfig(c=DEFAULT_C)
         self.leaf = leaf
         self.inner_scale = float(inner_scale)
+        self.reuse = bool(reuse)
+        self._last = (-1, -1)  # (t, horizon) of the previous decision: graph reuse continues after it
         tb = model.tables
         self.tables = (np.ascontiguousarray(tb.probs, np.float64), np.ascontiguousarray(tb.nxt, np.int64),
                        np.ascontiguousarray(tb.rbase, np.float64), np.ascontiguousarray(tb.rstep, np.float64),
@@ -349,7 +361,11 @@ class BellmanSearch:
         if t >= self.max_steps:  # the episode is over: nothing to plan
             return SearchResult(visits=np.zeros(n_a, np.int64), values=np.full(n_a, np.nan), iterations=0,
                                 elapsed_ms=(now() - start) * 1000.0)
-        self.epoch += 1  # invalidates every node and ratio of the previous search
+        horizon = min(self.max_steps, t + self.config.max_depth)
+        last_t, last_horizon = self._last
+        if not (self.reuse and t > last_t and horizon == last_horizon):
+            self.epoch += 1  # invalidates every node and ratio of the previous search
+        self._last = (t, horizon)
         root = cell * (self.max_steps + 1) + t
         limit = budget.iterations if budget.iterations is not None else 1 << 62
         self._rate = run_anytime(lambda n: self._run(cell, t, n), lambda: int(self.counts[1]), limit, deadline,
