@@ -307,6 +307,9 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                 if g.bellman:  # beyond the paper: Bellman backups over the known tables, undiscounted
                     ev("pamcts", "extra", auto=True, iterations=it, backup="bellman", gamma=1.0)
                     ev("mcts", "extra", iterations=it, backup="bellman", gamma=1.0)
+                    # and keeping the graph between the decisions of an episode (the same sweep: it never reuses)
+                    ev("pamcts", "extra", auto=True, iterations=it, backup="bellman", gamma=1.0, reuse=True)
+                    ev("mcts", "extra", iterations=it, backup="bellman", gamma=1.0, reuse=True)
             for it in g.fig_iterations:
                 for a in g.fig_alphas:
                     kw = {"episodes": g.fig_episodes or g.episodes, "iterations": it}

@@ -68,7 +68,7 @@ def _episodes_csv(out: Path, cells: list[Cell], results: dict, sweep_of: Callabl
     path = out / "episodes.csv"
     cols = ["cell", "kind", "tags", "env", "setting", "method", "alpha", "alpha_auto", "iterations", "budget_ms",
             "rollout", "sigma", "perceived_gravity", "episode", "return", "steps", "decisions", "mean_decision_ms",
-            "max_decision_ms", "deadline_misses", "search_iterations", "wall_s"]
+            "max_decision_ms", "deadline_misses", "search_iterations", "wall_s", "backup", "c", "gamma", "reuse"]
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
@@ -81,7 +81,9 @@ def _episodes_csv(out: Path, cells: list[Cell], results: dict, sweep_of: Callabl
                             r.get("alpha", alpha), c.auto, c.spec.iterations, c.spec.budget_ms, c.spec.rollout,
                             c.sigma, r.get("perceived_gravity", ""), r["episode"], r["return"], r["steps"],
                             r["decisions"], f"{r['mean_decision_ms']:.4f}", f"{r['max_decision_ms']:.4f}",
-                            r["deadline_misses"], r["iterations"], f"{r['wall_s']:.4f}"])
+                            r["deadline_misses"], r["iterations"], f"{r['wall_s']:.4f}", c.spec.backup,
+                            "" if c.spec.c is None else c.spec.c, "" if c.spec.gamma is None else c.spec.gamma,
+                            c.spec.reuse])
     return path
 
 
@@ -257,28 +259,33 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
         return []
     head = ("| setting | optimum | " + " | ".join(f"{it} it" for it in its) + " | the paper's rollouts | "
             "stale-Q rollouts | ")
-    head += "smallest budget ≥ 97 % | Bellman backups, γ = 1: PA-MCTS / MCTS |"
+    head += ("smallest budget ≥ 97 % | Bellman backups, γ = 1: PA-MCTS / MCTS | "
+             "Bellman backups + graph reuse: PA-MCTS / MCTS |")
     out = [f"PA-MCTS with α-selection against the exact optimum ({env}; % of optimum). The paper's search at "
            "each iteration count (uniform rollouts); the paper's rollouts: the hand-written per-cell policy of the "
            "paper's code (`--rollout paper`); stale-Q rollouts: ε-greedy on the stale Q; Bellman backups: "
-           "`--backup bellman --gamma 1` — the last two options beyond the paper:", "", head,
+           "`--backup bellman --gamma 1`; graph reuse: `--reuse` (the search keeps its graph between the decisions of "
+           "one episode) — the last three options beyond the paper:", "", head,
            "|" + "---|" * (head.count("|") - 1)]
     for lab in labels:
         opt = optimum(env, SETTINGS[env][lab])
         row, need = [lab, f"{opt:.4f}"], "—"
         sq, pr = [], []
-        bell = []
+        bell: dict[bool, list] = {False: [], True: []}  # by graph reuse
         for it in its:
             c = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab and c.auto
                       and c.spec.iterations == it and c.spec.rollout == "uniform" and c.spec.backup == "mean"), None)
-            for m in ("pamcts", "mcts"):
-                cb = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab
-                           and c.spec.iterations == it and c.spec.backup == "bellman" and c.spec.method == m), None)
-                stb = _stat(cb, results)
-                if stb is not None:
-                    bell.append((it, m, stb[0]))
-                    data[env][lab][f"{m}_bellman_{it}"] = {"mean": stb[0], "se": stb[1],
-                                                           "pct_of_optimum": 100 * stb[0] / opt if opt else None}
+            for reuse in (False, True):
+                for m in ("pamcts", "mcts"):
+                    cb = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab
+                               and c.spec.iterations == it and c.spec.backup == "bellman" and c.spec.method == m
+                               and c.spec.reuse == reuse), None)
+                    stb = _stat(cb, results)
+                    if stb is not None:
+                        bell[reuse].append((it, m, stb[0]))
+                        key = f"{m}_bellman{'_reuse' if reuse else ''}_{it}"
+                        data[env][lab][key] = {"mean": stb[0], "se": stb[1],
+                                               "pct_of_optimum": 100 * stb[0] / opt if opt else None}
             st = _stat(c, results)
             if st is None:
                 row.append("—")
@@ -305,9 +312,9 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
         st = _stat(wall, results)
         if need == "—" and st is not None and st[0] >= 0.97 * opt:
             need = f"{wall.spec.budget_ms:g} ms"
-        btxt = "; ".join(f"{it} it: " + " / ".join(f"{v:.3f} ({100 * v / opt:.0f} %)" for i2, _, v in bell if i2 == it)
-                         for it in sorted({b[0] for b in bell}))
-        row += ["; ".join(pr) or "—", "; ".join(sq) or "—", need, btxt or "—"]
+        btxt = ["; ".join(f"{it} it: " + " / ".join(f"{v:.3f} ({100 * v / opt:.0f} %)" for i2, _, v in b if i2 == it)
+                          for it in sorted({x[0] for x in b})) or "—" for b in (bell[False], bell[True])]
+        row += ["; ".join(pr) or "—", "; ".join(sq) or "—", need, *btxt]
         out.append("| " + " | ".join(row) + " |")
     return [*out, ""]
 
