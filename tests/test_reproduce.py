@@ -50,8 +50,13 @@ def test_quick_end_to_end(quick_run) -> None:
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     assert {r["method"] for r in rows} == {"dqn", "mcts", "alphazero", "pamcts", "optimal"}
     assert any(r["sigma"] == "1.0" and r["perceived_gravity"] for r in rows)  # the noisy-model cells
+    # Bellman backups with and without graph reuse are separate cells, told apart in the CSV and the table.
+    bell = {(r["method"], r["reuse"]) for r in rows if r["backup"] == "bellman" and r["env"] == "frozenlake"}
+    assert bell == {("mcts", "False"), ("mcts", "True"), ("pamcts", "False"), ("pamcts", "True")}
+    assert "Bellman backups + graph reuse: PA-MCTS / MCTS" in table
     data = json.loads((out / "table1.json").read_text())
     assert data["frozenlake"]["p=1"]["optimum"] == pytest.approx(1.0)
+    assert {"mcts_bellman_reuse_10", "pamcts_bellman_reuse_table"} <= set(data["frozenlake"]["p=1"])
     assert "Re-train DDQN" in (out / "runtime.md").read_text()
     # The figure PNGs are real images.
     assert (out / "figures/alpha_heatmap_frozenlake.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

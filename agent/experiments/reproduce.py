@@ -297,6 +297,9 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                 # sweep prefers the middle α that mix the stale Q with a weak search (see the README).
                 ev("pamcts", "paperroll", auto=True, iterations=g.table_iterations,
                    sweep=replace(g.sweep, iterations=g.table_iterations, episodes=PAPER_ROLLOUT_SWEEP_EPISODES), **pr)
+            if g.bellman:  # beyond the paper: PA-MCTS at the table's budget with Bellman backups and graph reuse
+                ev("pamcts", "bellmantable", auto=True, iterations=g.table_iterations, backup="bellman", gamma=1.0,
+                   reuse=True)
             for it in g.extra_iterations:
                 ev("pamcts", "extra", auto=True, iterations=it)
                 if g.paper_rollout_c is not None:

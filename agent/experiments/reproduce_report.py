@@ -142,7 +142,8 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
         n_it, ms, n_az = sample.spec.iterations, wall.spec.budget_ms, az.spec.iterations
         head = (f"| {env} | DDQN | MCTS {n_it} it | AlphaZero {n_az} it | PA-MCTS {n_it} it | MCTS {ms:g} ms "
                 f"| PA-MCTS {ms:g} ms |" + (f" PA-MCTS {n_it} it, α swept at {n_it} it | MCTS {n_it} it, the paper's "
-                                             f"rollouts | PA-MCTS {n_it} it, the paper's rollouts | optimum |"
+                                             f"rollouts | PA-MCTS {n_it} it, the paper's rollouts | PA-MCTS "
+                                             f"{n_it} it, Bellman backups + graph reuse | optimum |"
                                              if env in TABULAR else ""))
         lines += [f"## {env}", "", head, "|" + "---|" * (head.count("|") - 1)]
         for lab in labels:
@@ -187,6 +188,14 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                     row.append(f"{txt} [α={sweep_of(pc)['alpha']:g}]" if method == "pamcts" else txt)
                     stats[f"{method}_paper_rollouts"] = {"mean": st[0], "se": st[1], "episodes": st[2],
                                                          "c": pc.spec.c}
+                bt = next((c for c in cells if c.kind == "eval" and "bellmantable" in c.tags and c.spec.env == env
+                           and c.label == lab), None)  # beyond the paper
+                st = _stat(bt, results)
+                if st is None:
+                    row.append("—")
+                else:
+                    row.append(f"{_fmt(st[0], st[1], env)} [α={sweep_of(bt)['alpha']:g}]")
+                    stats["pamcts_bellman_reuse_table"] = {"mean": st[0], "se": st[1], "episodes": st[2]}
                 opt = optimum(env, SETTINGS[env][lab])
                 row.append(f"{opt:.4f}")
                 stats["optimum"] = opt
@@ -205,6 +214,11 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                     pv = "met" if pr["mean"] >= theirs else ("within 1 s.e." if pr["mean"] + pr["se"] >= theirs
                                                              else "NOT met")
                     extra += f"; with the paper's rollout policy {pr['mean']:.4g} ± {pr['se']:.2g} — {pv}"
+                if "pamcts_bellman_reuse_table" in stats:
+                    br = stats["pamcts_bellman_reuse_table"]
+                    bv = "met" if br["mean"] >= theirs else ("within 1 s.e." if br["mean"] + br["se"] >= theirs
+                                                             else "NOT met")
+                    extra += f"; with Bellman backups + graph reuse (beyond the paper) {br['mean']:.4g} — {bv}"
                 checks.append(f"- {env} {lab}: PA-MCTS {ours['mean']:.4g} ± {ours['se']:.2g} vs paper {theirs:g} "
                               f"— {verdict}{extra}")
         lines.append("")
