@@ -4,6 +4,7 @@
 # i.e. PA-MCTS at α = 0, at 10k, 30k and 100k iterations per decision (ITERATIONS="..." to choose) on the
 # evaluation episodes (seed 0, 100). Output: one line per run (env setting iterations mean stderr optimum %
 # wall_s), appended to results/faithful_budget.log by `results/faithful_budget.sh >> results/faithful_budget.log`.
+# ONLY=frozenlake|cliffwalking runs one environment.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run() {  # env setting iterations
@@ -15,7 +16,8 @@ m, o = d["mean_return"], d["optimal_value"]
 print(sys.argv[1], sys.argv[2], d["iterations"], round(m, 4), round(d["stderr"], 4), round(o, 4), f"{m / o:.1%}",
       round(d["wall_s"], 1))' "$1" "p=$2"
 }
+only=${ONLY:-all}  # frozenlake, cliffwalking or all: two invocations can share the work between two cores
 for it in ${ITERATIONS:-10000 30000 100000}; do
-  for p in 5/6 19/30; do run frozenlake "$p" "$it"; done
-  for p in 0.1 0.2 0.3; do run cliffwalking "$p" "$it"; done
+  if [[ $only != cliffwalking ]]; then for p in 5/6 19/30; do run frozenlake "$p" "$it"; done; fi
+  if [[ $only != frozenlake ]]; then for p in 0.1 0.2 0.3; do run cliffwalking "$p" "$it"; done; fi
 done

@@ -19,3 +19,4 @@ run "MCTS-3000-gamma1" --method mcts --iterations 3000 --gamma 1
 run "PA-MCTS-3000-paper-rollouts" --method pamcts --alpha auto --iterations 3000 --sweep-iterations 3000 \
   --sweep-episodes 32 --rollout paper --c 3 --gamma 1
 run "PA-MCTS-100-bellman" --method pamcts --alpha auto --iterations 100 --backup bellman --gamma 1
+run "PA-MCTS-100-bellman-reuse" --method pamcts --alpha auto --iterations 100 --backup bellman --gamma 1 --reuse
