@@ -321,6 +321,11 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                     else:
                         ev("pamcts", "fig", alpha=a, **kw)
                 ev("pamcts", "fig", auto=True, iterations=it, episodes=g.fig_episodes or g.episodes)
+                if env in TABULAR:  # beyond the paper's low-iteration sweep: α swept at this budget itself,
+                    # with the grid's episodes a round and with as many as the paper-rollout column's sweep
+                    for tag, n in (("figmatched", g.sweep.episodes), ("figmatched32", PAPER_ROLLOUT_SWEEP_EPISODES)):
+                        ev("pamcts", tag, auto=True, iterations=it, episodes=g.fig_episodes or g.episodes,
+                           sweep=replace(g.sweep, iterations=it, episodes=n))
             if g.fig_iterations:
                 ev("dqn", "fig", episodes=g.fig_episodes or g.episodes)
             if label == g.runtime_setting:

@@ -236,10 +236,14 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
     """The chosen α's return against the best fixed α of the figure grid, per setting and budget."""
     out = ["## α-selection: the chosen α against the best fixed α", "",
            "Per setting and iteration count of the figure grid: PA-MCTS with the α the sweep chose, and the "
-           "best of the fixed α (0, 0.25, 0.5, 0.75 and 1 = DDQN) on the same episodes.", "",
-           "| env | setting | iterations | chosen α | its return | best fixed α | its return | within 1 s.e. |",
-           "|---|---|---|---|---|---|---|---|"]
+           "best of the fixed α (0, 0.25, 0.5, 0.75 and 1 = DDQN) on the same episodes. Tabular: also PA-MCTS "
+           "with α swept at the evaluated budget itself (beyond the paper's low-iteration sweep), with the "
+           "grid's episodes per halving round and with 32.", "",
+           "| env | setting | iterations | chosen α | its return | best fixed α | its return | within 1 s.e. | "
+           "α swept at this budget | its return | within 1 s.e. | the same, 32 a round | its return | within 1 s.e. |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     n_ok = n_all = 0
+    tally = {"figmatched": [0, 0], "figmatched32": [0, 0]}  # [within 1 s.e., of]
     for auto in cells:
         if not (auto.kind == "eval" and auto.auto and "fig" in auto.tags and auto.spec.backup == "mean"
                 and auto.spec.rollout == "uniform"):
@@ -258,10 +262,27 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
         ok = st[0] + st[1] >= best[1][0] - best[1][1]
         n_ok += ok
         n_all += 1
+        mtxt = []
+        for tag, t in tally.items():
+            matched = next((c for c in cells if c.kind == "eval" and c.auto and tag in c.tags
+                            and c.spec.env == env and c.label == lab and c.spec.iterations == it), None)
+            sm = _stat(matched, results)
+            if sm is None:
+                mtxt.append("— | — | —")
+                continue
+            mok = sm[0] + sm[1] >= best[1][0] - best[1][1]
+            t[0] += mok
+            t[1] += 1
+            mtxt.append(f"{sweep_of(matched)['alpha']:g} | {_fmt(sm[0], sm[1], env)} | {'yes' if mok else 'no'}")
         out.append(f"| {env} | {lab} | {it} | {sweep_of(auto)['alpha']:g} | {_fmt(st[0], st[1], env)} | "
-                   f"{best[0]:g} | {_fmt(best[1][0], best[1][1], env)} | {'yes' if ok else 'no'} |")
+                   f"{best[0]:g} | {_fmt(best[1][0], best[1][1], env)} | {'yes' if ok else 'no'} | "
+                   f"{' | '.join(mtxt)} |")
     data["alpha_selection_within_1se"] = {"ok": n_ok, "of": n_all}
-    return [*out, "", f"Within one standard error (the intervals overlap): {n_ok} of {n_all}.", ""]
+    data["alpha_selection_matched_within_1se"] = {"ok": tally["figmatched"][0], "of": tally["figmatched"][1]}
+    data["alpha_selection_matched32_within_1se"] = {"ok": tally["figmatched32"][0], "of": tally["figmatched32"][1]}
+    (m8, a8), (m32, a32) = tally.values()
+    return [*out, "", f"Within one standard error (the intervals overlap): {n_ok} of {n_all}; with α swept at the "
+            f"evaluated budget (tabular): {m8} of {a8}, with 32 episodes a round {m32} of {a32}.", ""]
 
 
 def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict, sweep_of: Callable,
@@ -286,9 +307,11 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
         row, need = [lab, f"{opt:.4f}"], "—"
         sq, pr = [], []
         bell: dict[bool, list] = {False: [], True: []}  # by graph reuse
+        table_sweep = getattr(_table_pamcts(cells, env, lab), "sweep", None)  # the paper's low-iteration sweep
         for it in its:
             c = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab and c.auto
-                      and c.spec.iterations == it and c.spec.rollout == "uniform" and c.spec.backup == "mean"), None)
+                      and c.spec.iterations == it and c.spec.rollout == "uniform" and c.spec.backup == "mean"
+                      and c.sweep == table_sweep), None)
             for reuse in (False, True):
                 for m in ("pamcts", "mcts"):
                     cb = next((c for c in cells if c.kind == "eval" and c.spec.env == env and c.label == lab

@@ -1,9 +1,10 @@
-"""Why no γ = 0.99 search beats 0.8117 at FrozenLake p = 5/6 in expectation (README, Table 1 notes).
+"""What the search's discount caps: why no γ = 0.99 search beats 0.8117 at FrozenLake p = 5/6 (README).
 
-Prints, from the exact tables: the undiscounted value at p = 5/6 and 19/30 of (1) the stale DDQN's
-greedy policy, (2) every policy that is optimal on the stationary lake (p = 1, γ = 0.99), and (3) the
-policy that is optimal at the changed p for the search's discount γ ∈ {0.99, 0.999, 1}.
-Run: ``.venv/bin/python results/frozenlake_ceiling.py``.
+Prints, from the exact tables: the undiscounted value at FrozenLake p = 5/6 and 19/30 of (1) the stale
+DDQN's greedy policy, (2) every policy that is optimal on the stationary lake (p = 1, γ = 0.99), and
+(3) the policy that is optimal at the changed p for the search's discount γ ∈ {0.99, 0.999, 1}; and
+(4) for the slippery Cliffs at γ = 0.99, as a share of the optimum.
+Run: ``.venv/bin/python results/gamma_ceiling.py > results/gamma_ceiling.log``.
 """
 
 from __future__ import annotations
@@ -58,6 +59,11 @@ def main() -> None:
         for gamma in (0.99, 0.999, 1.0):
             pol = q_values(m.tables, m.max_steps, gamma).argmax(axis=2)
             print(f"  optimal at p = {p} for γ = {gamma:g}: undiscounted value {undiscounted_value(m, pol):.4f}")
+    for p in ("0.1", "0.2", "0.3"):
+        m = make_model("cliffwalking", make_params("cliffwalking", {"p": p}))
+        best = undiscounted_value(m, q_values(m.tables, m.max_steps, 1.0).argmax(axis=2))
+        v = undiscounted_value(m, q_values(m.tables, m.max_steps, 0.99).argmax(axis=2))
+        print(f"cliffwalking p = {p}: optimal for γ = 0.99 {v:.4f}, {100 * v / best:.1f} % of the optimum {best:.4f}")
 
 
 if __name__ == "__main__":
