@@ -285,6 +285,14 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
             f"evaluated budget (tabular): {m8} of {a8}, with 32 episodes a round {m32} of {a32}.", ""]
 
 
+def _bell_text(runs: list[tuple[int, str, float]], it: int, opt: float) -> str:
+    """``PA-MCTS / MCTS`` returns (% of the optimum) at ``it``; a budget with only one of them names it."""
+    got = [(m, f"{v:.3f} ({100 * v / opt:.0f} %)") for i2, m, v in runs if i2 == it]
+    if len(got) == 1:
+        return f"{got[0][1]} {'PA-MCTS' if got[0][0] == 'pamcts' else 'MCTS'}"
+    return " / ".join(t for _, t in got)
+
+
 def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict, sweep_of: Callable,
                    data: dict) -> list[str]:
     """PA-MCTS (α-selection) per iteration count, as % of the exact optimum; uniform vs stale-Q rollouts."""
@@ -349,8 +357,8 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
         st = _stat(wall, results)
         if need == "—" and st is not None and st[0] >= 0.97 * opt:
             need = f"{wall.spec.budget_ms:g} ms"
-        btxt = ["; ".join(f"{it} it: " + " / ".join(f"{v:.3f} ({100 * v / opt:.0f} %)" for i2, _, v in b if i2 == it)
-                          for it in sorted({x[0] for x in b})) or "—" for b in (bell[False], bell[True])]
+        btxt = ["; ".join(f"{it} it: {_bell_text(b, it, opt)}" for it in sorted({x[0] for x in b})) or "—"
+                for b in (bell[False], bell[True])]
         row += ["; ".join(pr) or "—", "; ".join(sq) or "—", need, *btxt]
         out.append("| " + " | ".join(row) + " |")
     return [*out, ""]
