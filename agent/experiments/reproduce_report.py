@@ -121,6 +121,13 @@ def _stat(cell: Cell | None, results: dict) -> tuple[float, float, int] | None:
     return m, se, len(rows)
 
 
+def _verdict(ours: dict[str, float], theirs: float) -> str:
+    """A PA-MCTS cell against the paper's: met, within one standard error, or not met."""
+    if ours["mean"] >= theirs:
+        return "met"
+    return "within 1 s.e." if ours["mean"] + ours["se"] >= theirs else "NOT met"
+
+
 def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, summary: dict) -> Path:
     """``table1.md``: Table 1's shape, ours beside the paper's; the target checks; tabular extras."""
     lines = ["# Table 1, reproduced", "",
@@ -203,22 +210,19 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
             data.setdefault(env, {})[lab] = stats
             if paper is not None and "pamcts_table" in stats:
                 ours, theirs = stats["pamcts_table"], _paper_mean(paper[3])
-                ok = ours["mean"] >= theirs or ours["mean"] + ours["se"] >= theirs
-                verdict = "met" if ours["mean"] >= theirs else ("within 1 s.e." if ok else "NOT met")
+                verdict = _verdict(ours, theirs)
                 extra = ""
                 if "pamcts_matched" in stats:
                     mm = stats["pamcts_matched"]["mean"]
                     extra = f"; with α swept at the evaluated budget {mm:.4g} — {'met' if mm >= theirs else 'NOT met'}"
                 if "pamcts_paper_rollouts" in stats:
                     pr = stats["pamcts_paper_rollouts"]
-                    pv = "met" if pr["mean"] >= theirs else ("within 1 s.e." if pr["mean"] + pr["se"] >= theirs
-                                                             else "NOT met")
-                    extra += f"; with the paper's rollout policy {pr['mean']:.4g} ± {pr['se']:.2g} — {pv}"
+                    extra += (f"; with the paper's rollout policy {pr['mean']:.4g} ± {pr['se']:.2g} — "
+                              f"{_verdict(pr, theirs)}")
                 if "pamcts_bellman_reuse_table" in stats:
                     br = stats["pamcts_bellman_reuse_table"]
-                    bv = "met" if br["mean"] >= theirs else ("within 1 s.e." if br["mean"] + br["se"] >= theirs
-                                                             else "NOT met")
-                    extra += f"; with Bellman backups + graph reuse (beyond the paper) {br['mean']:.4g} — {bv}"
+                    extra += (f"; with Bellman backups + graph reuse (beyond the paper) {br['mean']:.4g} — "
+                              f"{_verdict(br, theirs)}")
                 checks.append(f"- {env} {lab}: PA-MCTS {ours['mean']:.4g} ± {ours['se']:.2g} vs paper {theirs:g} "
                               f"— {verdict}{extra}")
         lines.append("")
