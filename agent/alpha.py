@@ -4,8 +4,16 @@ One implementation serves ``pamcts select-alpha``, ``evaluate --alpha auto``, ``
 agent daemon. Short simulated episodes are played on the *model* (the up-to-date generative model,
 not the world) with few iterations per decision. Common random numbers: episode i uses the same
 start state, the same transition noise at step k and the same search seed at step k for every α, so
-score differences come from α, not from luck. Successive halving prunes clearly bad α: every
-surviving α is scored on the same episodes, the better half survives, the episode count doubles.
+score differences come from α, not from luck. Successive halving prunes bad α: every surviving α
+is scored on the same episodes, the better half survives, and each round adds ``episodes`` more
+(8, 16, 24, … episodes a survivor). It prunes on rank alone, ties going to the larger α.
+
+Racing (``racing=z``, beyond the paper's design) prunes only α that are *clearly* worse: thanks to the
+common random numbers, α and the leader are compared episode by episode, and α is dropped when its
+mean paired difference to the leader is more than ``z`` standard errors below zero. Survivors double
+their episodes each round until one α is left or ``max_episodes`` is reached. Where the scores cannot
+tell the α apart (every α scores ≈ 0 on a sparse reward), nothing is dropped on a tie, and the
+finalists are compared on many more episodes than halving gives them.
 """
 
 from __future__ import annotations
@@ -114,10 +122,25 @@ def play(planner: Planner, episode: int, seed: int, horizon: int, budget: Budget
     return total
 
 
+def _race(alive: list[float], returns: dict[float, list[float]], z: float) -> list[float]:
+    """The α of ``alive`` not clearly worse than the leader: paired differences on common episodes."""
+    n = min(len(returns[a]) for a in alive)
+    r = {a: np.asarray(returns[a][:n]) for a in alive}
+    leader = max(alive, key=lambda a: (r[a].mean(), a))
+    keep = []
+    for a in alive:
+        d = r[a] - r[leader]
+        se = float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
+        if a == leader or d.mean() + z * se >= 0.0:
+            keep.append(a)
+    return keep
+
+
 def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID, iterations: int = 25,
                  episodes: int = 8, horizon: int = 200, time_budget_s: float | None = None, seed: int = 0,
                  halving: bool = True, start: tuple[Any, int] | None = None,
-                 cancelled: Callable[[], bool] | None = None, share: bool = True) -> SweepResult:
+                 cancelled: Callable[[], bool] | None = None, share: bool = True,
+                 racing: float | None = None, max_episodes: int = 256) -> SweepResult:
     """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
 
     ``episodes`` are played per survivor per round (survivors keep all their episodes),
@@ -125,6 +148,8 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     far is returned), ``start`` plays every episode from a given ``(state, t)`` instead of the start
     state, and ``cancelled()`` is polled between episodes (a newer change cancels a running sweep).
     ``share=False`` runs a search for every decision of every α (the same numbers, slower: a baseline).
+    ``racing=z`` prunes by paired z-tests instead of halving (see the module docstring), playing at
+    most ``max_episodes`` episodes per α.
     """
     grid = sorted({float(a) for a in grid})
     if not grid or any(not 0.0 <= a <= 1.0 for a in grid):
@@ -133,6 +158,10 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
         raise ParamError("iterations", f"{iterations!r} is outside the accepted range [1, inf)")
     if episodes < 1 or horizon < 1:
         raise ParamError("episodes" if episodes < 1 else "horizon", "must be ≥ 1")
+    if racing is not None and not (math.isfinite(racing) and racing > 0):
+        raise ParamError("racing", f"{racing!r} is outside the accepted range (0, inf)")
+    if racing is not None and max_episodes < episodes:
+        raise ParamError("max_episodes", f"{max_episodes!r} is outside the accepted range [episodes = {episodes}, inf)")
     t0 = time.perf_counter()
     budget = Budget(iterations=iterations)
     shared = SharedSearch(search)
@@ -152,7 +181,15 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
                 returns[a].append(play(planners[a], i, seed, horizon, budget, start))
             if stop:
                 break
-        if stop or not halving or len(alive) <= 2:
+        if stop:
+            break
+        if racing is not None:
+            alive = _race(alive, returns, racing)
+            if len(alive) == 1 or n_target >= max_episodes:
+                break
+            n_target = min(2 * n_target, max_episodes)
+            continue
+        if not halving or len(alive) <= 2:
             break
         alive = sorted(alive, key=lambda a: (-np.mean(returns[a]), -a))[: max(2, math.ceil(len(alive) / 2))]
         alive.sort()

@@ -59,6 +59,11 @@ def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> No
     p.add_argument("--horizon", type=int, default=200, help="steps per simulated episode (default 200)")
     p.add_argument("--time-budget", type=float, help="stop the sweep after this many seconds")
     p.add_argument("--no-halving", action="store_true", help="score every α on every episode")
+    p.add_argument("--racing", type=float, metavar="Z",
+                   help="prune only α clearly worse than the leader (paired differences more than Z standard "
+                        "errors below 0) and double the episodes each round, instead of halving (beyond the paper)")
+    p.add_argument("--max-episodes", type=int, default=256,
+                   help="with --racing: at most this many episodes per α (default 256)")
 
 
 def _grid(text: str) -> list[float]:
@@ -88,7 +93,8 @@ def _sweep(env: str, sets: dict[str, str], args: argparse.Namespace) -> dict:
     search = build_planner(spec).search  # warmed up
     res = select_alpha(search, stale_q(env, spec.q_source, spec.checkpoint), grid=_grid(args.grid),
                        iterations=args.sweep_iterations, episodes=args.sweep_episodes, horizon=args.horizon,
-                       time_budget_s=args.time_budget, seed=args.seed, halving=not args.no_halving)
+                       time_budget_s=args.time_budget, seed=args.seed, halving=not args.no_halving,
+                       racing=args.racing, max_episodes=args.max_episodes)
     return {"env": env, "params": make_params(env, sets).to_dict(), **res.to_dict()}
 
 

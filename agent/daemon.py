@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing as mp
 import queue
 import threading
@@ -46,6 +47,16 @@ class SweepOptions:
     episodes: int = 4
     horizon: int = 100
     time_budget_s: float = 30.0
+    racing: float | None = None  # z of the racing sweep (None: successive halving); see agent.alpha
+    max_episodes: int = 256
+
+    def __post_init__(self) -> None:
+        # checked here, at start-up: the sweep itself runs in a child process, where an error is only logged
+        if self.racing is not None and not (math.isfinite(self.racing) and self.racing > 0):
+            raise ParamError("racing", f"{self.racing!r} is outside the accepted range (0, inf)")
+        if self.racing is not None and self.max_episodes < self.episodes:
+            raise ParamError("max_episodes", f"{self.max_episodes!r} is outside the accepted range "
+                                             f"[episodes = {self.episodes}, inf)")
 
 
 def model_state(env: str, msg: State, n_cells: int | None = None) -> Any:
@@ -76,7 +87,7 @@ def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, vers
     search.warm_up()
     res = select_alpha(search, stale_q(env, checkpoint=checkpoint), grid=options.grid, iterations=options.iterations,
                        episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
-                       seed=seed)
+                       seed=seed, racing=options.racing, max_episodes=options.max_episodes)
     out.put((version, res.to_dict()))
 
 

@@ -77,6 +77,9 @@ def add_node_parsers(sub: Any) -> None:
     ag.add_argument("--period-ms", type=float, help="the simulator's period; the budget must be below it")
     ag.add_argument("--alpha", type=float, default=0.5, help="α until the first sweep ends")
     ag.add_argument("--no-sweep", action="store_true", help="keep α fixed on changes")
+    ag.add_argument("--sweep-racing", type=float, metavar="Z",
+                    help="prune the α sweep by racing (drop α more than Z paired standard errors below the "
+                         "leader) instead of successive halving")
     ag.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one for the env)")
     ag.add_argument("--seed", type=int, default=0)
     add_zenoh_args(ag)
@@ -196,7 +199,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         budget_ms=args.budget_ms,
         period_ms=args.period_ms,
         alpha=args.alpha,
-        sweep=None if args.no_sweep else SweepOptions(),
+        sweep=None if args.no_sweep else SweepOptions(racing=args.sweep_racing),
         seed=args.seed,
         checkpoint=args.checkpoint,
     )

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from agent.alpha import SharedSearch, play, select_alpha
+from agent.alpha import SharedSearch, _race, play, select_alpha
 from agent.experiments.evaluate import stale_q
 from agent.models import ParamError, make_params
 from agent.pamcts import Planner, make_search
@@ -71,6 +71,36 @@ def test_halving_prunes_and_keeps_the_best(lake_search) -> None:
     assert max(res.episodes.values()) > min(res.episodes.values())  # pruned α got fewer episodes
 
 
+def test_racing_drops_only_clearly_worse_alpha() -> None:
+    # Paired differences to the leader (1.0): 0.0 loses every episode, 0.5 ties on every episode
+    # (both kept: a tie is no evidence), 0.25 loses one episode in eight (within 2 s.e.).
+    one = [1.0] * 8
+    returns = {0.0: [0.0] * 8, 0.25: [1.0] * 7 + [0.0], 0.5: list(one), 1.0: list(one)}
+    assert _race([0.0, 0.25, 0.5, 1.0], returns, 2.0) == [0.25, 0.5, 1.0]
+    zeros = {a: [0.0] * 8 for a in (0.0, 0.5, 1.0)}
+    assert _race([0.0, 0.5, 1.0], zeros, 2.0) == [0.0, 0.5, 1.0]  # halving would drop one on the tie
+
+
+def test_racing_sweep_doubles_episodes_and_stops_at_one_survivor(lake_search) -> None:
+    q = stale_q("frozenlake")
+    # At 2 iterations the search alone (α = 0) is far worse than the stale Q at p = 19/30.
+    res = select_alpha(lake_search, q, grid=[0.0, 1.0], iterations=2, episodes=8, seed=0, racing=2.0,
+                       max_episodes=128)
+    assert res.alpha == 1.0 and res.history[-1] == [0.0, 1.0] and res.episodes[1.0] < 128
+    assert res.episodes[0.0] == res.episodes[1.0] and res.episodes[1.0] in (8, 16, 32, 64)
+    again = select_alpha(lake_search, q, grid=[0.0, 1.0], iterations=2, episodes=8, seed=0, racing=2.0,
+                         max_episodes=128)
+    assert again.scores == res.scores
+    # Where nothing is clearly worse, every α plays up to max_episodes (8, 16, 20).
+    flat = select_alpha(make_search("frozenlake", make_params("frozenlake", {})), q, grid=[0.5, 1.0],
+                        iterations=5, episodes=8, seed=0, racing=2.0, max_episodes=20)
+    assert flat.episodes == {0.5: 20, 1.0: 20} and flat.rounds == 3 and flat.alpha == 1.0
+    with pytest.raises(ParamError, match="racing"):
+        select_alpha(lake_search, q, racing=0.0)
+    with pytest.raises(ParamError, match="max_episodes"):
+        select_alpha(lake_search, q, episodes=8, racing=2.0, max_episodes=4)
+
+
 def test_stationary_lake_prefers_q() -> None:
     s = make_search("frozenlake", make_params("frozenlake", {}))
     res = select_alpha(s, stale_q("frozenlake"), grid=[0.0, 0.5, 1.0], episodes=4, seed=0)
@@ -99,3 +129,9 @@ def test_select_alpha_cli() -> None:
     r = json.loads(p.stdout.strip().splitlines()[-1])
     assert r["alpha"] in (0.0, 0.5, 1.0) and set(r["scores"]) == {"0.0", "0.5", "1.0"}
     assert r["iterations"] == 10 and np.isfinite(r["wall_s"])
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cliffwalking", "--set", "p=0.1",
+                        "--iterations", "10", "--grid", "0,0.5,1", "--sweep-episodes", "2", "--racing", "2",
+                        "--max-episodes", "4", "--json"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["alpha"] in (0.0, 0.5, 1.0) and max(r["episodes"].values()) <= 4

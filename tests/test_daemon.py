@@ -7,6 +7,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 
 import msgpack
 import pytest
@@ -83,11 +84,13 @@ def wait_for(pred, timeout: float = 20.0) -> bool:
     return False
 
 
-def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo) -> None:
-    run = "lock1"
+@pytest.mark.parametrize("racing", [None, 2.0])
+def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo, racing: float | None) -> None:
+    run = "lock1" if racing is None else "lock1race"
     sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", episodes=None)
     det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.02})
-    agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=SMALL_SWEEP)
+    sweep = replace(SMALL_SWEEP, racing=racing, max_episodes=8)  # the sweep pruned by halving or by racing
+    agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=sweep)
     watcher = topo.session()
     alphas: list[AlphaSelected] = []
     watcher.declare_subscriber(keys.alpha(run), lambda s: alphas.append(decode(AlphaSelected, s.payload.to_bytes())))
@@ -278,6 +281,8 @@ def test_startup_errors_exit_2() -> None:
     assert p.returncode == 2 and "below" in p.stderr
     p = _cli("agent", "--env", "frozenlake", "--run", "x", "--budget-ms", "60", "--period-ms", "50")
     assert p.returncode == 2 and "below" in p.stderr
+    p = _cli("agent", "--env", "frozenlake", "--run", "x", "--sweep-racing", "0")
+    assert p.returncode == 2 and "racing" in p.stderr and "(0, inf)" in p.stderr
 
 
 @pytest.mark.parametrize("topology", ["peer", "router"])

@@ -58,6 +58,7 @@ def test_quick_end_to_end(quick_run) -> None:
     assert data["frozenlake"]["p=1"]["optimum"] == pytest.approx(1.0)
     assert {"mcts_bellman_reuse_10", "pamcts_bellman_reuse_table"} <= set(data["frozenlake"]["p=1"])
     assert data["alpha_selection_matched_within_1se"]["of"] > 0 and "α swept at this budget" in table
+    assert data["alpha_selection_raced_within_1se"]["of"] > 0 and "the same, racing" in table
     assert "Re-train DDQN" in (out / "runtime.md").read_text()
     # The figure PNGs are real images.
     assert (out / "figures/alpha_heatmap_frozenlake.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

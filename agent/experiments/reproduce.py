@@ -96,6 +96,8 @@ class SweepOpts:
     iterations: int = 25
     episodes: int = 8
     horizon: int = 200
+    racing: float | None = None  # beyond the paper: prune by paired z-tests instead of halving
+    max_episodes: int = 256  # with racing: episodes per α at most
 
 
 #: UCB1 c of the search with the paper's rollout policies (``--rollout paper``), tuned on held-out
@@ -104,6 +106,9 @@ PAPER_ROLLOUT_C = {"frozenlake": 3.0, "cliffwalking": 30.0}
 #: ... and its discount: the paper's code backs up the undiscounted return; on the held-out episodes
 #: γ = 1 was better on FrozenLake and not on the Cliff (None: the default 0.99).
 PAPER_ROLLOUT_GAMMA: dict[str, float | None] = {"frozenlake": 1.0, "cliffwalking": None}
+#: z of the racing sweep of the selection-quality table: α is dropped when it is more than 2 paired
+#: standard errors below the leader.
+RACING_Z = 2.0
 PAPER_ROLLOUT_SWEEP_EPISODES = 32  # episodes per round of that column's α sweep (at the evaluated budget)
 
 
@@ -182,6 +187,8 @@ QUICK: dict[str, EnvGrid] = {
 
 NOISE_SIGMAS = (0.1, 1.0, 10.0)
 _SPEC_DEFAULTS = {k: v for k, v in asdict(EvalSpec(env="cartpole")).items() if k != "env"}
+_SWEEP_DEFAULTS = asdict(SweepOpts())
+_SWEEP_BASE = ("grid", "iterations", "episodes", "horizon")  # always part of a sweep's identity
 
 
 @dataclass(frozen=True)
@@ -228,8 +235,11 @@ class Cell:
         # fewer episodes keep the chunks already run.
         spec = {k: v for k, v in asdict(self.spec).items()
                 if k != "episodes" and v != _SPEC_DEFAULTS.get(k, object())}
+        sweep = asdict(self.sweep) if self.sweep else None
+        if sweep is not None:  # the same for the sweep's later options (racing): at their defaults, not part of it
+            sweep = {k: v for k, v in sweep.items() if k in _SWEEP_BASE or v != _SWEEP_DEFAULTS[k]}
         d = {"kind": self.kind, "spec": spec, "auto": self.auto, "sigma": self.sigma, "cap_s": self.cap_s,
-             "sweep": asdict(self.sweep) if self.sweep else None}
+             "sweep": sweep}
         return json.loads(json.dumps(d, sort_keys=True, default=str))
 
     @property
@@ -326,6 +336,9 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                     for tag, n in (("figmatched", g.sweep.episodes), ("figmatched32", PAPER_ROLLOUT_SWEEP_EPISODES)):
                         ev("pamcts", tag, auto=True, iterations=it, episodes=g.fig_episodes or g.episodes,
                            sweep=replace(g.sweep, iterations=it, episodes=n))
+                # α swept at this budget and pruned by racing (paired z-tests) instead of halving
+                ev("pamcts", "figraced", auto=True, iterations=it, episodes=g.fig_episodes or g.episodes,
+                   sweep=replace(g.sweep, iterations=it, racing=RACING_Z))
             if g.fig_iterations:
                 ev("dqn", "fig", episodes=g.fig_episodes or g.episodes)
             if label == g.runtime_setting:
@@ -363,7 +376,8 @@ def _sweep(spec: EvalSpec, opts: SweepOpts) -> dict[str, Any]:
 
     search = build_planner(sweep_spec(spec)).search  # warmed up
     res = select_alpha(search, stale_q(spec.env, spec.q_source, spec.checkpoint), grid=opts.grid,
-                       iterations=opts.iterations, episodes=opts.episodes, horizon=opts.horizon, seed=spec.seed)
+                       iterations=opts.iterations, episodes=opts.episodes, horizon=opts.horizon, seed=spec.seed,
+                       racing=opts.racing, max_episodes=opts.max_episodes)
     return res.to_dict()
 
 

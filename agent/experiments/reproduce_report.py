@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from agent.experiments.evaluate import TABULAR
-from agent.experiments.reproduce import PAPER, SETTINGS, Cell, mean_se, optimum, rows_of
+from agent.experiments.reproduce import PAPER, RACING_Z, SETTINGS, Cell, SweepOpts, mean_se, optimum, rows_of
 
 #: The paper's runtime tables (seconds, PA-MCTS with α-selection per iteration count; re-training).
 PAPER_RUNTIME: dict[str, dict[str, float]] = {
@@ -92,7 +92,7 @@ def _sweeps_csv(out: Path, cells: list[Cell], results: dict) -> Path:
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["env", "setting", "alpha", "mean_return", "stderr", "episodes", "chosen", "sweep_iterations",
-                    "wall_s", "episodes_per_round", "rollout", "backup", "c", "gamma"])
+                    "wall_s", "episodes_per_round", "rollout", "backup", "c", "gamma", "racing"])
         for c in cells:
             if c.kind != "sweep":
                 continue
@@ -101,7 +101,8 @@ def _sweeps_csv(out: Path, cells: list[Cell], results: dict) -> Path:
                 w.writerow([c.spec.env, c.label, a, sc, s["stderr"][a], s["episodes"][a],
                             float(a) == float(s["alpha"]), s["iterations"], f"{s['wall_s']:.3f}", c.sweep.episodes,
                             c.spec.rollout, c.spec.backup, "" if c.spec.c is None else c.spec.c,
-                            "" if c.spec.gamma is None else c.spec.gamma])
+                            "" if c.spec.gamma is None else c.spec.gamma,
+                            "" if c.sweep.racing is None else c.sweep.racing])
     return path
 
 
@@ -240,14 +241,18 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
     """The chosen α's return against the best fixed α of the figure grid, per setting and budget."""
     out = ["## α-selection: the chosen α against the best fixed α", "",
            "Per setting and iteration count of the figure grid: PA-MCTS with the α the sweep chose, and the "
-           "best of the fixed α (0, 0.25, 0.5, 0.75 and 1 = DDQN) on the same episodes. Tabular: also PA-MCTS "
-           "with α swept at the evaluated budget itself (beyond the paper's low-iteration sweep), with the "
-           "grid's episodes per halving round and with 32.", "",
+           "best of the fixed α (0, 0.25, 0.5, 0.75 and 1 = DDQN) on the same episodes. Beyond the paper's "
+           "low-iteration sweep, PA-MCTS with α swept at the evaluated budget itself: tabular with the grid's "
+           "episodes per halving round and with 32; every env pruned by racing instead of halving (α dropped "
+           f"only when clearly worse than the leader: paired differences more than {RACING_Z:g} s.e. below 0; "
+           f"survivors double their episodes each round, up to {SweepOpts().max_episodes}).", "",
            "| env | setting | iterations | chosen α | its return | best fixed α | its return | within 1 s.e. | "
-           "α swept at this budget | its return | within 1 s.e. | the same, 32 a round | its return | within 1 s.e. |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "α swept at this budget | its return | within 1 s.e. | the same, 32 a round | its return | within 1 s.e. | "
+           "the same, racing | its return | within 1 s.e. |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     n_ok = n_all = 0
-    tally = {"figmatched": [0, 0], "figmatched32": [0, 0]}  # [within 1 s.e., of]
+    tally = {"figmatched": [0, 0], "figmatched32": [0, 0], "figraced": [0, 0]}  # [within 1 s.e., of]
+    race_s: dict[str, list[float]] = defaultdict(list)  # wall time of the racing sweeps per env
     for auto in cells:
         if not (auto.kind == "eval" and auto.auto and "fig" in auto.tags and auto.spec.backup == "mean"
                 and auto.spec.rollout == "uniform"):
@@ -277,6 +282,8 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
             mok = sm[0] + sm[1] >= best[1][0] - best[1][1]
             t[0] += mok
             t[1] += 1
+            if tag == "figraced":
+                race_s[env].append(sweep_of(matched)["wall_s"])
             mtxt.append(f"{sweep_of(matched)['alpha']:g} | {_fmt(sm[0], sm[1], env)} | {'yes' if mok else 'no'}")
         out.append(f"| {env} | {lab} | {it} | {sweep_of(auto)['alpha']:g} | {_fmt(st[0], st[1], env)} | "
                    f"{best[0]:g} | {_fmt(best[1][0], best[1][1], env)} | {'yes' if ok else 'no'} | "
@@ -284,9 +291,13 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
     data["alpha_selection_within_1se"] = {"ok": n_ok, "of": n_all}
     data["alpha_selection_matched_within_1se"] = {"ok": tally["figmatched"][0], "of": tally["figmatched"][1]}
     data["alpha_selection_matched32_within_1se"] = {"ok": tally["figmatched32"][0], "of": tally["figmatched32"][1]}
-    (m8, a8), (m32, a32) = tally.values()
+    data["alpha_selection_raced_within_1se"] = {"ok": tally["figraced"][0], "of": tally["figraced"][1]}
+    (m8, a8), (m32, a32), (mr, ar) = tally.values()
+    race = "; ".join(f"{e} {min(v):.2g}–{max(v):.3g} s, median {float(np.median(v)):.2g} s" for e, v in race_s.items())
+    race = f" (its sweeps took {race}, with the grid's workers sharing the machine)" if race else ""
     return [*out, "", f"Within one standard error (the intervals overlap): {n_ok} of {n_all}; with α swept at the "
-            f"evaluated budget (tabular): {m8} of {a8}, with 32 episodes a round {m32} of {a32}.", ""]
+            f"evaluated budget (tabular): {m8} of {a8}, with 32 episodes a round {m32} of {a32}; by racing at "
+            f"the evaluated budget {mr} of {ar}{race}.", ""]
 
 
 def _bell_text(runs: list[tuple[int, str, float]], it: int, opt: float) -> str:
