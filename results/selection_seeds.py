@@ -1,0 +1,88 @@
+"""Is the racing sweep's selection quality more than the luck of one sweep seed? (README, α-selection)
+
+For every tabular (setting, budget) pair of the figure grid below the table's budget (FrozenLake
+25 / 100 / 500, Cliff 25 / 100 iterations: 23 pairs), α is swept at the evaluated budget with sweep
+seeds 1, 2 and 3 (the reproduce grid used seed 0) by successive halving (8 episodes a round) and by
+racing (z = 2, at most 256 episodes); the chosen α is then evaluated on the 100 evaluation episodes
+of the grid (seed 0, as in ``results/table1.md``) and judged as the table judges it: within one
+standard error of the best fixed α (0, 0.25, 0.5, 0.75, 1) of the grid, whose returns are read from
+``results/episodes.csv``.
+Run: ``.venv/bin/python results/selection_seeds.py > results/selection_seeds.log`` (one core).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from agent.alpha import select_alpha
+from agent.experiments.evaluate import EvalSpec, build_planner, evaluate, stale_q
+from agent.experiments.reproduce import FULL, RACING_Z, SETTINGS, sweep_spec
+
+PAIRS = [("frozenlake", it) for it in (25, 100, 500)] + [("cliffwalking", it) for it in (25, 100)]
+SEEDS = (1, 2, 3)
+FIXED = {0.0, 0.25, 0.5, 0.75, 1.0}
+
+
+def fixed_returns(path: Path) -> dict[tuple[str, str, int, float], list[float]]:
+    """Returns of the grid's fixed-α cells (uniform rollouts, mean backups) per (env, setting, it, α)."""
+    out: dict[tuple[str, str, int, float], list[float]] = defaultdict(list)
+    with path.open() as f:
+        for r in csv.DictReader(f):
+            if ("fig" in r["tags"].split("+") and r["alpha_auto"] == "False" and r["rollout"] == "uniform"
+                    and r["backup"] == "mean" and r["env"] in ("frozenlake", "cliffwalking")):
+                a = float(r["alpha"]) if r["method"] == "pamcts" else (0.0 if r["method"] == "mcts" else 1.0)
+                its = [int(r["iterations"])] if r["iterations"] else [it for e, it in PAIRS if e == r["env"]]
+                for it in its:  # the DDQN (α = 1) has no budget: it is the α = 1 point of every budget
+                    out[(r["env"], r["setting"], it, a)].append(float(r["return"]))
+    return out
+
+
+def mean_se(x: list[float]) -> tuple[float, float]:
+    return float(np.mean(x)), float(np.std(x, ddof=1) / math.sqrt(len(x)))
+
+
+def main() -> None:
+    fixed = fixed_returns(Path("results/episodes.csv"))
+    evals: dict[tuple, tuple[float, float]] = {}
+    tally = {"halving": [0, 0], "racing": [0, 0]}
+    for env, it in PAIRS:
+        opts = FULL[env].sweep
+        for label, sets in SETTINGS[env].items():
+            assert all(len(fixed[(env, label, it, a)]) == 100 for a in FIXED), (env, label, it)
+            best = max(((a, mean_se(fixed[(env, label, it, a)])) for a in FIXED), key=lambda x: x[1][0])
+            line = [f"{env:12s} {label:8s} {it:4d} it  best fixed α={best[0]:<4g} {best[1][0]:.3f} ± {best[1][1]:.3f}"]
+            search = build_planner(sweep_spec(EvalSpec(env=env, sets=sets, method="pamcts"))).search
+            q = stale_q(env)
+            for rule, racing in (("halving", None), ("racing", RACING_Z)):
+                picks = []
+                for seed in SEEDS:
+                    t0 = time.perf_counter()
+                    res = select_alpha(search, q, grid=opts.grid, iterations=it, episodes=opts.episodes,
+                                       horizon=opts.horizon, seed=seed, racing=racing)
+                    wall = time.perf_counter() - t0
+                    key = (env, label, it, res.alpha)
+                    if key not in evals:
+                        r = evaluate(EvalSpec(env=env, sets=sets, method="pamcts", alpha=res.alpha, iterations=it,
+                                              episodes=100, seed=0), workers=1, progress=False)
+                        evals[key] = (r["mean_return"], r["stderr"])
+                        if res.alpha in FIXED:  # the same episodes as the grid's cell: the same numbers
+                            assert abs(evals[key][0] - mean_se(fixed[key])[0]) < 1e-9, key
+                    m, se = evals[key]
+                    ok = m + se >= best[1][0] - best[1][1]
+                    tally[rule][0] += ok
+                    tally[rule][1] += 1
+                    picks.append(f"{res.alpha:g}→{m:.3f}{'' if ok else ' NO'} ({wall:.1f} s)")
+                line.append(f"{rule}: " + ", ".join(picks))
+            print(" | ".join(line), flush=True)
+    for rule, (ok, n) in tally.items():
+        print(f"{rule}: within 1 s.e. of the best fixed α in {ok} of {n} (pair, seed)")
+
+
+if __name__ == "__main__":
+    main()
