@@ -112,10 +112,11 @@ def _table_pamcts(cells: list[Cell], env: str, label: str) -> Cell | None:
                  and c.label == label and c.spec.method == "pamcts" and c.auto), None)
 
 
-def _stat(cell: Cell | None, results: dict) -> tuple[float, float, int] | None:
+def _stat(cell: Cell | None, results: dict, n: int | None = None) -> tuple[float, float, int] | None:
+    """Mean return, its standard error and the episode count of ``cell`` (its first ``n`` episodes)."""
     if cell is None:
         return None
-    rows = rows_of(cell, results)
+    rows = rows_of(cell, results)[:n]
     if not rows:
         return None
     m, se = mean_se([r["return"] for r in rows])
@@ -258,12 +259,15 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
                 and auto.spec.rollout == "uniform"):
             continue
         env, lab, it = auto.spec.env, auto.label, auto.spec.iterations
-        st = _stat(auto, results)
         fixed = [c for c in cells if c.kind == "eval" and "fig" in c.tags and c.spec.env == env and c.label == lab
                  and not c.auto and (c.spec.iterations == it or c.spec.method == "dqn")]
+        # Every α is judged on the same episodes: a cell that another output (Table 1) also wants has
+        # more of them than the figure grid's, so all are cut to the fewest any of them has.
+        n = min((len(rows_of(c, results)) for c in [auto, *fixed] if c.id in results), default=0) or None
+        st = _stat(auto, results, n)
         best = None
         for c in fixed:
-            sc = _stat(c, results)
+            sc = _stat(c, results, n)
             if sc is not None and (best is None or sc[0] > best[1][0]):
                 best = (c.spec.effective_alpha, sc)
         if st is None or best is None:
@@ -275,7 +279,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
         for tag, t in tally.items():
             matched = next((c for c in cells if c.kind == "eval" and c.auto and tag in c.tags
                             and c.spec.env == env and c.label == lab and c.spec.iterations == it), None)
-            sm = _stat(matched, results)
+            sm = _stat(matched, results, n)
             if sm is None:
                 mtxt.append("— | — | —")
                 continue
@@ -293,7 +297,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
     data["alpha_selection_matched32_within_1se"] = {"ok": tally["figmatched32"][0], "of": tally["figmatched32"][1]}
     data["alpha_selection_raced_within_1se"] = {"ok": tally["figraced"][0], "of": tally["figraced"][1]}
     (m8, a8), (m32, a32), (mr, ar) = tally.values()
-    race = "; ".join(f"{e} {min(v):.2g}–{max(v):.3g} s, median {float(np.median(v)):.2g} s" for e, v in race_s.items())
+    race = "; ".join(f"{e} {min(v):.2g}–{max(v):.3g} s, median {float(np.median(v)):.3g} s" for e, v in race_s.items())
     race = f" (its sweeps took {race}, with the grid's workers sharing the machine)" if race else ""
     return [*out, "", f"Within one standard error (the intervals overlap): {n_ok} of {n_all}; with α swept at the "
             f"evaluated budget (tabular): {m8} of {a8}, with 32 episodes a round {m32} of {a32}; by racing at "
