@@ -122,6 +122,16 @@ def play(planner: Planner, episode: int, seed: int, horizon: int, budget: Budget
     return total
 
 
+def check_racing(racing: float | None, episodes: int, max_episodes: int) -> None:
+    """Reject racing options out of range (a ``ParamError`` naming the option and the accepted range)."""
+    if racing is None:
+        return
+    if not (math.isfinite(racing) and racing > 0):
+        raise ParamError("racing", f"{racing!r} is outside the accepted range (0, inf)")
+    if max_episodes < episodes:
+        raise ParamError("max_episodes", f"{max_episodes!r} is outside the accepted range [episodes = {episodes}, inf)")
+
+
 def _race(alive: list[float], returns: dict[float, list[float]], z: float) -> list[float]:
     """The α of ``alive`` not clearly worse than the leader: paired differences on common episodes."""
     n = min(len(returns[a]) for a in alive)
@@ -158,10 +168,7 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
         raise ParamError("iterations", f"{iterations!r} is outside the accepted range [1, inf)")
     if episodes < 1 or horizon < 1:
         raise ParamError("episodes" if episodes < 1 else "horizon", "must be ≥ 1")
-    if racing is not None and not (math.isfinite(racing) and racing > 0):
-        raise ParamError("racing", f"{racing!r} is outside the accepted range (0, inf)")
-    if racing is not None and max_episodes < episodes:
-        raise ParamError("max_episodes", f"{max_episodes!r} is outside the accepted range [episodes = {episodes}, inf)")
+    check_racing(racing, episodes, max_episodes)
     t0 = time.perf_counter()
     budget = Budget(iterations=iterations)
     shared = SharedSearch(search)

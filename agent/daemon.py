@@ -16,7 +16,6 @@
 from __future__ import annotations
 
 import logging
-import math
 import multiprocessing as mp
 import queue
 import threading
@@ -24,6 +23,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from agent.alpha import check_racing
 from agent.models import ParamError, default_params
 from agent.models.cartpole import CartPoleState
 from agent.models.tabular import TabularState
@@ -52,11 +52,7 @@ class SweepOptions:
 
     def __post_init__(self) -> None:
         # checked here, at start-up: the sweep itself runs in a child process, where an error is only logged
-        if self.racing is not None and not (math.isfinite(self.racing) and self.racing > 0):
-            raise ParamError("racing", f"{self.racing!r} is outside the accepted range (0, inf)")
-        if self.racing is not None and self.max_episodes < self.episodes:
-            raise ParamError("max_episodes", f"{self.max_episodes!r} is outside the accepted range "
-                                             f"[episodes = {self.episodes}, inf)")
+        check_racing(self.racing, self.episodes, self.max_episodes)
 
 
 def model_state(env: str, msg: State, n_cells: int | None = None) -> Any:
