@@ -7,11 +7,13 @@ racing (z = 2, at most 256 episodes); the chosen α is then evaluated on the 100
 of the grid (seed 0, as in ``results/table1.md``) and judged as the table judges it: within one
 standard error of the best fixed α (0, 0.25, 0.5, 0.75, 1) of the grid, whose returns are read from
 ``results/episodes.csv``.
-Run: ``.venv/bin/python results/selection_seeds.py > results/selection_seeds.log`` (one core).
+Run: ``.venv/bin/python results/selection_seeds.py > results/selection_seeds.log`` (one core);
+``--racing-only --max-episodes 1024 > results/selection_seeds_1024.log``: racing alone, up to 1024 episodes.
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import math
 import time
@@ -48,9 +50,14 @@ def mean_se(x: list[float]) -> tuple[float, float]:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-episodes", type=int, default=256, help="racing: episodes per α at most")
+    ap.add_argument("--racing-only", action="store_true", help="skip the halving sweeps")
+    args = ap.parse_args()
     fixed = fixed_returns(Path("results/episodes.csv"))
     evals: dict[tuple, tuple[float, float]] = {}
-    tally = {"halving": [0, 0], "racing": [0, 0]}
+    rules = [("racing", RACING_Z)] if args.racing_only else [("halving", None), ("racing", RACING_Z)]
+    tally = {rule: [0, 0] for rule, _ in rules}
     for env, it in PAIRS:
         opts = FULL[env].sweep
         for label, sets in SETTINGS[env].items():
@@ -59,12 +66,13 @@ def main() -> None:
             line = [f"{env:12s} {label:8s} {it:4d} it  best fixed α={best[0]:<4g} {best[1][0]:.3f} ± {best[1][1]:.3f}"]
             search = build_planner(sweep_spec(EvalSpec(env=env, sets=sets, method="pamcts"))).search
             q = stale_q(env)
-            for rule, racing in (("halving", None), ("racing", RACING_Z)):
+            for rule, racing in rules:
                 picks = []
                 for seed in SEEDS:
                     t0 = time.perf_counter()
                     res = select_alpha(search, q, grid=opts.grid, iterations=it, episodes=opts.episodes,
-                                       horizon=opts.horizon, seed=seed, racing=racing)
+                                       horizon=opts.horizon, seed=seed, racing=racing,
+                                       max_episodes=args.max_episodes)
                     wall = time.perf_counter() - t0
                     key = (env, label, it, res.alpha)
                     if key not in evals:
