@@ -169,6 +169,8 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     if episodes < 1 or horizon < 1:
         raise ParamError("episodes" if episodes < 1 else "horizon", "must be ≥ 1")
     check_racing(racing, episodes, max_episodes)
+    if racing is not None and not halving:
+        raise ParamError("racing", "prunes instead of halving: it cannot be combined with halving=False (--no-halving)")
     t0 = time.perf_counter()
     budget = Budget(iterations=iterations)
     shared = SharedSearch(search)

@@ -99,6 +99,8 @@ def test_racing_sweep_doubles_episodes_and_stops_at_one_survivor(lake_search) ->
         select_alpha(lake_search, q, racing=0.0)
     with pytest.raises(ParamError, match="max_episodes"):
         select_alpha(lake_search, q, episodes=8, racing=2.0, max_episodes=4)
+    with pytest.raises(ParamError, match="racing"):
+        select_alpha(lake_search, q, racing=2.0, halving=False)
 
 
 def test_stationary_lake_prefers_q() -> None:
