@@ -31,6 +31,7 @@ from agent.pamcts import Planner, QFn
 from agent.search.types import Budget
 
 DEFAULT_GRID = tuple(round(0.05 * i, 2) for i in range(21))
+DEFAULT_MAX_EPISODES = 256  # racing: episodes per α at most
 
 
 @dataclass
@@ -150,7 +151,7 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
                  episodes: int = 8, horizon: int = 200, time_budget_s: float | None = None, seed: int = 0,
                  halving: bool = True, start: tuple[Any, int] | None = None,
                  cancelled: Callable[[], bool] | None = None, share: bool = True,
-                 racing: float | None = None, max_episodes: int = 256) -> SweepResult:
+                 racing: float | None = None, max_episodes: int = DEFAULT_MAX_EPISODES) -> SweepResult:
     """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
 
     ``episodes`` are played per survivor per round (survivors keep all their episodes),

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from agent.alpha import DEFAULT_MAX_EPISODES
 from agent.models import ENVS, ParamError
 from agent.models.base import Overrides
 
@@ -62,8 +63,8 @@ def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> No
     p.add_argument("--racing", type=float, metavar="Z",
                    help="prune only α clearly worse than the leader (paired differences more than Z standard "
                         "errors below 0) and double the episodes each round, instead of halving (beyond the paper)")
-    p.add_argument("--max-episodes", type=int, default=256,
-                   help="with --racing: at most this many episodes per α (default 256)")
+    p.add_argument("--max-episodes", type=int, default=DEFAULT_MAX_EPISODES,
+                   help=f"with --racing: at most this many episodes per α (default {DEFAULT_MAX_EPISODES})")
 
 
 def _grid(text: str) -> list[float]:

@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from agent.alpha import check_racing
+from agent.alpha import DEFAULT_MAX_EPISODES, check_racing
 from agent.models import ParamError, default_params
 from agent.models.cartpole import CartPoleState
 from agent.models.tabular import TabularState
@@ -48,7 +48,7 @@ class SweepOptions:
     horizon: int = 100
     time_budget_s: float = 30.0
     racing: float | None = None  # z of the racing sweep (None: successive halving); see agent.alpha
-    max_episodes: int = 256
+    max_episodes: int = DEFAULT_MAX_EPISODES
 
     def __post_init__(self) -> None:
         # checked here, at start-up: the sweep itself runs in a child process, where an error is only logged

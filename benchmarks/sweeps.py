@@ -17,7 +17,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from agent.alpha import select_alpha
+from agent.alpha import DEFAULT_MAX_EPISODES, select_alpha
 from agent.experiments.evaluate import EvalSpec, build_planner, stale_q
 from agent.experiments.reproduce import FULL, SETTINGS, sweep_spec
 
@@ -25,7 +25,7 @@ TARGET_S = {"cartpole": 10.0, "frozenlake": 2.0, "cliffwalking": 2.0}
 
 
 def sweep_once(env: str, label: str, share: bool, racing: float | None = None, iterations: int | None = None,
-               max_episodes: int = 256) -> dict:
+               max_episodes: int = DEFAULT_MAX_EPISODES) -> dict:
     """One sweep of ``env``'s setting ``label`` with the reproduce grid's options; its timing and choice."""
     opts = replace(FULL[env].sweep, racing=racing, iterations=iterations or FULL[env].sweep.iterations,
                    max_episodes=max_episodes)
@@ -49,7 +49,8 @@ def main() -> None:
     ap.add_argument("--unshared", action="store_true", help="also time the unshared baseline")
     ap.add_argument("--racing", type=float, metavar="Z", help="time the racing sweep (paired z-tests) instead")
     ap.add_argument("--iterations", type=int, help="iterations per decision (default: the grid's)")
-    ap.add_argument("--max-episodes", type=int, default=256, help="with --racing: episodes per α at most")
+    ap.add_argument("--max-episodes", type=int, default=DEFAULT_MAX_EPISODES,
+                    help="with --racing: episodes per α at most")
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     args = ap.parse_args()
     rows = []

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agent.alpha import select_alpha
+from agent.alpha import DEFAULT_MAX_EPISODES, select_alpha
 from agent.experiments.evaluate import EvalSpec, build_planner, evaluate, stale_q
 from agent.experiments.reproduce import FULL, RACING_Z, SETTINGS, sweep_spec
 
@@ -51,7 +51,7 @@ def mean_se(x: list[float]) -> tuple[float, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--max-episodes", type=int, default=256, help="racing: episodes per α at most")
+    ap.add_argument("--max-episodes", type=int, default=DEFAULT_MAX_EPISODES, help="racing: episodes per α at most")
     ap.add_argument("--racing-only", action="store_true", help="skip the halving sweeps")
     args = ap.parse_args()
     fixed = fixed_returns(Path("results/episodes.csv"))

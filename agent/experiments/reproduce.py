@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from agent.alpha import DEFAULT_MAX_EPISODES
 from agent.experiments.evaluate import TABULAR, EvalSpec, build_planner, optimal_q, run_episode, stale_q
 from agent.models import ENVS, ParamError, make_params
 
@@ -97,7 +98,7 @@ class SweepOpts:
     episodes: int = 8
     horizon: int = 200
     racing: float | None = None  # beyond the paper: prune by paired z-tests instead of halving
-    max_episodes: int = 256  # with racing: episodes per α at most
+    max_episodes: int = DEFAULT_MAX_EPISODES  # with racing: episodes per α at most
 
 
 #: UCB1 c of the search with the paper's rollout policies (``--rollout paper``), tuned on held-out

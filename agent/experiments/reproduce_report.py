@@ -123,6 +123,11 @@ def _stat(cell: Cell | None, results: dict, n: int | None = None) -> tuple[float
     return m, se, len(rows)
 
 
+def _overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Whether two (mean, s.e., ...) returns lie within one standard error: their intervals overlap."""
+    return a[0] + a[1] >= b[0] - b[1]
+
+
 def _verdict(ours: dict[str, float], theirs: float) -> str:
     """A PA-MCTS cell against the paper's: met, within one standard error, or not met."""
     if ours["mean"] >= theirs:
@@ -252,7 +257,8 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
            "the same, racing | its return | within 1 s.e. |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     n_ok = n_all = 0
-    tally = {"figmatched": [0, 0], "figmatched32": [0, 0], "figraced": [0, 0]}  # [within 1 s.e., of]
+    # [within 1 s.e., of] per column beyond the paper's sweep, keyed by its cells' tag
+    tally = {"figmatched": [0, 0], "figmatched32": [0, 0], "figraced": [0, 0]}
     race_s: dict[str, list[float]] = defaultdict(list)  # wall time of the racing sweeps per env
     for auto in cells:
         if not (auto.kind == "eval" and auto.auto and "fig" in auto.tags and auto.spec.backup == "mean"
@@ -272,7 +278,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
                 best = (c.spec.effective_alpha, sc)
         if st is None or best is None:
             continue
-        ok = st[0] + st[1] >= best[1][0] - best[1][1]
+        ok = _overlap(st, best[1])
         n_ok += ok
         n_all += 1
         mtxt = []
@@ -283,7 +289,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
             if sm is None:
                 mtxt.append("— | — | —")
                 continue
-            mok = sm[0] + sm[1] >= best[1][0] - best[1][1]
+            mok = _overlap(sm, best[1])
             t[0] += mok
             t[1] += 1
             if tag == "figraced":
@@ -293,9 +299,8 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
                    f"{best[0]:g} | {_fmt(best[1][0], best[1][1], env)} | {'yes' if ok else 'no'} | "
                    f"{' | '.join(mtxt)} |")
     data["alpha_selection_within_1se"] = {"ok": n_ok, "of": n_all}
-    data["alpha_selection_matched_within_1se"] = {"ok": tally["figmatched"][0], "of": tally["figmatched"][1]}
-    data["alpha_selection_matched32_within_1se"] = {"ok": tally["figmatched32"][0], "of": tally["figmatched32"][1]}
-    data["alpha_selection_raced_within_1se"] = {"ok": tally["figraced"][0], "of": tally["figraced"][1]}
+    for tag, key in (("figmatched", "matched"), ("figmatched32", "matched32"), ("figraced", "raced")):
+        data[f"alpha_selection_{key}_within_1se"] = {"ok": tally[tag][0], "of": tally[tag][1]}
     (m8, a8), (m32, a32), (mr, ar) = tally.values()
     race = "; ".join(f"{e} {min(v):.2g}–{max(v):.3g} s, median {float(np.median(v)):.3g} s" for e, v in race_s.items())
     race = f" (its sweeps took {race}, with the grid's workers sharing the machine)" if race else ""
