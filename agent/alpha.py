@@ -14,6 +14,17 @@ mean paired difference to the leader is more than ``z`` standard errors below ze
 their episodes each round until one α is left or ``max_episodes`` is reached. Where the scores cannot
 tell the α apart (every α scores ≈ 0 on a sparse reward), nothing is dropped on a tie, and the
 finalists are compared on many more episodes than halving gives them.
+
+Scoring on the tables (``score="tables"``, tabular models only, beyond the paper's design) plays no
+episodes at all. The search does not depend on α, so ``searches`` searches from every reachable cell
+(by default ``SEARCH_TOTAL`` spread over the cells reachable from the start, at least ``MIN_SEARCHES``
+each; common random numbers: search k of a cell has the same seed for every α) give, for every α at
+once, the action PA-MCTS would take after each of them: an estimate of PA-MCTS's action distribution
+per cell. That stochastic policy is then evaluated *exactly*, by backward induction over the steps on
+the model's transition tables, so an α is scored by its expected episode return with no outcome noise
+— the noise that keeps episode sweeps from telling success rates a few points apart. Its standard
+error (jackknife over the ``searches`` replicates) is the search noise left. One approximation: a
+cell's action distribution is searched at the sweep's start step and used at every step.
 """
 
 from __future__ import annotations
@@ -32,6 +43,11 @@ from agent.search.types import Budget
 
 DEFAULT_GRID = tuple(round(0.05 * i, 2) for i in range(21))
 DEFAULT_MAX_EPISODES = 256  # racing: episodes per α at most
+# score="tables": searches per cell, by default spread from a total over the cells reachable from the
+# start (FrozenLake's 6 cells get 171 each, the Cliff's 37 get 32)
+SEARCH_TOTAL = 1024
+MIN_SEARCHES = 32
+SCORES = ("episodes", "tables", "auto")
 
 
 @dataclass
@@ -49,13 +65,15 @@ class SweepResult:
     history: list[list[float]] = field(default_factory=list)  # survivors of each round
     searches: int = 0  # searches run
     shared: int = 0  # decisions that reused a search of another α (see :class:`SharedSearch`)
+    score: str = "episodes"  # how α were scored: "episodes" (simulated) or "tables" (exact evaluation)
+    cells: int = 0  # score="tables": cells searched (``episodes`` then holds the searches per cell)
 
     def to_dict(self) -> dict[str, Any]:
         return {"alpha": self.alpha, "scores": {str(a): s for a, s in self.scores.items()},
                 "stderr": {str(a): s for a, s in self.stderr.items()},
                 "episodes": {str(a): n for a, n in self.episodes.items()}, "iterations": self.iterations,
                 "wall_s": self.wall_s, "rounds": self.rounds, "cancelled": self.cancelled,
-                "searches": self.searches, "shared": self.shared}
+                "searches": self.searches, "shared": self.shared, "score": self.score, "cells": self.cells}
 
 
 def _seed(*xs: int) -> int:
@@ -133,6 +151,119 @@ def check_racing(racing: float | None, episodes: int, max_episodes: int) -> None
         raise ParamError("max_episodes", f"{max_episodes!r} is outside the accepted range [episodes = {episodes}, inf)")
 
 
+def check_score(score: str, model: Any, racing: float | None = None, searches: int | None = None) -> str:
+    """The scoring rule ``score`` resolves to for ``model`` ("auto" → "tables" on a tabular model, else
+    "episodes"); a ``ParamError`` naming the option for a value it cannot take."""
+    if score not in SCORES:
+        raise ParamError("score", f"{score!r}; accepted: {', '.join(SCORES)}")
+    tabular = hasattr(model, "tables")
+    if score == "auto":
+        score = "tables" if tabular else "episodes"
+    if score == "tables":
+        if not tabular:
+            raise ParamError("score", f"'tables' needs a tabular model (frozenlake, cliffwalking), not "
+                                      f"{getattr(model, 'name', type(model).__name__)}")
+        if racing is not None:
+            raise ParamError("racing", "prunes simulated episodes: it cannot be combined with score='tables'")
+        if searches is not None and searches < 2:
+            raise ParamError("searches", f"{searches!r} is outside the accepted range [2, inf)")
+    return score
+
+
+def _actions(q: np.ndarray, g: np.ndarray, alphas: np.ndarray) -> np.ndarray:
+    """``[i, k]``: PA-MCTS's action at α = ``alphas[i]`` given the root returns ``g[k]`` of search k.
+
+    Vectorised :func:`agent.pamcts.mix` + argmax, as :class:`~agent.pamcts.Planner` decides: actions
+    the search never tried score -inf unless α = 1, and a search with nothing falls back to argmax Q.
+    """
+    tried = ~np.isnan(g)  # (K, A)
+    mixed = alphas[:, None, None] * q[None, None, :] + (1.0 - alphas[:, None, None]) * np.nan_to_num(g)[None]
+    mixed = np.where(tried[None] | (alphas[:, None, None] == 1.0), mixed, -np.inf)
+    acts = np.argmax(mixed, axis=2)
+    empty = ~np.isfinite(mixed).any(axis=2)
+    return np.where(empty, int(np.argmax(q)), acts)
+
+
+def reachable(tables: Any, cell: int) -> set[int]:
+    """The cells some sequence of actions reaches from ``cell`` (episode-ending moves excluded)."""
+    seen, todo = {cell}, [cell]
+    while todo:
+        c = todo.pop()
+        for n in tables.nxt[c][(tables.probs[c] > 0.0) & ~tables.done[c]]:
+            if int(n) not in seen:
+                seen.add(int(n))
+                todo.append(int(n))
+    return seen
+
+
+def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, searches: int | None, horizon: int,
+                  time_budget_s: float | None, seed: int, start: tuple[Any, int] | None,
+                  cancelled: Callable[[], bool] | None) -> SweepResult:
+    """``select_alpha(score="tables")``: every α scored by exact evaluation of its sampled per-cell policy."""
+    from agent.models.tabular import TabularState
+
+    t0 = time.perf_counter()
+    model = search.model
+    tb = model.tables
+    n_cells, n_a, n_o = tb.probs.shape
+    cell0, step0 = (tb.start, 0) if start is None else (int(start[0].cell), int(start[1]))
+    alphas = np.asarray(grid)
+    if searches is None:
+        searches = max(MIN_SEARCHES, math.ceil(SEARCH_TOTAL / len(reachable(tb, cell0))))
+    budget = Budget(iterations=iterations)
+    # acts[i, c, k]: the action of α_i after search k at cell c; cells never searched (unreachable, or
+    # cut by the time budget) take the greedy-Q action, as α = 1 does
+    acts = np.empty((len(grid), n_cells, searches), np.int64)
+    for c in range(n_cells):
+        acts[:, c, :] = int(np.argmax(np.asarray(q_fn(TabularState(c, step0)), dtype=np.float64)))
+    need_search = bool((alphas < 1.0).any())
+    seen, frontier, n_search, stop = set(), [cell0], 0, False
+    while frontier and need_search:
+        c = frontier.pop(0)
+        if c in seen:
+            continue
+        if (cancelled is not None and cancelled()) or (
+                time_budget_s is not None and time.perf_counter() - t0 > time_budget_s):
+            stop = True
+            break
+        seen.add(c)
+        state = TabularState(c, step0)
+        q = np.asarray(q_fn(state), dtype=np.float64)
+        g = np.array([search.search(state, step0, budget, _seed(seed, c, k, 3)).values for k in range(searches)])
+        n_search += searches
+        acts[:, c, :] = _actions(q, g, alphas)
+        for a in np.unique(acts[:, c, :]):  # cells any α can reach next
+            for o in range(n_o):
+                if tb.probs[c, a, o] > 0.0 and not tb.done[c, a, o]:
+                    frontier.append(int(tb.nxt[c, a, o]))
+    if stop and not seen:
+        raise ParamError("time_budget_s", "the sweep was stopped before any cell was searched")
+    # π[i, j, c, a]: replicate j = 0 uses all searches, j = 1..K leaves search j-1 out (jackknife)
+    onehot = np.eye(n_a)[acts]  # (α, cells, K, A)
+    full = onehot.sum(axis=2)
+    pi = np.concatenate([full[:, None] / searches,
+                         (full[:, None] - onehot.transpose(0, 2, 1, 3)) / (searches - 1)], axis=1)
+    # Backward induction over the steps left: the expected undiscounted return of each policy.
+    end = min(model.max_steps, step0 + horizon)
+    v = np.zeros(pi.shape[:3])
+    for t in range(end - 1, step0 - 1, -1):
+        r = tb.rbase + tb.rstep * (t + 1)  # the reward of the move made at step t
+        cont = np.where(tb.done, 0.0, v[..., tb.nxt])  # (α, J, cells, A, O)
+        qt = (tb.probs * (r + cont)).sum(axis=-1)
+        v = (pi * qt).sum(axis=-1)
+    vals = v[:, :, cell0]
+    est = vals[:, 0]
+    jack = vals[:, 1:]
+    se = np.sqrt((searches - 1) / searches * ((jack - jack.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))
+    scores = {a: float(est[i]) for i, a in enumerate(grid)}
+    best = max(grid, key=lambda a: (round(scores[a], 12), a))  # ties (to rounding) to the larger α
+    return SweepResult(alpha=best, scores=scores, stderr={a: float(se[i]) for i, a in enumerate(grid)},
+                       episodes={a: searches for a in grid}, iterations=iterations,
+                       wall_s=time.perf_counter() - t0, rounds=1,
+                       cancelled=bool(cancelled is not None and cancelled()), history=[list(grid)],
+                       searches=n_search, score="tables", cells=len(seen))
+
+
 def _race(alive: list[float], returns: dict[float, list[float]], z: float) -> list[float]:
     """The α of ``alive`` not clearly worse than the leader: paired differences on common episodes."""
     n = min(len(returns[a]) for a in alive)
@@ -151,7 +282,8 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
                  episodes: int = 8, horizon: int = 200, time_budget_s: float | None = None, seed: int = 0,
                  halving: bool = True, start: tuple[Any, int] | None = None,
                  cancelled: Callable[[], bool] | None = None, share: bool = True,
-                 racing: float | None = None, max_episodes: int = DEFAULT_MAX_EPISODES) -> SweepResult:
+                 racing: float | None = None, max_episodes: int = DEFAULT_MAX_EPISODES,
+                 score: str = "episodes", searches: int | None = None) -> SweepResult:
     """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
 
     ``episodes`` are played per survivor per round (survivors keep all their episodes),
@@ -160,7 +292,10 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     state, and ``cancelled()`` is polled between episodes (a newer change cancels a running sweep).
     ``share=False`` runs a search for every decision of every α (the same numbers, slower: a baseline).
     ``racing=z`` prunes by paired z-tests instead of halving (see the module docstring), playing at
-    most ``max_episodes`` episodes per α.
+    most ``max_episodes`` episodes per α. ``score="tables"`` scores every α exactly on the model's
+    tables from ``searches`` searches per reachable cell (None: see ``SEARCH_TOTAL``) instead of
+    playing episodes (tabular models; ``"auto"``: tables where the model has them, episodes
+    elsewhere); see the module docstring.
     """
     grid = sorted({float(a) for a in grid})
     if not grid or any(not 0.0 <= a <= 1.0 for a in grid):
@@ -170,6 +305,10 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     if episodes < 1 or horizon < 1:
         raise ParamError("episodes" if episodes < 1 else "horizon", "must be ≥ 1")
     check_racing(racing, episodes, max_episodes)
+    score = check_score(score, search.model, racing, searches)
+    if score == "tables":
+        return _tables_sweep(search, q_fn, grid, iterations, searches, horizon, time_budget_s, seed, start,
+                             cancelled)
     if racing is not None and not halving:
         raise ParamError("racing", "prunes instead of halving: it cannot be combined with halving=False (--no-halving)")
     t0 = time.perf_counter()

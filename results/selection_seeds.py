@@ -53,10 +53,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-episodes", type=int, default=DEFAULT_MAX_EPISODES, help="racing: episodes per α at most")
     ap.add_argument("--racing-only", action="store_true", help="skip the halving sweeps")
+    ap.add_argument("--tables-only", action="store_true", help="only the sweep scored on the tables")
+    ap.add_argument("--searches", type=int, help="tables: searches per cell (default: agent.alpha's)")
+    ap.add_argument("--seeds", default=",".join(map(str, SEEDS)), help="sweep seeds (comma list)")
     args = ap.parse_args()
+    seeds = [int(x) for x in args.seeds.split(",")]
     fixed = fixed_returns(Path("results/episodes.csv"))
     evals: dict[tuple, tuple[float, float]] = {}
-    rules = [("racing", RACING_Z)] if args.racing_only else [("halving", None), ("racing", RACING_Z)]
+    rules = ([("racing", RACING_Z)] if args.racing_only else [("tables", None)] if args.tables_only
+             else [("halving", None), ("racing", RACING_Z), ("tables", None)])
     tally = {rule: [0, 0] for rule, _ in rules}
     for env, it in PAIRS:
         opts = FULL[env].sweep
@@ -68,11 +73,12 @@ def main() -> None:
             q = stale_q(env)
             for rule, racing in rules:
                 picks = []
-                for seed in SEEDS:
+                for seed in seeds:
                     t0 = time.perf_counter()
                     res = select_alpha(search, q, grid=opts.grid, iterations=it, episodes=opts.episodes,
                                        horizon=opts.horizon, seed=seed, racing=racing,
-                                       max_episodes=args.max_episodes)
+                                       max_episodes=args.max_episodes, score="tables" if rule == "tables" else
+                                       "episodes", searches=args.searches)
                     wall = time.perf_counter() - t0
                     key = (env, label, it, res.alpha)
                     if key not in evals:
