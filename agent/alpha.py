@@ -151,22 +151,19 @@ def check_racing(racing: float | None, episodes: int, max_episodes: int) -> None
         raise ParamError("max_episodes", f"{max_episodes!r} is outside the accepted range [episodes = {episodes}, inf)")
 
 
-def check_score(score: str, model: Any, racing: float | None = None, searches: int | None = None) -> str:
-    """The scoring rule ``score`` resolves to for ``model`` ("auto" → "tables" on a tabular model, else
-    "episodes"); a ``ParamError`` naming the option for a value it cannot take."""
+def check_score(score: str, tabular: bool | None, racing: float | None = None, searches: int | None = None) -> str:
+    """The scoring rule ``score`` resolves to ("auto" → "tables" on a ``tabular`` model, else "episodes";
+    ``tabular=None``: model not known yet, "auto" kept); a ``ParamError`` naming the option it cannot take."""
     if score not in SCORES:
         raise ParamError("score", f"{score!r}; accepted: {', '.join(SCORES)}")
-    tabular = hasattr(model, "tables")
-    if score == "auto":
+    if score == "auto" and tabular is not None:
         score = "tables" if tabular else "episodes"
-    if score == "tables":
-        if not tabular:
-            raise ParamError("score", f"'tables' needs a tabular model (frozenlake, cliffwalking), not "
-                                      f"{getattr(model, 'name', type(model).__name__)}")
-        if racing is not None:
-            raise ParamError("racing", "prunes simulated episodes: it cannot be combined with score='tables'")
-        if searches is not None and searches < 2:
-            raise ParamError("searches", f"{searches!r} is outside the accepted range [2, inf)")
+    if score == "tables" and tabular is False:
+        raise ParamError("score", "'tables' needs a tabular model (frozenlake, cliffwalking)")
+    if score != "episodes" and racing is not None:
+        raise ParamError("racing", f"prunes simulated episodes: it cannot be combined with score={score!r}")
+    if searches is not None and searches < 2:
+        raise ParamError("searches", f"{searches!r} is outside the accepted range [2, inf)")
     return score
 
 
@@ -305,7 +302,7 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     if episodes < 1 or horizon < 1:
         raise ParamError("episodes" if episodes < 1 else "horizon", "must be ≥ 1")
     check_racing(racing, episodes, max_episodes)
-    score = check_score(score, search.model, racing, searches)
+    score = check_score(score, hasattr(search.model, "tables"), racing, searches)
     if score == "tables":
         return _tables_sweep(search, q_fn, grid, iterations, searches, horizon, time_budget_s, seed, start,
                              cancelled)

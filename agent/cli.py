@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from agent.alpha import DEFAULT_MAX_EPISODES
+from agent.alpha import DEFAULT_MAX_EPISODES, MIN_SEARCHES, SCORES, SEARCH_TOTAL
 from agent.models import ENVS, ParamError
 from agent.models.base import Overrides
 
@@ -65,6 +65,13 @@ def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> No
                         "errors below 0) and double the episodes each round, instead of halving (beyond the paper)")
     p.add_argument("--max-episodes", type=int, default=DEFAULT_MAX_EPISODES,
                    help=f"with --racing: at most this many episodes per α (default {DEFAULT_MAX_EPISODES})")
+    p.add_argument("--score", choices=SCORES, default="episodes",
+                   help="how α are scored: episodes (simulated, the paper's design), tables (tabular models: "
+                        "exact evaluation of PA-MCTS's sampled per-cell action distribution on the model's "
+                        "tables, beyond the paper) or auto (tables where the model has them)")
+    p.add_argument("--searches", type=int,
+                   help=f"with --score tables: searches per reachable cell (default {SEARCH_TOTAL} spread "
+                        f"over the cells reachable from the start, at least {MIN_SEARCHES} each)")
 
 
 def _grid(text: str) -> list[float]:
@@ -95,7 +102,8 @@ def _sweep(env: str, sets: dict[str, str], args: argparse.Namespace) -> dict:
     res = select_alpha(search, stale_q(env, spec.q_source, spec.checkpoint), grid=_grid(args.grid),
                        iterations=args.sweep_iterations, episodes=args.sweep_episodes, horizon=args.horizon,
                        time_budget_s=args.time_budget, seed=args.seed, halving=not args.no_halving,
-                       racing=args.racing, max_episodes=args.max_episodes)
+                       racing=args.racing, max_episodes=args.max_episodes, score=args.score,
+                       searches=args.searches)
     return {"env": env, "params": make_params(env, sets).to_dict(), **res.to_dict()}
 
 
@@ -251,11 +259,15 @@ def main(argv: list[str] | None = None) -> int:
             if args.json:
                 print(json.dumps(res))
             else:
-                print(f"chosen α = {res['alpha']}   ({res['wall_s']:.2f} s, {res['rounds']} rounds, "
+                tables = res["score"] == "tables"
+                how = (f"scored on the tables: {res['cells']} cells, {res['searches']} searches" if tables
+                       else f"{res['rounds']} rounds")
+                print(f"chosen α = {res['alpha']}   ({res['wall_s']:.2f} s, {how}, "
                       f"{res['iterations']} iterations per decision)")
+                kind, unit = ("expected", "searches a cell") if tables else ("mean", "episodes")
                 for a, sc in res["scores"].items():
-                    print(f"  α = {float(a):<5} mean return {sc:8.4f} ± {res['stderr'][a]:.4f}  "
-                          f"({res['episodes'][a]} episodes)")
+                    print(f"  α = {float(a):<5} {kind} return {sc:8.4f} ± {res['stderr'][a]:.4f}  "
+                          f"({res['episodes'][a]} {unit})")
         elif args.cmd == "reproduce":
             from agent.experiments.reproduce import reproduce
 

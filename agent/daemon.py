@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from agent.alpha import DEFAULT_MAX_EPISODES, check_racing
+from agent.alpha import DEFAULT_MAX_EPISODES, check_racing, check_score
 from agent.models import ParamError, default_params
 from agent.models.cartpole import CartPoleState
 from agent.models.tabular import TabularState
@@ -49,10 +49,13 @@ class SweepOptions:
     time_budget_s: float = 30.0
     racing: float | None = None  # z of the racing sweep (None: successive halving); see agent.alpha
     max_episodes: int = DEFAULT_MAX_EPISODES
+    score: str = "episodes"  # "tables": α scored exactly on the tabular model's tables; "auto"; see agent.alpha
+    searches: int | None = None  # with score "tables": searches per reachable cell (None: agent.alpha's default)
 
     def __post_init__(self) -> None:
         # checked here, at start-up: the sweep itself runs in a child process, where an error is only logged
         check_racing(self.racing, self.episodes, self.max_episodes)
+        check_score(self.score, None, self.racing, self.searches)
 
 
 def model_state(env: str, msg: State, n_cells: int | None = None) -> Any:
@@ -83,7 +86,8 @@ def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, vers
     search.warm_up()
     res = select_alpha(search, stale_q(env, checkpoint=checkpoint), grid=options.grid, iterations=options.iterations,
                        episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
-                       seed=seed, racing=options.racing, max_episodes=options.max_episodes)
+                       seed=seed, racing=options.racing, max_episodes=options.max_episodes, score=options.score,
+                       searches=options.searches)
     out.put((version, res.to_dict()))
 
 
@@ -103,6 +107,8 @@ class AgentDaemon:
         if env not in ("cartpole", "frozenlake", "cliffwalking"):
             raise StartupError(f"env: the daemon plans cartpole, frozenlake and cliffwalking; {env} needs the "
                                "world's Box2D snapshot, which is not carried on the wire")
+        if sweep is not None:  # the env is known now: "tables" needs a tabular one (a ParamError naming score)
+            check_score(sweep.score, env != "cartpole", sweep.racing, sweep.searches)
         if period_ms is not None and budget_ms >= period_ms:
             raise StartupError(f"budget_ms: {budget_ms} must be below the simulator's period ({period_ms} ms)")
         import sys

@@ -16,6 +16,7 @@ import threading
 import time
 from typing import Any
 
+from agent.alpha import SCORES
 from agent.models import ENVS, ParamError
 from agent.models.base import Overrides
 
@@ -80,6 +81,9 @@ def add_node_parsers(sub: Any) -> None:
     ag.add_argument("--sweep-racing", type=float, metavar="Z",
                     help="prune the α sweep by racing (drop α more than Z paired standard errors below the "
                          "leader) instead of successive halving")
+    ag.add_argument("--sweep-score", choices=SCORES, default="episodes",
+                    help="how the α sweep scores α: simulated episodes (the paper's design), tables (frozenlake, "
+                         "cliffwalking: exact evaluation on the model's tables, beyond the paper) or auto")
     ag.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one for the env)")
     ag.add_argument("--seed", type=int, default=0)
     add_zenoh_args(ag)
@@ -199,7 +203,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         budget_ms=args.budget_ms,
         period_ms=args.period_ms,
         alpha=args.alpha,
-        sweep=None if args.no_sweep else SweepOptions(racing=args.sweep_racing),
+        sweep=None if args.no_sweep else SweepOptions(racing=args.sweep_racing, score=args.sweep_score),
         seed=args.seed,
         checkpoint=args.checkpoint,
     )

@@ -99,6 +99,8 @@ class SweepOpts:
     horizon: int = 200
     racing: float | None = None  # beyond the paper: prune by paired z-tests instead of halving
     max_episodes: int = DEFAULT_MAX_EPISODES  # with racing: episodes per α at most
+    score: str = "episodes"  # beyond the paper: "tables" scores α exactly on the tabular model's tables
+    searches: int | None = None  # with score "tables": searches per reachable cell (None: agent.alpha's default)
 
 
 #: UCB1 c of the search with the paper's rollout policies (``--rollout paper``), tuned on held-out
@@ -340,6 +342,9 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                 # α swept at this budget and pruned by racing (paired z-tests) instead of halving
                 ev("pamcts", "figraced", auto=True, iterations=it, episodes=g.fig_episodes or g.episodes,
                    sweep=replace(g.sweep, iterations=it, racing=RACING_Z))
+                if env in TABULAR:  # α swept at this budget, scored exactly on the tables (no episodes)
+                    ev("pamcts", "figtables", auto=True, iterations=it, episodes=g.fig_episodes or g.episodes,
+                       sweep=replace(g.sweep, iterations=it, score="tables"))
             if g.fig_iterations:
                 ev("dqn", "fig", episodes=g.fig_episodes or g.episodes)
             if label == g.runtime_setting:
@@ -378,7 +383,8 @@ def _sweep(spec: EvalSpec, opts: SweepOpts) -> dict[str, Any]:
     search = build_planner(sweep_spec(spec)).search  # warmed up
     res = select_alpha(search, stale_q(spec.env, spec.q_source, spec.checkpoint), grid=opts.grid,
                        iterations=opts.iterations, episodes=opts.episodes, horizon=opts.horizon, seed=spec.seed,
-                       racing=opts.racing, max_episodes=opts.max_episodes)
+                       racing=opts.racing, max_episodes=opts.max_episodes, score=opts.score,
+                       searches=opts.searches)
     return res.to_dict()
 
 

@@ -92,7 +92,7 @@ def _sweeps_csv(out: Path, cells: list[Cell], results: dict) -> Path:
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["env", "setting", "alpha", "mean_return", "stderr", "episodes", "chosen", "sweep_iterations",
-                    "wall_s", "episodes_per_round", "rollout", "backup", "c", "gamma", "racing"])
+                    "wall_s", "episodes_per_round", "rollout", "backup", "c", "gamma", "racing", "score"])
         for c in cells:
             if c.kind != "sweep":
                 continue
@@ -102,7 +102,7 @@ def _sweeps_csv(out: Path, cells: list[Cell], results: dict) -> Path:
                             float(a) == float(s["alpha"]), s["iterations"], f"{s['wall_s']:.3f}", c.sweep.episodes,
                             c.spec.rollout, c.spec.backup, "" if c.spec.c is None else c.spec.c,
                             "" if c.spec.gamma is None else c.spec.gamma,
-                            "" if c.sweep.racing is None else c.sweep.racing])
+                            "" if c.sweep.racing is None else c.sweep.racing, c.sweep.score])
     return path
 
 
@@ -251,15 +251,18 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
            "low-iteration sweep, PA-MCTS with α swept at the evaluated budget itself: tabular with the grid's "
            "episodes per halving round and with 32; every env pruned by racing instead of halving (α dropped "
            f"only when clearly worse than the leader: paired differences more than {RACING_Z:g} s.e. below 0; "
-           f"survivors double their episodes each round, up to {SweepOpts().max_episodes}).", "",
+           f"survivors double their episodes each round, up to {SweepOpts().max_episodes}); and tabular scored on "
+           "the tables: no episodes, the expected return of PA-MCTS's action distribution per cell (sampled "
+           "by searches shared by every α) computed exactly on the model.", "",
            "| env | setting | iterations | chosen α | its return | best fixed α | its return | within 1 s.e. | "
            "α swept at this budget | its return | within 1 s.e. | the same, 32 a round | its return | within 1 s.e. | "
-           "the same, racing | its return | within 1 s.e. |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "the same, racing | its return | within 1 s.e. | the same, on the tables | its return | within 1 s.e. |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     n_ok = n_all = 0
     # [within 1 s.e., of] per column beyond the paper's sweep, keyed by its cells' tag
-    tally = {"figmatched": [0, 0], "figmatched32": [0, 0], "figraced": [0, 0]}
-    race_s: dict[str, list[float]] = defaultdict(list)  # wall time of the racing sweeps per env
+    tally = {"figmatched": [0, 0], "figmatched32": [0, 0], "figraced": [0, 0], "figtables": [0, 0]}
+    # wall time of the racing and the tables sweeps per env
+    sweep_s: dict[str, dict[str, list[float]]] = {"figraced": defaultdict(list), "figtables": defaultdict(list)}
     for auto in cells:
         if not (auto.kind == "eval" and auto.auto and "fig" in auto.tags and auto.spec.backup == "mean"
                 and auto.spec.rollout == "uniform"):
@@ -292,21 +295,26 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
             mok = _overlap(sm, best[1])
             t[0] += mok
             t[1] += 1
-            if tag == "figraced":
-                race_s[env].append(sweep_of(matched)["wall_s"])
+            if tag in sweep_s:
+                sweep_s[tag][env].append(sweep_of(matched)["wall_s"])
             mtxt.append(f"{sweep_of(matched)['alpha']:g} | {_fmt(sm[0], sm[1], env)} | {'yes' if mok else 'no'}")
         out.append(f"| {env} | {lab} | {it} | {sweep_of(auto)['alpha']:g} | {_fmt(st[0], st[1], env)} | "
                    f"{best[0]:g} | {_fmt(best[1][0], best[1][1], env)} | {'yes' if ok else 'no'} | "
                    f"{' | '.join(mtxt)} |")
     data["alpha_selection_within_1se"] = {"ok": n_ok, "of": n_all}
-    for tag, key in (("figmatched", "matched"), ("figmatched32", "matched32"), ("figraced", "raced")):
+    for tag, key in (("figmatched", "matched"), ("figmatched32", "matched32"), ("figraced", "raced"),
+                     ("figtables", "tables")):
         data[f"alpha_selection_{key}_within_1se"] = {"ok": tally[tag][0], "of": tally[tag][1]}
-    (m8, a8), (m32, a32), (mr, ar) = tally.values()
-    race = "; ".join(f"{e} {min(v):.2g}–{max(v):.3g} s, median {float(np.median(v)):.3g} s" for e, v in race_s.items())
-    race = f" (its sweeps took {race}, with the grid's workers sharing the machine)" if race else ""
+    (m8, a8), (m32, a32), (mr, ar), (mt, at) = tally.values()
+    took = {}
+    for tag, per_env in sweep_s.items():
+        t = "; ".join(f"{e} {min(v):.2g}–{max(v):.3g} s, median {float(np.median(v)):.3g} s"
+                      for e, v in per_env.items())
+        took[tag] = f" (its sweeps took {t}, with the grid's workers sharing the machine)" if t else ""
     return [*out, "", f"Within one standard error (the intervals overlap): {n_ok} of {n_all}; with α swept at the "
             f"evaluated budget (tabular): {m8} of {a8}, with 32 episodes a round {m32} of {a32}; by racing at "
-            f"the evaluated budget {mr} of {ar}{race}.", ""]
+            f"the evaluated budget {mr} of {ar}{took['figraced']}; scored on the tables at the evaluated budget "
+            f"{mt} of {at}{took['figtables']}.", ""]
 
 
 def _bell_text(runs: list[tuple[int, str, float]], it: int, opt: float) -> str:
