@@ -160,8 +160,8 @@ def check_score(score: str, tabular: bool | None, racing: float | None = None, s
         score = "tables" if tabular else "episodes"
     if score == "tables" and tabular is False:
         raise ParamError("score", "'tables' needs a tabular model (frozenlake, cliffwalking)")
-    if score != "episodes" and racing is not None:
-        raise ParamError("racing", f"prunes simulated episodes: it cannot be combined with score={score!r}")
+    if score == "tables" and racing is not None:
+        raise ParamError("racing", "prunes simulated episodes: it cannot be combined with score='tables'")
     if searches is not None and searches < 2:
         raise ParamError("searches", f"{searches!r} is outside the accepted range [2, inf)")
     return score

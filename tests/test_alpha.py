@@ -137,3 +137,131 @@ def test_select_alpha_cli() -> None:
     assert p.returncode == 0, p.stderr
     r = json.loads(p.stdout.strip().splitlines()[-1])
     assert r["alpha"] in (0.0, 0.5, 1.0) and max(r["episodes"].values()) <= 4
+
+
+# --- score="tables": every α scored exactly on the tabular model's tables ---------------------------
+
+
+def _policy_value(tables, policy: np.ndarray, start: int, steps: int) -> float:
+    """Expected undiscounted return of a stationary ``policy[cell, action]`` over ``steps`` moves, by a
+    forward pass over the cell distribution (a different route from the sweep's backward induction)."""
+    occ, total = {start: 1.0}, 0.0
+    for t in range(steps):
+        nxt: dict[int, float] = {}
+        for c, pc in occ.items():
+            for a in range(tables.n_actions):
+                if policy[c, a] == 0.0:
+                    continue
+                for n, (p, r, done) in tables.distribution(c, a, moves=t).items():
+                    total += pc * policy[c, a] * p * r
+                    if not done:
+                        nxt[n] = nxt.get(n, 0.0) + pc * policy[c, a] * p
+        occ = nxt
+    return total
+
+
+@pytest.mark.parametrize("env,sets", [("frozenlake", {"p": "19/30"}), ("cliffwalking", {"p": "0.2"})])
+def test_tables_score_of_a_fixed_policy_is_exact(env, sets) -> None:
+    # α = 1 is greedy on Q (no search): its score is the exact value of that deterministic policy.
+    from agent.models.tabular import TabularState
+
+    s = make_search(env, make_params(env, sets))
+    q = stale_q(env)
+    res = select_alpha(s, q, grid=[1.0], score="tables")
+    tb = s.model.tables
+    greedy = np.zeros((tb.n_cells, tb.n_actions))
+    greedy[np.arange(tb.n_cells), [int(np.argmax(q(TabularState(c, 0)))) for c in range(tb.n_cells)]] = 1.0
+    assert res.scores[1.0] == pytest.approx(_policy_value(tb, greedy, tb.start, s.model.max_steps), abs=1e-12)
+    assert res.searches == 0 and res.stderr[1.0] == 0.0 and res.score == "tables"
+
+
+def test_tables_score_agrees_with_played_episodes(lake_search) -> None:
+    # The expected return of the sampled action distribution against the mean of episodes played with
+    # that α (fresh searches at every decision): equal up to both errors.
+    q = stale_q("frozenlake")
+    res = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=10, score="tables", searches=64, seed=1)
+    for a in (0.0, 0.5):
+        played = [play(Planner(lake_search, q if a else None, a), i, 5, 200, Budget(iterations=10))
+                  for i in range(600)]
+        se = float(np.std(played, ddof=1) / np.sqrt(len(played)))
+        assert abs(res.scores[a] - np.mean(played)) < 3 * np.hypot(se, res.stderr[a]), (a, res.scores[a])
+        assert 0.0 < res.stderr[a] < 0.1
+
+
+def test_tables_sweep_is_seeded_and_shares_its_searches(lake_search) -> None:
+    q = stale_q("frozenlake")
+    a = select_alpha(lake_search, q, grid=[0.0, 0.5, 1.0], iterations=10, score="tables", searches=8, seed=2)
+    b = select_alpha(lake_search, q, grid=[0.0, 0.5, 1.0], iterations=10, score="tables", searches=8, seed=2)
+    assert a.alpha == b.alpha and a.scores == b.scores and a.stderr == b.stderr
+    c = select_alpha(lake_search, q, grid=[0.0, 0.5, 1.0], iterations=10, score="tables", searches=8, seed=3)
+    assert c.scores != a.scores
+    # one search per (cell, replicate), whatever the number of α; cells only those some α reaches
+    fine = select_alpha(lake_search, q, grid=[0.05 * i for i in range(21)], iterations=10, score="tables",
+                        searches=8, seed=2)
+    assert a.searches == 8 * a.cells and fine.searches == 8 * fine.cells
+    assert 1 <= a.cells <= fine.cells <= len(lake_search.model.tables.probs)
+    assert set(a.episodes.values()) == {8} and a.rounds == 1
+
+
+def test_tables_default_searches_spread_over_reachable_cells(lake_search) -> None:
+    from agent.alpha import MIN_SEARCHES, SEARCH_TOTAL, reachable
+
+    n = len(reachable(lake_search.model.tables, lake_search.model.tables.start))
+    res = select_alpha(lake_search, stale_q("frozenlake"), grid=[0.0, 1.0], iterations=5, score="tables")
+    assert set(res.episodes.values()) == {max(MIN_SEARCHES, -(-SEARCH_TOTAL // n))}
+
+
+def test_tables_selection_stationary_and_slippery() -> None:
+    # the issue's two checks, on the tables: α = 1 on the stationary lake, α near 0 at p = 1/3
+    q = stale_q("frozenlake")
+    s = make_search("frozenlake", make_params("frozenlake", {}))
+    res = select_alpha(s, q, iterations=25, score="tables")
+    assert res.alpha == 1.0 and res.scores[1.0] == pytest.approx(1.0)
+    s = make_search("frozenlake", make_params("frozenlake", {"p": "1/3"}))
+    res = select_alpha(s, q, iterations=100, score="tables")
+    assert res.alpha <= 0.3 and res.scores[res.alpha] > res.scores[1.0] + 0.1
+
+
+def test_tables_from_a_start_state(lake_search) -> None:
+    # the daemon sweeps from the current (state, step): fewer steps left can only lower the value
+    from agent.models.tabular import TabularState
+
+    q = stale_q("frozenlake")
+    start = lake_search.model.tables.start
+    full = select_alpha(lake_search, q, grid=[1.0], score="tables")
+    late = select_alpha(lake_search, q, grid=[1.0], score="tables", start=(TabularState(start, 195), 195))
+    assert 0.0 <= late.scores[1.0] < full.scores[1.0]
+    short = select_alpha(lake_search, q, grid=[1.0], score="tables", horizon=5)
+    assert short.scores[1.0] == late.scores[1.0]  # 5 moves either way
+
+
+def test_tables_errors_and_time_budget(lake_search) -> None:
+    q = stale_q("frozenlake")
+    cart = make_search("cartpole", make_params("cartpole", {}))
+    with pytest.raises(ParamError, match="score"):
+        select_alpha(cart, q, score="tables")
+    with pytest.raises(ParamError, match="score"):
+        select_alpha(lake_search, q, score="exact")
+    with pytest.raises(ParamError, match="racing"):
+        select_alpha(lake_search, q, score="tables", racing=2.0)
+    with pytest.raises(ParamError, match="searches"):
+        select_alpha(lake_search, q, score="tables", searches=1)
+    with pytest.raises(ParamError, match="time_budget_s"):
+        select_alpha(lake_search, q, score="tables", time_budget_s=0.0)
+    # auto: tables on a tabular model, episodes elsewhere
+    assert select_alpha(lake_search, q, grid=[0.0, 1.0], iterations=5, score="auto", searches=4).score == "tables"
+    res = select_alpha(cart, stale_q("cartpole"), grid=[0.0, 1.0], iterations=2, episodes=1, horizon=3,
+                       score="auto")
+    assert res.score == "episodes"
+
+
+def test_select_alpha_cli_tables() -> None:
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cliffwalking", "--set", "p=0.1",
+                        "--iterations", "10", "--grid", "0,0.5,1", "--score", "tables", "--searches", "4", "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["score"] == "tables" and r["searches"] == 4 * r["cells"] and set(r["episodes"].values()) == {4}
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cartpole", "--score", "tables"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode != 0 and "score" in p.stderr and "tabular" in p.stderr

@@ -84,12 +84,13 @@ def wait_for(pred, timeout: float = 20.0) -> bool:
     return False
 
 
-@pytest.mark.parametrize("racing", [None, 2.0])
-def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo, racing: float | None) -> None:
-    run = "lock1" if racing is None else "lock1race"
+@pytest.mark.parametrize("racing,score", [(None, "episodes"), (2.0, "episodes"), (None, "tables")])
+def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo, racing: float | None, score: str) -> None:
+    run = {(None, "episodes"): "lock1", (2.0, "episodes"): "lock1race", (None, "tables"): "lock1tab"}[racing, score]
     sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", episodes=None)
     det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.02})
-    sweep = replace(SMALL_SWEEP, racing=racing, max_episodes=8)  # the sweep pruned by halving or by racing
+    # the sweep pruned by halving or by racing, or scored on the tables
+    sweep = replace(SMALL_SWEEP, racing=racing, max_episodes=8, score=score, searches=8)
     agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=sweep)
     watcher = topo.session()
     alphas: list[AlphaSelected] = []
@@ -283,6 +284,10 @@ def test_startup_errors_exit_2() -> None:
     assert p.returncode == 2 and "below" in p.stderr
     p = _cli("agent", "--env", "frozenlake", "--run", "x", "--sweep-racing", "0")
     assert p.returncode == 2 and "racing" in p.stderr and "(0, inf)" in p.stderr
+    p = _cli("agent", "--env", "cartpole", "--run", "x", "--sweep-score", "tables")
+    assert p.returncode == 2 and "score" in p.stderr and "tabular" in p.stderr
+    p = _cli("agent", "--env", "frozenlake", "--run", "x", "--sweep-score", "tables", "--sweep-racing", "2")
+    assert p.returncode == 2 and "racing" in p.stderr
 
 
 @pytest.mark.parametrize("topology", ["peer", "router"])

@@ -59,6 +59,9 @@ def test_quick_end_to_end(quick_run) -> None:
     assert {"mcts_bellman_reuse_10", "pamcts_bellman_reuse_table"} <= set(data["frozenlake"]["p=1"])
     assert data["alpha_selection_matched_within_1se"]["of"] > 0 and "α swept at this budget" in table
     assert data["alpha_selection_raced_within_1se"]["of"] > 0 and "the same, racing" in table
+    assert data["alpha_selection_tables_within_1se"]["of"] == 5 and "the same, on the tables" in table
+    sweeps = list(csv.DictReader((out / "sweeps.csv").open()))
+    assert {r["score"] for r in sweeps} == {"episodes", "tables"}
     assert "Re-train DDQN" in (out / "runtime.md").read_text()
     # The figure PNGs are real images.
     assert (out / "figures/alpha_heatmap_frozenlake.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
