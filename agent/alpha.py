@@ -241,14 +241,21 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
     pi = np.concatenate([full[:, None] / searches,
                          (full[:, None] - onehot.transpose(0, 2, 1, 3)) / (searches - 1)], axis=1)
     # Backward induction over the steps left: the expected undiscounted return of each policy.
+    # p_go[c, a, c']: probability that (c, a) moves to c' and the episode goes on; the expected reward
+    # of the move made at step t is r0 + r1 * (t + 1).
+    p_go = np.zeros((n_cells, n_a, n_cells))
+    ci, ai, oi = np.indices(tb.probs.shape)
+    np.add.at(p_go, (ci, ai, tb.nxt), np.where(tb.done, 0.0, tb.probs))
+    r0, r1 = (tb.probs * tb.rbase).sum(axis=-1), (tb.probs * tb.rstep).sum(axis=-1)
+    flat_pi = pi.reshape(-1, n_cells, n_a)
+    # per policy: the cell-to-cell matrix and the expected reward, the actions averaged out once
+    m = np.einsum("rca,cad->rcd", flat_pi, p_go)
+    b0, b1 = np.einsum("rca,ca->rc", flat_pi, r0), np.einsum("rca,ca->rc", flat_pi, r1)
     end = min(model.max_steps, step0 + horizon)
-    v = np.zeros(pi.shape[:3])
+    v = np.zeros((flat_pi.shape[0], n_cells, 1))
     for t in range(end - 1, step0 - 1, -1):
-        r = tb.rbase + tb.rstep * (t + 1)  # the reward of the move made at step t
-        cont = np.where(tb.done, 0.0, v[..., tb.nxt])  # (α, J, cells, A, O)
-        qt = (tb.probs * (r + cont)).sum(axis=-1)
-        v = (pi * qt).sum(axis=-1)
-    vals = v[:, :, cell0]
+        v = (b0 + b1 * (t + 1))[..., None] + m @ v
+    vals = v[..., 0].reshape(pi.shape[:3])[:, :, cell0]
     est = vals[:, 0]
     jack = vals[:, 1:]
     se = np.sqrt((searches - 1) / searches * ((jack - jack.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))

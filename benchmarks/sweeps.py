@@ -5,8 +5,9 @@ Every Table 1 setting is swept exactly as ``pamcts reproduce`` sweeps it for the
 search options, grid, iterations, episodes and horizon; seed 0), in this one process, one after the other.
 ``--unshared`` also times the sweep with a search for every decision of every α (the baseline that
 :class:`agent.alpha.SharedSearch` replaces) and checks that both choose the same α with the same scores.
-``--racing Z`` times the racing sweep instead of successive halving (beyond the paper; see
-:mod:`agent.alpha`), ``--iterations N`` sweeps at N iterations per decision instead of the grid's.
+``--racing Z`` times the racing sweep instead of successive halving and ``--score tables`` the sweep
+scored exactly on the tabular model's tables (both beyond the paper; see :mod:`agent.alpha`),
+``--iterations N`` sweeps at N iterations per decision instead of the grid's.
 """
 
 from __future__ import annotations
@@ -25,20 +26,21 @@ TARGET_S = {"cartpole": 10.0, "frozenlake": 2.0, "cliffwalking": 2.0}
 
 
 def sweep_once(env: str, label: str, share: bool, racing: float | None = None, iterations: int | None = None,
-               max_episodes: int = DEFAULT_MAX_EPISODES) -> dict:
+               max_episodes: int = DEFAULT_MAX_EPISODES, score: str = "episodes", searches: int | None = None) -> dict:
     """One sweep of ``env``'s setting ``label`` with the reproduce grid's options; its timing and choice."""
     opts = replace(FULL[env].sweep, racing=racing, iterations=iterations or FULL[env].sweep.iterations,
-                   max_episodes=max_episodes)
+                   max_episodes=max_episodes, score=score, searches=searches)
     spec = sweep_spec(EvalSpec(env=env, sets=SETTINGS[env][label], method="pamcts", seed=0))
     search = build_planner(spec).search  # compiled and warmed up before the clock starts
     q = stale_q(env)
     t0 = time.perf_counter()
     res = select_alpha(search, q, grid=opts.grid, iterations=opts.iterations, episodes=opts.episodes,
-                       horizon=opts.horizon, seed=0, share=share, racing=opts.racing, max_episodes=opts.max_episodes)
+                       horizon=opts.horizon, seed=0, share=share, racing=opts.racing, max_episodes=opts.max_episodes,
+                       score=opts.score, searches=opts.searches)
     wall = time.perf_counter() - t0
     return {"env": env, "setting": label, "shared": share, "alpha": res.alpha, "wall_s": wall,
             "iterations": opts.iterations, "episodes_per_round": opts.episodes, "horizon": opts.horizon,
-            "racing": opts.racing, "episodes_max": max(res.episodes.values()),
+            "racing": opts.racing, "score": res.score, "cells": res.cells, "episodes_max": max(res.episodes.values()),
             "searches": res.searches if share else None, "reused": res.shared if share else None,
             "scores": {str(a): s for a, s in res.scores.items()}}
 
@@ -51,16 +53,19 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, help="iterations per decision (default: the grid's)")
     ap.add_argument("--max-episodes", type=int, default=DEFAULT_MAX_EPISODES,
                     help="with --racing: episodes per α at most")
+    ap.add_argument("--score", choices=("episodes", "tables"), default="episodes",
+                    help="tables: time the sweep scored on the tabular model's tables (frozenlake, cliffwalking)")
+    ap.add_argument("--searches", type=int, help="with --score tables: searches per cell (default: agent.alpha's)")
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     args = ap.parse_args()
     rows = []
     for env in args.env or list(TARGET_S):
         for label in SETTINGS[env]:
             row = sweep_once(env, label, share=True, racing=args.racing, iterations=args.iterations,
-                             max_episodes=args.max_episodes)
+                             max_episodes=args.max_episodes, score=args.score, searches=args.searches)
             if args.unshared:
                 base = sweep_once(env, label, share=False, racing=args.racing, iterations=args.iterations,
-                             max_episodes=args.max_episodes)
+                                  max_episodes=args.max_episodes, score=args.score, searches=args.searches)
                 row["unshared_wall_s"] = base["wall_s"]
                 row["same_choice"] = base["alpha"] == row["alpha"] and base["scores"] == row["scores"]
             row["target_s"] = TARGET_S[env]
