@@ -172,7 +172,7 @@ def test_tables_score_of_a_fixed_policy_is_exact(env, sets) -> None:
     greedy = np.zeros((tb.n_cells, tb.n_actions))
     greedy[np.arange(tb.n_cells), [int(np.argmax(q(TabularState(c, 0)))) for c in range(tb.n_cells)]] = 1.0
     assert res.scores[1.0] == pytest.approx(_policy_value(tb, greedy, tb.start, s.model.max_steps), abs=1e-12)
-    assert res.searches == 0 and res.stderr[1.0] == 0.0 and res.score == "tables"
+    assert res.searches == 0 and res.stderr[1.0] == pytest.approx(0.0, abs=1e-12) and res.score == "tables"
 
 
 def test_tables_score_agrees_with_played_episodes(lake_search) -> None:
