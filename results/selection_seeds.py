@@ -1,4 +1,4 @@
-"""Is the racing sweep's selection quality more than the luck of one sweep seed? (README, α-selection)
+"""Is a sweep's selection quality more than the luck of one sweep seed? (README, α-selection)
 
 For every tabular (setting, budget) pair of the figure grid below the table's budget (FrozenLake
 25 / 100 / 500, Cliff 25 / 100 iterations: 23 pairs), α is swept at the evaluated budget with sweep
@@ -8,7 +8,9 @@ of the grid (seed 0, as in ``results/table1.md``) and judged as the table judges
 standard error of the best fixed α (0, 0.25, 0.5, 0.75, 1) of the grid, whose returns are read from
 ``results/episodes.csv``.
 Run: ``.venv/bin/python results/selection_seeds.py > results/selection_seeds.log`` (one core);
-``--racing-only --max-episodes 1024 > results/selection_seeds_1024.log``: racing alone, up to 1024 episodes.
+``--racing-only --max-episodes 1024 > results/selection_seeds_1024.log``: racing alone, up to 1024 episodes;
+``--tables-only --seeds 0,1,2,3 > results/selection_seeds_tables.log``: α scored on the tables
+(``score="tables"``, the default searches per cell) with sweep seeds 0–3.
 """
 
 from __future__ import annotations
