@@ -47,6 +47,7 @@ DEFAULT_MAX_EPISODES = 256  # racing: episodes per α at most
 # start (FrozenLake's 6 cells get 171 each, the Cliff's 37 get 32)
 SEARCH_TOTAL = 1024
 MIN_SEARCHES = 32
+JACKKNIFE_GROUPS = 200  # at most this many jackknife replicates (delete-one up to 200 searches a cell)
 SCORES = ("episodes", "tables", "auto")
 
 
@@ -171,14 +172,16 @@ def _actions(q: np.ndarray, g: np.ndarray, alphas: np.ndarray) -> np.ndarray:
     """``[i, k]``: PA-MCTS's action at α = ``alphas[i]`` given the root returns ``g[k]`` of search k.
 
     Vectorised :func:`agent.pamcts.mix` + argmax, as :class:`~agent.pamcts.Planner` decides: actions
-    the search never tried score -inf unless α = 1, and a search with nothing falls back to argmax Q.
+    the search never tried score -inf unless α = 1, and a search with nothing falls back to argmax Q
+    (action 0 at α = 0, which plans without Q).
     """
     tried = ~np.isnan(g)  # (K, A)
     mixed = alphas[:, None, None] * q[None, None, :] + (1.0 - alphas[:, None, None]) * np.nan_to_num(g)[None]
     mixed = np.where(tried[None] | (alphas[:, None, None] == 1.0), mixed, -np.inf)
     acts = np.argmax(mixed, axis=2)
     empty = ~np.isfinite(mixed).any(axis=2)
-    return np.where(empty, int(np.argmax(q)), acts)
+    fallback = np.where(alphas > 0.0, int(np.argmax(q)), 0)[:, None]
+    return np.where(empty, fallback, acts)
 
 
 def reachable(tables: Any, cell: int) -> set[int]:
@@ -235,16 +238,20 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
                     frontier.append(int(tb.nxt[c, a, o]))
     if stop and not seen:
         raise ParamError("time_budget_s", "the sweep was stopped before any cell was searched")
-    # π[i, j, c, a]: replicate j = 0 uses all searches, j = 1..K leaves search j-1 out (jackknife)
+    # π[i, j, c, a]: replicate j = 0 uses all searches, j = 1..G leaves group j-1 of the searches out
+    # (jackknife; search k is in group k mod G, G = K up to JACKKNIFE_GROUPS: delete-one)
+    n_groups = min(searches, JACKKNIFE_GROUPS)
     onehot = np.eye(n_a)[acts]  # (α, cells, K, A)
+    grouped = np.stack([onehot[:, :, g::n_groups].sum(axis=2) for g in range(n_groups)], axis=1)
+    sizes = np.array([len(range(g, searches, n_groups)) for g in range(n_groups)], dtype=np.float64)
     full = onehot.sum(axis=2)
     pi = np.concatenate([full[:, None] / searches,
-                         (full[:, None] - onehot.transpose(0, 2, 1, 3)) / (searches - 1)], axis=1)
+                         (full[:, None] - grouped) / (searches - sizes)[None, :, None, None]], axis=1)
     # Backward induction over the steps left: the expected undiscounted return of each policy.
     # p_go[c, a, c']: probability that (c, a) moves to c' and the episode goes on; the expected reward
     # of the move made at step t is r0 + r1 * (t + 1).
     p_go = np.zeros((n_cells, n_a, n_cells))
-    ci, ai, oi = np.indices(tb.probs.shape)
+    ci, ai, _ = np.indices(tb.probs.shape)
     np.add.at(p_go, (ci, ai, tb.nxt), np.where(tb.done, 0.0, tb.probs))
     r0, r1 = (tb.probs * tb.rbase).sum(axis=-1), (tb.probs * tb.rstep).sum(axis=-1)
     flat_pi = pi.reshape(-1, n_cells, n_a)
@@ -258,7 +265,7 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
     vals = v[..., 0].reshape(pi.shape[:3])[:, :, cell0]
     est = vals[:, 0]
     jack = vals[:, 1:]
-    se = np.sqrt((searches - 1) / searches * ((jack - jack.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))
+    se = np.sqrt((n_groups - 1) / n_groups * ((jack - jack.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))
     scores = {a: float(est[i]) for i, a in enumerate(grid)}
     best = max(grid, key=lambda a: (round(scores[a], 12), a))  # ties (to rounding) to the larger α
     return SweepResult(alpha=best, scores=scores, stderr={a: float(se[i]) for i, a in enumerate(grid)},

@@ -201,6 +201,13 @@ def test_tables_sweep_is_seeded_and_shares_its_searches(lake_search) -> None:
     assert a.searches == 8 * a.cells and fine.searches == 8 * fine.cells
     assert 1 <= a.cells <= fine.cells <= len(lake_search.model.tables.probs)
     assert set(a.episodes.values()) == {8} and a.rounds == 1
+    # beyond JACKKNIFE_GROUPS searches a cell the jackknife leaves out groups of searches, not single ones
+    from agent.alpha import JACKKNIFE_GROUPS
+
+    many = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=5, score="tables",
+                        searches=JACKKNIFE_GROUPS + 50, seed=2)
+    few = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=5, score="tables", searches=8, seed=2)
+    assert all(0.0 < many.stderr[x] < few.stderr[x] for x in (0.0, 0.5))
 
 
 def test_tables_default_searches_spread_over_reachable_cells(lake_search) -> None:
