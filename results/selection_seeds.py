@@ -63,7 +63,7 @@ def main() -> None:
     fixed = fixed_returns(Path("results/episodes.csv"))
     evals: dict[tuple, tuple[float, float]] = {}
     rules = ([("racing", RACING_Z)] if args.racing_only else [("tables", None)] if args.tables_only
-             else [("halving", None), ("racing", RACING_Z), ("tables", None)])
+             else [("halving", None), ("racing", RACING_Z)])
     tally = {rule: [0, 0] for rule, _ in rules}
     for env, it in PAIRS:
         opts = FULL[env].sweep
