@@ -213,9 +213,10 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
     budget = Budget(iterations=iterations)
     # acts[i, c, k]: the action of α_i after search k at cell c; cells never searched (unreachable, or
     # cut by the time budget) take the greedy-Q action, as α = 1 does
+    qs = [np.asarray(q_fn(TabularState(c, step0)), dtype=np.float64) for c in range(n_cells)]
     acts = np.empty((len(grid), n_cells, searches), np.int64)
     for c in range(n_cells):
-        acts[:, c, :] = int(np.argmax(np.asarray(q_fn(TabularState(c, step0)), dtype=np.float64)))
+        acts[:, c, :] = int(np.argmax(qs[c]))
     need_search = bool((alphas < 1.0).any())
     seen, frontier, n_search, stop = set(), [cell0], 0, False
     while frontier and need_search:
@@ -228,10 +229,9 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
             break
         seen.add(c)
         state = TabularState(c, step0)
-        q = np.asarray(q_fn(state), dtype=np.float64)
         g = np.array([search.search(state, step0, budget, _seed(seed, c, k, 3)).values for k in range(searches)])
         n_search += searches
-        acts[:, c, :] = _actions(q, g, alphas)
+        acts[:, c, :] = _actions(qs[c], g, alphas)
         for a in np.unique(acts[:, c, :]):  # cells any α can reach next
             for o in range(n_o):
                 if tb.probs[c, a, o] > 0.0 and not tb.done[c, a, o]:
