@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from agent.models import ParamError
-from agent.pamcts import Planner, QFn
+from agent.pamcts import Planner, QFn, choose, mix
 from agent.search.types import Budget
 
 DEFAULT_GRID = tuple(round(0.05 * i, 2) for i in range(21))
@@ -168,22 +168,6 @@ def check_score(score: str, tabular: bool | None, racing: float | None = None, s
     return score
 
 
-def _actions(q: np.ndarray, g: np.ndarray, alphas: np.ndarray) -> np.ndarray:
-    """``[i, k]``: PA-MCTS's action at α = ``alphas[i]`` given the root returns ``g[k]`` of search k.
-
-    Vectorised :func:`agent.pamcts.mix` + argmax, as :class:`~agent.pamcts.Planner` decides: actions
-    the search never tried score -inf unless α = 1, and a search with nothing falls back to argmax Q
-    (action 0 at α = 0, which plans without Q).
-    """
-    tried = ~np.isnan(g)  # (K, A)
-    mixed = alphas[:, None, None] * q[None, None, :] + (1.0 - alphas[:, None, None]) * np.nan_to_num(g)[None]
-    mixed = np.where(tried[None] | (alphas[:, None, None] == 1.0), mixed, -np.inf)
-    acts = np.argmax(mixed, axis=2)
-    empty = ~np.isfinite(mixed).any(axis=2)
-    fallback = np.where(alphas > 0.0, int(np.argmax(q)), 0)[:, None]
-    return np.where(empty, fallback, acts)
-
-
 def reachable(tables: Any, cell: int) -> set[int]:
     """The cells some sequence of actions reaches from ``cell`` (episode-ending moves excluded)."""
     seen, todo = {cell}, [cell]
@@ -207,7 +191,6 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
     tb = model.tables
     n_cells, n_a, n_o = tb.probs.shape
     cell0, step0 = (tb.start, 0) if start is None else (int(start[0].cell), int(start[1]))
-    alphas = np.asarray(grid)
     if searches is None:
         searches = max(MIN_SEARCHES, math.ceil(SEARCH_TOTAL / len(reachable(tb, cell0))))
     budget = Budget(iterations=iterations)
@@ -217,7 +200,7 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
     acts = np.empty((len(grid), n_cells, searches), np.int64)
     for c in range(n_cells):
         acts[:, c, :] = int(np.argmax(qs[c]))
-    need_search = bool((alphas < 1.0).any())
+    need_search = any(a < 1.0 for a in grid)
     seen, frontier, n_search, stop = set(), [cell0], 0, False
     while frontier and need_search:
         c = frontier.pop(0)
@@ -231,7 +214,9 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
         state = TabularState(c, step0)
         g = np.array([search.search(state, step0, budget, _seed(seed, c, k, 3)).values for k in range(searches)])
         n_search += searches
-        acts[:, c, :] = _actions(qs[c], g, alphas)
+        for i, a in enumerate(grid):  # the planner's own mix and choice, on all K searches at once
+            qa = qs[c] if a > 0 else None
+            acts[i, c, :] = choose(mix(qa, g, a), qa)
         for a in np.unique(acts[:, c, :]):  # cells any α can reach next
             for o in range(n_o):
                 if tb.probs[c, a, o] > 0.0 and not tb.done[c, a, o]:

@@ -28,6 +28,18 @@ def mix(q: np.ndarray | None, g: np.ndarray, alpha: float) -> np.ndarray:
     return np.where(np.isnan(g), -np.inf, alpha * np.asarray(q) + (1.0 - alpha) * g)
 
 
+def choose(scores: np.ndarray, q: np.ndarray | None) -> np.ndarray | int:
+    """The action of each row of ``scores`` (argmax over the last axis, first on ties); a row with no
+    finite score — the search had nothing — falls back to argmax Q, or action 0 without a Q source."""
+    if scores.ndim == 1:  # one decision (the planner's path): no array of rows to build
+        if not np.isfinite(scores).any():
+            return int(np.argmax(q)) if q is not None else 0
+        return int(np.argmax(scores))
+    acts = np.argmax(scores, axis=-1)
+    empty = ~np.isfinite(scores).any(axis=-1)
+    return np.where(empty, int(np.argmax(q)) if q is not None else 0, acts)
+
+
 @dataclass
 class Decision:
     """One decision: the action and everything that explains it."""
@@ -82,10 +94,7 @@ class Planner:
             res = self.search.search(state, t, budget, seed, deadline=deadline)
         scores = self.mix_fn(q, res.values, self.alpha)
         fallback = not np.isfinite(scores).any()
-        if fallback:
-            action = int(np.argmax(q)) if q is not None else 0
-        else:
-            action = int(np.argmax(scores))
+        action = choose(scores, q)
         elapsed = (now() - start) * 1e3
         met = budget.ms is None or elapsed <= budget.ms
         return Decision(action, self.alpha, q, res.values, res.visits, res.iterations, elapsed, met, fallback,
