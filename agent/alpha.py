@@ -168,15 +168,20 @@ def check_score(score: str, tabular: bool | None, racing: float | None = None, s
     return score
 
 
+def _successors(tables: Any, cell: int, actions: Any) -> list[int]:
+    """The cells that ``actions`` taken in ``cell`` can lead to without ending the episode."""
+    a = np.asarray(actions)
+    return [int(n) for n in tables.nxt[cell, a][(tables.probs[cell, a] > 0.0) & ~tables.done[cell, a]]]
+
+
 def reachable(tables: Any, cell: int) -> set[int]:
     """The cells some sequence of actions reaches from ``cell`` (episode-ending moves excluded)."""
     seen, todo = {cell}, [cell]
     while todo:
-        c = todo.pop()
-        for n in tables.nxt[c][(tables.probs[c] > 0.0) & ~tables.done[c]]:
-            if int(n) not in seen:
-                seen.add(int(n))
-                todo.append(int(n))
+        for n in _successors(tables, todo.pop(), range(tables.n_actions)):
+            if n not in seen:
+                seen.add(n)
+                todo.append(n)
     return seen
 
 
@@ -189,7 +194,7 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
     t0 = time.perf_counter()
     model = search.model
     tb = model.tables
-    n_cells, n_a, n_o = tb.probs.shape
+    n_cells, n_a, _ = tb.probs.shape
     cell0, step0 = (tb.start, 0) if start is None else (int(start[0].cell), int(start[1]))
     if searches is None:
         searches = max(MIN_SEARCHES, math.ceil(SEARCH_TOTAL / len(reachable(tb, cell0))))
@@ -217,10 +222,7 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
         for i, a in enumerate(grid):  # the planner's own mix and choice, on all K searches at once
             qa = qs[c] if a > 0 else None
             acts[i, c, :] = choose(mix(qa, g, a), qa)
-        for a in np.unique(acts[:, c, :]):  # cells any α can reach next
-            for o in range(n_o):
-                if tb.probs[c, a, o] > 0.0 and not tb.done[c, a, o]:
-                    frontier.append(int(tb.nxt[c, a, o]))
+        frontier += _successors(tb, c, np.unique(acts[:, c, :]))  # the cells any α can reach next
     if stop and not seen:
         raise ParamError("time_budget_s", "the sweep was stopped before any cell was searched")
     # π[i, j, c, a]: replicate j = 0 uses all searches, j = 1..G leaves group j-1 of the searches out
