@@ -25,6 +25,16 @@ the model's transition tables, so an α is scored by its expected episode return
 — the noise that keeps episode sweeps from telling success rates a few points apart. Its standard
 error (jackknife over the ``searches`` replicates) is the search noise left. One approximation: a
 cell's action distribution is searched at the sweep's start step and used at every step.
+
+By default (``searches=None``) the searches come in adaptive rounds: ``ROUND_SEARCHES`` at every
+reachable cell first; then, while some α could still be more than ``tolerance`` better than the
+leader (its jackknife-paired difference to the leader plus ``TABLES_Z`` standard errors), another
+half of the searches so far, spent where those open comparisons are noisiest. A cell's share follows
+the linearised effect of one search there (how its action moves the value: the cell's occupancy times
+the action's Q, both under the policy's own evaluation), so a cell that the contending policies rarely
+visit, or where every search agrees, gets few. The searches never exceed the fixed default's total
+(``SEARCH_TOTAL`` spread over the reachable cells, at least ``MIN_SEARCHES`` each). Where the choice is
+plain after one round, that is all it costs.
 """
 
 from __future__ import annotations
@@ -48,6 +58,12 @@ DEFAULT_MAX_EPISODES = 256  # racing: episodes per α at most
 SEARCH_TOTAL = 1024
 MIN_SEARCHES = 32
 JACKKNIFE_GROUPS = 200  # at most this many jackknife replicates (delete-one up to 200 searches a cell)
+# score="tables" with searches=None (adaptive): the first round's searches a cell, which are also the
+# jackknife's groups; an α is settled once its paired difference to the leader plus TABLES_Z standard
+# errors is at most ``tolerance`` (DEFAULT_TOLERANCE, in return units): it cannot be much better
+ROUND_SEARCHES = 16
+TABLES_Z = 2.0
+DEFAULT_TOLERANCE = 0.01
 SCORES = ("episodes", "tables", "auto")
 
 
@@ -152,7 +168,8 @@ def check_racing(racing: float | None, episodes: int, max_episodes: int) -> None
         raise ParamError("max_episodes", f"{max_episodes!r} is outside the accepted range [episodes = {episodes}, inf)")
 
 
-def check_score(score: str, tabular: bool | None, racing: float | None = None, searches: int | None = None) -> str:
+def check_score(score: str, tabular: bool | None, racing: float | None = None, searches: int | None = None,
+                tolerance: float = DEFAULT_TOLERANCE) -> str:
     """The scoring rule ``score`` resolves to ("auto" → "tables" on a ``tabular`` model, else "episodes";
     ``tabular=None``: model not known yet, "auto" kept); a ``ParamError`` naming the option it cannot take."""
     if score not in SCORES:
@@ -165,6 +182,8 @@ def check_score(score: str, tabular: bool | None, racing: float | None = None, s
         raise ParamError("racing", "prunes simulated episodes: it cannot be combined with score='tables'")
     if searches is not None and searches < 2:
         raise ParamError("searches", f"{searches!r} is outside the accepted range [2, inf)")
+    if not (math.isfinite(tolerance) and tolerance >= 0.0):
+        raise ParamError("tolerance", f"{tolerance!r} is outside the accepted range [0, inf)")
     return score
 
 
@@ -185,10 +204,42 @@ def reachable(tables: Any, cell: int) -> set[int]:
     return seen
 
 
+def _plateau_pick(grid: list[float], est: np.ndarray) -> int:
+    """The index of the α a tables sweep chooses among those tied (to rounding) at the best score.
+
+    α = 1 if it is among them: its value is exact (greedy Q, no search). Otherwise the middle of the
+    longest run of tied neighbours in the grid (ties to the larger α): α that took the same action after
+    every sampled search tie exactly, and at the edges of such a plateau the first unseen difference to
+    the worse α beside it is the likeliest. (A sweep with few searches at FrozenLake p = 1/3 and 500
+    iterations tied α = 0.05–0.6; 171 searches a cell put α = 0.6 at 0.784 against 0.855 for 0.1–0.4.)
+    """
+    top = max(round(float(e), 12) for e in est)
+    tied = [round(float(e), 12) == top for e in est]
+    if tied[-1] and grid[-1] == 1.0:
+        return len(grid) - 1
+    runs, i = [], 0
+    while i < len(grid):
+        if tied[i]:
+            j = i
+            while j + 1 < len(grid) and tied[j + 1]:
+                j += 1
+            runs.append((i, j))
+            i = j + 1
+        else:
+            i += 1
+    lo, hi = max(runs, key=lambda r: (r[1] - r[0], r[1]))
+    return (lo + hi + 1) // 2
+
+
 def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, searches: int | None, horizon: int,
                   time_budget_s: float | None, seed: int, start: tuple[Any, int] | None,
-                  cancelled: Callable[[], bool] | None) -> SweepResult:
-    """``select_alpha(score="tables")``: every α scored by exact evaluation of its sampled per-cell policy."""
+                  cancelled: Callable[[], bool] | None, tolerance: float) -> SweepResult:
+    """``select_alpha(score="tables")``: every α scored by exact evaluation of its sampled per-cell policy.
+
+    ``searches=K``: K searches at every reached cell, one round. ``searches=None``: adaptive rounds
+    (see the module docstring) until every α is settled against the leader or the searches reach the
+    fixed default's total.
+    """
     from agent.models.tabular import TabularState
 
     t0 = time.perf_counter()
@@ -196,70 +247,167 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
     tb = model.tables
     n_cells, n_a, _ = tb.probs.shape
     cell0, step0 = (tb.start, 0) if start is None else (int(start[0].cell), int(start[1]))
-    if searches is None:
-        searches = max(MIN_SEARCHES, math.ceil(SEARCH_TOTAL / len(reachable(tb, cell0))))
+    n_reach = len(reachable(tb, cell0))
+    adaptive = searches is None
+    cap = n_reach * max(MIN_SEARCHES, math.ceil(SEARCH_TOTAL / n_reach))  # the fixed default's total
+    k0 = ROUND_SEARCHES if adaptive else searches
+    n_groups = ROUND_SEARCHES if adaptive else min(searches, JACKKNIFE_GROUPS)
     budget = Budget(iterations=iterations)
-    # acts[i, c, k]: the action of α_i after search k at cell c; cells never searched (unreachable, or
-    # cut by the time budget) take the greedy-Q action, as α = 1 does
     qs = [np.asarray(q_fn(TabularState(c, step0)), dtype=np.float64) for c in range(n_cells)]
-    acts = np.empty((len(grid), n_cells, searches), np.int64)
-    for c in range(n_cells):
-        acts[:, c, :] = int(np.argmax(qs[c]))
-    need_search = any(a < 1.0 for a in grid)
-    seen, frontier, n_search, stop = set(), [cell0], 0, False
-    while frontier and need_search:
-        c = frontier.pop(0)
-        if c in seen:
-            continue
+    greedy = [int(np.argmax(q)) for q in qs]
+    # acts[c][i, k]: the action of α_i after search k at cell c (search k has the same seed in every
+    # round and for every α); cells never searched (unreachable, or cut by the time budget) take the
+    # greedy-Q action, as α = 1 does
+    acts: dict[int, np.ndarray] = {}
+    state = {"stopped": False, "searches": 0}
+
+    def stop_now() -> bool:
         if (cancelled is not None and cancelled()) or (
                 time_budget_s is not None and time.perf_counter() - t0 > time_budget_s):
-            stop = True
-            break
-        seen.add(c)
-        state = TabularState(c, step0)
-        g = np.array([search.search(state, step0, budget, _seed(seed, c, k, 3)).values for k in range(searches)])
-        n_search += searches
-        for i, a in enumerate(grid):  # the planner's own mix and choice, on all K searches at once
+            state["stopped"] = True
+        return state["stopped"]
+
+    def run(c: int, n: int) -> None:
+        """``n`` more searches at cell ``c``: the action every α takes after each of them."""
+        have = acts[c].shape[1] if c in acts else 0
+        g = np.array([search.search(TabularState(c, step0), step0, budget, _seed(seed, c, k, 3)).values
+                      for k in range(have, have + n)])
+        new = np.empty((len(grid), n), np.int64)
+        for i, a in enumerate(grid):  # the planner's own mix and choice, on all n searches at once
             qa = qs[c] if a > 0 else None
-            acts[i, c, :] = choose(mix(qa, g, a), qa)
-        frontier += _successors(tb, c, np.unique(acts[:, c, :]))  # the cells any α can reach next
-    if stop and not seen:
-        raise ParamError("time_budget_s", "the sweep was stopped before any cell was searched")
-    # π[i, j, c, a]: replicate j = 0 uses all searches, j = 1..G leaves group j-1 of the searches out
-    # (jackknife; search k is in group k mod G, G = K up to JACKKNIFE_GROUPS: delete-one)
-    n_groups = min(searches, JACKKNIFE_GROUPS)
-    onehot = np.eye(n_a)[acts]  # (α, cells, K, A)
-    grouped = np.stack([onehot[:, :, g::n_groups].sum(axis=2) for g in range(n_groups)], axis=1)
-    sizes = np.array([len(range(g, searches, n_groups)) for g in range(n_groups)], dtype=np.float64)
-    full = onehot.sum(axis=2)
-    pi = np.concatenate([full[:, None] / searches,
-                         (full[:, None] - grouped) / (searches - sizes)[None, :, None, None]], axis=1)
-    # Backward induction over the steps left: the expected undiscounted return of each policy.
+            new[i] = choose(mix(qa, g, a), qa)
+        acts[c] = new if c not in acts else np.concatenate([acts[c], new], axis=1)
+        state["searches"] += n
+
     # p_go[c, a, c']: probability that (c, a) moves to c' and the episode goes on; the expected reward
     # of the move made at step t is r0 + r1 * (t + 1).
     p_go = np.zeros((n_cells, n_a, n_cells))
     ci, ai, _ = np.indices(tb.probs.shape)
     np.add.at(p_go, (ci, ai, tb.nxt), np.where(tb.done, 0.0, tb.probs))
     r0, r1 = (tb.probs * tb.rbase).sum(axis=-1), (tb.probs * tb.rstep).sum(axis=-1)
-    flat_pi = pi.reshape(-1, n_cells, n_a)
-    # per policy: the cell-to-cell matrix and the expected reward, the actions averaged out once
-    m = np.einsum("rca,cad->rcd", flat_pi, p_go)
-    b0, b1 = np.einsum("rca,ca->rc", flat_pi, r0), np.einsum("rca,ca->rc", flat_pi, r1)
     end = min(model.max_steps, step0 + horizon)
-    v = np.zeros((flat_pi.shape[0], n_cells, 1))
-    for t in range(end - 1, step0 - 1, -1):
-        v = (b0 + b1 * (t + 1))[..., None] + m @ v
-    vals = v[..., 0].reshape(pi.shape[:3])[:, :, cell0]
-    est = vals[:, 0]
-    jack = vals[:, 1:]
+
+    def induction(flat_pi: np.ndarray, keep: bool = False) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Backward induction over the steps left: each policy's expected undiscounted return from
+        every cell at ``step0`` (and, with ``keep``, the values at every step, ``step0`` first)."""
+        # per policy: the cell-to-cell matrix and the expected reward, the actions averaged out once
+        m = np.einsum("rca,cad->rcd", flat_pi, p_go)
+        b0, b1 = np.einsum("rca,ca->rc", flat_pi, r0), np.einsum("rca,ca->rc", flat_pi, r1)
+        v = np.zeros((flat_pi.shape[0], n_cells, 1))
+        kept = [v[..., 0]]
+        for t in range(end - 1, step0 - 1, -1):
+            v = (b0 + b1 * (t + 1))[..., None] + m @ v
+            if keep:
+                kept.append(v[..., 0])
+        return v[..., 0], kept[::-1]
+
+    def policies() -> np.ndarray:
+        """π[i, j, c, a]: replicate j = 0 uses all searches, j = 1..G leaves group j-1 out (jackknife;
+        search k of a cell is in group k mod G)."""
+        counts = np.zeros((len(grid), n_cells, n_a))
+        gcounts = np.zeros((len(grid), n_groups, n_cells, n_a))
+        k_c, sizes = np.ones(n_cells), np.zeros((n_groups, n_cells))
+        for c in range(n_cells):
+            if c not in acts:
+                counts[:, c, greedy[c]] = 1.0
+                continue
+            onehot = np.eye(n_a)[acts[c]]  # (α, K_c, A)
+            counts[:, c] = onehot.sum(axis=1)
+            k_c[c] = onehot.shape[1]
+            for g in range(n_groups):
+                gcounts[:, g, c] = onehot[:, g::n_groups].sum(axis=1)
+                sizes[g, c] = len(range(g, onehot.shape[1], n_groups))
+        full = counts / k_c[None, :, None]
+        jack = (counts[:, None] - gcounts) / (k_c[None, None, :, None] - sizes[None, :, :, None])
+        return np.concatenate([full[:, None], jack], axis=1)
+
+    def influence(full: np.ndarray) -> np.ndarray:
+        """H[i, c, a] = Σ_t occupancy_t(c) · Q_t(c, a) under α_i's policy: how its value moves with the
+        probability of action a at cell c (the weights that spread an adaptive round's searches)."""
+        _, vs = induction(full, keep=True)
+        occ = np.zeros((len(grid), n_cells))
+        occ[:, cell0] = 1.0
+        m = np.einsum("rca,cad->rcd", full, p_go)
+        h = np.zeros_like(full)
+        for j, t in enumerate(range(step0, end)):
+            q_t = (r0 + r1 * (t + 1))[None] + np.einsum("cad,rd->rca", p_go, vs[j + 1])
+            h += occ[..., None] * q_t
+            occ = np.einsum("rc,rcd->rd", occ, m)
+        return h
+
+    def explore() -> None:
+        """Search (``k0`` times) every cell that some α reaches from the start and has not been searched."""
+        seen, todo = {cell0}, [cell0]
+        while todo:
+            c = todo.pop(0)
+            if c not in acts:
+                if stop_now():
+                    return
+                run(c, k0)
+            for n in _successors(tb, c, np.unique(acts[c])):  # the cells any α can reach next
+                if n not in seen:
+                    seen.add(n)
+                    todo.append(n)
+
+    need_search = any(a < 1.0 for a in grid)
+    rounds, history = 0, []
+    while True:
+        rounds += 1
+        if need_search:
+            explore()
+        if state["stopped"] and not acts:
+            raise ParamError("time_budget_s", "the sweep was stopped before any cell was searched")
+        pi = policies()
+        vals = induction(pi.reshape(-1, n_cells, n_a))[0].reshape(pi.shape[:3])[:, :, cell0]
+        est, jack = vals[:, 0], vals[:, 1:]
+        best = _plateau_pick(grid, est)
+        # paired with the leader: an α is settled once it cannot be more than ``tolerance`` better than
+        # the leader (its paired difference's upper bound, TABLES_Z jackknife s.e. up, ≤ tolerance)
+        d, dj = est - est[best], jack - jack[best]
+        se_d = np.sqrt((n_groups - 1) / n_groups * ((dj - dj.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))
+        unsettled = d + TABLES_Z * se_d > tolerance
+        unsettled[best] = False
+        history.append([a for i, a in enumerate(grid) if unsettled[i] or i == best])
+        room = cap - state["searches"]
+        if not adaptive or not need_search or not unsettled.any() or state["stopped"] or room < n_groups:
+            break
+        # Spread the next round (half the searches so far, in whole groups) where the open
+        # comparisons are noisiest: Var(α − leader) ≈ Σ_c S_c² / K_c with S_c the spread of one search's
+        # linearised effect (a cell whose searches all agreed counts as if one more had taken the
+        # action that matters most); each group goes to the cell it lowers that sum most at.
+        h = influence(pi[:, 0])
+        spread = np.zeros(n_cells)
+        k_c = np.zeros(n_cells)
+        for c, ac in acts.items():
+            k_c[c] = ac.shape[1]
+            for i in np.flatnonzero(unsettled):
+                psi = h[i, c, ac[i]] - h[best, c, ac[best]]
+                floor = (np.ptp(h[i, c]) + np.ptp(h[best, c])) / math.sqrt(ac.shape[1] + 1)
+                spread[c] = max(spread[c], float(psi.std()), floor)
+        units = min(room, max(n_groups, state["searches"] // 2)) // n_groups
+        add = np.zeros(n_cells, np.int64)
+        for _ in range(units):
+            kk = k_c + add
+            gain = np.where(kk > 0, spread ** 2 * n_groups / np.maximum(kk * (kk + n_groups), 1.0), -1.0)
+            c = int(np.argmax(gain))
+            if gain[c] <= 0.0:
+                break
+            add[c] += n_groups
+        if not add.any():
+            break
+        for c in np.flatnonzero(add):
+            for _ in range(int(add[c]) // n_groups):  # the time budget is checked between groups
+                if stop_now():
+                    break
+                run(int(c), n_groups)
     se = np.sqrt((n_groups - 1) / n_groups * ((jack - jack.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))
     scores = {a: float(est[i]) for i, a in enumerate(grid)}
-    best = max(grid, key=lambda a: (round(scores[a], 12), a))  # ties (to rounding) to the larger α
-    return SweepResult(alpha=best, scores=scores, stderr={a: float(se[i]) for i, a in enumerate(grid)},
-                       episodes={a: searches for a in grid}, iterations=iterations,
-                       wall_s=time.perf_counter() - t0, rounds=1,
-                       cancelled=bool(cancelled is not None and cancelled()), history=[list(grid)],
-                       searches=n_search, score="tables", cells=len(seen))
+    most = max((ac.shape[1] for ac in acts.values()), default=0)
+    return SweepResult(alpha=grid[best], scores=scores, stderr={a: float(se[i]) for i, a in enumerate(grid)},
+                       episodes={a: most for a in grid}, iterations=iterations,
+                       wall_s=time.perf_counter() - t0, rounds=rounds,
+                       cancelled=bool(cancelled is not None and cancelled()), history=history,
+                       searches=state["searches"], score="tables", cells=len(acts))
 
 
 def _race(alive: list[float], returns: dict[float, list[float]], z: float) -> list[float]:
@@ -281,7 +429,8 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
                  halving: bool = True, start: tuple[Any, int] | None = None,
                  cancelled: Callable[[], bool] | None = None, share: bool = True,
                  racing: float | None = None, max_episodes: int = DEFAULT_MAX_EPISODES,
-                 score: str = "episodes", searches: int | None = None) -> SweepResult:
+                 score: str = "episodes", searches: int | None = None,
+                 tolerance: float = DEFAULT_TOLERANCE) -> SweepResult:
     """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
 
     ``episodes`` are played per survivor per round (survivors keep all their episodes),
@@ -291,9 +440,9 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     ``share=False`` runs a search for every decision of every α (the same numbers, slower: a baseline).
     ``racing=z`` prunes by paired z-tests instead of halving (see the module docstring), playing at
     most ``max_episodes`` episodes per α. ``score="tables"`` scores every α exactly on the model's
-    tables from ``searches`` searches per reachable cell (None: see ``SEARCH_TOTAL``) instead of
-    playing episodes (tabular models; ``"auto"``: tables where the model has them, episodes
-    elsewhere); see the module docstring.
+    tables instead of playing episodes (tabular models; ``"auto"``: tables where the model has them,
+    episodes elsewhere), from ``searches`` searches per reachable cell, or (None) from adaptive rounds
+    that stop once no α can be more than ``tolerance`` better than the leader; see the module docstring.
     """
     grid = sorted({float(a) for a in grid})
     if not grid or any(not 0.0 <= a <= 1.0 for a in grid):
@@ -303,10 +452,10 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     if episodes < 1 or horizon < 1:
         raise ParamError("episodes" if episodes < 1 else "horizon", "must be ≥ 1")
     check_racing(racing, episodes, max_episodes)
-    score = check_score(score, hasattr(search.model, "tables"), racing, searches)
+    score = check_score(score, hasattr(search.model, "tables"), racing, searches, tolerance)
     if score == "tables":
         return _tables_sweep(search, q_fn, grid, iterations, searches, horizon, time_budget_s, seed, start,
-                             cancelled)
+                             cancelled, tolerance)
     if racing is not None and not halving:
         raise ParamError("racing", "prunes instead of halving: it cannot be combined with halving=False (--no-halving)")
     t0 = time.perf_counter()

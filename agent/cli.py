@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from agent.alpha import DEFAULT_MAX_EPISODES, MIN_SEARCHES, SCORES, SEARCH_TOTAL
+from agent.alpha import DEFAULT_MAX_EPISODES, DEFAULT_TOLERANCE, MIN_SEARCHES, ROUND_SEARCHES, SCORES, SEARCH_TOTAL
 from agent.models import ENVS, ParamError
 from agent.models.base import Overrides
 
@@ -70,8 +70,13 @@ def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> No
                         "exact evaluation of PA-MCTS's sampled per-cell action distribution on the model's "
                         "tables, beyond the paper) or auto (tables where the model has them)")
     p.add_argument("--searches", type=int,
-                   help=f"with --score tables: searches per reachable cell (default {SEARCH_TOTAL} spread "
-                        f"over the cells reachable from the start, at least {MIN_SEARCHES} each)")
+                   help=f"with --score tables: searches per reachable cell, in one round (default: adaptive "
+                        f"rounds, {ROUND_SEARCHES} a cell first, then more where the choice is still open, at "
+                        f"most the one-round default: {SEARCH_TOTAL} spread over the reachable cells, at least "
+                        f"{MIN_SEARCHES} each)")
+    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
+                   help="with --score tables and adaptive searches: stop once no α can be more than this "
+                        f"(in return units) better than the leader (default {DEFAULT_TOLERANCE})")
 
 
 def _grid(text: str) -> list[float]:
@@ -103,7 +108,7 @@ def _sweep(env: str, sets: dict[str, str], args: argparse.Namespace) -> dict:
                        iterations=args.sweep_iterations, episodes=args.sweep_episodes, horizon=args.horizon,
                        time_budget_s=args.time_budget, seed=args.seed, halving=not args.no_halving,
                        racing=args.racing, max_episodes=args.max_episodes, score=args.score,
-                       searches=args.searches)
+                       searches=args.searches, tolerance=args.tolerance)
     return {"env": env, "params": make_params(env, sets).to_dict(), **res.to_dict()}
 
 
@@ -260,11 +265,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(json.dumps(res))
             else:
                 tables = res["score"] == "tables"
-                how = (f"scored on the tables: {res['cells']} cells, {res['searches']} searches" if tables
+                how = (f"scored on the tables: {res['cells']} cells, {res['searches']} searches in "
+                       f"{res['rounds']} round{'s' if res['rounds'] > 1 else ''}" if tables
                        else f"{res['rounds']} rounds")
                 print(f"chosen α = {res['alpha']}   ({res['wall_s']:.2f} s, {how}, "
                       f"{res['iterations']} iterations per decision)")
-                kind, unit = ("expected", "searches a cell") if tables else ("mean", "episodes")
+                kind, unit = ("expected", "searches a cell at most") if tables else ("mean", "episodes")
                 for a, sc in res["scores"].items():
                     print(f"  α = {float(a):<5} {kind} return {sc:8.4f} ± {res['stderr'][a]:.4f}  "
                           f"({res['episodes'][a]} {unit})")

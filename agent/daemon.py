@@ -50,7 +50,7 @@ class SweepOptions:
     racing: float | None = None  # z of the racing sweep (None: successive halving); see agent.alpha
     max_episodes: int = DEFAULT_MAX_EPISODES
     score: str = "episodes"  # "tables": α scored exactly on the tabular model's tables; "auto"; see agent.alpha
-    searches: int | None = None  # with score "tables": searches per reachable cell (None: agent.alpha's default)
+    searches: int | None = None  # with score "tables": searches per reachable cell (None: adaptive rounds)
 
     def __post_init__(self) -> None:
         # checked here, at start-up: the sweep itself runs in a child process, where an error is only logged

@@ -9,8 +9,9 @@ standard error of the best fixed α (0, 0.25, 0.5, 0.75, 1) of the grid, whose r
 ``results/episodes.csv``.
 Run: ``.venv/bin/python results/selection_seeds.py > results/selection_seeds.log`` (one core);
 ``--racing-only --max-episodes 1024 > results/selection_seeds_1024.log``: racing alone, up to 1024 episodes;
-``--tables-only --seeds 0,1,2,3 > results/selection_seeds_tables.log``: α scored on the tables
-(``score="tables"``, the default searches per cell) with sweep seeds 0–3.
+``--tables-only --seeds 0,1,2,3 --table-budgets > results/selection_seeds_tables.log``: α scored on
+the tables (``score="tables"``, the default adaptive searches) with sweep seeds 0–3, on the 23 pairs
+and on the 9 at the table's budgets (FrozenLake 3000, Cliff 1000 iterations).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from agent.experiments.evaluate import EvalSpec, build_planner, evaluate, stale_
 from agent.experiments.reproduce import FULL, RACING_Z, SETTINGS, sweep_spec
 
 PAIRS = [("frozenlake", it) for it in (25, 100, 500)] + [("cliffwalking", it) for it in (25, 100)]
+TABLE_PAIRS = [("frozenlake", 3000), ("cliffwalking", 1000)]  # the table's budgets (--table-budgets)
 SEEDS = (1, 2, 3)
 FIXED = {0.0, 0.25, 0.5, 0.75, 1.0}
 
@@ -41,7 +43,8 @@ def fixed_returns(path: Path) -> dict[tuple[str, str, int, float], list[float]]:
             if ("fig" in r["tags"].split("+") and r["alpha_auto"] == "False" and r["rollout"] == "uniform"
                     and r["backup"] == "mean" and r["env"] in ("frozenlake", "cliffwalking")):
                 a = float(r["alpha"]) if r["method"] == "pamcts" else (0.0 if r["method"] == "mcts" else 1.0)
-                its = [int(r["iterations"])] if r["iterations"] else [it for e, it in PAIRS if e == r["env"]]
+                its = ([int(r["iterations"])] if r["iterations"] else
+                       [it for e, it in PAIRS + TABLE_PAIRS if e == r["env"]])
                 for it in its:  # the DDQN (α = 1) has no budget: it is the α = 1 point of every budget
                     out[(r["env"], r["setting"], it, a)].append(float(r["return"]))
     return out
@@ -58,6 +61,8 @@ def main() -> None:
     ap.add_argument("--tables-only", action="store_true", help="only the sweep scored on the tables")
     ap.add_argument("--searches", type=int, help="tables: searches per cell (default: agent.alpha's)")
     ap.add_argument("--seeds", default=",".join(map(str, SEEDS)), help="sweep seeds (comma list)")
+    ap.add_argument("--table-budgets", action="store_true",
+                    help="also the table's budgets (FrozenLake 3000, Cliff 1000 iterations: 9 more pairs)")
     args = ap.parse_args()
     seeds = [int(x) for x in args.seeds.split(",")]
     fixed = fixed_returns(Path("results/episodes.csv"))
@@ -65,7 +70,8 @@ def main() -> None:
     rules = ([("racing", RACING_Z)] if args.racing_only else [("tables", None)] if args.tables_only
              else [("halving", None), ("racing", RACING_Z)])
     tally = {rule: [0, 0] for rule, _ in rules}
-    for env, it in PAIRS:
+    pairs = PAIRS + (TABLE_PAIRS if args.table_budgets else [])
+    for env, it in pairs:
         opts = FULL[env].sweep
         for label, sets in SETTINGS[env].items():
             assert all(len(fixed[(env, label, it, a)]) == 100 for a in FIXED), (env, label, it)

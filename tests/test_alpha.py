@@ -210,12 +210,72 @@ def test_tables_sweep_is_seeded_and_shares_its_searches(lake_search) -> None:
     assert all(0.0 < many.stderr[x] < few.stderr[x] for x in (0.0, 0.5))
 
 
-def test_tables_default_searches_spread_over_reachable_cells(lake_search) -> None:
-    from agent.alpha import MIN_SEARCHES, SEARCH_TOTAL, reachable
+def test_tables_adaptive_first_round_is_the_one_round_sweep(lake_search) -> None:
+    # searches=None: ROUND_SEARCHES at every reached cell first; where that settles every α, the result
+    # is the one-round sweep at that many searches (the same seeds, the same jackknife groups)
+    from agent.alpha import ROUND_SEARCHES
 
+    q = stale_q("frozenlake")
+    res = select_alpha(lake_search, q, grid=[0.0, 1.0], iterations=5, score="tables", tolerance=1.0)
+    one = select_alpha(lake_search, q, grid=[0.0, 1.0], iterations=5, score="tables", searches=ROUND_SEARCHES)
+    assert res.rounds == 1 and res.searches == ROUND_SEARCHES * res.cells
+    assert res.scores == one.scores and res.stderr == one.stderr and res.alpha == one.alpha
+
+
+def test_tables_adaptive_rounds_spend_searches_where_the_choice_is_open(lake_search) -> None:
+    # tolerance 0: every α not clearly worse than the leader stays open, so rounds go on up to the
+    # one-round default's total; the extra searches go to some cells, not evenly to all
+    from agent.alpha import MIN_SEARCHES, ROUND_SEARCHES, SEARCH_TOTAL, reachable
+
+    q = stale_q("frozenlake")
     n = len(reachable(lake_search.model.tables, lake_search.model.tables.start))
-    res = select_alpha(lake_search, stale_q("frozenlake"), grid=[0.0, 1.0], iterations=5, score="tables")
-    assert set(res.episodes.values()) == {max(MIN_SEARCHES, -(-SEARCH_TOTAL // n))}
+    cap = n * max(MIN_SEARCHES, -(-SEARCH_TOTAL // n))
+    first = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=10, score="tables", searches=ROUND_SEARCHES,
+                         seed=4)
+    res = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=10, score="tables", tolerance=0.0, seed=4)
+    assert res.rounds > 1 and len(res.history) == res.rounds
+    assert first.searches < res.searches <= cap
+    assert max(res.episodes.values()) > res.searches / res.cells  # uneven: more where it matters
+    assert res.stderr[0.0] < first.stderr[0.0]
+    again = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=10, score="tables", tolerance=0.0, seed=4)
+    assert again.scores == res.scores and again.searches == res.searches  # seeded
+    # a looser tolerance stops no later
+    loose = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=10, score="tables", tolerance=0.05, seed=4)
+    assert loose.searches <= res.searches
+
+
+def test_tables_adaptive_rounds_stop_on_cancel_between_groups(lake_search) -> None:
+    # cancel is polled before every cell's first searches and between groups of ROUND_SEARCHES
+    from agent.alpha import ROUND_SEARCHES
+
+    q = stale_q("frozenlake")
+    first = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=10, score="tables", searches=ROUND_SEARCHES,
+                         seed=4)
+    calls = 0
+
+    def cancel() -> bool:
+        nonlocal calls
+        calls += 1
+        return calls > first.cells + 1  # the first round, then one group of the second
+
+    res = select_alpha(lake_search, q, grid=[0.0, 0.5], iterations=10, score="tables", tolerance=0.0, seed=4,
+                       cancelled=cancel)
+    assert res.cancelled and res.searches == first.searches + ROUND_SEARCHES
+
+
+def test_tables_ties_go_to_alpha_one_or_the_middle_of_the_plateau() -> None:
+    from agent.alpha import _plateau_pick
+
+    grid = [round(0.05 * i, 2) for i in range(21)]
+    flat = np.full(21, 0.5)
+    assert grid[_plateau_pick(grid, flat)] == 1.0  # α = 1 tied: its value is exact
+    est = np.full(21, 0.2)
+    est[1:13] = 0.83  # α = 0.05 … 0.6 tied, as few searches left FrozenLake p = 1/3 at 500 iterations
+    assert grid[_plateau_pick(grid, est)] == 0.35
+    est[15:18] = 0.83 + 1e-14  # a shorter run, tied to rounding: the longer one wins
+    assert grid[_plateau_pick(grid, est)] == 0.35
+    est[19] = 0.9  # a single best α
+    assert grid[_plateau_pick(grid, est)] == 0.95
 
 
 def test_tables_selection_stationary_and_slippery() -> None:
@@ -253,6 +313,8 @@ def test_tables_errors_and_time_budget(lake_search) -> None:
         select_alpha(lake_search, q, score="tables", racing=2.0)
     with pytest.raises(ParamError, match="searches"):
         select_alpha(lake_search, q, score="tables", searches=1)
+    with pytest.raises(ParamError, match="tolerance"):
+        select_alpha(lake_search, q, score="tables", tolerance=-0.1)
     with pytest.raises(ParamError, match="time_budget_s"):
         select_alpha(lake_search, q, score="tables", time_budget_s=0.0)
     # auto: tables on a tabular model, episodes elsewhere

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.alpha import DEFAULT_MAX_EPISODES
+from agent.alpha import DEFAULT_MAX_EPISODES, DEFAULT_TOLERANCE
 from agent.experiments.evaluate import TABULAR, EvalSpec, build_planner, optimal_q, run_episode, stale_q
 from agent.models import ENVS, ParamError, make_params
 
@@ -100,7 +100,8 @@ class SweepOpts:
     racing: float | None = None  # beyond the paper: prune by paired z-tests instead of halving
     max_episodes: int = DEFAULT_MAX_EPISODES  # with racing: episodes per α at most
     score: str = "episodes"  # beyond the paper: "tables" scores α exactly on the tabular model's tables
-    searches: int | None = None  # with score "tables": searches per reachable cell (None: agent.alpha's default)
+    searches: int | None = None  # with score "tables": searches per reachable cell (None: adaptive rounds)
+    tolerance: float = DEFAULT_TOLERANCE  # with score "tables" and adaptive rounds: when to stop (agent.alpha)
 
 
 #: UCB1 c of the search with the paper's rollout policies (``--rollout paper``), tuned on held-out
@@ -239,8 +240,11 @@ class Cell:
         spec = {k: v for k, v in asdict(self.spec).items()
                 if k != "episodes" and v != _SPEC_DEFAULTS.get(k, object())}
         sweep = asdict(self.sweep) if self.sweep else None
-        if sweep is not None:  # the same for the sweep's later options (racing): at their defaults, not part of it
-            sweep = {k: v for k, v in sweep.items() if k in _SWEEP_BASE or v != _SWEEP_DEFAULTS[k]}
+        # The same for the sweep's later options (racing): at their defaults, not part of it; but an
+        # adaptive tables sweep names its tolerance (its cells predate the rounds otherwise).
+        if sweep is not None:
+            sweep = {k: v for k, v in sweep.items() if k in _SWEEP_BASE or v != _SWEEP_DEFAULTS[k]
+                     or (k == "tolerance" and sweep["score"] == "tables" and sweep["searches"] is None)}
         d = {"kind": self.kind, "spec": spec, "auto": self.auto, "sigma": self.sigma, "cap_s": self.cap_s,
              "sweep": sweep}
         return json.loads(json.dumps(d, sort_keys=True, default=str))
@@ -384,7 +388,7 @@ def _sweep(spec: EvalSpec, opts: SweepOpts) -> dict[str, Any]:
     res = select_alpha(search, stale_q(spec.env, spec.q_source, spec.checkpoint), grid=opts.grid,
                        iterations=opts.iterations, episodes=opts.episodes, horizon=opts.horizon, seed=spec.seed,
                        racing=opts.racing, max_episodes=opts.max_episodes, score=opts.score,
-                       searches=opts.searches)
+                       searches=opts.searches, tolerance=opts.tolerance)
     return res.to_dict()
 
 
