@@ -39,6 +39,7 @@ plain after one round, that is all it costs.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -217,16 +218,12 @@ def _plateau_pick(grid: list[float], est: np.ndarray) -> int:
     tied = [round(float(e), 12) == top for e in est]
     if tied[-1] and grid[-1] == 1.0:
         return len(grid) - 1
-    runs, i = [], 0
-    while i < len(grid):
-        if tied[i]:
-            j = i
-            while j + 1 < len(grid) and tied[j + 1]:
-                j += 1
-            runs.append((i, j))
-            i = j + 1
-        else:
-            i += 1
+    runs, i = [], 0  # (first, last) index of every run of tied neighbours
+    for is_tied, run in itertools.groupby(tied):
+        n = len(list(run))
+        if is_tied:
+            runs.append((i, i + n - 1))
+        i += n
     lo, hi = max(runs, key=lambda r: (r[1] - r[0], r[1]))
     return (lo + hi + 1) // 2
 
@@ -321,6 +318,10 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
         jack = (counts[:, None] - gcounts) / (k_c[None, None, :, None] - sizes[None, :, :, None])
         return np.concatenate([full[:, None], jack], axis=1)
 
+    def jack_se(x: np.ndarray) -> np.ndarray:
+        """The jackknife standard error of each row's estimate from its ``n_groups`` leave-out values."""
+        return np.sqrt((n_groups - 1) / n_groups * ((x - x.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))
+
     def influence(full: np.ndarray) -> np.ndarray:
         """H[i, c, a] = Σ_t occupancy_t(c) · Q_t(c, a) under α_i's policy: how its value moves with the
         probability of action a at cell c (the weights that spread an adaptive round's searches)."""
@@ -363,9 +364,7 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
         best = _plateau_pick(grid, est)
         # paired with the leader: an α is settled once it cannot be more than ``tolerance`` better than
         # the leader (its paired difference's upper bound, TABLES_Z jackknife s.e. up, ≤ tolerance)
-        d, dj = est - est[best], jack - jack[best]
-        se_d = np.sqrt((n_groups - 1) / n_groups * ((dj - dj.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))
-        unsettled = d + TABLES_Z * se_d > tolerance
+        unsettled = est - est[best] + TABLES_Z * jack_se(jack - jack[best]) > tolerance
         unsettled[best] = False
         history.append([a for i, a in enumerate(grid) if unsettled[i] or i == best])
         room = cap - state["searches"]
@@ -373,8 +372,9 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
             break
         # Spread the next round (half the searches so far, in whole groups) where the open
         # comparisons are noisiest: Var(α − leader) ≈ Σ_c S_c² / K_c with S_c the spread of one search's
-        # linearised effect (a cell whose searches all agreed counts as if one more had taken the
-        # action that matters most); each group goes to the cell it lowers that sum most at.
+        # linearised effect (at least as if one search in K_c + 1 had taken the action that moves the
+        # value most, so a cell whose searches all agreed is not left out); each group goes to the cell
+        # where it lowers that sum most.
         h = influence(pi[:, 0])
         spread = np.zeros(n_cells)
         k_c = np.zeros(n_cells)
@@ -400,7 +400,7 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
                 if stop_now():
                     break
                 run(int(c), n_groups)
-    se = np.sqrt((n_groups - 1) / n_groups * ((jack - jack.mean(axis=1, keepdims=True)) ** 2).sum(axis=1))
+    se = jack_se(jack)
     scores = {a: float(est[i]) for i, a in enumerate(grid)}
     most = max((ac.shape[1] for ac in acts.values()), default=0)
     return SweepResult(alpha=grid[best], scores=scores, stderr={a: float(se[i]) for i, a in enumerate(grid)},
