@@ -244,6 +244,21 @@ def test_tables_adaptive_rounds_spend_searches_where_the_choice_is_open(lake_sea
     assert loose.searches <= res.searches
 
 
+def test_tables_adaptive_rounds_find_the_cliff_cell_one_round_misses() -> None:
+    # the Cliff at p = 0.2, 1000 iterations: one round of 16 searches a cell leaves α = 0 (the best, 0.365
+    # over the grid's 100 episodes) far below α = 0.05 with a huge s.e.; the adaptive second round spends
+    # its searches at the cell behind that error and picks α = 0
+    from agent.alpha import ROUND_SEARCHES
+
+    s = make_search("cliffwalking", make_params("cliffwalking", {"p": "0.2"}))
+    q = stale_q("cliffwalking")
+    one = select_alpha(s, q, iterations=1000, score="tables", searches=ROUND_SEARCHES)
+    res = select_alpha(s, q, iterations=1000, score="tables")
+    assert one.alpha > 0.0 and one.stderr[0.0] > 0.05
+    assert res.alpha == 0.0 and res.rounds > 1 and max(res.episodes.values()) >= 8 * ROUND_SEARCHES
+    assert res.scores[0.0] > max(res.scores[a] for a in res.scores if a > 0) + 2 * res.stderr[0.0]
+
+
 def test_tables_adaptive_rounds_stop_on_cancel_between_groups(lake_search) -> None:
     # cancel is polled before every cell's first searches and between groups of ROUND_SEARCHES
     from agent.alpha import ROUND_SEARCHES
