@@ -16,25 +16,25 @@ tell the α apart (every α scores ≈ 0 on a sparse reward), nothing is dropped
 finalists are compared on many more episodes than halving gives them.
 
 Scoring on the tables (``score="tables"``, tabular models only, beyond the paper's design) plays no
-episodes at all. The search does not depend on α, so ``searches`` searches from every reachable cell
-(by default ``SEARCH_TOTAL`` spread over the cells reachable from the start, at least ``MIN_SEARCHES``
-each; common random numbers: search k of a cell has the same seed for every α) give, for every α at
-once, the action PA-MCTS would take after each of them: an estimate of PA-MCTS's action distribution
-per cell. That stochastic policy is then evaluated *exactly*, by backward induction over the steps on
-the model's transition tables, so an α is scored by its expected episode return with no outcome noise
-— the noise that keeps episode sweeps from telling success rates a few points apart. Its standard
-error (jackknife over the ``searches`` replicates) is the search noise left. One approximation: a
-cell's action distribution is searched at the sweep's start step and used at every step.
+episodes at all. The search does not depend on α, so the searches from every reachable cell (common
+random numbers: search k of a cell has the same seed for every α) give, for every α at once, the
+action PA-MCTS would take after each of them: an estimate of PA-MCTS's action distribution per cell.
+That stochastic policy is then evaluated *exactly*, by backward induction over the steps on the
+model's transition tables, so an α is scored by its expected episode return with no outcome noise —
+the noise that keeps episode sweeps from telling success rates a few points apart. Its standard
+error (jackknife over groups of searches) is the search noise left. One approximation: a cell's
+action distribution is searched at the sweep's start step and used at every step.
 
-By default (``searches=None``) the searches come in adaptive rounds: ``ROUND_SEARCHES`` at every
-reachable cell first; then, while some α could still be more than ``tolerance`` better than the
-leader (its jackknife-paired difference to the leader plus ``TABLES_Z`` standard errors), another
-half of the searches so far, spent where those open comparisons are noisiest. A cell's share follows
-the linearised effect of one search there (how its action moves the value: the cell's occupancy times
-the action's Q, both under the policy's own evaluation), so a cell that the contending policies rarely
-visit, or where every search agrees, gets few. The searches never exceed the fixed default's total
-(``SEARCH_TOTAL`` spread over the reachable cells, at least ``MIN_SEARCHES`` each). Where the choice is
-plain after one round, that is all it costs.
+``searches=K`` runs one round of K searches at every reachable cell. By default (``searches=None``)
+the searches come in adaptive rounds: ``ROUND_SEARCHES`` at every reachable cell first; then, while
+some α could still be more than ``tolerance`` better than the leader (its jackknife-paired
+difference to the leader plus ``TABLES_Z`` standard errors), another half of the searches so far,
+spent where those open comparisons are noisiest. A cell's share follows the linearised effect of one
+search there (how its action moves the value: the cell's occupancy times the action's Q, both under
+the policy's own evaluation), so a cell that the contending policies rarely visit, or where every
+search agrees, gets few. The rounds never spend more than ``SEARCH_TOTAL`` spread over the
+reachable cells, at least ``MIN_SEARCHES`` each (what one round used to spend). Where the choice is plain after
+one round, that is all it costs.
 """
 
 from __future__ import annotations
@@ -54,8 +54,8 @@ from agent.search.types import Budget
 
 DEFAULT_GRID = tuple(round(0.05 * i, 2) for i in range(21))
 DEFAULT_MAX_EPISODES = 256  # racing: episodes per α at most
-# score="tables": searches per cell, by default spread from a total over the cells reachable from the
-# start (FrozenLake's 6 cells get 171 each, the Cliff's 37 get 32)
+# score="tables": the most searches the adaptive rounds spend, spread over the cells reachable from the
+# start (FrozenLake's 6 cells: 171 each, the Cliff's 37: 32 each)
 SEARCH_TOTAL = 1024
 MIN_SEARCHES = 32
 JACKKNIFE_GROUPS = 200  # at most this many jackknife replicates (delete-one up to 200 searches a cell)
@@ -84,7 +84,7 @@ class SweepResult:
     searches: int = 0  # searches run
     shared: int = 0  # decisions that reused a search of another α (see :class:`SharedSearch`)
     score: str = "episodes"  # how α were scored: "episodes" (simulated) or "tables" (exact evaluation)
-    cells: int = 0  # score="tables": cells searched (``episodes`` then holds the searches per cell)
+    cells: int = 0  # score="tables": cells searched (``episodes`` then holds the most searches a cell)
 
     def to_dict(self) -> dict[str, Any]:
         return {"alpha": self.alpha, "scores": {str(a): s for a, s in self.scores.items()},
@@ -235,7 +235,7 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
 
     ``searches=K``: K searches at every reached cell, one round. ``searches=None``: adaptive rounds
     (see the module docstring) until every α is settled against the leader or the searches reach the
-    fixed default's total.
+    cap (``SEARCH_TOTAL`` spread over the reachable cells, at least ``MIN_SEARCHES`` each).
     """
     from agent.models.tabular import TabularState
 
@@ -246,7 +246,7 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
     cell0, step0 = (tb.start, 0) if start is None else (int(start[0].cell), int(start[1]))
     n_reach = len(reachable(tb, cell0))
     adaptive = searches is None
-    cap = n_reach * max(MIN_SEARCHES, math.ceil(SEARCH_TOTAL / n_reach))  # the fixed default's total
+    cap = n_reach * max(MIN_SEARCHES, math.ceil(SEARCH_TOTAL / n_reach))  # the rounds spend at most this
     k0 = ROUND_SEARCHES if adaptive else searches
     n_groups = ROUND_SEARCHES if adaptive else min(searches, JACKKNIFE_GROUPS)
     budget = Budget(iterations=iterations)

@@ -18,16 +18,14 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 import time
 from collections import defaultdict
 from pathlib import Path
 
-import numpy as np
-
 from agent.alpha import DEFAULT_MAX_EPISODES, select_alpha
 from agent.experiments.evaluate import EvalSpec, build_planner, evaluate, stale_q
-from agent.experiments.reproduce import FULL, RACING_Z, SETTINGS, sweep_spec
+from agent.experiments.reproduce import FULL, RACING_Z, SETTINGS, mean_se, sweep_spec
+from agent.experiments.reproduce_report import overlap
 
 PAIRS = [("frozenlake", it) for it in (25, 100, 500)] + [("cliffwalking", it) for it in (25, 100)]
 TABLE_PAIRS = [("frozenlake", 3000), ("cliffwalking", 1000)]  # the table's budgets (--table-budgets)
@@ -48,10 +46,6 @@ def fixed_returns(path: Path) -> dict[tuple[str, str, int, float], list[float]]:
                 for it in its:  # the DDQN (α = 1) has no budget: it is the α = 1 point of every budget
                     out[(r["env"], r["setting"], it, a)].append(float(r["return"]))
     return out
-
-
-def mean_se(x: list[float]) -> tuple[float, float]:
-    return float(np.mean(x)), float(np.std(x, ddof=1) / math.sqrt(len(x)))
 
 
 def main() -> None:
@@ -96,7 +90,7 @@ def main() -> None:
                         if res.alpha in FIXED:  # the same episodes as the grid's cell: the same numbers
                             assert abs(evals[key][0] - mean_se(fixed[key])[0]) < 1e-9, key
                     m, se = evals[key]
-                    ok = m + se >= best[1][0] - best[1][1]
+                    ok = overlap((m, se), best[1])
                     tally[rule][0] += ok
                     tally[rule][1] += 1
                     picks.append(f"{res.alpha:g}→{m:.3f}{'' if ok else ' NO'} ({wall:.1f} s)")

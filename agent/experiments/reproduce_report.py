@@ -123,7 +123,7 @@ def _stat(cell: Cell | None, results: dict, n: int | None = None) -> tuple[float
     return m, se, len(rows)
 
 
-def _overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+def overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
     """Whether two (mean, s.e., ...) returns lie within one standard error: their intervals overlap."""
     return a[0] + a[1] >= b[0] - b[1]
 
@@ -281,7 +281,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
                 best = (c.spec.effective_alpha, sc)
         if st is None or best is None:
             continue
-        ok = _overlap(st, best[1])
+        ok = overlap(st, best[1])
         n_ok += ok
         n_all += 1
         mtxt = []
@@ -292,7 +292,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
             if sm is None:
                 mtxt.append("— | — | —")
                 continue
-            mok = _overlap(sm, best[1])
+            mok = overlap(sm, best[1])
             t[0] += mok
             t[1] += 1
             if tag in sweep_s:
