@@ -149,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--json", action="store_true")
 
     from agent.experiments.train import add_train_parser
-    from agent.nodes_cli import add_node_parsers
+    from agent.nodes.cli import add_node_parsers
 
     add_node_parsers(sub)
     from agent.experiments.train_alphazero import add_train_parser as add_az_parser
@@ -227,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return run_az(args)
     if args.cmd in ("simulator", "detector", "agent", "inject", "router", "watch"):
-        from agent.nodes_cli import run_node
+        from agent.nodes.cli import run_node
 
         return run_node(args)
     try:
@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
                 demo(steps=args.steps, change_at=args.change_at, gravity=args.gravity, budget_ms=args.budget_ms,
                      seed=args.seed)
             else:
-                from agent.experiments.zdemo import demo as zdemo
+                from agent.nodes.demo import demo as zdemo
 
                 zdemo(env=args.env, duration_s=args.duration, run=args.run, listen=args.listen,
                       topology=args.topology, period_ms=args.period_ms, budget_ms=args.budget_ms,

@@ -6,7 +6,7 @@ from __future__ import annotations
 def is_user_error(e: BaseException) -> bool:
     """Bad parameters, a bad checkpoint, or a node that cannot start."""
     from agent.models.base import ParamError
-    from schemas.transport import StartupError
+    from agent.nodes.runtime import StartupError
 
     if isinstance(e, ParamError | StartupError):
         return True

@@ -1,8 +1,8 @@
 """Detection delay, estimate error and false alarms of the change detector's ``estimate`` mode.
 
-Drives the real worlds (:func:`simulator_node.worlds.make_world`) with uniformly random actions, changes
+Drives the real worlds (:func:`agent.worlds.classic.make_world`) with uniformly random actions, changes
 the true parameters mid-run (mid-episode for CartPole) with ``world.set_params`` after ``--before``
-transitions, and feeds every transition to :func:`change_detector.estimators.make_estimator`, which
+transitions, and feeds every transition to :func:`agent.estimation.estimators.make_estimator`, which
 starts from the stationary params and never sees the true ones.
 
 Run: ``.venv/bin/python benchmarks/detector_delay.py [--seeds 20] [--quick]``. Prints a markdown
@@ -32,8 +32,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agent.models import make_params  # noqa: E402
-from change_detector.estimators import make_estimator  # noqa: E402
-from simulator_node.worlds import make_world  # noqa: E402
+from agent.estimation.estimators import make_estimator  # noqa: E402
+from agent.worlds.classic import make_world  # noqa: E402
 
 #: (name, env, sets before, sets after, key compared, relative error?)
 CHANGES = [

@@ -16,10 +16,10 @@ import sys
 import time
 from typing import Any
 
-from agent.experiments.zdemo import free_port, wait_for_port
+from agent.nodes.demo import free_port, wait_for_port
 from schemas import keys
 from schemas.messages import ChangeCommand, Decision, NodeStatus, State
-from schemas.transport import open_session, query_status, zenoh_config
+from agent.nodes.runtime import open_session, query_status, zenoh_config
 from schemas.wire import decode, encode
 
 

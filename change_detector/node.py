@@ -3,7 +3,7 @@
 ``noise`` mode (the paper's): on every true-parameter change, publish true + N(0, σ) per named
 parameter, clipped to its valid range. ``estimate`` mode: fit the parameters from the observed
 transitions (never reading the true ones) and publish only when a change test fires
-(:mod:`change_detector.estimators`). The latest estimate is also served by a queryable on the same
+(:mod:`agent.estimation.estimators`). The latest estimate is also served by a queryable on the same
 key, so a restarted agent recovers it.
 """
 
@@ -16,11 +16,11 @@ from typing import Any
 import numpy as np
 
 from agent.models import ParamError, default_params
-from change_detector.noise import noisy_estimate
+from agent.estimation.noise import noisy_estimate
 from schemas import keys
 from schemas.messages import ParamEstimate, State, TrueParams
 from schemas.params import params_from_dict
-from schemas.transport import NodeCore, query_status
+from agent.nodes.runtime import NodeCore, query_status
 from schemas.wire import CONTENT_TYPE, encode
 
 
@@ -44,7 +44,7 @@ class DetectorNode:
         self.latest: ParamEstimate | None = None
         self.estimator = None
         if mode == "estimate":
-            from change_detector.estimators import make_estimator
+            from agent.estimation.estimators import make_estimator
 
             self.estimator = make_estimator(env, default_params(env))
             self.prev: State | None = None
@@ -110,7 +110,7 @@ class DetectorNode:
                 return  # the stationary start is not a change
             self._publish(noisy_estimate(self.env, true, self.sigma, self.rng), self.sigma, "noise-model")
         elif isinstance(msg, State):
-            from agent.daemon import model_state
+            from agent.nodes.daemon import model_state
 
             prev, self.prev = self.prev, msg
             if msg.step == 0 or prev is None or prev.episode != msg.episode or prev.step + 1 != msg.step:

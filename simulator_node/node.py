@@ -22,8 +22,8 @@ import numpy as np
 from agent.models import ParamError, make_model, make_params
 from schemas import keys
 from schemas.messages import ChangeCommand, Decision, State, TrueParams
-from schemas.transport import NodeCore
-from simulator_node.worlds import make_world
+from agent.nodes.runtime import NodeCore
+from agent.worlds.classic import make_world
 
 #: Sequence numbers are wall-clock milliseconds at most; one more than a day ahead is hostile or broken.
 FUTURE_MS = 86_400_000

@@ -12,12 +12,12 @@ from dataclasses import replace
 import msgpack
 import pytest
 
-from agent.daemon import AgentDaemon, SweepOptions
-from agent.experiments.zdemo import free_port, wait_for_port
+from agent.nodes.daemon import AgentDaemon, SweepOptions
+from agent.nodes.demo import free_port, wait_for_port
 from change_detector.node import DetectorNode
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, NodeStatus, ParamEstimate, State
-from schemas.transport import StartupError, open_session, query_status, zenoh_config
+from agent.nodes.runtime import StartupError, open_session, query_status, zenoh_config
 from schemas.wire import decode, encode
 from simulator_node.node import SimulatorNode
 

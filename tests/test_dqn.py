@@ -272,7 +272,7 @@ def test_cli_train(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
 
 
 def test_lunarlander_encoding_is_the_observation() -> None:
-    from simulator_node.worlds import make_world
+    from agent.worlds.classic import make_world
 
     world = make_world("lunarlander")
     obs = world.reset(5)

@@ -7,7 +7,7 @@ import pytest
 
 from agent.models import make_model, make_params
 from agent.search import kernel as K
-from simulator_node.worlds import make_world
+from agent.worlds.classic import make_world
 
 CARTPOLE_SETS = [{}, {"gravity": "20"}, {"gravity": "50"}, {"masspole": "1.2"}, {"gravity": "500", "length": "1"}]
 

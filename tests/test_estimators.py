@@ -12,8 +12,8 @@ from agent.models import ParamError, default_params, make_params
 from agent.models.cartpole import CartPoleParams, CartPoleState
 from agent.models.frozenlake import FrozenLakeParams
 from agent.models.tabular import TabularState
-from change_detector.estimators import CartPoleEstimator, Estimate, TabularEstimator, make_estimator
-from simulator_node.worlds import make_world
+from agent.estimation.estimators import CartPoleEstimator, Estimate, TabularEstimator, make_estimator
+from agent.worlds.classic import make_world
 
 
 def drive(

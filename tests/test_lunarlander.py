@@ -22,7 +22,7 @@ from agent.models.lunarlander import (
     LunarLanderState,
     observation,
 )
-from simulator_node.lunarlander_world import LunarLanderWorld
+from agent.worlds.lunarlander import LunarLanderWorld
 
 # ---------------------------------------------------------------------------------------------
 # Params
@@ -70,7 +70,7 @@ def test_params_accepts_range_ends() -> None:
 
 def test_registry_builds_lunarlander() -> None:
     from agent.models import make_model, make_params
-    from simulator_node.worlds import make_world
+    from agent.worlds.classic import make_world
 
     params = make_params("lunarlander", {"wind_power": "10", "gravity": "-9"})
     assert params == LunarLanderParams(wind_power=10.0, gravity=-9.0)

@@ -11,7 +11,7 @@ import pytest
 
 
 def test_settle_gc_freezes_what_start_up_built() -> None:
-    from agent.realtime import settle_gc
+    from agent.nodes.realtime import settle_gc
 
     keep = [[i] for i in range(1000)]  # containers alive at "start-up"
     try:
@@ -25,7 +25,7 @@ def test_settle_gc_freezes_what_start_up_built() -> None:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="scheduling policies are Linux's")
 def test_background_priority_in_a_child() -> None:
-    code = ("import os; from agent.realtime import background_priority; how = background_priority(); "
+    code = ("import os; from agent.nodes.realtime import background_priority; how = background_priority(); "
             "pol = os.sched_getscheduler(0); print(how, pol == os.SCHED_IDLE, os.nice(0))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=os.path.dirname(os.path.dirname(__file__))).stdout.split()
@@ -38,8 +38,8 @@ def test_background_priority_in_a_child() -> None:
 
 
 def test_rt_priority_range_and_refusal_are_clear() -> None:
-    from agent.realtime import realtime_priority
-    from schemas.transport import StartupError
+    from agent.nodes.realtime import realtime_priority
+    from agent.nodes.runtime import StartupError
 
     for bad in (0, 100, -3):
         with pytest.raises(StartupError, match=r"rt-priority: .* \[1, 99\]"):
@@ -55,8 +55,8 @@ def test_rt_priority_in_a_child_and_its_children_reset() -> None:
     # must never compete at real-time priority); where it refuses, the error says what is needed.
     code = (
         "import os, subprocess, sys\n"
-        "from agent.realtime import realtime_priority\n"
-        "from schemas.transport import StartupError\n"
+        "from agent.nodes.realtime import realtime_priority\n"
+        "from agent.nodes.runtime import StartupError\n"
         "try:\n"
         "    realtime_priority(3)\n"
         "except StartupError as e:\n"

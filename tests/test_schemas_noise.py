@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from agent.models import ParamError, make_params
-from change_detector import noisy_estimate
+from agent.estimation.noise import noisy_estimate
 from schemas import params_from_dict, params_to_dict
 
 

@@ -13,7 +13,7 @@ from agent.experiments.evaluate import decision_seed
 from agent.models import make_params
 from agent.pamcts import Planner, make_search
 from agent.search.types import Budget
-from simulator_node.worlds import make_world
+from agent.worlds.classic import make_world
 
 
 def demo(steps: int = 300, change_at: int = 100, gravity: float = 50.0, budget_ms: float = 20.0,

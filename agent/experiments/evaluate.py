@@ -183,7 +183,7 @@ def decision_seed(seed: int, episode: int, step: int) -> int:
 
 def run_episode(spec: EvalSpec, planner: Planner, index: int) -> dict:
     """Play episode ``index`` of ``spec`` in the world; returns its return and decision timings."""
-    from simulator_node.worlds import make_world
+    from agent.worlds.classic import make_world
 
     world = make_world(spec.env, make_params(spec.env, spec.world_sets or spec.sets))
     world.reset(int(np.random.SeedSequence([spec.seed, index]).generate_state(1)[0]))

@@ -406,7 +406,7 @@ def _episodes(spec: EvalSpec, lo: int, hi: int) -> list[dict[str, Any]]:
 
 def _noisy_episodes(cell: Cell, lo: int, hi: int) -> list[dict[str, Any]]:
     """Episodes whose planner plans with a perceived gravity drawn per episode; the world keeps the truth."""
-    from change_detector.noise import noisy_estimate
+    from agent.estimation.noise import noisy_estimate
 
     spec = cell.spec
     true = make_params(spec.env, spec.sets)

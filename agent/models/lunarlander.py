@@ -409,7 +409,7 @@ def _write_manifold(contact: int, flags: int, pts: tuple[tuple[int, float, float
 
 
 # ---------------------------------------------------------------------------------------------
-# Pieces shared with the world (simulator_node.lunarlander_world)
+# Pieces shared with the world (agent.worlds.lunarlander)
 
 
 def read_bodies(views: tuple[BodyView, ...]) -> tuple[tuple[float, float, float, float, float, float], ...]:

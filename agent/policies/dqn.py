@@ -4,7 +4,7 @@ One file, top to bottom: observation encoding, hyper-parameters, the MLP, the re
 evaluation, the training loop, and :class:`StaleQ` (the Q source PA-MCTS mixes in).
 
 * **Same return as the search.** Discount ``GAMMA`` (0.99, as the search uses) and the worlds'
-  rewards (:func:`simulator_node.worlds.make_world`), so ``Q(s, a)`` and the search's ``Ḡ(s, a)``
+  rewards (:func:`agent.worlds.classic.make_world`), so ``Q(s, a)`` and the search's ``Ḡ(s, a)``
   estimate the same discounted return. Time-limit truncation is not termination: a truncated
   transition is stored as non-terminal and bootstraps from the next state.
 * **Same input as the planner.** The network reads :func:`encode` of a *model* state (what the
@@ -444,7 +444,7 @@ def greedy_returns(
 
     Episode i resets the world from ``SeedSequence([seed, i])`` (as ``pamcts evaluate --seed`` does).
     """
-    from simulator_node.worlds import make_world
+    from agent.worlds.classic import make_world
 
     params = params if params is not None else default_params(env)
     world = make_world(env, params)
@@ -505,7 +505,7 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
     evaluation) with
     ``{"step", "steps", "steps_per_s", "episodes", "recent_return", "epsilon", "eval", "best_eval"}``.
     """
-    from simulator_node.worlds import make_world
+    from agent.worlds.classic import make_world
 
     cfg = config
     env = cfg.env

@@ -49,7 +49,7 @@ from agent.models.cliffwalking import build_tables as _cliff_tables
 from agent.models.frozenlake import FrozenLakeParams
 from agent.models.frozenlake import build_tables as _lake_tables
 
-#: Range estimates are clipped into (those of :data:`change_detector.noise.NOISY_KEYS`).
+#: Range estimates are clipped into (those of :data:`agent.estimation.noise.NOISY_KEYS`).
 GRAVITY_RANGE = (1e-3, 1e4)
 MASSPOLE_RANGE = (1e-4, 1e4)
 

@@ -32,7 +32,7 @@ from agent.search.types import Budget
 from schemas import keys
 from schemas.messages import AlphaSelected, Decision, ParamEstimate, State
 from schemas.params import params_from_dict
-from schemas.transport import NodeCore, StartupError
+from agent.nodes.runtime import NodeCore, StartupError
 from schemas.wire import WireError, decode
 
 log = logging.getLogger("pamcts.agent")
@@ -79,7 +79,7 @@ def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, vers
     """Child process: the α sweep for one params version; puts ``(version, result dict)`` on ``out``."""
     from agent.alpha import select_alpha
     from agent.experiments.evaluate import stale_q
-    from agent.realtime import background_priority
+    from agent.nodes.realtime import background_priority
 
     background_priority()  # the decision loop (and the other nodes) always come first on a shared core
     search = make_search(env, params_from_dict(env, params))

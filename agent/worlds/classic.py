@@ -18,7 +18,7 @@ from agent.models.cliffwalking import CliffParams
 from agent.models.frozenlake import MAX_STEPS as LAKE_STEPS
 from agent.models.frozenlake import FrozenLakeParams
 from agent.models.tabular import TabularState
-from simulator_node import envs as _envs
+from agent.worlds import cliff_env as _envs
 
 
 class _GymWorld:
@@ -124,7 +124,7 @@ def make_world(env: str, params: Any | None = None) -> Any:
         return FrozenLakeWorld(params)
     if env == "cliffwalking":
         return CliffWorld(params)
-    from simulator_node.lunarlander_world import LunarLanderWorld
+    from agent.worlds.lunarlander import LunarLanderWorld
 
     return LunarLanderWorld(params)
 

@@ -144,11 +144,11 @@ class NodeCore:
         """Declare the liveliness token: call once the node can do its job (models loaded, warm).
 
         Start-up is over then, so what it built is first frozen out of the garbage collector's reach
-        (:func:`agent.realtime.settle_gc`) — before the token, so the collection itself (~70 ms) delays
+        (:func:`agent.nodes.realtime.settle_gc`) — before the token, so the collection itself (~70 ms) delays
         no peer that starts its clock on seeing the token.
         """
         if self.token is None:
-            from agent.realtime import settle_gc
+            from agent.nodes.realtime import settle_gc
 
             settle_gc()
             self.token = self.session.liveliness().declare_token(keys.alive(self.run, self.node))

@@ -106,7 +106,7 @@ def add_node_parsers(sub: Any) -> None:
 
 
 def _session(args: argparse.Namespace) -> Any:
-    from schemas.transport import open_session, zenoh_config
+    from agent.nodes.runtime import open_session, zenoh_config
 
     return open_session(zenoh_config(args.mode, args.connect, args.listen, args.zenoh_config))
 
@@ -143,7 +143,7 @@ def run_node(args: argparse.Namespace) -> int:
         if args.cmd == "watch":
             return _watch(args)
         if getattr(args, "rt_priority", None) is not None:
-            from agent.realtime import realtime_priority
+            from agent.nodes.realtime import realtime_priority
 
             log.info("%s: %s", args.cmd, realtime_priority(args.rt_priority))  # before Zenoh starts its threads
         session = _session(args)
@@ -168,7 +168,7 @@ def run_node(args: argparse.Namespace) -> int:
 def _make_node(args: argparse.Namespace, session: Any) -> Any:
     sets = Overrides.parse(getattr(args, "set", [])).as_dict()
     if args.cmd == "simulator":
-        from schemas.transport import StartupError
+        from agent.nodes.runtime import StartupError
         from simulator_node.node import SimulatorNode
 
         if args.agent_budget_ms is not None and args.agent_budget_ms >= args.period_ms:
@@ -194,7 +194,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
             except ValueError:
                 raise ParamError(f"sigma.{k}", f"expected a number, got {v!r}") from None
         return DetectorNode(args.env, args.run, session, mode=args.detect_mode, sigma=sigma, seed=args.seed)
-    from agent.daemon import AgentDaemon, SweepOptions
+    from agent.nodes.daemon import AgentDaemon, SweepOptions
 
     return AgentDaemon(
         args.env,
@@ -213,7 +213,7 @@ def _inject(args: argparse.Namespace) -> int:
     """Send a ChangeCommand once the simulator is reachable, then confirm it was applied."""
     from schemas import keys
     from schemas.messages import ChangeCommand
-    from schemas.transport import StartupError, query_status
+    from agent.nodes.runtime import StartupError, query_status
     from schemas.wire import encode
 
     sets = Overrides.parse(args.set).as_dict()
@@ -249,7 +249,7 @@ def _inject(args: argparse.Namespace) -> int:
 
 def _router(args: argparse.Namespace) -> int:
     """Route between client-mode sessions until SIGINT / SIGTERM."""
-    from schemas.transport import open_session, zenoh_config
+    from agent.nodes.runtime import open_session, zenoh_config
 
     session = open_session(zenoh_config("router", None, args.listen, None, env={}))
 

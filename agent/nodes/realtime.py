@@ -49,11 +49,11 @@ def realtime_priority(priority: int) -> str:
     opens, so that the threads Zenoh starts inherit it. Children start with the normal policy
     (``SCHED_RESET_ON_FORK``), so the α-sweep process never competes at real-time priority.
 
-    Raises :class:`schemas.transport.StartupError` naming ``rt-priority`` when the value is out of range or
+    Raises :class:`agent.nodes.runtime.StartupError` naming ``rt-priority`` when the value is out of range or
     the OS refuses (it needs root or ``CAP_SYS_NICE``, e.g. ``setcap cap_sys_nice+ep`` on the Python
     binary, or an ``rtprio`` limit in ``/etc/security/limits.conf``).
     """
-    from schemas.transport import StartupError
+    from agent.nodes.runtime import StartupError
 
     if not isinstance(priority, int) or not 1 <= priority <= 99:
         raise StartupError(f"rt-priority: {priority!r} is outside the accepted range [1, 99]")

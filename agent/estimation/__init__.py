@@ -1,0 +1,1 @@
+"""Parameter estimation: the paper noise model and estimates fitted from observed transitions."""
