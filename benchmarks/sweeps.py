@@ -20,7 +20,7 @@ from pathlib import Path
 
 from agent.alpha import DEFAULT_MAX_EPISODES, select_alpha
 from agent.experiments.evaluate import EvalSpec, build_planner, stale_q
-from agent.experiments.reproduce import FULL, SETTINGS, sweep_spec
+from agent.experiments.grid import FULL, SETTINGS, sweep_spec
 
 TARGET_S = {"cartpole": 10.0, "frozenlake": 2.0, "cliffwalking": 2.0}
 

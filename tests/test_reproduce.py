@@ -11,10 +11,11 @@ from pathlib import Path
 import pytest
 
 from agent.alpha import select_alpha
+from agent.envs import make_params, make_search
 from agent.experiments.evaluate import stale_q
-from agent.experiments.reproduce import Store, build_cells, cell_nets, chunks, reproduce
-from agent.models import ParamError, make_params
-from agent.pamcts import make_search
+from agent.experiments.grid import SETTINGS, build_cells
+from agent.experiments.reproduce import Store, cell_nets, chunks, reproduce
+from agent.models import ParamError
 
 EXPECTED = ["episodes.csv", "sweeps.csv", "table1.md", "table1.json", "runtime.md", "noisy.md", "summary.json",
             "figures/noisy_model.png", "figures/reward_vs_iterations_cartpole.png",
@@ -150,7 +151,7 @@ def test_grid_shape() -> None:
     # Table 1: every setting of the paper with DDQN, MCTS, AlphaZero and PA-MCTS (α chosen by the sweep).
     assert {(c.spec.env, c.label) for c in table} == {
         (e, lab) for e, labs in (("cartpole", 8), ("frozenlake", 5), ("cliffwalking", 4), ("lunarlander", 4))
-        for lab in __import__("agent.experiments.reproduce", fromlist=["SETTINGS"]).SETTINGS[e]} and len(table) > 80
+        for lab in SETTINGS[e]} and len(table) > 80
     eps = {c.spec.env: c.spec.episodes for c in table if c.spec.method == "pamcts" and c.auto and "table" in c.tags}
     assert eps == {"cartpole": 30, "frozenlake": 100, "cliffwalking": 100, "lunarlander": 30}
     assert any(c.kind == "noisy" and c.sigma == 10.0 for c in cells)

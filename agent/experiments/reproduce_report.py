@@ -15,27 +15,24 @@ from typing import Any
 
 import numpy as np
 
-from agent.experiments.evaluate import TABULAR
-from agent.experiments.reproduce import PAPER, RACING_Z, SETTINGS, Cell, SweepOpts, mean_se, optimum, rows_of
-
-#: The paper's runtime tables (seconds, PA-MCTS with α-selection per iteration count; re-training).
-PAPER_RUNTIME: dict[str, dict[str, float]] = {
-    "cartpole": {"5": 2.57, "10": 4.35, "15": 3.51, "25": 9.60, "50": 25.50, "100": 48.73, "200": 100.0,
-                 "300": 248.8, "Re-train DDQN": 430.0, "Re-train AlphaZero": 31800.0},
-    "frozenlake": {"5": 0.001, "10": 0.002, "15": 0.005, "25": 0.006, "50": 0.007, "100": 0.012, "200": 0.029,
-                   "500": 0.08, "1000": 0.3, "1500": 0.41, "2000": 0.645, "3000": 0.856,
-                   "Re-train DDQN": 1865.75, "Re-train AlphaZero": 3900.0},
-    "cliffwalking": {"5": 0.019, "10": 0.032, "15": 0.038, "20": 0.392, "25": 0.401, "50": 0.071, "100": 0.113,
-                     "200": 0.218, "500": 0.570, "1000": 0.919, "Re-train DDQN": 2916.864,
-                     "Re-train AlphaZero": 6097.156},
-}
+from agent.envs import get as get_env
+from agent.envs import make_params
+from agent.experiments.evaluate import optimal_q
+from agent.experiments.grid import PAPER, PAPER_RUNTIME, RACING_Z, SETTINGS, Cell, SweepOpts
+from agent.experiments.stats import mean_se, overlap, rows_of
 
 METHOD_NAMES = {"dqn": "DDQN", "mcts": "MCTS", "alphazero": "AlphaZero", "pamcts": "PA-MCTS", "optimal": "optimum"}
 
 
 def _fmt(m: float, se: float, env: str) -> str:
-    digits = 3 if env in TABULAR else 1
+    digits = 3 if get_env(env).tabular else 1
     return f"{m:.{digits}f} ± {se:.{digits}f}"
+
+
+def optimum(env: str, sets: dict[str, str]) -> float:
+    """The exact optimal return of a tabular setting (value iteration on its true params)."""
+    q = optimal_q(env, make_params(env, sets))
+    return float(q.value(q.model.initial(None)))
 
 
 def _paper_mean(text: str) -> float:
@@ -123,11 +120,6 @@ def _stat(cell: Cell | None, results: dict, n: int | None = None) -> tuple[float
     return m, se, len(rows)
 
 
-def overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-    """Whether two (mean, s.e., ...) returns lie within one standard error: their intervals overlap."""
-    return a[0] + a[1] >= b[0] - b[1]
-
-
 def _verdict(ours: dict[str, float], theirs: float) -> str:
     """A PA-MCTS cell against the paper's: met, within one standard error, or not met."""
     if ours["mean"] >= theirs:
@@ -148,6 +140,7 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
     data: dict[str, Any] = {}
     envs = sorted({c.spec.env for c in cells if c.kind == "eval"}, key=list(SETTINGS).index)
     for env in envs:
+        tabular = get_env(env).tabular
         labels = [lab for lab in SETTINGS[env] if any(c.label == lab and c.spec.env == env for c in cells)]
         sample = next(c for c in cells if c.spec.env == env and c.kind == "eval" and "table" in c.tags
                       and c.spec.method == "mcts")
@@ -158,7 +151,7 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                 f"| PA-MCTS {ms:g} ms |" + (f" PA-MCTS {n_it} it, α swept at {n_it} it | MCTS {n_it} it, the paper's "
                                              f"rollouts | PA-MCTS {n_it} it, the paper's rollouts | PA-MCTS "
                                              f"{n_it} it, Bellman backups + graph reuse | optimum |"
-                                             if env in TABULAR else ""))
+                                             if tabular else ""))
         lines += [f"## {env}", "", head, "|" + "---|" * (head.count("|") - 1)]
         for lab in labels:
             paper = PAPER[env].get(lab)
@@ -182,7 +175,7 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                     txt = f"**{txt}** / {paper[i]}"
                 row.append(txt)
                 stats[f"{method}_{tag}"] = {"mean": st[0], "se": st[1], "episodes": st[2]}
-            if env in TABULAR:
+            if tabular:
                 m = next((c for c in cells if c.kind == "eval" and "matched" in c.tags and c.spec.env == env
                           and c.label == lab), None)
                 st = _stat(m, results)
@@ -233,7 +226,7 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                 checks.append(f"- {env} {lab}: PA-MCTS {ours['mean']:.4g} ± {ours['se']:.2g} vs paper {theirs:g} "
                               f"— {verdict}{extra}")
         lines.append("")
-        if env in TABULAR:
+        if tabular:
             lines += _tabular_extra(env, labels, cells, results, sweep_of, data)
     lines += ["## Target: every PA-MCTS cell ≥ the paper's", "", *checks, ""]
     lines += _selection_quality(cells, results, sweep_of, data)
@@ -539,7 +532,7 @@ def _figures(out: Path, cells: list[Cell], results: dict, sweep_of: Callable) ->
             if pts:
                 x, y = zip(*pts, strict=True)
                 ax.plot(x, y, "k-", marker="*", ms=7, lw=1.5, label="PA-MCTS, α-selection")
-            if env in TABULAR:
+            if get_env(env).tabular:
                 ax.axhline(optimum(env, SETTINGS[env][lab]), color="g", ls=":", lw=1, label="optimum")
             ax.set_xscale("log")
             ax.set_title(f"{env} {lab}", fontsize=9)

@@ -7,7 +7,8 @@ racing (z = 2, at most 256 episodes); the chosen α is then evaluated on the 100
 of the grid (seed 0, as in ``results/table1.md``) and judged as the table judges it: within one
 standard error of the best fixed α (0, 0.25, 0.5, 0.75, 1) of the grid, whose returns are read from
 ``results/episodes.csv``.
-Run: ``.venv/bin/python results/selection_seeds.py > results/selection_seeds.log`` (one core);
+Run (from the repository root): ``.venv/bin/python benchmarks/selection_seeds.py > results/selection_seeds.log``
+(one core);
 ``--racing-only --max-episodes 1024 > results/selection_seeds_1024.log``: racing alone, up to 1024 episodes;
 ``--tables-only --seeds 0,1,2,3 --table-budgets > results/selection_seeds_tables.log``: α scored on
 the tables (``score="tables"``, the default adaptive searches) with sweep seeds 0–3, on the 23 pairs
@@ -24,8 +25,8 @@ from pathlib import Path
 
 from agent.alpha import DEFAULT_MAX_EPISODES, select_alpha
 from agent.experiments.evaluate import EvalSpec, build_planner, evaluate, stale_q
-from agent.experiments.reproduce import FULL, RACING_Z, SETTINGS, mean_se, sweep_spec
-from agent.experiments.reproduce_report import overlap
+from agent.experiments.grid import FULL, RACING_Z, SETTINGS, sweep_spec
+from agent.experiments.stats import mean_se, overlap
 
 PAIRS = [("frozenlake", it) for it in (25, 100, 500)] + [("cliffwalking", it) for it in (25, 100)]
 TABLE_PAIRS = [("frozenlake", 3000), ("cliffwalking", 1000)]  # the table's budgets (--table-budgets)
