@@ -7,7 +7,8 @@ import json
 import sys
 
 from agent.alpha import DEFAULT_MAX_EPISODES, DEFAULT_TOLERANCE, MIN_SEARCHES, ROUND_SEARCHES, SCORES, SEARCH_TOTAL
-from agent.models import ENVS, ParamError
+from agent.envs import names as env_names
+from agent.models import ParamError
 from agent.models.base import Overrides
 
 
@@ -18,7 +19,7 @@ def _budget_args(p: argparse.ArgumentParser) -> None:
 
 
 def _env_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--env", required=True, choices=ENVS)
+    p.add_argument("--env", required=True, choices=env_names())
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="changed parameter (cartpole gravity/masspole, frozenlake p or slip=P,Q1,Q2, "
                         "cliffwalking p, lunarlander wind_power)")
@@ -96,8 +97,8 @@ def _sweep(env: str, sets: dict[str, str], args: argparse.Namespace) -> dict:
     The sweep searches as the evaluated planner will: the command's backup, rollout, c, share and γ.
     """
     from agent.alpha import select_alpha
+    from agent.envs import make_params
     from agent.experiments.evaluate import EvalSpec, build_planner, stale_q
-    from agent.models import make_params
 
     opt = {k: getattr(args, k, None) for k in ("c", "share", "gamma", "checkpoint")}
     spec = EvalSpec(env=env, sets=sets, method="mcts", iterations=1, backup=getattr(args, "backup", "mean"),
@@ -130,13 +131,13 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--decisions", type=int, default=200)
 
     bo = sub.add_parser("bounds", help="the paper's bounds (Theorem 1, Corollary 2.3) against exact values")
-    bo.add_argument("--env", required=True, choices=("frozenlake", "cliffwalking"))
+    bo.add_argument("--env", required=True, choices=env_names(), help="a tabular environment")
     bo.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     bo.add_argument("--delta", type=float, default=0.01, help="bound on the MCTS estimate error δ")
     bo.add_argument("--json", action="store_true")
 
     sa = sub.add_parser("select-alpha", help="pick α by a quick low-iteration PA-MCTS sweep on the changed model")
-    sa.add_argument("--env", required=True, choices=ENVS)
+    sa.add_argument("--env", required=True, choices=env_names())
     sa.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     _sweep_args(sa, iterations_flag=True)
     sa.add_argument("--backup", choices=("mean", "bellman"), default="mean",
@@ -159,7 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("reproduce", help="the paper's Table 1, figures, runtime table and noisy-model experiment")
     rp.add_argument("--out", default="results", help="output folder (default results/); finished cells are kept")
     rp.add_argument("--quick", action="store_true", help="a minutes-long subset with the same code paths")
-    rp.add_argument("--only", action="append", choices=ENVS, help="only this environment (repeatable)")
+    rp.add_argument("--only", action="append", choices=("cartpole", "frozenlake", "cliffwalking", "lunarlander"),
+                    help="only this environment of the paper (repeatable)")
     rp.add_argument("--workers", type=int, help="worker processes / Ray CPUs (default: all cores)")
     rp.add_argument("--backend", choices=("local", "ray"), default="local",
                     help="local process pool (default) or Ray tasks (pip install -e '.[ray]')")

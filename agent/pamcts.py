@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from agent.models.base import ParamError
-from agent.search.types import Budget, SearchConfig, SearchResult, now
+from agent.search.types import Budget, SearchResult, now
 
 QFn = Callable[[Any], np.ndarray]
 MixFn = Callable[[np.ndarray | None, np.ndarray, float], np.ndarray]
@@ -99,31 +99,3 @@ class Planner:
         met = budget.ms is None or elapsed <= budget.ms
         return Decision(action, self.alpha, q, res.values, res.visits, res.iterations, elapsed, met, fallback,
                         res.model_steps)
-
-
-def default_config(env: str) -> SearchConfig:
-    """Per-environment search defaults.
-
-    CartPole / LunarLander: c = 50 as in the paper (discounted returns reach ~100). Tabular: the
-    statistics of one cell are shared by every path that reaches it (the paper's tabular code did the
-    same) with c = 3 (FrozenLake) / 1 (Cliff) — measured in the README; ``share="none"`` gives the
-    plain closed-loop tree.
-    """
-    if env in ("cartpole", "lunarlander"):
-        return SearchConfig(c=50.0)
-    return SearchConfig(c=3.0 if env == "frozenlake" else 1.0, share="cell")
-
-
-def make_search(env: str, params: Any, config: SearchConfig | None = None) -> Any:
-    """The fastest search available for ``env``: compiled UCT, or the reference one for LunarLander."""
-    from agent.models import make_model
-
-    model = make_model(env, params)
-    config = config or default_config(env)
-    if env == "lunarlander":
-        from agent.search.reference import ReferenceSearch
-
-        return ReferenceSearch(model, config, max_outcomes=1)
-    from agent.search.uct import UCTSearch
-
-    return UCTSearch(model, config)

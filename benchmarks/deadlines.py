@@ -63,8 +63,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from agent.envs import default_params  # noqa: E402
 from agent.nodes.demo import free_port, wait_for_port  # noqa: E402
-from agent.models import default_params  # noqa: E402
+from agent.nodes.runtime import open_session, query_status, zenoh_config  # noqa: E402
 from schemas import keys  # noqa: E402
 from schemas.messages import (  # noqa: E402
     AlphaSelected,
@@ -76,7 +77,6 @@ from schemas.messages import (  # noqa: E402
     State,
     TrueParams,
 )
-from agent.nodes.runtime import open_session, query_status, zenoh_config  # noqa: E402
 from schemas.wire import MAX_PAYLOAD, WireError, decode, encode  # noqa: E402
 
 #: Gravity values the change injector cycles through (CartPole).

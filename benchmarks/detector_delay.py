@@ -31,9 +31,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agent.models import make_params  # noqa: E402
+from agent.envs import (
+    make_params,  # noqa: E402
+    make_world,  # noqa: E402
+)
 from agent.estimation.estimators import make_estimator  # noqa: E402
-from agent.worlds.classic import make_world  # noqa: E402
 
 #: (name, env, sets before, sets after, key compared, relative error?)
 CHANGES = [

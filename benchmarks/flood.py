@@ -64,9 +64,9 @@ from deadlines import (  # noqa: E402
 )
 
 from agent.nodes.demo import wait_for_port  # noqa: E402
+from agent.nodes.runtime import open_session, query_status, zenoh_config  # noqa: E402
 from schemas import keys  # noqa: E402
 from schemas.messages import ChangeCommand, NodeStatus  # noqa: E402
-from agent.nodes.runtime import open_session, query_status, zenoh_config  # noqa: E402
 from schemas.wire import encode  # noqa: E402
 
 #: A change to the params already in force (sets the run's change sequence number, changes nothing).

@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from agent.models import ParamError, default_params
+from agent.envs import get as get_env
 from agent.estimation.noise import noisy_estimate
+from agent.models import ParamError
+from agent.nodes.runtime import NodeCore, query_status
 from schemas import keys
 from schemas.messages import ParamEstimate, State, TrueParams
-from schemas.params import params_from_dict
-from agent.nodes.runtime import NodeCore, query_status
 from schemas.wire import CONTENT_TYPE, encode
 
 
@@ -28,10 +28,12 @@ class DetectorNode:
     """Publishes :class:`ParamEstimate` messages; ``serve(stop)`` returns when ``stop`` is set."""
 
     def __init__(self, env: str, run: str, session: Any, *, mode: str = "noise", sigma: dict[str, float] | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, sets: dict[str, str] | None = None) -> None:
         if mode not in ("noise", "estimate"):
             raise ParamError("mode", f"{mode!r}; accepted: noise, estimate")
+        self.spec = get_env(env)
         self.env, self.run, self.mode = env, run, mode
+        initial = self.spec.make_params(sets)
         self.sigma = dict(sigma or {})
         self.rng = np.random.default_rng(seed)
         self.core = NodeCore("detector", run, session)
@@ -46,11 +48,12 @@ class DetectorNode:
         if mode == "estimate":
             from agent.estimation.estimators import make_estimator
 
-            self.estimator = make_estimator(env, default_params(env))
+            self.estimator = make_estimator(env, initial)
+            self.model = self.spec.make_model(initial)
             self.prev: State | None = None
             self.core.subscribe(keys.state(run), State, self._enqueue)
         else:
-            noisy_estimate(env, default_params(env), self.sigma, self.rng)  # validate σ keys now
+            noisy_estimate(env, initial, self.sigma, self.rng)  # validate σ keys now
             self.core.subscribe(keys.true_params(run), TrueParams, self._enqueue)
         self._latest_q = session.declare_queryable(keys.estimate(run), self._answer_latest)
         if mode == "noise":
@@ -105,20 +108,20 @@ class DetectorNode:
             self.true_version = msg.version
             self.true_wall_time = msg.wall_time
             self.true_params = msg.params
-            true = params_from_dict(self.env, msg.params)
-            if first and msg.version == 0 and true == default_params(self.env):
+            true = self.spec.params_from_dict(msg.params)
+            if first and msg.version == 0 and true == self.spec.stationary_params(true):
                 return  # the stationary start is not a change
             self._publish(noisy_estimate(self.env, true, self.sigma, self.rng), self.sigma, "noise-model")
         elif isinstance(msg, State):
-            from agent.nodes.daemon import model_state
-
             prev, self.prev = self.prev, msg
             if msg.step == 0 or prev is None or prev.episode != msg.episode or prev.step + 1 != msg.step:
                 self.estimator.reset_episode()
                 return
             if msg.action is None:
                 return
-            est = self.estimator.observe(model_state(self.env, prev), msg.action, model_state(self.env, msg))
+            decode = self.spec.decode
+            est = self.estimator.observe(decode(self.model, prev.observation, prev.step), msg.action,
+                                         decode(self.model, msg.observation, msg.step))
             if est is not None:
                 self._publish(est.params, dict(est.sigma), "transition-estimate")
 

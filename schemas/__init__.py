@@ -12,7 +12,7 @@ from schemas.messages import (
     State,
     TrueParams,
 )
-from schemas.params import params_from_dict, params_to_dict
+from schemas.params import ParamsValidator, install_validator, params_to_dict
 from schemas.wire import MAX_PAYLOAD, WireError, decode, encode
 
 __all__ = [
@@ -30,7 +30,8 @@ __all__ = [
     "WireError",
     "decode",
     "encode",
-    "params_from_dict",
+    "ParamsValidator",
+    "install_validator",
     "params_to_dict",
 ]
 

@@ -2,22 +2,22 @@
 
 Every message carries ``schema_version`` and a ``kind`` tag; floats must be finite; unknown fields
 are rejected; ints, bools and strings are strict (``"3"`` is not an int). Params dicts are validated
-against their environment's params dataclass, so an out-of-range value (negative gravity, slip > 1,
-a pole mass of 1e308) is rejected naming the field.
+by the process's :class:`~schemas.params.ParamsValidator` (the nodes': the environment registry), so
+an out-of-range value (negative gravity, slip > 1, a pole mass of 1e308) is rejected naming the field.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from agent.models import ENVS, SET_KEYS, ParamError, make_params
-from schemas.params import params_from_dict
+from schemas.params import check_env, check_params, check_sets
 
 SCHEMA_VERSION = 1
 
-EnvName = Literal["cartpole", "frozenlake", "cliffwalking", "lunarlander"]
+#: An environment's registered name; which names exist is up to the registry of the decoding process.
+EnvName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$"), AfterValidator(check_env)]
 Run = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$")]
 Count = Annotated[int, Field(ge=0, le=2**62)]
 Prob = Annotated[float, Field(ge=0.0, le=1.0)]
@@ -33,8 +33,8 @@ class Message(BaseModel):
 
 def _check_params(env: str, params: dict[str, Any]) -> None:
     try:
-        params_from_dict(env, params)
-    except ParamError as e:
+        check_params(env, params)
+    except ValueError as e:
         raise ValueError(f"params.{e}") from None
 
 
@@ -127,13 +127,9 @@ class ChangeCommand(Message):
 
     @model_validator(mode="after")
     def _valid(self) -> ChangeCommand:
-        unknown = set(self.set) - set(SET_KEYS[self.env])
-        if unknown:
-            raise ValueError(f"set.{sorted(unknown)[0]}: unknown key for {self.env}; "
-                             f"accepted: {', '.join(SET_KEYS[self.env])}")
         try:
-            make_params(self.env, self.set)
-        except ParamError as e:
+            check_sets(self.env, self.set)
+        except ValueError as e:
             raise ValueError(f"set.{e}") from None
         return self
 
@@ -175,5 +171,3 @@ MESSAGES: dict[str, type[Message]] = {
     "alpha_selected": AlphaSelected,
     "node_status": NodeStatus,
 }
-
-assert set(ENVS) == set(EnvName.__args__)  # one list of environments

@@ -1,43 +1,54 @@
-"""Params values <-> plain dicts (what goes on the wire and into result files), validated on the way in."""
+"""Params on the wire: plain dicts, checked against their environment by a validator the nodes install.
+
+The wire contract knows no environment: a message carries an environment name and a params dict of
+JSON values. What the values must be is the environment's own business, so the process that decodes
+messages installs a :class:`ParamsValidator` (the nodes install the environment registry's, see
+:mod:`agent.nodes.runtime`). A message whose params the validator refuses is invalid, naming the field.
+"""
 
 from __future__ import annotations
 
-from dataclasses import fields
-from typing import Any
+from typing import Any, Protocol
 
-from agent.models import ENVS, ParamError, default_params
+
+class ParamsValidator(Protocol):
+    """Checks the params of an environment; raises ``ValueError`` naming the field and the range."""
+
+    def check_env(self, env: str) -> None:
+        """An environment name."""
+
+    def check_params(self, env: str, params: dict[str, Any]) -> None:
+        """A params dict (``to_dict()`` form) of ``env``."""
+
+    def check_sets(self, env: str, sets: dict[str, str]) -> None:
+        """``--set``-style strings of a change to ``env``."""
+
+
+_VALIDATOR: ParamsValidator | None = None
+
+
+def install_validator(validator: ParamsValidator | None) -> None:
+    """Use ``validator`` for every message decoded in this process from now on (None: structure only)."""
+    global _VALIDATOR
+    _VALIDATOR = validator
+
+
+def check_env(env: str) -> str:
+    if _VALIDATOR is not None:
+        _VALIDATOR.check_env(env)
+    return env
+
+
+def check_params(env: str, params: dict[str, Any]) -> None:
+    if _VALIDATOR is not None:
+        _VALIDATOR.check_params(env, params)
+
+
+def check_sets(env: str, sets: dict[str, str]) -> None:
+    if _VALIDATOR is not None:
+        _VALIDATOR.check_sets(env, sets)
 
 
 def params_to_dict(params: Any) -> dict[str, Any]:
     """The plain-data form of a params value (``to_dict`` of its dataclass)."""
     return params.to_dict()
-
-
-def params_from_dict(env: str, data: dict[str, Any]) -> Any:
-    """Rebuild and validate a params value of ``env``; unknown or bad fields raise naming the field."""
-    if env not in ENVS:
-        raise ParamError("env", f"unknown environment {env!r}; accepted: {', '.join(ENVS)}")
-    if not isinstance(data, dict):
-        raise ParamError("params", f"expected an object, got {type(data).__name__}")
-    base = default_params(env)
-    cls = type(base)
-    if env == "frozenlake":
-        allowed = {"map", "slip"}
-        unknown = set(data) - allowed
-        if unknown:
-            raise ParamError(sorted(unknown)[0], f"unknown field for {env}; accepted: map, slip")
-        desc = data.get("map", list(base.desc))
-        slip = data.get("slip", list(base.slip))
-        if not isinstance(desc, list | tuple):
-            raise ParamError("map", "expected a list of row strings")
-        if not isinstance(slip, list | tuple):
-            raise ParamError("slip", "expected a list of 3 probabilities")
-        return cls(desc=tuple(desc), slip=tuple(slip))
-    names = {f.name for f in fields(cls)}
-    unknown = set(data) - names
-    if unknown:
-        raise ParamError(sorted(unknown)[0], f"unknown field for {env}; accepted: {', '.join(sorted(names))}")
-    for k, v in data.items():
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise ParamError(k, f"expected a number, got {v!r}")
-    return cls(**data)

@@ -17,35 +17,14 @@ import threading
 import time
 from typing import Any
 
-import numpy as np
-
-from agent.models import ParamError, make_model, make_params
+from agent.envs import get as get_env
+from agent.models import ParamError
+from agent.nodes.runtime import NodeCore
 from schemas import keys
 from schemas.messages import ChangeCommand, Decision, State, TrueParams
-from agent.nodes.runtime import NodeCore
-from agent.worlds.classic import make_world
 
 #: Sequence numbers are wall-clock milliseconds at most; one more than a day ahead is hostile or broken.
 FUTURE_MS = 86_400_000
-
-
-def observation(env: str, world: Any) -> list[float]:
-    """What goes on the wire: the full planning state (float64) where the agent can plan from it."""
-    if env == "cartpole":
-        return [float(v) for v in world.env.unwrapped.state]
-    if env in ("frozenlake", "cliffwalking"):
-        return [float(world.model_state().cell)]
-    return [float(v) for v in np.asarray(world.obs, dtype=np.float64)]
-
-
-def merge_sets(env: str, current: dict[str, str], new: dict[str, str]) -> dict[str, str]:
-    """Apply a change's ``set`` on top of the sets in force (``p`` and ``slip`` replace each other)."""
-    merged = dict(current)
-    if env == "frozenlake" and ("p" in new or "slip" in new):
-        merged.pop("p", None)
-        merged.pop("slip", None)
-    merged.update(new)
-    return merged
 
 
 class SimulatorNode:
@@ -63,11 +42,13 @@ class SimulatorNode:
         self.period_s = period_ms / 1000.0
         self.episodes, self.seed = episodes, seed
         self.lockstep_timeout_s = lockstep_timeout_s
+        self.spec = get_env(env)
         self.sets = dict(sets or {})
-        self.params = make_params(env, self.sets)
+        self.params = self.spec.make_params(self.sets)
         self.version = 0
-        self.world = make_world(env, self.params)
-        self.n_actions = make_model(env, self.params).n_actions
+        self.world = self.spec.make_world(self.params)
+        self.model = self.spec.make_model(self.params)
+        self.n_actions = self.model.n_actions
         self.fallback_action = fallback_action
         self.wait_for_agent_s = wait_for_agent_s
         self.core = NodeCore("simulator", run, session)
@@ -127,7 +108,8 @@ class SimulatorNode:
     def _publish_state(self, reward: float, terminated: bool, truncated: bool, action: int | None) -> None:
         self.core.publish(keys.state(self.run), State(
             run=self.run, episode=self.episode, step=self.world.t, env=self.env,
-            observation=observation(self.env, self.world), action=action, params_version=self.version,
+            observation=self.spec.encode_observation(self.model, self.world), action=action,
+            params_version=self.version,
             reward=reward, terminated=terminated, truncated=truncated, wall_time=time.time()))
 
     def _apply_changes(self) -> None:
@@ -135,13 +117,14 @@ class SimulatorNode:
             pending, self.pending = self.pending, []
         for c in pending:
             try:
-                sets = merge_sets(self.env, self.sets, dict(c.set))
-                params = make_params(self.env, sets)
+                sets = self.spec.merge_sets(self.sets, dict(c.set))
+                params = self.spec.make_params(sets)
             except ParamError as e:  # valid alone, invalid combined with the sets in force
                 self.core.reject("validation", f"change {c.seq}: {e}")
                 continue
             self.sets, self.params = sets, params
             self.world.set_params(params)
+            self.model = self.spec.make_model(params)
             self.version += 1
             self._publish_params()
 

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from agent.alpha import SharedSearch, _race, play, select_alpha
+from agent.envs import make_params, make_search
 from agent.experiments.evaluate import stale_q
-from agent.models import ParamError, make_params
-from agent.pamcts import Planner, make_search
+from agent.models import ParamError
+from agent.pamcts import Planner
 from agent.search.types import Budget
 
 

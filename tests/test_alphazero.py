@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 import torch
 
+from agent.envs import default_params, make_model, make_params
 from agent.experiments.evaluate import EvalSpec, run_episode
 from agent.experiments.train_alphazero import add_train_parser, evaluate_alphazero, run_train, train_alphazero
-from agent.models import ParamError, default_params, make_model, make_params
+from agent.models import ParamError
 from agent.models.cartpole import CartPoleState
 from agent.models.tabular import TabularState
 from agent.policies import alphazero as az

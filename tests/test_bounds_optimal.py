@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from agent.envs import default_params, make_model, make_params
 from agent.experiments.bounds import alpha_interval, bounds, paper_interval
 from agent.experiments.evaluate import EvalSpec, evaluate
-from agent.models import ParamError, default_params, make_model, make_params
+from agent.models import ParamError
 from agent.pamcts import mix
 from agent.policies.optimal import TabularQ, q_values
 

@@ -14,10 +14,10 @@ import pytest
 
 from agent.nodes.daemon import AgentDaemon, SweepOptions
 from agent.nodes.demo import free_port, wait_for_port
+from agent.nodes.runtime import StartupError, open_session, query_status, zenoh_config
 from change_detector.node import DetectorNode
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, NodeStatus, ParamEstimate, State
-from agent.nodes.runtime import StartupError, open_session, query_status, zenoh_config
 from schemas.wire import decode, encode
 from simulator_node.node import SimulatorNode
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from agent.cli import _spec, build_parser
+from agent.envs import make_model, make_params, make_search
 from agent.experiments.evaluate import EvalSpec, build_planner, evaluate
-from agent.models import ParamError, make_model, make_params
+from agent.models import ParamError
 from agent.models.tabular import TabularModel, TabularState
-from agent.pamcts import make_search
 from agent.policies.optimal import q_values
 from agent.search.dp import DEFAULT_C, BellmanSearch, determinization_bound
 from agent.search.types import Budget, SearchConfig

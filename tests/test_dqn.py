@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from agent.models import GAMMA, default_params
+from agent.envs import default_params
+from agent.models import GAMMA
 from agent.models.cartpole import CartPoleState
 from agent.models.tabular import TabularState
 from agent.policies import dqn
@@ -272,7 +273,7 @@ def test_cli_train(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
 
 
 def test_lunarlander_encoding_is_the_observation() -> None:
-    from agent.worlds.classic import make_world
+    from agent.envs import make_world
 
     world = make_world("lunarlander")
     obs = world.reset(5)

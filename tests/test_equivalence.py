@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agent.models import make_model, make_params
+from agent.envs import make_model, make_params, make_world
 from agent.search import kernel as K
-from agent.worlds.classic import make_world
 
 CARTPOLE_SETS = [{}, {"gravity": "20"}, {"gravity": "50"}, {"masspole": "1.2"}, {"gravity": "500", "length": "1"}]
 

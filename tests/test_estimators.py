@@ -8,12 +8,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from agent.models import ParamError, default_params, make_params
+from agent.envs import default_params, make_params, make_world
+from agent.estimation.estimators import CartPoleEstimator, Estimate, TabularEstimator, make_estimator
+from agent.models import ParamError
 from agent.models.cartpole import CartPoleParams, CartPoleState
 from agent.models.frozenlake import FrozenLakeParams
 from agent.models.tabular import TabularState
-from agent.estimation.estimators import CartPoleEstimator, Estimate, TabularEstimator, make_estimator
-from agent.worlds.classic import make_world
 
 
 def drive(
@@ -187,7 +187,7 @@ def test_frozenlake_return_to_deterministic_is_detected_quickly() -> None:
 
 
 def test_tabular_impossible_and_uninformative_transitions_are_skipped() -> None:
-    lake = TabularEstimator("frozenlake", FrozenLakeParams())
+    lake = make_estimator("frozenlake", FrozenLakeParams())
     assert lake.observe(TabularState(0, 0), 2, TabularState(8, 1)) is None  # no move reaches 8 from 0
     assert lake.impossible == 1 and lake.skipped == 1
     cliff = make_estimator("cliffwalking", make_params("cliffwalking", {}))
@@ -198,7 +198,7 @@ def test_tabular_impossible_and_uninformative_transitions_are_skipped() -> None:
 def test_frozenlake_corner_counts_do_not_bias_the_fit() -> None:
     """From the start corner, LEFT and UP have two slots landing on the same cell. Feeding only such
     transitions (p = 0.6, q1 = 0.3, q2 = 0.1) must still give the right coarsened MLE."""
-    est = TabularEstimator("frozenlake", FrozenLakeParams.from_p(1.0))
+    est = make_estimator("frozenlake", FrozenLakeParams.from_p(1.0))
     rng = np.random.default_rng(0)
     codes = np.zeros(8)
     types = np.zeros(8)

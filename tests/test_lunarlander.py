@@ -69,8 +69,7 @@ def test_params_accepts_range_ends() -> None:
 
 
 def test_registry_builds_lunarlander() -> None:
-    from agent.models import make_model, make_params
-    from agent.worlds.classic import make_world
+    from agent.envs import make_model, make_params, make_world
 
     params = make_params("lunarlander", {"wind_power": "10", "gravity": "-9"})
     assert params == LunarLanderParams(wind_power=10.0, gravity=-9.0)

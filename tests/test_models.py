@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from agent.models import ParamError, make_model, make_params
+from agent.envs import make_model, make_params
+from agent.models import ParamError
 from agent.models.cartpole import CartPoleParams
 from agent.models.cliffwalking import CliffParams
 from agent.models.frozenlake import FrozenLakeParams

@@ -5,16 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agent.models import ParamError, make_params
+from agent.envs import get as get_env
+from agent.envs import make_params
 from agent.estimation.noise import noisy_estimate
-from schemas import params_from_dict, params_to_dict
+from agent.models import ParamError
+from schemas import params_to_dict
 
 
 @pytest.mark.parametrize(("env", "sets"), [("cartpole", {"gravity": "20"}), ("frozenlake", {"slip": "0.7,0.2,0.1"}),
                                            ("cliffwalking", {"p": "0.3"})])
 def test_params_round_trip(env: str, sets: dict) -> None:
     p = make_params(env, sets)
-    assert params_from_dict(env, params_to_dict(p)) == p
+    assert get_env(env).params_from_dict(params_to_dict(p)) == p
 
 
 @pytest.mark.parametrize(
@@ -32,7 +34,7 @@ def test_params_round_trip(env: str, sets: dict) -> None:
 )
 def test_bad_params_rejected_naming_the_field(env: str, data: dict, field: str) -> None:
     with pytest.raises(ParamError) as e:
-        params_from_dict(env, data)
+        get_env(env).params_from_dict(data)
     assert e.value.field == field
 
 

@@ -7,9 +7,10 @@ import time
 import numpy as np
 import pytest
 
-from agent.models import ParamError, make_model, make_params
+from agent.envs import make_model, make_params, make_search
+from agent.models import ParamError
 from agent.models.tabular import TabularState
-from agent.pamcts import Planner, make_search, mix
+from agent.pamcts import Planner, mix
 from agent.policies.optimal import TabularQ, q_values
 from agent.search.reference import ReferenceSearch
 from agent.search.types import Budget, SearchConfig
@@ -192,8 +193,8 @@ def test_stale_q_rollout_policy_and_option() -> None:
 
 def test_paper_rollout_policies() -> None:
     """The hand-written rollout policies of the paper's code: the cliff's is the stationary shortest path."""
+    from agent.envs import make_model, make_params
     from agent.experiments.evaluate import EvalSpec, evaluate
-    from agent.models import make_model, make_params
     from agent.models.tabular import TabularState
     from agent.policies.paper_rollouts import paper_rollout_policy
 

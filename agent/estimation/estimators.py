@@ -42,14 +42,13 @@ from typing import Any
 
 import numpy as np
 
-from agent.models import ParamError, default_params
+from agent.models import ParamError
 from agent.models.cartpole import CartPoleParams
 from agent.models.cliffwalking import CliffParams
-from agent.models.cliffwalking import build_tables as _cliff_tables
 from agent.models.frozenlake import FrozenLakeParams
-from agent.models.frozenlake import build_tables as _lake_tables
+from agent.models.tabular import Tables
 
-#: Range estimates are clipped into (those of :data:`agent.estimation.noise.NOISY_KEYS`).
+#: Range estimates are clipped into (those of the cartpole spec's ``noise_keys``).
 GRAVITY_RANGE = (1e-3, 1e4)
 MASSPOLE_RANGE = (1e-4, 1e4)
 
@@ -303,6 +302,34 @@ class CartPoleEstimator(TransitionEstimator):
 # ---------------------------------------------------------------------------------------------- tabular
 
 
+@dataclass(frozen=True)
+class SlotModel:
+    """How a tabular model's params set the probabilities of its outcome slots, and back.
+
+    ``probs(params)``: the slot probabilities; ``params(pi, current)``: params from fitted ones;
+    ``sigma``: ``(name, index)`` of each announced standard error (index 0: the first slot's,
+    from the fit's full covariance; k > 0: slot k's); ``gate``: the indices whose s.e. must be
+    below ``max_se`` before an estimate is announced.
+    """
+
+    probs: Any
+    params: Any
+    sigma: tuple[tuple[str, int], ...]
+    gate: tuple[int, ...]
+
+
+#: FrozenLake: slots [intended, (a+1)%4, (a-1)%4] carry the slip vector itself.
+LAKE_SLOTS = SlotModel(
+    probs=lambda params: params.slip,
+    params=lambda pi, current: FrozenLakeParams(desc=current.desc, slip=tuple(float(v) for v in pi)),
+    sigma=(("p", 0), ("q1", 1), ("q2", 2)), gate=(0, 1, 2))
+
+#: The Cliff: slots [intended move, slip down] with probabilities [1 - p, p].
+CLIFF_SLOTS = SlotModel(
+    probs=lambda params: (1.0 - params.p, params.p),
+    params=lambda pi, current: CliffParams(p=float(pi[1])), sigma=(("p", 1),), gate=(1,))
+
+
 def _cell(state: Any) -> int:
     return int(state.cell) if hasattr(state, "cell") else int(state)
 
@@ -323,8 +350,9 @@ class TabularEstimator(TransitionEstimator):
 
     def __init__(
         self,
-        env: str,
         params: Any,
+        slots: SlotModel,
+        tables: Tables,
         *,
         threshold: float = 30.0,
         max_se: float = 0.03,
@@ -334,8 +362,6 @@ class TabularEstimator(TransitionEstimator):
         window: int = 1000,
     ) -> None:
         super().__init__(params)
-        if env not in ("frozenlake", "cliffwalking"):
-            raise ParamError("env", f"{env!r} is not tabular; accepted: frozenlake, cliffwalking")
         if not (
             threshold > 0 and 0 < max_se <= 1 and min_count >= 1 and 0 <= settle < 1 and 0 < eps < 1 and window >= 10
         ):
@@ -343,12 +369,11 @@ class TabularEstimator(TransitionEstimator):
                 "estimator",
                 "need threshold > 0, 0 < max_se <= 1, min_count >= 1, 0 <= settle < 1, 0 < eps < 1, window >= 10",
             )
-        self.env = env
+        self.slots = slots
         self.threshold, self.max_se, self.min_count = float(threshold), float(max_se), int(min_count)
         self.settle = float(settle)
         self._alarm = -1  # buffer position at which the test went over its threshold (-1: it is not)
         self.eps, self.window = float(eps), int(window)
-        tables = _lake_tables(params) if env == "frozenlake" else _cliff_tables(params)
         nxt = tables.nxt
         self._nxt = nxt
         k = self._k = int(nxt.shape[2])
@@ -382,9 +407,7 @@ class TabularEstimator(TransitionEstimator):
 
     # belief as outcome-slot probabilities
     def _probs_of(self, params: Any) -> np.ndarray:
-        if self.env == "frozenlake":
-            return np.array(params.slip, dtype=float)
-        return np.array([1.0 - params.p, params.p])
+        return np.asarray(self.slots.probs(params), dtype=float)
 
     def _set_belief(self, params: Any) -> None:
         pi = self._probs_of(params)
@@ -393,9 +416,7 @@ class TabularEstimator(TransitionEstimator):
     def _params_of(self, pi: np.ndarray) -> Any:
         pi = np.clip(pi, 0.0, 1.0)
         pi = pi / pi.sum()
-        if self.env == "frozenlake":
-            return FrozenLakeParams(desc=self._current.desc, slip=tuple(float(v) for v in pi))
-        return CliffParams(p=float(pi[1]))
+        return self.slots.params(pi, self._current)
 
     def outcome_set(self, state: Any, action: int, next_state: Any) -> int:
         """Code of the slots whose cell is ``next_state``'s: 0 impossible, all bits uninformative."""
@@ -474,8 +495,8 @@ class TabularEstimator(TransitionEstimator):
         if total < self.min_count:
             return None
         pi, se, gate = self._fit(codes, types)
-        sigma = {"p": se[0], "q1": se[1], "q2": se[2]} if self.env == "frozenlake" else {"p": se[1]}
-        if float(gate.max() if self.env == "frozenlake" else gate[1]) > self.max_se:
+        sigma = {name: float(se[k]) for name, k in self.slots.sigma}
+        if float(np.max(gate[list(self.slots.gate)])) > self.max_se:
             return None
         est = Estimate(
             params=self._params_of(pi),
@@ -561,15 +582,21 @@ class TabularEstimator(TransitionEstimator):
 
 
 def make_estimator(env: str, current_params: Any | None = None, **options: Any) -> TransitionEstimator:
-    """The estimator of ``env`` starting from the believed ``current_params`` (default: stationary)."""
-    if env == "lunarlander":
-        raise ParamError("mode", "transition estimates exist for cartpole, frozenlake, cliffwalking")
-    if env not in ("cartpole", "frozenlake", "cliffwalking"):
-        raise ParamError("env", f"unknown environment {env!r}; accepted: cartpole, frozenlake, cliffwalking")
-    params = current_params if current_params is not None else default_params(env)
-    if env == "cartpole":
-        return CartPoleEstimator(params, **options)
-    return TabularEstimator(env, params, **options)
+    """The estimator of ``env`` (its spec's ``estimator``) from the believed ``current_params``."""
+    from agent.envs import get
+
+    spec = get(env)
+    if spec.estimator is None:
+        with_one = [s.name for s in _specs() if s.estimator is not None]
+        raise ParamError("mode", f"{env} has no transition estimator; estimates exist for {', '.join(with_one)}")
+    return spec.estimator(current_params if current_params is not None else spec.default_params(), **options)
 
 
-__all__ = ["CartPoleEstimator", "Estimate", "TabularEstimator", "TransitionEstimator", "make_estimator"]
+def _specs() -> tuple:
+    from agent.envs import specs
+
+    return specs()
+
+
+__all__ = ["CLIFF_SLOTS", "LAKE_SLOTS", "CartPoleEstimator", "Estimate", "SlotModel", "TabularEstimator",
+           "TransitionEstimator", "make_estimator"]

@@ -12,8 +12,7 @@ from agent.experiments.evaluate import EvalSpec, build_planner, decision_seed
 
 def bench(spec: EvalSpec, decisions: int) -> dict:
     """Plan ``decisions`` decisions (the world starts a new episode when one ends)."""
-    from agent.models import make_params
-    from agent.worlds.classic import make_world
+    from agent.envs import make_params, make_world
 
     spec.validate()
     t0 = time.perf_counter()

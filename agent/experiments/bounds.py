@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from agent.models import GAMMA, ParamError, default_params, make_model, make_params
+from agent.envs import default_params, make_model, make_params
+from agent.models import GAMMA, ParamError
 from agent.policies.optimal import q_values
 
 

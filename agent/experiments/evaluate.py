@@ -18,13 +18,23 @@ from typing import Any
 
 import numpy as np
 
-from agent.models import ParamError, default_params, make_model, make_params
-from agent.pamcts import Planner, check_alpha, make_search
+from agent.envs import get as get_env
+from agent.envs import make_model, make_params, make_search, make_world
+from agent.models import ParamError
+from agent.pamcts import Planner, check_alpha
+from agent.policies.stale import SOURCES as Q_SOURCES
+from agent.policies.stale import optimal_q, stale_q, stale_rollout_policy
 from agent.search.types import Budget
 
+
+def tabular_names() -> list[str]:
+    """The registered environments with transition tables (for error messages)."""
+    from agent.envs import specs
+
+    return [s.name for s in specs() if s.tabular]
+
+
 METHODS = ("mcts", "pamcts", "dqn", "alphazero", "optimal")
-Q_SOURCES = ("dqn", "stale-vi")
-TABULAR = ("frozenlake", "cliffwalking")
 BACKUPS = ("mean", "bellman")
 ROLLOUTS = ("uniform", "paper", "stale-q")
 
@@ -65,18 +75,20 @@ class EvalSpec:
             raise ParamError("alpha", "--method pamcts needs --alpha A in [0, 1]")
         if self.q_source not in Q_SOURCES:
             raise ParamError("q", f"{self.q_source!r}; accepted: {', '.join(Q_SOURCES)}")
-        if self.q_source == "stale-vi" and self.env not in TABULAR:
-            raise ParamError("q", f"stale-vi needs a tabular environment ({', '.join(TABULAR)})")
+        tabular = get_env(self.env).tabular
+        if self.q_source == "stale-vi" and not tabular:
+            raise ParamError("q", f"stale-vi needs a tabular environment ({', '.join(tabular_names())})")
         if self.rollout not in ROLLOUTS:
             raise ParamError("rollout", f"{self.rollout!r}; accepted: {', '.join(ROLLOUTS)}")
-        if self.rollout != "uniform" and self.env not in TABULAR:
-            raise ParamError("rollout", f"{self.rollout} rollouts need a tabular environment ({', '.join(TABULAR)})")
+        if self.rollout != "uniform" and not tabular:
+            raise ParamError("rollout", f"{self.rollout} rollouts need a tabular environment "
+                                        f"({', '.join(tabular_names())})")
         if self.backup not in BACKUPS:
             raise ParamError("backup", f"{self.backup!r}; accepted: {', '.join(BACKUPS)}")
         if self.backup == "bellman":
-            if self.env not in TABULAR:
-                raise ParamError("backup", f"bellman backups need a tabular environment ({', '.join(TABULAR)}), "
-                                           f"not {self.env}")
+            if not tabular:
+                raise ParamError("backup", "bellman backups need a tabular environment "
+                                           f"({', '.join(tabular_names())}), not {self.env}")
             if self.share is not None:
                 raise ParamError("share", "--share applies to --backup mean; bellman backups always key nodes "
                                           "by (cell, step)")
@@ -85,8 +97,9 @@ class EvalSpec:
                                             "leaves from the determinization bound, not rollouts")
         if self.reuse and self.backup != "bellman":
             raise ParamError("reuse", "--reuse applies to --backup bellman (the graph of (cell, step) nodes)")
-        if self.method == "optimal" and self.env not in TABULAR:
-            raise ParamError("method", f"optimal needs a tabular environment ({', '.join(TABULAR)}), not {self.env}")
+        if self.method == "optimal" and not tabular:
+            raise ParamError("method", f"optimal needs a tabular environment ({', '.join(tabular_names())}), "
+                                       f"not {self.env}")
         if self.episodes < 1:
             raise ParamError("episodes", f"{self.episodes!r} is outside the accepted range [1, inf)")
         self.budget()
@@ -103,48 +116,10 @@ class EvalSpec:
         return {"mcts": 0.0, "alphazero": 0.0, "optimal": 1.0, "dqn": 1.0}.get(self.method, self.alpha)
 
 
-def stale_q(env: str, source: str = "dqn", checkpoint: str | None = None) -> Any:
-    """The Q source PA-MCTS mixes in, learned before the change on the stationary parameters.
-
-    ``dqn``: the shipped (or given) Double-DQN checkpoint, evaluated in numpy. ``stale-vi``
-    (tabular only): exact value iteration on the stationary model — the best stale Q there can be.
-    """
-    if source == "stale-vi":
-        from agent.policies.optimal import TabularQ
-
-        return TabularQ(make_model(env, default_params(env)))
-    from agent.policies.dqn import load_stale_q
-
-    return load_stale_q(env, checkpoint)
-
-
-def optimal_q(env: str, params: Any) -> Any:
-    """Exact Q of the true params for the undiscounted episode return (what evaluate reports)."""
-    from agent.policies.optimal import TabularQ
-
-    return TabularQ(make_model(env, params), gamma=1.0)
-
-
-def stale_rollout_policy(env: str, source: str = "dqn", checkpoint: str | None = None,
-                         epsilon: float = 0.2) -> np.ndarray:
-    """``policy[cell, action]``: ε-greedy on the stale Q (what the rollouts of ``--rollout stale-q`` follow)."""
-    from agent.models.tabular import TabularState
-
-    q = stale_q(env, source, checkpoint)
-    model = make_model(env, default_params(env))
-    n_a = model.n_actions
-    policy = np.full((model.tables.n_cells, n_a), epsilon / n_a)
-    for cell in range(model.tables.n_cells):
-        policy[cell, int(np.argmax(q(TabularState(cell, 0))))] += 1.0 - epsilon
-    return policy
-
-
 def build_planner(spec: EvalSpec) -> Planner:
     """The planner of ``spec``: the search on the evaluated params, and the stale Q for PA-MCTS."""
-    from agent.pamcts import default_config
-
     params = make_params(spec.env, spec.sets)
-    cfg = default_config(spec.env)
+    cfg = get_env(spec.env).search_config
     overrides = {k: v for k, v in (("c", spec.c), ("share", spec.share), ("max_depth", spec.max_depth),
                                    ("gamma", spec.gamma)) if v is not None}
     if overrides:
@@ -160,7 +135,7 @@ def build_planner(spec: EvalSpec) -> Planner:
 
         cfg = type(cfg)(**{**asdict(cfg), "rollout": "table"})
         table = (paper_rollout_policy(spec.env, params) if spec.rollout == "paper"  # the paper's code's
-                 else stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint))  # beyond the paper
+                 else stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint, params=params))  # beyond the paper
         search = UCTSearch(make_model(spec.env, params), cfg, rollout_policy=table)
     else:
         search = make_search(spec.env, params, cfg)
@@ -172,7 +147,7 @@ def build_planner(spec: EvalSpec) -> Planner:
 
         return load_planner(spec.env, params, spec.checkpoint)
     else:
-        q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint) if alpha > 0 else None
+        q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint, params) if alpha > 0 else None
     search.warm_up()
     return Planner(search, q_fn, alpha)
 
@@ -183,7 +158,6 @@ def decision_seed(seed: int, episode: int, step: int) -> int:
 
 def run_episode(spec: EvalSpec, planner: Planner, index: int) -> dict:
     """Play episode ``index`` of ``spec`` in the world; returns its return and decision timings."""
-    from agent.worlds.classic import make_world
 
     world = make_world(spec.env, make_params(spec.env, spec.world_sets or spec.sets))
     world.reset(int(np.random.SeedSequence([spec.seed, index]).generate_state(1)[0]))
@@ -238,7 +212,7 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) 
     ms = np.concatenate([np.asarray(r["decision_ms"]) for r in results])
     params = make_params(spec.env, spec.world_sets or spec.sets)
     extra = {}
-    if spec.env in TABULAR:  # the ceiling every method is measured against
+    if get_env(spec.env).tabular:  # the ceiling every method is measured against
         q = optimal_q(spec.env, params)
         extra["optimal_value"] = q.value(q.model.initial(None))
     return {

@@ -20,7 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agent.models import ENVS, ParamError
+from agent.envs import names as env_names
+from agent.models import ParamError
 
 #: Seed of the final evaluation's episodes (``SeedSequence([EVAL_SEED, i])``, as ``pamcts evaluate --seed 0``).
 EVAL_SEED = 0
@@ -126,7 +127,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    dq.add_argument("--env", required=True, choices=ENVS)
+    dq.add_argument("--env", required=True, choices=env_names())
     dq.add_argument("--steps", type=int, help="environment steps (default: the env's configured budget)")
     dq.add_argument("--seed", type=int, default=0)
     dq.add_argument("--out", help="path without suffix (default runs/dqn_ENV; checkpoints/dqn_ENV: the shipped one)")

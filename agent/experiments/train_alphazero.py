@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from agent.models import ParamError, default_params, make_model, make_params
+from agent.envs import default_params, make_model, make_params
+from agent.models import ParamError
 
 #: Seed of the final evaluation's episodes (``SeedSequence([EVAL_SEED, i])``, as ``pamcts evaluate --seed 0``).
 EVAL_SEED = 0

@@ -17,7 +17,8 @@ import time
 from typing import Any
 
 from agent.alpha import SCORES
-from agent.models import ENVS, ParamError
+from agent.envs import names as env_names
+from agent.models import ParamError
 from agent.models.base import Overrides
 
 log = logging.getLogger("pamcts")
@@ -46,7 +47,7 @@ def add_rt_arg(p: argparse.ArgumentParser) -> None:
 
 def add_node_parsers(sub: Any) -> None:
     si = sub.add_parser("simulator", help="the world node")
-    si.add_argument("--env", required=True, choices=ENVS)
+    si.add_argument("--env", required=True, choices=env_names())
     si.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     si.add_argument("--sim-mode", choices=("realtime", "lockstep"), default="realtime")
     si.add_argument("--period-ms", type=float, default=50.0)
@@ -59,7 +60,9 @@ def add_node_parsers(sub: Any) -> None:
     add_rt_arg(si)
 
     de = sub.add_parser("detector", help="the change-detector node")
-    de.add_argument("--env", required=True, choices=ENVS)
+    de.add_argument("--env", required=True, choices=env_names())
+    de.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="the problem the world starts as (e.g. map=4x4), as given to the simulator")
     de.add_argument(
         "--detect",
         dest="detect_mode",
@@ -73,7 +76,9 @@ def add_node_parsers(sub: Any) -> None:
     add_rt_arg(de)
 
     ag = sub.add_parser("agent", help="the PA-MCTS decision daemon")
-    ag.add_argument("--env", required=True, choices=ENVS)
+    ag.add_argument("--env", required=True, choices=env_names())
+    ag.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="the problem the world starts as (e.g. map=4x4), as given to the simulator")
     ag.add_argument("--budget-ms", type=float, default=20.0)
     ag.add_argument("--period-ms", type=float, help="the simulator's period; the budget must be below it")
     ag.add_argument("--alpha", type=float, default=0.5, help="α until the first sweep ends")
@@ -99,7 +104,7 @@ def add_node_parsers(sub: Any) -> None:
     add_zenoh_args(wa)
 
     inj = sub.add_parser("inject", help="inject a parameter change into a running simulator")
-    inj.add_argument("--env", required=True, choices=ENVS)
+    inj.add_argument("--env", required=True, choices=env_names())
     inj.add_argument("--set", action="append", required=True, metavar="KEY=VALUE")
     inj.add_argument("--seq", type=int, help="sequence number (default: the current time in ms)")
     add_zenoh_args(inj)
@@ -193,7 +198,8 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
                 sigma[k] = float(v)
             except ValueError:
                 raise ParamError(f"sigma.{k}", f"expected a number, got {v!r}") from None
-        return DetectorNode(args.env, args.run, session, mode=args.detect_mode, sigma=sigma, seed=args.seed)
+        return DetectorNode(args.env, args.run, session, mode=args.detect_mode, sigma=sigma, seed=args.seed,
+                            sets=sets)
     from agent.nodes.daemon import AgentDaemon, SweepOptions
 
     return AgentDaemon(
@@ -206,14 +212,15 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         sweep=None if args.no_sweep else SweepOptions(racing=args.sweep_racing, score=args.sweep_score),
         seed=args.seed,
         checkpoint=args.checkpoint,
+        sets=sets,
     )
 
 
 def _inject(args: argparse.Namespace) -> int:
     """Send a ChangeCommand once the simulator is reachable, then confirm it was applied."""
+    from agent.nodes.runtime import StartupError, query_status
     from schemas import keys
     from schemas.messages import ChangeCommand
-    from agent.nodes.runtime import StartupError, query_status
     from schemas.wire import encode
 
     sets = Overrides.parse(args.set).as_dict()

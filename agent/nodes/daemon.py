@@ -24,15 +24,15 @@ from dataclasses import dataclass
 from typing import Any
 
 from agent.alpha import DEFAULT_MAX_EPISODES, check_racing, check_score
-from agent.models import ParamError, default_params
-from agent.models.cartpole import CartPoleState
-from agent.models.tabular import TabularState
-from agent.pamcts import Planner, make_search
+from agent.envs import EnvSpec
+from agent.envs import get as get_env
+from agent.models import ParamError
+from agent.nodes.runtime import NodeCore, StartupError
+from agent.pamcts import Planner
+from agent.policies.stale import stale_q
 from agent.search.types import Budget
 from schemas import keys
 from schemas.messages import AlphaSelected, Decision, ParamEstimate, State
-from schemas.params import params_from_dict
-from agent.nodes.runtime import NodeCore, StartupError
 from schemas.wire import WireError, decode
 
 log = logging.getLogger("pamcts.agent")
@@ -58,33 +58,24 @@ class SweepOptions:
         check_score(self.score, None, self.racing, self.searches)
 
 
-def model_state(env: str, msg: State, n_cells: int | None = None) -> Any:
-    """The planning state the simulator's observation stands for (``n_cells``: the map's size, if known)."""
-    if env == "cartpole":
-        if len(msg.observation) != 4:
-            raise ValueError(f"observation: cartpole needs 4 values, got {len(msg.observation)}")
-        return CartPoleState(*msg.observation)
-    if env in ("frozenlake", "cliffwalking"):
-        # a cell outside the map would index the model's tables out of bounds (an IndexError, not a rejection)
-        cell = msg.observation[0]
-        if len(msg.observation) != 1 or cell != int(cell) or cell < 0 or (n_cells is not None and cell >= n_cells):
-            raise ValueError(f"observation: {env} needs one cell index in [0, {n_cells or '?'}), "
-                             f"got {msg.observation[:4]}")
-        return TabularState(int(cell), msg.step)
-    raise ValueError(f"env: the daemon cannot plan {env} from the wire observation")
+def model_state(spec: EnvSpec, model: Any, msg: State) -> Any:
+    """The planning state the simulator's observation stands for; ValueError when it cannot be one."""
+    return spec.decode(model, msg.observation, msg.step)
 
 
 def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, version: int, out: Any,
                   checkpoint: str | None = None) -> None:
     """Child process: the α sweep for one params version; puts ``(version, result dict)`` on ``out``."""
     from agent.alpha import select_alpha
-    from agent.experiments.evaluate import stale_q
     from agent.nodes.realtime import background_priority
 
     background_priority()  # the decision loop (and the other nodes) always come first on a shared core
-    search = make_search(env, params_from_dict(env, params))
+    spec = get_env(env)
+    values = spec.params_from_dict(params)
+    search = spec.make_search(values)
     search.warm_up()
-    res = select_alpha(search, stale_q(env, checkpoint=checkpoint), grid=options.grid, iterations=options.iterations,
+    q = stale_q(env, checkpoint=checkpoint, params=values)
+    res = select_alpha(search, q, grid=options.grid, iterations=options.iterations,
                        episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
                        seed=seed, racing=options.racing, max_episodes=options.max_episodes, score=options.score,
                        searches=options.searches)
@@ -103,17 +94,17 @@ class AgentDaemon:
 
     def __init__(self, env: str, run: str, session: Any, *, budget_ms: float = 20.0, period_ms: float | None = None,
                  alpha: float = 0.5, sweep: SweepOptions | None = SweepOptions(), seed: int = 0,
-                 recover_timeout_s: float = 1.0, checkpoint: str | None = None) -> None:
-        if env not in ("cartpole", "frozenlake", "cliffwalking"):
-            raise StartupError(f"env: the daemon plans cartpole, frozenlake and cliffwalking; {env} needs the "
-                               "world's Box2D snapshot, which is not carried on the wire")
+                 recover_timeout_s: float = 1.0, checkpoint: str | None = None,
+                 sets: dict[str, str] | None = None) -> None:
+        self.spec = get_env(env)
+        if not self.spec.plannable_from_wire:
+            raise StartupError(f"env: the daemon cannot plan {env} from the wire observation (its spec has no "
+                               "decode_observation: the planning state is not carried on the wire)")
         if sweep is not None:  # the env is known now: "tables" needs a tabular one (a ParamError naming score)
-            check_score(sweep.score, env != "cartpole", sweep.racing, sweep.searches)
+            check_score(sweep.score, self.spec.tabular, sweep.racing, sweep.searches)
         if period_ms is not None and budget_ms >= period_ms:
             raise StartupError(f"budget_ms: {budget_ms} must be below the simulator's period ({period_ms} ms)")
         import sys
-
-        from agent.experiments.evaluate import stale_q
 
         # The search runs in this thread and Zenoh's callbacks in others: hand the GIL over quickly
         # (the default 5 ms switch interval would sit inside a 20 ms budget).
@@ -121,11 +112,12 @@ class AgentDaemon:
         self.env, self.run, self.seed = env, run, seed
         self.budget = Budget(ms=budget_ms)
         self.checkpoint = checkpoint
-        self.q = stale_q(env, checkpoint=checkpoint)  # CheckpointError for a missing / corrupt / wrong file
+        self.params, self.version = self.spec.make_params(sets), 0
+        # CheckpointError for a missing / corrupt / wrong file, or one that does not fit the problem
+        self.q = stale_q(env, checkpoint=checkpoint, params=self.params)
         self.alpha = float(alpha)
         self.sweep_options = sweep
         self.core = NodeCore("agent", run, session)
-        self.params, self.version = default_params(env), 0
         self.planner = self._planner(self.params)
         self.cv = threading.Condition()
         self.latest: State | None = None  # the one-slot mailbox
@@ -144,7 +136,7 @@ class AgentDaemon:
         self.core.ready()
 
     def _planner(self, params: Any) -> Planner:
-        search = make_search(self.env, params)
+        search = self.spec.make_search(params)
         search.warm_up()
         return Planner(search, self.q, self.alpha)
 
@@ -154,7 +146,7 @@ class AgentDaemon:
             self.core.reject("wrong-env", f"state of {s.env}")
             return
         try:  # checked here, so that a state the planner cannot use never displaces a good one
-            model_state(self.env, s, self._n_cells())
+            model_state(self.spec, self.planner.search.model, s)
             limit = self.planner.search.model.max_steps
             if s.step > limit:  # no world of this env gets there: a forged far-future step
                 raise ValueError(f"step {s.step} is beyond the episode limit {limit}")
@@ -170,10 +162,6 @@ class AgentDaemon:
                 self.cv.notify_all()
         if ref is not None:  # a duplicate or a replay: deciding it would delay (or displace) the newest state
             self.core.reject("old-state", f"state {s.episode}/{s.step} is not newer than {ref.episode}/{ref.step}")
-
-    def _n_cells(self) -> int | None:
-        tables = getattr(self.planner.search.model, "tables", None)
-        return None if tables is None else tables.n_cells
 
     def _on_estimate(self, e: ParamEstimate) -> None:
         if e.env != self.env:
@@ -217,7 +205,7 @@ class AgentDaemon:
 
     def _apply_estimate(self, e: ParamEstimate) -> None:
         try:
-            params = params_from_dict(self.env, e.params)
+            params = self.spec.params_from_dict(e.params)
         except ParamError as err:
             self.core.reject("validation", str(err))
             return
@@ -257,7 +245,7 @@ class AgentDaemon:
         log.info("agent: α = %s after the sweep for version %d", self.alpha, version)
 
     def decide(self, s: State) -> Decision:
-        state = model_state(self.env, s, self._n_cells())
+        state = model_state(self.spec, self.planner.search.model, s)
         d = self.planner.decide(state, s.step, self.budget, seed=hash((self.seed, s.episode, s.step)) & 0xFFFFFFFF)
         g = [None if x != x else float(x) for x in d.g]  # NaN (unvisited) -> None
         return Decision(run=self.run, episode=s.episode, step=s.step, action=d.action, alpha=d.alpha,

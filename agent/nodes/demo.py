@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from agent.nodes.runtime import open_session, query_status, zenoh_config
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, Decision, ParamEstimate, State, TrueParams
-from agent.nodes.runtime import open_session, query_status, zenoh_config
 from schemas.wire import WireError, decode, encode
 
 DEFAULT_CHANGE = {"cartpole": {"gravity": "50"}, "frozenlake": {"p": "19/30"}, "cliffwalking": {"p": "0.2"}}

@@ -21,11 +21,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from agent.envs.registry import RegistryValidator
 from schemas import keys
 from schemas.messages import Message, NodeStatus
+from schemas.params import install_validator
 from schemas.wire import CONTENT_TYPE, WireError, decode, encode
 
 log = logging.getLogger("pamcts")
+
+install_validator(RegistryValidator())  # every message a node decodes is checked against its environment's spec
 
 #: Fast reconnection (facts.md: ~0.2 s instead of ~4 s after a peer returns).
 RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}

@@ -815,7 +815,7 @@ def load_planner(
     """The AlphaZero planner of ``env``: the network of ``path`` (default: the shipped checkpoint), trained
     on the stationary params, searching the model of ``params`` (default: stationary) — the paper's set-up,
     where transitions come from the up-to-date model."""
-    from agent.models import default_params, make_model
+    from agent.envs import default_params, make_model
 
     net, meta = load_checkpoint(path, env=env)
     model = make_model(env, params if params is not None else default_params(env))

@@ -4,7 +4,7 @@ One file, top to bottom: observation encoding, hyper-parameters, the MLP, the re
 evaluation, the training loop, and :class:`StaleQ` (the Q source PA-MCTS mixes in).
 
 * **Same return as the search.** Discount ``GAMMA`` (0.99, as the search uses) and the worlds'
-  rewards (:func:`agent.worlds.classic.make_world`), so ``Q(s, a)`` and the search's ``Ḡ(s, a)``
+  rewards (the registry's world, :func:`agent.envs.make_world`), so ``Q(s, a)`` and the search's ``Ḡ(s, a)``
   estimate the same discounted return. Time-limit truncation is not termination: a truncated
   transition is stored as non-terminal and bootstraps from the next state.
 * **Same input as the planner.** The network reads :func:`encode` of a *model* state (what the
@@ -37,7 +37,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,54 +46,60 @@ import torch
 from numba import njit
 from torch import nn
 
-from agent.models import ENVS, GAMMA, ParamError, default_params, make_model
+from agent.models import GAMMA, ParamError
+
+#: The encoding of tabular models: a one-hot of the cell.
+ONEHOT = "onehot-cell"
 
 # ---------------------------------------------------------------------------------------------
 # Observation encoding (model state -> network input)
 
-ENCODINGS = {
-    "cartpole": "cartpole-state4",
-    "frozenlake": "onehot-cell",
-    "cliffwalking": "onehot-cell",
-    "lunarlander": "lunarlander-obs8",
-}
-N_ACTIONS = {"cartpole": 2, "frozenlake": 4, "cliffwalking": 4, "lunarlander": 4}
 
 
-def _check_env(env: str) -> None:
-    if env not in ENVS:
-        raise ParamError("env", f"unknown environment {env!r}; accepted: {', '.join(ENVS)}")
+def _spec(env: str) -> Any:
+    from agent.envs import get
+
+    return get(env)
+
+
+def encoding(env: str) -> str:
+    """The network input of ``env`` as named in checkpoint sidecars (see the module docstring)."""
+    return _spec(env).stale_q.encoding
 
 
 def n_cells(env: str, params: Any = None) -> int:
     """Number of cells of a tabular environment (FrozenLake's depends on the map)."""
-    if env == "frozenlake":
-        p = params if params is not None else default_params(env)
-        return len(p.desc) * len(p.desc[0])
-    if env == "cliffwalking":
-        from agent.models.cliffwalking import NCOL, NROW
+    tables = getattr(_spec(env).make_model(params), "tables", None)
+    if tables is None:
+        raise ParamError("env", f"{env!r} is not tabular")
+    return tables.n_cells
 
-        return NROW * NCOL
-    raise ParamError("env", f"{env!r} is not tabular")
+
+def n_actions(env: str, params: Any = None) -> int:
+    return int(_spec(env).make_model(params).n_actions)
 
 
 def obs_dim(env: str, params: Any = None) -> int:
     """Length of :func:`encode`'s vector."""
-    _check_env(env)
-    return {"cartpole": 4, "lunarlander": 8}.get(env) or n_cells(env, params)
+    stale = _spec(env).stale_q
+    if stale.encoding == ONEHOT:
+        return n_cells(env, params)
+    if stale.obs_dim is None:
+        raise ParamError("env", f"{env}: the spec's stale_q gives no obs_dim for encoding {stale.encoding!r}")
+    return int(stale.obs_dim(params if params is not None else _spec(env).default_params()))
 
 
 def make_encoder(env: str, params: Any = None) -> Callable[[Any], np.ndarray]:
     """``state -> float64 vector`` for ``env`` (``params``: FrozenLake's map sets the one-hot length)."""
-    _check_env(env)
-    if env == "cartpole":
-        return lambda s: np.array(s, dtype=np.float64)
-    if env == "lunarlander":
-        from agent.models.lunarlander import observation  # == LunarLanderModel.state_vector
-
-        return lambda s: observation(s).astype(np.float64)
-    eye = np.eye(n_cells(env, params))
-    return lambda s: eye[s.cell]
+    spec = _spec(env)
+    if spec.stale_q.encoding == ONEHOT:
+        eye = np.eye(n_cells(env, params))
+        return lambda s: eye[s.cell]
+    params = params if params is not None else spec.default_params()
+    if spec.stale_q.encoder is not None:
+        return spec.stale_q.encoder(params)
+    model = spec.make_model(params)
+    return lambda s: np.asarray(model.state_vector(s), dtype=np.float64)
 
 
 def encode(env: str, state: Any, params: Any = None) -> np.ndarray:
@@ -134,7 +140,7 @@ class DQNConfig:
     gamma: float = GAMMA
 
     def __post_init__(self) -> None:
-        _check_env(self.env)
+        _spec(self.env)  # a ParamError naming the known environments
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         if not self.hidden or min(self.hidden) < 1:
             raise ParamError("hidden", f"{self.hidden!r}: need at least one layer of >= 1 units")
@@ -161,83 +167,9 @@ class DQNConfig:
             raise ParamError("gamma", f"{self.gamma!r}: the stale Q must use the search's discount {GAMMA}")
 
 
-#: Per-environment defaults (what the shipped checkpoints were trained with; see their sidecars).
-CONFIGS: dict[str, DQNConfig] = {
-    "cartpole": DQNConfig(
-        env="cartpole",
-        hidden=(64, 64),
-        steps=100_000,
-        lr=1e-3,
-        batch_size=64,
-        buffer_size=100_000,
-        learning_starts=1_000,
-        train_every=4,
-        gradient_steps=2,
-        target_every=500,
-        eps_end=0.02,
-        eps_fraction=0.15,
-        eval_every=5_000,
-        eval_episodes=10,
-        target_return=2500.0,
-    ),
-    "frozenlake": DQNConfig(
-        env="frozenlake",
-        hidden=(32,),
-        steps=5_000,
-        lr=1e-3,
-        batch_size=32,
-        buffer_size=5_000,
-        learning_starts=200,
-        train_every=1,
-        target_every=100,
-        eps_end=0.05,
-        eps_fraction=0.3,
-        eval_every=1_000,
-        eval_episodes=1,
-    ),
-    "cliffwalking": DQNConfig(
-        env="cliffwalking",
-        hidden=(64,),
-        steps=40_000,
-        lr=2e-3,
-        lr_final=1e-4,
-        batch_size=64,
-        buffer_size=40_000,
-        learning_starts=500,
-        train_every=1,
-        target_every=50,
-        eps_end=0.05,
-        eps_fraction=0.3,
-        eval_every=2_500,
-        eval_episodes=1,
-    ),
-    "lunarlander": DQNConfig(
-        env="lunarlander",
-        hidden=(128, 128),
-        steps=1_000_000,
-        lr=5e-4,
-        lr_final=5e-5,
-        batch_size=64,
-        buffer_size=200_000,
-        learning_starts=5_000,
-        train_every=4,
-        gradient_steps=1,
-        target_every=4,
-        tau=0.01,
-        eps_end=0.01,
-        eps_fraction=0.2,
-        eval_every=10_000,
-        eval_episodes=20,
-        reselect_top=8,
-        reselect_episodes=100,
-    ),
-}
-
-
 def default_config(env: str, **overrides: Any) -> DQNConfig:
     """The shipped configuration of ``env`` with ``overrides`` (e.g. ``steps=2000``)."""
-    _check_env(env)
-    return replace(CONFIGS[env], **overrides)
+    return DQNConfig(env=env, **{**_spec(env).stale_q.dqn, **overrides})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -246,7 +178,7 @@ def default_config(env: str, **overrides: Any) -> DQNConfig:
 
 def layer_sizes(env: str, hidden: Sequence[int], params: Any = None) -> list[int]:
     """``[input, *hidden, n_actions]``."""
-    return [obs_dim(env, params), *(int(h) for h in hidden), N_ACTIONS[env]]
+    return [obs_dim(env, params), *(int(h) for h in hidden), n_actions(env, params)]
 
 
 def mlp(layers: Sequence[int]) -> nn.Sequential:
@@ -366,10 +298,11 @@ class StaleQ:
         self.meta = meta
         params = _params_from_meta(env, meta.get("params"))
         self.encoding = meta["encoding"]
-        if self.encoding != ENCODINGS[env]:
-            raise ParamError("encoding", f"{self.encoding!r} is not {env}'s encoding {ENCODINGS[env]!r}")
+        if self.encoding != encoding(env):
+            raise ParamError("encoding", f"{self.encoding!r} is not {env}'s encoding {encoding(env)!r}")
         self.weights = export_weights(state_dict)
         self.n_actions = int(self.weights[-1][1].shape[0])
+        self.input_dim = int(self.weights[0][0].shape[1])
         self.table: np.ndarray | None = None
         if self.encoding == "onehot-cell":
             self.table = forward(self.weights, np.eye(n_cells(env, params)))
@@ -378,7 +311,7 @@ class StaleQ:
         else:
             self._flat, self._sizes = pack_weights(self.weights)
             self._encode = make_encoder(env, params)
-            self._call = self._cartpole if env == "cartpole" else self._generic
+            self._call = self._generic
             mlp_single(np.zeros(self._sizes[0]), self._flat, self._sizes)  # compile / load from cache now
 
     @classmethod
@@ -395,9 +328,6 @@ class StaleQ:
     def _lookup(self, state: Any) -> np.ndarray:
         return self.table[state.cell]
 
-    def _cartpole(self, state: Any) -> np.ndarray:
-        return mlp_single(np.array(state, dtype=np.float64), self._flat, self._sizes)
-
     def _generic(self, state: Any) -> np.ndarray:
         return mlp_single(self._encode(state), self._flat, self._sizes)
 
@@ -405,14 +335,27 @@ class StaleQ:
         """Q of already-encoded inputs, shape (d,) or (n, d)."""
         return forward(self.weights, np.asarray(x, dtype=np.float64))
 
+    def misfit(self, model: Any) -> str | None:
+        """Why this network cannot serve ``model`` (input size or action count), or None if it can."""
+        want = obs_dim(self.env, model.params)
+        if self.input_dim != want:
+            what = f"a {want}-cell map" if self.encoding == ONEHOT else f"{want} inputs"
+            return (f"the network takes {self.input_dim} inputs, but the model needs {want} ({what}; "
+                    f"layers {self.meta['layers']})")
+        if self.n_actions != model.n_actions:
+            return f"the network has {self.n_actions} actions, but the model has {model.n_actions}"
+        return None
+
 
 def _params_from_meta(env: str, params: dict | None) -> Any:
-    """The params value recorded in a sidecar (only FrozenLake's map matters for inference)."""
-    if env == "frozenlake" and params and "map" in params:
-        from agent.models.frozenlake import FrozenLakeParams
-
-        return FrozenLakeParams(desc=tuple(params["map"]), slip=tuple(params.get("slip", (1.0, 0.0, 0.0))))
-    return default_params(env)
+    """The params value recorded in a sidecar (it sets the one-hot length of a tabular network)."""
+    spec = _spec(env)
+    if not params:
+        return spec.default_params()
+    try:
+        return spec.params_from_dict(params)
+    except ParamError as e:
+        raise ParamError("params", f"the sidecar's params are not valid {env} params ({e})") from None
 
 
 def load_stale_q(env: str, path: Path | str | None = None) -> StaleQ:
@@ -424,13 +367,9 @@ def load_stale_q(env: str, path: Path | str | None = None) -> StaleQ:
 # Greedy evaluation
 
 
-def episode_limit(env: str) -> int:
+def episode_limit(env: str, params: Any = None) -> int:
     """Steps after which an episode is cut off (the worlds' time limits)."""
-    if env == "lunarlander":
-        from agent.models.lunarlander import MAX_STEPS
-
-        return MAX_STEPS
-    return int(make_model(env, default_params(env)).max_steps)
+    return int(_spec(env).make_model(params).max_steps)
 
 
 def episode_seed(seed: int, *stream: int) -> int:
@@ -444,9 +383,9 @@ def greedy_returns(
 
     Episode i resets the world from ``SeedSequence([seed, i])`` (as ``pamcts evaluate --seed`` does).
     """
-    from agent.worlds.classic import make_world
+    from agent.envs import make_world
 
-    params = params if params is not None else default_params(env)
+    params = params if params is not None else _spec(env).default_params()
     world = make_world(env, params)
     limit = episode_limit(env)
     out = np.zeros(episodes)
@@ -505,14 +444,14 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
     evaluation) with
     ``{"step", "steps", "steps_per_s", "episodes", "recent_return", "epsilon", "eval", "best_eval"}``.
     """
-    from agent.worlds.classic import make_world
+    from agent.envs import make_world
 
     cfg = config
     env = cfg.env
     torch.set_num_threads(1)
     torch.manual_seed(seed)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0]))
-    params = params if params is not None else default_params(env)
+    params = params if params is not None else _spec(env).default_params()
     enc = make_encoder(env, params)
     layers = layer_sizes(env, cfg.hidden, params)
     online = mlp(layers)
@@ -653,7 +592,7 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
         "gamma": cfg.gamma,
         "layers": layers,
         "activation": "relu",
-        "encoding": ENCODINGS[env],
+        "encoding": encoding(env),
         "steps": step,
         "selected_step": best["step"] if best else step,
         "seed": int(seed),
@@ -668,8 +607,8 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
 
 
 __all__ = [
-    "CONFIGS",
-    "ENCODINGS",
+    "ONEHOT",
+    "encoding",
     "DQNConfig",
     "ReplayBuffer",
     "StaleQ",

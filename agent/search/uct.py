@@ -7,10 +7,12 @@ statistics by the deadline.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from agent.models.cartpole import CartPoleModel
-from agent.models.tabular import TabularModel
+from agent.models.tabular import Tables, TabularModel
 from agent.search import kernel as K
 from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
 
@@ -19,6 +21,11 @@ _LEAF = {"rollout": K.LEAF_ROLLOUT, "zero": K.LEAF_ZERO}
 _ROLL = {"uniform": K.ROLL_UNIFORM, "table": K.ROLL_TABLE}
 _SHARE = {"none": K.SHARE_NONE, "cell-step": K.SHARE_CELL_T, "cell": K.SHARE_CELL}
 
+
+
+def has_kernel(model: Any) -> bool:
+    """Whether the compiled kernel can search ``model``: CartPole, or any model with transition tables."""
+    return isinstance(model, CartPoleModel) or isinstance(getattr(model, "tables", None), Tables)
 
 
 class UCTSearch:
@@ -34,7 +41,7 @@ class UCTSearch:
             one = np.zeros((1, 1, 1))
             self.tables = (one, np.zeros((1, 1, 1), np.int64), one, one, np.zeros((1, 1, 1), np.bool_))
             self.dim, self.n_outcomes = 4, 1
-        elif isinstance(model, TabularModel):
+        elif isinstance(getattr(model, "tables", None), Tables):
             t = model.tables
             self.kind = K.KIND_TABULAR
             self.fp = np.zeros(1)

@@ -11,7 +11,6 @@ from typing import Any
 
 import gymnasium as gym
 
-from agent.models import ENVS, ParamError, make_params
 from agent.models.cartpole import MAX_STEPS as CARTPOLE_STEPS
 from agent.models.cartpole import CartPoleParams, CartPoleState
 from agent.models.cliffwalking import CliffParams
@@ -113,20 +112,4 @@ class CliffWorld(_GymWorld):
         return TabularState(int(self.env.unwrapped.s), self.t)
 
 
-def make_world(env: str, params: Any | None = None) -> Any:
-    """The world of ``env`` with ``params`` (default: the stationary parameters)."""
-    if env not in ENVS:
-        raise ParamError("env", f"unknown environment {env!r}; accepted: {', '.join(ENVS)}")
-    params = params if params is not None else make_params(env, {})
-    if env == "cartpole":
-        return CartPoleWorld(params)
-    if env == "frozenlake":
-        return FrozenLakeWorld(params)
-    if env == "cliffwalking":
-        return CliffWorld(params)
-    from agent.worlds.lunarlander import LunarLanderWorld
-
-    return LunarLanderWorld(params)
-
-
-__all__ = ["CartPoleWorld", "CliffWorld", "FrozenLakeWorld", "make_world"]
+__all__ = ["CartPoleWorld", "CliffWorld", "FrozenLakeWorld"]

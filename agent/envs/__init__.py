@@ -1,0 +1,21 @@
+"""The environment registry: one :class:`EnvSpec` per environment, looked up by name."""
+
+from agent.envs.registry import (
+    GROUP,
+    default_config,
+    default_params,
+    get,
+    make_model,
+    make_params,
+    make_search,
+    make_world,
+    names,
+    register,
+    specs,
+    unregister,
+)
+from agent.envs.spec import EnvSpec, StaleQSpec, cell_state, model_vector, number_params
+
+__all__ = ["GROUP", "EnvSpec", "StaleQSpec", "cell_state", "default_config", "default_params", "get", "make_model",
+           "make_params", "make_search", "make_world", "model_vector", "names", "number_params", "register", "specs",
+           "unregister"]

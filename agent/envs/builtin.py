@@ -1,0 +1,230 @@
+"""The four environments of the paper as registered specs (CartPole, FrozenLake, Cliff, LunarLander).
+
+They are found through the ``pamcts.envs`` entry-point group of this package, exactly as a user's
+package is found; everything these environments need beyond their model is here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from agent.envs.spec import EnvSpec, StaleQSpec, number_params
+from agent.models.base import ParamError, parse_number
+from agent.models.cartpole import CartPoleModel, CartPoleParams, CartPoleState
+from agent.models.cliffwalking import CliffParams
+from agent.models.cliffwalking import make_model as cliff_model
+from agent.models.frozenlake import FrozenLakeParams
+from agent.models.frozenlake import make_model as lake_model
+from agent.search.types import SearchConfig
+
+# -- CartPole ----------------------------------------------------------------------------------------
+
+
+def _cartpole_world(params: CartPoleParams) -> Any:
+    from agent.worlds.classic import CartPoleWorld
+
+    return CartPoleWorld(params)
+
+
+def _cartpole_decode(model: Any, observation: Sequence[float], step: int) -> CartPoleState:
+    if len(observation) != 4:
+        raise ValueError(f"observation: cartpole needs 4 values, got {len(observation)}")
+    return CartPoleState(*observation)
+
+
+def _cartpole_estimator(params: CartPoleParams, **options: Any) -> Any:
+    from agent.estimation.estimators import CartPoleEstimator
+
+    return CartPoleEstimator(params, **options)
+
+
+def _state_encoder(params: Any) -> Any:
+    return lambda s: np.array(s, dtype=np.float64)
+
+
+CARTPOLE = EnvSpec(
+    name="cartpole",
+    summary="CartPole-v1 with the paper's 2500-step limit; gravity, masses, length, force and tau change",
+    set_keys=("gravity", "masspole", "masscart", "length", "force_mag", "tau"),
+    params=lambda sets: number_params(CartPoleParams, sets),
+    model=CartPoleModel,
+    world=_cartpole_world,
+    search_config=SearchConfig(c=50.0),  # the paper's c: discounted returns reach ~100
+    decode_observation=_cartpole_decode,
+    noise_keys={"gravity": (1e-3, 1e4), "masspole": (1e-4, 1e4), "masscart": (1e-4, 1e4), "length": (1e-4, 1e3)},
+    estimator=_cartpole_estimator,
+    stale_q=StaleQSpec(
+        encoding="cartpole-state4", encoder=_state_encoder, obs_dim=lambda params: 4, checkpoint="cartpole",
+        dqn=dict(hidden=(64, 64), steps=100_000, lr=1e-3, batch_size=64, buffer_size=100_000, learning_starts=1_000,
+                 train_every=4, gradient_steps=2, target_every=500, eps_end=0.02, eps_fraction=0.15,
+                 eval_every=5_000, eval_episodes=10, target_return=2500.0)),
+)
+
+
+# -- FrozenLake --------------------------------------------------------------------------------------
+
+#: FrozenLake-v1's named maps, usable as ``--set map=4x4`` / ``map=8x8``.
+NAMED_MAPS = {
+    "3x3": ("SHF", "FFF", "HFG"),
+    "4x4": ("SFFF", "FHFH", "FFFH", "HFFG"),
+    "8x8": ("SFFFFFFF", "FFFFFFFF", "FFFHFFFF", "FFFFFHFF", "FFFHFFFF", "FHHFFFHF", "FHFFHFHF", "FFFHFFFG"),
+}
+
+
+def lake_params(sets: Mapping[str, str]) -> FrozenLakeParams:
+    """FrozenLake params from ``map`` (rows joined by ``/``, or a named map), ``p`` or ``slip``."""
+    text = sets.get("map")
+    desc = NAMED_MAPS.get(text) or tuple(text.split("/")) if text else FrozenLakeParams().desc
+    if "p" in sets and "slip" in sets:
+        raise ParamError("slip", "give either p or slip, not both")
+    if "slip" in sets:
+        try:
+            slip = tuple(parse_number(x) for x in sets["slip"].split(","))
+        except (ValueError, ZeroDivisionError):
+            raise ParamError("slip", f"expected P,Q1,Q2 numbers, got {sets['slip']!r}") from None
+        return FrozenLakeParams(desc=desc, slip=slip)
+    if "p" in sets:
+        try:
+            p = parse_number(sets["p"])
+        except (ValueError, ZeroDivisionError):
+            raise ParamError("p", f"expected a number, got {sets['p']!r}") from None
+        return FrozenLakeParams.from_p(p, desc=desc)
+    return FrozenLakeParams(desc=desc)
+
+
+def lake_from_dict(data: Mapping[str, Any]) -> FrozenLakeParams:
+    unknown = set(data) - {"map", "slip"}
+    if unknown:
+        raise ParamError(sorted(unknown)[0], "unknown field for frozenlake; accepted: map, slip")
+    base = FrozenLakeParams()
+    desc = data.get("map", list(base.desc))
+    slip = data.get("slip", list(base.slip))
+    if not isinstance(desc, list | tuple):
+        raise ParamError("map", "expected a list of row strings")
+    if not isinstance(slip, list | tuple):
+        raise ParamError("slip", "expected a list of 3 probabilities")
+    return FrozenLakeParams(desc=tuple(desc), slip=tuple(slip))
+
+
+def _lake_world(params: FrozenLakeParams) -> Any:
+    from agent.worlds.classic import FrozenLakeWorld
+
+    return FrozenLakeWorld(params)
+
+
+def _lake_estimator(params: FrozenLakeParams, **options: Any) -> Any:
+    from agent.estimation.estimators import LAKE_SLOTS, TabularEstimator
+
+    return TabularEstimator(params, LAKE_SLOTS, lake_model(params).tables, **options)
+
+
+FROZENLAKE = EnvSpec(
+    name="frozenlake",
+    summary="FrozenLake-v1 on any map (default the paper's 3x3); slip vector [p, q1, q2] changes",
+    set_keys=("p", "slip", "map"),
+    params=lake_params,
+    model=lake_model,
+    world=_lake_world,
+    from_dict=lake_from_dict,
+    search_config=SearchConfig(c=3.0, share="cell"),
+    noise_keys={"p": (0.0, 1.0)},
+    perturb=lambda true, values: FrozenLakeParams.from_p(values["p"], desc=true.desc) if "p" in values else true,
+    estimator=_lake_estimator,
+    exclusive_sets=(frozenset({"p", "slip"}),),
+    stationary=lambda params: FrozenLakeParams(desc=params.desc),
+    stale_q=StaleQSpec(
+        encoding="onehot-cell", checkpoint="frozenlake",
+        dqn=dict(hidden=(32,), steps=5_000, lr=1e-3, batch_size=32, buffer_size=5_000, learning_starts=200,
+                 train_every=1, target_every=100, eps_end=0.05, eps_fraction=0.3, eval_every=1_000,
+                 eval_episodes=1)),
+)
+
+
+# -- Cliff Walking -----------------------------------------------------------------------------------
+
+
+def _cliff_world(params: CliffParams) -> Any:
+    from agent.worlds.classic import CliffWorld
+
+    return CliffWorld(params)
+
+
+def _cliff_estimator(params: CliffParams, **options: Any) -> Any:
+    from agent.estimation.estimators import CLIFF_SLOTS, TabularEstimator
+
+    return TabularEstimator(params, CLIFF_SLOTS, cliff_model(params).tables, **options)
+
+
+CLIFFWALKING = EnvSpec(
+    name="cliffwalking",
+    summary="the paper's stochastic Cliff Walking: a move other than DOWN slips down with probability p",
+    set_keys=("p",),
+    params=lambda sets: number_params(CliffParams, sets),
+    model=cliff_model,
+    world=_cliff_world,
+    search_config=SearchConfig(c=1.0, share="cell"),
+    noise_keys={"p": (0.0, 1.0)},
+    estimator=_cliff_estimator,
+    stale_q=StaleQSpec(
+        encoding="onehot-cell", checkpoint="cliffwalking",
+        dqn=dict(hidden=(64,), steps=40_000, lr=2e-3, lr_final=1e-4, batch_size=64, buffer_size=40_000,
+                 learning_starts=500, train_every=1, target_every=50, eps_end=0.05, eps_fraction=0.3,
+                 eval_every=2_500, eval_episodes=1)),
+)
+
+
+# -- LunarLander -------------------------------------------------------------------------------------
+
+
+def _lunar_params(sets: Mapping[str, str]) -> Any:
+    from agent.models.lunarlander import LunarLanderParams
+
+    return number_params(LunarLanderParams, sets)
+
+
+def _lunar_model(params: Any) -> Any:
+    from agent.models.lunarlander import LunarLanderModel
+
+    return LunarLanderModel(params)
+
+
+def _lunar_world(params: Any) -> Any:
+    from agent.worlds.lunarlander import LunarLanderWorld
+
+    return LunarLanderWorld(params)
+
+
+def _lunar_search(model: Any, config: SearchConfig) -> Any:
+    from agent.search.reference import ReferenceSearch
+
+    return ReferenceSearch(model, config, max_outcomes=1)
+
+
+def _lunar_encoder(params: Any) -> Any:
+    from agent.models.lunarlander import observation  # == LunarLanderModel.state_vector
+
+    return lambda s: observation(s).astype(np.float64)
+
+
+LUNARLANDER = EnvSpec(
+    name="lunarlander",
+    summary="LunarLander-v3 (Box2D); wind, turbulence and gravity change",
+    set_keys=("wind_power", "turbulence_power", "gravity"),
+    params=_lunar_params,
+    model=_lunar_model,
+    world=_lunar_world,
+    search_config=SearchConfig(c=50.0),
+    search=_lunar_search,
+    encode_observation=lambda model, world: [float(v) for v in np.asarray(world.obs, dtype=np.float64)],
+    noise_keys={"wind_power": (0.0, 20.0), "turbulence_power": (0.0, 2.0), "gravity": (-11.999, -1e-3)},
+    stale_q=StaleQSpec(
+        encoding="lunarlander-obs8", encoder=_lunar_encoder, obs_dim=lambda params: 8, checkpoint="lunarlander",
+        dqn=dict(hidden=(128, 128), steps=1_000_000, lr=5e-4, lr_final=5e-5, batch_size=64, buffer_size=200_000,
+                 learning_starts=5_000, train_every=4, gradient_steps=1, target_every=4, tau=0.01, eps_end=0.01,
+                 eps_fraction=0.2, eval_every=10_000, eval_episodes=20, reselect_top=8, reselect_episodes=100)),
+)
+
+SPECS = (CARTPOLE, FROZENLAKE, CLIFFWALKING, LUNARLANDER)

@@ -1,0 +1,222 @@
+"""What one environment is to the rest of the code: an :class:`EnvSpec`.
+
+A spec owns every fact about an environment that the CLI, the experiments and the nodes need: how
+``--set KEY=VALUE`` strings become a validated params value, the generative model and the world
+built from it, the search and its defaults, the codec between the world's wire observation and the
+planning state, the keys of the paper's noise model, the transition estimator, and where the stale
+Q comes from. Only the factories named here know the environment; everything else looks it up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from agent.models.base import Model, ParamError, parse_number
+from agent.models.tabular import TabularState
+from agent.search.types import SearchConfig
+
+
+@dataclass(frozen=True)
+class StaleQSpec:
+    """Where the stale Q of an environment comes from.
+
+    ``encoding`` names the network input (recorded in checkpoint sidecars): ``"onehot-cell"`` for
+    tabular models, anything else means ``encoder(params)`` maps a planning state to a vector of
+    ``obs_dim(params)`` floats. ``dqn`` holds the DDQN training settings (:class:`DQNConfig`
+    fields). ``checkpoint``: the stem of the shipped checkpoint (``dqn_<stem>.pt``), or None.
+    """
+
+    encoding: str = "onehot-cell"
+    encoder: Callable[[Any], Callable[[Any], np.ndarray]] | None = None
+    obs_dim: Callable[[Any], int] | None = None
+    dqn: Mapping[str, Any] = field(default_factory=dict)
+    checkpoint: str | None = None
+
+
+def number_params(cls: type, sets: Mapping[str, str]) -> Any:
+    """``cls(**{key: number})`` from ``--set`` strings (fractions like ``19/30`` are exact)."""
+    values = {}
+    for key, text in sets.items():
+        try:
+            values[key] = parse_number(text)
+        except (ValueError, ZeroDivisionError):
+            raise ParamError(key, f"expected a number, got {text!r}") from None
+    return cls(**values)
+
+
+def dataclass_from_dict(cls: type, env: str, data: Mapping[str, Any]) -> Any:
+    """Rebuild a params dataclass of numbers from its ``to_dict()`` form, naming any bad field."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise ParamError(sorted(unknown)[0], f"unknown field for {env}; accepted: {', '.join(sorted(names))}")
+    for k, v in data.items():
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ParamError(k, f"expected a number, got {v!r}")
+    return cls(**data)
+
+
+def model_vector(model: Any, world: Any) -> list[float]:
+    """The default wire observation: the model's ``state_vector`` of the world's planning state."""
+    return [float(v) for v in model.state_vector(world.model_state())]
+
+
+def cell_state(model: Any, observation: Sequence[float], step: int) -> TabularState:
+    """The default decoder of a tabular model: one cell index inside the model's tables."""
+    n_cells = model.tables.n_cells
+    cell = observation[0] if len(observation) == 1 else None
+    if cell is None or cell != int(cell) or not 0 <= cell < n_cells:
+        raise ValueError(f"observation: {model.name} needs one cell index in [0, {n_cells}), got "
+                         f"{list(observation[:4])}")
+    return TabularState(int(cell), int(step))
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """One registered environment. Only ``name``, ``set_keys``, ``params`` and ``model`` are required.
+
+    * ``params(sets)``: a validated params value from ``--set`` strings (``{}``: the stationary one).
+    * ``model(params)``: a :class:`~agent.models.base.Model`; a model with transition ``tables``
+      (:class:`~agent.models.tabular.Tables`) gets the compiled UCT, the Bellman search and the
+      exact α sweep on the tables.
+    * ``world(params)``: the world the simulator and ``evaluate`` play in (``reset``, ``step``,
+      ``set_params``, ``model_state``, ``t``); None: planning only.
+    * ``search(model, config)``: the search to use (default: compiled UCT where the model has a
+      kernel, else the plain-Python reference UCT); ``search_config``: its defaults.
+    * ``encode_observation(model, world)`` / ``decode_observation(model, observation, step)``: the
+      wire codec (defaults: the model's ``state_vector``; a tabular cell). Without a decoder a
+      non-tabular environment cannot be planned by the daemon.
+    * ``noise_keys``: ``{key: (lo, hi)}`` the paper's noise model may perturb (clipped into the
+      range); ``perturb(params, values)`` rebuilds params from noisy values (default: replace).
+    * ``estimator(params, **options)``: a transition estimator (``agent.estimation``), or None.
+    * ``exclusive_sets``: groups of ``--set`` keys that replace each other when a change is applied.
+    * ``stationary(params)``: the params the stale Q is learned on for a problem played at ``params``
+      (default: the stationary params; FrozenLake keeps the map and resets the slip).
+    """
+
+    name: str
+    set_keys: tuple[str, ...]
+    params: Callable[[Mapping[str, str]], Any]
+    model: Callable[[Any], Model]
+    summary: str = ""
+    world: Callable[[Any], Any] | None = None
+    from_dict: Callable[[Mapping[str, Any]], Any] | None = None
+    search_config: SearchConfig = SearchConfig()
+    search: Callable[[Any, SearchConfig], Any] | None = None
+    encode_observation: Callable[[Any, Any], list[float]] = model_vector
+    decode_observation: Callable[[Any, Sequence[float], int], Any] | None = None
+    noise_keys: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    perturb: Callable[[Any, Mapping[str, float]], Any] | None = None
+    estimator: Callable[..., Any] | None = None
+    exclusive_sets: tuple[frozenset[str], ...] = ()
+    stale_q: StaleQSpec = StaleQSpec()
+    stationary: Callable[[Any], Any] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
+            raise ParamError("name", f"{self.name!r}: an environment name is letters, digits, '-' and '_'")
+
+    # -- params -----------------------------------------------------------------------------------
+
+    def make_params(self, sets: Mapping[str, str] | None = None) -> Any:
+        """A validated params value from ``--set`` strings; an unknown key raises naming it."""
+        sets = dict(sets or {})
+        for key in sets:
+            if key not in self.set_keys:
+                raise ParamError(key, f"unknown key for {self.name}; accepted: {', '.join(self.set_keys)}")
+        return self.params(sets)
+
+    def default_params(self) -> Any:
+        """The stationary (training) parameters."""
+        return self.make_params({})
+
+    def stationary_params(self, params: Any = None) -> Any:
+        """The params before any change for a problem played at ``params`` (what the stale Q knows)."""
+        if params is None or self.stationary is None:
+            return self.default_params()
+        return self.stationary(params)
+
+    def params_from_dict(self, data: Any) -> Any:
+        """Rebuild and validate params from their ``to_dict()`` form (the wire, result files)."""
+        if not isinstance(data, Mapping):
+            raise ParamError("params", f"expected an object, got {type(data).__name__}")
+        if self.from_dict is not None:
+            return self.from_dict(data)
+        return dataclass_from_dict(type(self.default_params()), self.name, data)
+
+    def merge_sets(self, current: Mapping[str, str], new: Mapping[str, str]) -> dict[str, str]:
+        """The ``--set`` strings in force after a change's ``new`` ones are applied on ``current``."""
+        merged = dict(current)
+        for group in self.exclusive_sets:
+            if group & set(new):
+                for key in group:
+                    merged.pop(key, None)
+        merged.update(new)
+        return merged
+
+    # -- model and search -------------------------------------------------------------------------
+
+    @cached_property
+    def tabular(self) -> bool:
+        """Whether the model provides transition tables (compiled UCT, Bellman search, exact sweeps)."""
+        return getattr(self.model(self.default_params()), "tables", None) is not None
+
+    def make_model(self, params: Any = None) -> Any:
+        """The model bound to ``params`` (default: the stationary ones)."""
+        return self.model(self.default_params() if params is None else params)
+
+    def make_search(self, params: Any = None, config: SearchConfig | None = None) -> Any:
+        """The fastest search for this environment on ``params``, with ``config`` (default: the spec's)."""
+        model = self.make_model(params)
+        config = config or self.search_config
+        if self.search is not None:
+            return self.search(model, config)
+        return default_search(model, config)
+
+    def make_world(self, params: Any = None) -> Any:
+        """The world with ``params`` (default: the stationary ones)."""
+        if self.world is None:
+            raise ParamError("env", f"{self.name} has no world (the spec registers a model only)")
+        return self.world(self.default_params() if params is None else params)
+
+    def decode(self, model: Any, observation: Sequence[float], step: int) -> Any:
+        """The planning state a wire observation stands for; ValueError when it cannot be one."""
+        if self.decode_observation is not None:
+            return self.decode_observation(model, observation, step)
+        if getattr(model, "tables", None) is not None:
+            return cell_state(model, observation, step)
+        raise ValueError(f"env: {self.name} has no decoder from the wire observation to a planning state")
+
+    @property
+    def plannable_from_wire(self) -> bool:
+        """Whether the agent node can plan from the simulator's observation."""
+        return self.decode_observation is not None or self.tabular
+
+    # -- noise and estimation ---------------------------------------------------------------------
+
+    def noisy(self, true: Any, values: Mapping[str, float]) -> Any:
+        """``true`` with the noise model's ``values`` (already clipped) put in."""
+        if self.perturb is not None:
+            return self.perturb(true, values)
+        return dataclasses.replace(true, **values)
+
+
+def default_search(model: Any, config: SearchConfig) -> Any:
+    """Compiled UCT where a kernel exists for ``model`` (tables, CartPole), else the reference UCT."""
+    from agent.search.uct import UCTSearch, has_kernel
+
+    if has_kernel(model):
+        return UCTSearch(model, config)
+    from agent.search.reference import ReferenceSearch
+
+    return ReferenceSearch(model, config)
+
+
+__all__ = ["EnvSpec", "StaleQSpec", "cell_state", "dataclass_from_dict", "default_search", "model_vector",
+           "number_params"]

@@ -1,0 +1,92 @@
+"""The stale Q that PA-MCTS mixes in: learned before the change, on the problem's stationary params.
+
+Sources: ``dqn`` (a Double-DQN checkpoint: the shipped one of the environment, or a given file) and
+``stale-vi`` (tabular models: exact value iteration on the stationary model, the best stale Q there
+can be). A shipped checkpoint that does not fit the problem (another map) gives way to ``stale-vi``
+on a tabular model, said in one log line; a checkpoint the user gave must fit, or it is refused with
+a :class:`~agent.policies.checkpoints.CheckpointError` naming both shapes.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent.models.base import ParamError
+
+SOURCES = ("dqn", "stale-vi")
+
+log = logging.getLogger("pamcts.stale")
+
+
+def stale_q(env: str, source: str = "dqn", checkpoint: str | Path | None = None, params: Any = None) -> Any:
+    """The Q source of ``env`` for a problem played at ``params`` (default: the stationary one)."""
+    from agent.envs import get
+
+    spec = get(env)
+    if source not in SOURCES:
+        raise ParamError("q", f"{source!r}; accepted: {', '.join(SOURCES)}")
+    base = spec.stationary_params(params)
+    model = spec.make_model(base)
+    if source == "stale-vi":
+        return _value_iteration(env, model)
+    if checkpoint is None and spec.stale_q.checkpoint is None:
+        if spec.tabular:
+            log.info("%s: no shipped DQN checkpoint; the stale Q is value iteration on the stationary model", env)
+            return _value_iteration(env, model)
+        raise ParamError("checkpoint", f"{env} ships no stale-Q checkpoint; give one (pamcts train makes it)")
+    return _checkpoint_q(env, model, checkpoint)
+
+
+def _value_iteration(env: str, model: Any) -> Any:
+    from agent.policies.optimal import TabularQ
+
+    if getattr(model, "tables", None) is None:
+        raise ParamError("q", f"stale-vi needs a tabular environment; {env} has no transition tables")
+    return TabularQ(model)
+
+
+def _checkpoint_q(env: str, model: Any, checkpoint: str | Path | None) -> Any:
+    from agent.policies.checkpoints import CheckpointError, checkpoint_paths, default_checkpoint
+    from agent.policies.dqn import load_stale_q
+
+    path = checkpoint if checkpoint is not None else default_checkpoint(env)
+    q = load_stale_q(env, path)
+    problem = q.misfit(model)
+    if problem is None:
+        return q
+    if checkpoint is None and getattr(model, "tables", None) is not None:
+        log.warning("%s: the shipped checkpoint does not fit this map (%s); the stale Q is value iteration on "
+                    "the map's stationary model (pamcts train makes a DQN for it)", env, problem)
+        return _value_iteration(env, model)
+    raise CheckpointError(checkpoint_paths(path)[0], problem)
+
+
+def optimal_q(env: str, params: Any) -> Any:
+    """Exact Q of the true params for the undiscounted episode return (what evaluate reports)."""
+    from agent.envs import make_model
+    from agent.policies.optimal import TabularQ
+
+    return TabularQ(make_model(env, params), gamma=1.0)
+
+
+def stale_rollout_policy(env: str, source: str = "dqn", checkpoint: str | None = None, epsilon: float = 0.2,
+                         params: Any = None) -> np.ndarray:
+    """``policy[cell, action]``: ε-greedy on the stale Q (what the rollouts of ``--rollout stale-q`` follow)."""
+    from agent.envs import get
+    from agent.models.tabular import TabularState
+
+    spec = get(env)
+    q = stale_q(env, source, checkpoint, params)
+    model = spec.make_model(spec.stationary_params(params))
+    n_a = model.n_actions
+    policy = np.full((model.tables.n_cells, n_a), epsilon / n_a)
+    for cell in range(model.tables.n_cells):
+        policy[cell, int(np.argmax(q(TabularState(cell, 0))))] += 1.0 - epsilon
+    return policy
+
+
+__all__ = ["SOURCES", "optimal_q", "stale_q", "stale_rollout_policy"]
