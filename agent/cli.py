@@ -105,7 +105,7 @@ def _sweep(env: str, sets: dict[str, str], args: argparse.Namespace) -> dict:
                     rollout=getattr(args, "rollout", "uniform"), q_source=getattr(args, "q_source", "dqn"), **opt)
     spec.validate()
     search = build_planner(spec).search  # warmed up
-    res = select_alpha(search, stale_q(env, spec.q_source, spec.checkpoint), grid=_grid(args.grid),
+    res = select_alpha(search, stale_q(env, spec.q_source, spec.checkpoint, search.model.params), grid=_grid(args.grid),
                        iterations=args.sweep_iterations, episodes=args.sweep_episodes, horizon=args.horizon,
                        time_budget_s=args.time_budget, seed=args.seed, halving=not args.no_halving,
                        racing=args.racing, max_episodes=args.max_episodes, score=args.score,

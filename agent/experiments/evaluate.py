@@ -181,6 +181,9 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(spec: EvalSpec) -> None:
+    import logging
+
+    logging.getLogger("pamcts.stale").setLevel(logging.ERROR)  # the parent has said where the stale Q comes from
     _WORKER["spec"] = spec
     _WORKER["planner"] = build_planner(spec)
 

@@ -71,7 +71,8 @@ def _sweep(spec: EvalSpec, opts: SweepOpts) -> dict[str, Any]:
     from agent.alpha import select_alpha
 
     search = build_planner(sweep_spec(spec)).search  # warmed up
-    res = select_alpha(search, stale_q(spec.env, spec.q_source, spec.checkpoint), grid=opts.grid,
+    res = select_alpha(search, stale_q(spec.env, spec.q_source, spec.checkpoint, search.model.params),
+                       grid=opts.grid,
                        iterations=opts.iterations, episodes=opts.episodes, horizon=opts.horizon, seed=spec.seed,
                        racing=opts.racing, max_episodes=opts.max_episodes, score=opts.score,
                        searches=opts.searches, tolerance=opts.tolerance)

@@ -340,10 +340,10 @@ class StaleQ:
         want = obs_dim(self.env, model.params)
         if self.input_dim != want:
             what = f"a {want}-cell map" if self.encoding == ONEHOT else f"{want} inputs"
-            return (f"the network takes {self.input_dim} inputs, but the model needs {want} ({what}; "
-                    f"layers {self.meta['layers']})")
+            layers = self.meta["layers"]
+            return f"the network takes {self.input_dim} inputs, the model needs {want} ({what}; layers {layers})"
         if self.n_actions != model.n_actions:
-            return f"the network has {self.n_actions} actions, but the model has {model.n_actions}"
+            return f"the network has {self.n_actions} actions, the model has {model.n_actions}"
         return None
 
 
