@@ -79,6 +79,11 @@ class Planner:
         self.mix_fn = mix_fn
 
     @property
+    def model(self) -> Any:
+        """The model the search plans on."""
+        return self.search.model
+
+    @property
     def n_actions(self) -> int:
         return self.search.model.n_actions
 

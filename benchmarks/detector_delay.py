@@ -2,7 +2,7 @@
 
 Drives the real worlds (:func:`agent.worlds.classic.make_world`) with uniformly random actions, changes
 the true parameters mid-run (mid-episode for CartPole) with ``world.set_params`` after ``--before``
-transitions, and feeds every transition to :func:`agent.estimation.estimators.make_estimator`, which
+transitions, and feeds every transition to :func:`agent.envs.make_estimator`, which
 starts from the stationary params and never sees the true ones.
 
 Run: ``.venv/bin/python benchmarks/detector_delay.py [--seeds 20] [--quick]``. Prints a markdown
@@ -32,10 +32,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agent.envs import (
+    make_estimator,  # noqa: E402
     make_params,  # noqa: E402
     make_world,  # noqa: E402
 )
-from agent.estimation.estimators import make_estimator  # noqa: E402
 
 #: (name, env, sets before, sets after, key compared, relative error?)
 CHANGES = [

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from agent.envs import get as get_env
-from agent.estimation.noise import noisy_estimate
+from agent.envs import noisy_estimate
 from agent.models import ParamError
 from agent.nodes.runtime import NodeCore, query_status
 from schemas import keys
@@ -46,7 +46,7 @@ class DetectorNode:
         self.latest: ParamEstimate | None = None
         self.estimator = None
         if mode == "estimate":
-            from agent.estimation.estimators import make_estimator
+            from agent.envs import make_estimator
 
             self.estimator = make_estimator(env, initial)
             self.model = self.spec.make_model(initial)

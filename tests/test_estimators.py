@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from agent.envs import default_params, make_params, make_world
-from agent.estimation.estimators import CartPoleEstimator, Estimate, TabularEstimator, make_estimator
+from agent.envs import default_params, make_estimator, make_params, make_world
+from agent.estimation.estimators import CartPoleEstimator, Estimate, TabularEstimator
 from agent.models import ParamError
 from agent.models.cartpole import CartPoleParams, CartPoleState
 from agent.models.frozenlake import FrozenLakeParams

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from agent.envs import get as get_env
-from agent.envs import make_params
-from agent.estimation.noise import noisy_estimate
+from agent.envs import make_params, noisy_estimate
 from agent.models import ParamError
 from schemas import params_to_dict
 

@@ -157,6 +157,22 @@ def default_config(env: str) -> Any:
     return get(env).search_config
 
 
+def noisy_estimate(env: str, true: Any, sigma: dict[str, float], rng: Any) -> Any:
+    """The paper's noise model on ``env``: ``true`` plus N(0, σ) on the keys of ``sigma``, kept valid."""
+    from agent.estimation.noise import noisy_estimate as perturbed
+
+    return perturbed(get(env), true, sigma, rng)
+
+
+def make_estimator(env: str, current_params: Any = None, **options: Any) -> Any:
+    """The transition estimator of ``env`` from the believed ``current_params`` (default: stationary)."""
+    spec = get(env)
+    if spec.estimator is None:
+        with_one = [s.name for s in specs() if s.estimator is not None]
+        raise ParamError("mode", f"{env} has no transition estimator; estimates exist for {', '.join(with_one)}")
+    return spec.estimator(current_params if current_params is not None else spec.default_params(), **options)
+
+
 class RegistryValidator:
     """Checks wire params against the registered specs (what the nodes install into :mod:`schemas`)."""
 
@@ -170,5 +186,6 @@ class RegistryValidator:
         get(env).make_params(sets)
 
 
-__all__ = ["GROUP", "MODULES_VAR", "RegistryValidator", "default_config", "default_params", "get", "make_model",
-           "make_params", "make_search", "make_world", "names", "register", "specs", "unregister"]
+__all__ = ["GROUP", "MODULES_VAR", "RegistryValidator", "default_config", "default_params", "get", "make_estimator",
+           "make_model", "make_params", "make_search", "make_world", "names", "noisy_estimate", "register", "specs",
+           "unregister"]

@@ -44,7 +44,6 @@ import numpy as np
 
 from agent.models import ParamError
 from agent.models.cartpole import CartPoleParams
-from agent.models.cliffwalking import CliffParams
 from agent.models.frozenlake import FrozenLakeParams
 from agent.models.tabular import Tables
 
@@ -324,10 +323,10 @@ LAKE_SLOTS = SlotModel(
     params=lambda pi, current: FrozenLakeParams(desc=current.desc, slip=tuple(float(v) for v in pi)),
     sigma=(("p", 0), ("q1", 1), ("q2", 2)), gate=(0, 1, 2))
 
-#: The Cliff: slots [intended move, slip down] with probabilities [1 - p, p].
+#: The Cliff: slots [intended move, slip down] with probabilities [1 - p, p] (the grid is the belief's).
 CLIFF_SLOTS = SlotModel(
     probs=lambda params: (1.0 - params.p, params.p),
-    params=lambda pi, current: CliffParams(p=float(pi[1])), sigma=(("p", 1),), gate=(1,))
+    params=lambda pi, current: replace(current, p=float(pi[1])), sigma=(("p", 1),), gate=(1,))
 
 
 def _cell(state: Any) -> int:
@@ -581,22 +580,5 @@ class TabularEstimator(TransitionEstimator):
 # ------------------------------------------------------------------------------------------------ factory
 
 
-def make_estimator(env: str, current_params: Any | None = None, **options: Any) -> TransitionEstimator:
-    """The estimator of ``env`` (its spec's ``estimator``) from the believed ``current_params``."""
-    from agent.envs import get
-
-    spec = get(env)
-    if spec.estimator is None:
-        with_one = [s.name for s in _specs() if s.estimator is not None]
-        raise ParamError("mode", f"{env} has no transition estimator; estimates exist for {', '.join(with_one)}")
-    return spec.estimator(current_params if current_params is not None else spec.default_params(), **options)
-
-
-def _specs() -> tuple:
-    from agent.envs import specs
-
-    return specs()
-
-
 __all__ = ["CLIFF_SLOTS", "LAKE_SLOTS", "CartPoleEstimator", "Estimate", "SlotModel", "TabularEstimator",
-           "TransitionEstimator", "make_estimator"]
+           "TransitionEstimator"]

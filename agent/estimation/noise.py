@@ -13,13 +13,12 @@ import numpy as np
 from agent.models import ParamError
 
 
-def noisy_estimate(env: str, true: Any, sigma: dict[str, float], rng: np.random.Generator) -> Any:
+def noisy_estimate(spec: Any, true: Any, sigma: dict[str, float], rng: np.random.Generator) -> Any:
     """``true`` with ``N(0, sigma[key])`` added to each named key, clipped into its valid range.
 
-    The keys and their ranges are the environment spec's ``noise_keys``."""
-    from agent.envs import get
-
-    spec = get(env)
+    ``spec`` is the environment's :class:`~agent.envs.EnvSpec`: its ``noise_keys`` give the keys and
+    their ranges, its ``noisy`` rebuilds the params."""
+    env = spec.name
     keys = spec.noise_keys
     changes: dict[str, float] = {}
     for key, s in sigma.items():

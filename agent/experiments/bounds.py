@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from agent.envs import default_params, make_model, make_params
+from agent.envs import get as get_env
 from agent.models import GAMMA, ParamError
 from agent.policies.optimal import q_values
 
@@ -50,8 +51,8 @@ def _dist(tables, s: int, a: int) -> dict[int, float]:
 
 def bounds(env: str, sets: dict[str, str], delta: float = 0.01, gamma: float = GAMMA) -> dict[str, Any]:
     """All the numbers of the module docstring, as one dict (per-state rows under ``states``)."""
-    if env not in ("frozenlake", "cliffwalking"):
-        raise ParamError("env", f"bounds needs a tabular environment (frozenlake, cliffwalking), not {env}")
+    if not get_env(env).tabular:
+        raise ParamError("env", f"bounds needs a tabular environment (one with transition tables), not {env}")
     if not (math.isfinite(delta) and delta >= 0):
         raise ParamError("delta", f"{delta!r} is outside the accepted range [0, inf)")
     m0 = make_model(env, default_params(env))

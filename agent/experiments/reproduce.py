@@ -93,7 +93,7 @@ def _episodes(spec: EvalSpec, lo: int, hi: int) -> list[dict[str, Any]]:
 
 def _noisy_episodes(cell: Cell, lo: int, hi: int) -> list[dict[str, Any]]:
     """Episodes whose planner plans with a perceived gravity drawn per episode; the world keeps the truth."""
-    from agent.estimation.noise import noisy_estimate
+    from agent.envs import noisy_estimate
 
     spec = cell.spec
     true = make_params(spec.env, spec.sets)
@@ -384,10 +384,13 @@ def _cost_hint(cell: Cell) -> float:
     per_step = (s.iterations or 0) + 4000 * (s.budget_ms or 0)  # ~4k iterations per ms
     if cell.kind == "noisy" or cell.auto:
         per_step += 50  # the α sweep
-    length = {"cartpole": 2500, "lunarlander": 1000}.get(s.env, 50)
+    from agent.search.uct import has_kernel
+
+    model = get_env(s.env).make_model()
+    length = 50 if getattr(model, "tables", None) is not None else model.max_steps  # tabular episodes end early
     mult = 20 if s.method == "alphazero" else 1  # Python PUCT with network calls
-    if s.env == "lunarlander":
-        mult *= 30  # Box2D stepped from Python
+    if not has_kernel(model):
+        mult *= 30  # the model stepped from Python (LunarLander: Box2D)
     return mult * per_step * length
 
 

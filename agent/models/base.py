@@ -68,9 +68,10 @@ def check_probs(field: str, values: Any, n: int | None = None) -> tuple[float, .
 
 
 class Model(Protocol):
-    """What the search needs of a generative model bound to one params value."""
+    """What the searches need of a generative model bound to one params value."""
 
     name: str
+    params: Any
     n_actions: int
     max_steps: int
 
@@ -82,6 +83,17 @@ class Model(Protocol):
 
     def key(self, state: Any) -> Any:
         """A hashable identity of ``state`` (closed-loop search keys chance outcomes by it)."""
+
+    def state_vector(self, state: Any) -> np.ndarray:
+        """``state`` as a float64 vector (the compiled kernels' state, the wire observation, a network's input)."""
+
+
+class TabularModelProtocol(Model, Protocol):
+    """A model whose transitions are known tables: the compiled UCT, the Bellman search and the exact
+    α sweep on the tables need nothing else. States are ``TabularState(cell, moves)``."""
+
+    params: Any
+    tables: Any  # agent.models.tabular.Tables
 
 
 @dataclass(frozen=True)

@@ -20,13 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from agent.models import ParamError
 from agent.nodes.runtime import open_session, query_status, zenoh_config
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, Decision, ParamEstimate, State, TrueParams
 from schemas.wire import WireError, decode, encode
-
-DEFAULT_CHANGE = {"cartpole": {"gravity": "50"}, "frozenlake": {"p": "19/30"}, "cliffwalking": {"p": "0.2"}}
-SIGMA = {"cartpole": "gravity=0.5", "frozenlake": "p=0.02", "cliffwalking": "p=0.02"}
 
 
 def free_port() -> int:
@@ -124,7 +122,16 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
          topology: str = "peer", period_ms: float = 50.0, budget_ms: float = 20.0, alpha: float = 0.5,
          change: dict[str, str] | None = None, json_summary: bool = False) -> dict[str, Any]:
     """Run the demo; prints what happens (unless ``json_summary``) and returns the summary."""
-    change = change or DEFAULT_CHANGE[env]
+    from agent.envs import get as get_env
+
+    spec = get_env(env)
+    if not spec.plannable_from_wire:
+        raise ParamError("env", f"the daemon cannot plan {env} from the wire observation (its spec has no "
+                                "decode_observation)")
+    change = change or dict(spec.example_change)
+    if not change:
+        raise ParamError("change", f"{env}'s spec gives no example_change; pass the change to inject")
+    sigma = [x for k, v in spec.example_sigma.items() for x in ("--sigma", f"{k}={v}")]
     ep = f"tcp/127.0.0.1:{free_port()}"
     w = _Watch(quiet=json_summary)
     children: list[subprocess.Popen] = []
@@ -150,7 +157,7 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
                                 "--agent-budget-ms", str(budget_ms), "--wait-for-agent", "60"]))
         if topology == "peer":
             wait_for_port(ep)
-        children.append(_spawn(["detector", *common, *node_net, "--sigma", SIGMA[env]]))
+        children.append(_spawn(["detector", *common, *node_net, *sigma]))
         children.append(_spawn(["agent", *common, *node_net, "--budget-ms", str(budget_ms), "--period-ms",
                                 str(period_ms), "--alpha", str(alpha)]))
         session = open_session(watch_cfg)

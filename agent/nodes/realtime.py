@@ -53,7 +53,7 @@ def realtime_priority(priority: int) -> str:
     the OS refuses (it needs root or ``CAP_SYS_NICE``, e.g. ``setcap cap_sys_nice+ep`` on the Python
     binary, or an ``rtprio`` limit in ``/etc/security/limits.conf``).
     """
-    from agent.nodes.runtime import StartupError
+    from agent.errors import StartupError
 
     if not isinstance(priority, int) or not 1 <= priority <= 99:
         raise StartupError(f"rt-priority: {priority!r} is outside the accepted range [1, 99]")

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from agent.envs.registry import RegistryValidator
+from agent.errors import StartupError
 from schemas import keys
 from schemas.messages import Message, NodeStatus
 from schemas.params import install_validator
@@ -33,10 +34,6 @@ install_validator(RegistryValidator())  # every message a node decodes is checke
 
 #: Fast reconnection (facts.md: ~0.2 s instead of ~4 s after a peer returns).
 RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}
-
-
-class StartupError(RuntimeError):
-    """A node cannot start (bad configuration, port in use, router unreachable): exit code 2."""
 
 
 def _split(value: str | None) -> list[str]:

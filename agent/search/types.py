@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -126,3 +127,21 @@ def run_anytime(run: Callable[[int], None], done: Callable[[], int], limit: int,
         if after is not None:
             after()
     return rate
+
+
+class Search(Protocol):
+    """What PA-MCTS and the α sweep need of a search bound to one model.
+
+    The compiled UCT (:class:`agent.search.uct.UCTSearch`), the Bellman search
+    (:class:`agent.search.dp.BellmanSearch`) and the reference UCT
+    (:class:`agent.search.reference.ReferenceSearch`) all provide it.
+    """
+
+    model: Any  # agent.models.base.Model
+    config: SearchConfig
+
+    def search(self, state: Any, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
+        """Root statistics of a search from ``state`` at episode step ``t`` within ``budget``."""
+
+    def warm_up(self) -> None:
+        """Compile (or load from the cache) whatever the first search would, so it is not timed."""

@@ -149,8 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--json", action="store_true")
 
+    from agent.cli.nodes import add_node_parsers
     from agent.experiments.train import add_train_parser
-    from agent.nodes.cli import add_node_parsers
 
     add_node_parsers(sub)
     from agent.experiments.train_alphazero import add_train_parser as add_az_parser
@@ -160,8 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("reproduce", help="the paper's Table 1, figures, runtime table and noisy-model experiment")
     rp.add_argument("--out", default="results", help="output folder (default results/); finished cells are kept")
     rp.add_argument("--quick", action="store_true", help="a minutes-long subset with the same code paths")
-    rp.add_argument("--only", action="append", choices=("cartpole", "frozenlake", "cliffwalking", "lunarlander"),
-                    help="only this environment of the paper (repeatable)")
+    rp.add_argument("--only", action="append", metavar="ENV",
+                    help="only this environment of the paper's grid (repeatable)")
     rp.add_argument("--workers", type=int, help="worker processes / Ray CPUs (default: all cores)")
     rp.add_argument("--backend", choices=("local", "ray"), default="local",
                     help="local process pool (default) or Ray tasks (pip install -e '.[ray]')")
@@ -173,7 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
 
     de = sub.add_parser("demo", help="the three nodes on an embedded Zenoh topology, with a change mid-run")
-    de.add_argument("--env", default="cartpole", choices=("cartpole", "frozenlake", "cliffwalking"))
+    de.add_argument("--env", default="cartpole", help="an environment the daemon plans from the wire "
+                    "(default cartpole; its spec's example change is injected)")
     de.add_argument("--duration", type=float, default=30.0, help="seconds; the change comes at one third")
     de.add_argument("--run", default="demo")
     de.add_argument("--listen", action="append", metavar="EP", help="extra endpoint so outside peers can join")
@@ -229,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return run_az(args)
     if args.cmd in ("simulator", "detector", "agent", "inject", "router", "watch"):
-        from agent.nodes.cli import run_node
+        from agent.cli.nodes import run_node
 
         return run_node(args)
     try:
@@ -315,7 +316,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
