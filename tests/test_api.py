@@ -57,3 +57,27 @@ def test_the_protocols_describe_the_shipped_searches() -> None:
             assert hasattr(search, name), (env, name)
         for name in ("name", "params", "n_actions", "max_steps", "initial", "step", "key", "state_vector"):
             assert hasattr(search.model, name), (env, name)
+
+
+def test_pamcts_envs_lists_the_registered_environments(capsys) -> None:
+    import json
+
+    from agent.cli import main
+
+    assert main(["envs", "--json"]) == 0
+    rows = {r["env"]: r for r in map(json.loads, capsys.readouterr().out.splitlines())}
+    assert {"cartpole", "frozenlake", "cliffwalking", "lunarlander"} <= set(rows)
+    assert rows["frozenlake"]["tabular"] and not rows["cartpole"]["tabular"]
+    assert rows["cartpole"]["daemon"] and not rows["lunarlander"]["daemon"]
+    assert "map" in rows["frozenlake"]["set"]
+
+
+def test_an_unknown_environment_is_a_clear_error_with_exit_code_2(capsys) -> None:
+    import pytest
+
+    from agent.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["evaluate", "--env", "pong", "--iterations", "5", "--episodes", "1"])
+    assert e.value.code == 2
+    assert "invalid choice: 'pong'" in capsys.readouterr().err

@@ -169,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--seed", type=int, default=0)
     rp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     rp.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    en = sub.add_parser("envs", help="the registered environments: --set keys, tabular or not, plannable by the daemon")
+    en.add_argument("--json", action="store_true", help="one JSON object per environment")
+
     sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
 
@@ -220,6 +223,22 @@ def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:
             print(f"{k:>20}: {v:.4g}" if isinstance(v, float) else f"{k:>20}: {v}")
 
 
+def _envs(as_json: bool) -> None:
+    """Print every registered environment (what ``--env`` accepts) and what it offers."""
+    from agent.envs import specs
+
+    for spec in specs():
+        row = {"env": spec.name, "summary": spec.summary, "set": list(spec.set_keys), "tabular": spec.tabular,
+               "world": spec.world is not None, "daemon": spec.plannable_from_wire,
+               "estimator": spec.estimator is not None, "stale_q_checkpoint": spec.stale_q.checkpoint}
+        if as_json:
+            print(json.dumps(row))
+        else:
+            kind = "tabular" if row["tabular"] else "model"
+            daemon = "daemon" if row["daemon"] else "no daemon"
+            print(f"{spec.name:<14} {kind:<8} {daemon:<10} --set {','.join(spec.set_keys):<40} {spec.summary}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.cmd == "train":
@@ -234,7 +253,9 @@ def main(argv: list[str] | None = None) -> int:
 
         return run_node(args)
     try:
-        if args.cmd == "evaluate":
+        if args.cmd == "envs":
+            _envs(args.json)
+        elif args.cmd == "evaluate":
             from agent.experiments.evaluate import evaluate
 
             sweep = None
