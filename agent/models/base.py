@@ -28,6 +28,11 @@ class ParamError(ValueError):
     def __init__(self, field: str, message: str) -> None:
         super().__init__(f"{field}: {message}")
         self.field = field
+        self.message = message
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        """Pickles with both arguments, so an error raised in a worker process reaches the parent intact."""
+        return (type(self), (self.field, self.message))
 
 
 def check_real(field: str, value: Any, lo: float, hi: float, *, lo_open: bool = False) -> float:
