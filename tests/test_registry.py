@@ -77,8 +77,8 @@ def test_an_installed_package_is_found_by_the_cli_through_its_entry_point(tmp_pa
     assert listed.returncode == 0, listed.stderr
     rows = {r["env"]: r for r in map(json.loads, listed.stdout.splitlines())}
     assert rows["chain"]["tabular"] and rows["chain"]["summary"] == "a six-cell chain"
-    ev = _cli(["evaluate", "--env", "chain", "--set", "p=0.2", "--method", "pamcts", "--alpha", "0.5", "--q", "stale-vi",
-               "--iterations", "50", "--episodes", "6", "--workers", "2", "--json"], env)
+    ev = _cli(["evaluate", "--env", "chain", "--set", "p=0.2", "--method", "pamcts", "--alpha", "0.5",
+               "--q", "stale-vi", "--iterations", "50", "--episodes", "6", "--workers", "2", "--json"], env)
     assert ev.returncode == 0, ev.stderr
     result = json.loads(ev.stdout.strip().splitlines()[-1])
     assert result["env"] == "chain" and result["workers"] == 2 and 0.0 <= result["mean_return"] <= 1.0
