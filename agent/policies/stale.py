@@ -38,7 +38,7 @@ def stale_q(env: str, source: str = "dqn", checkpoint: str | Path | None = None,
             log.info("%s: no shipped DQN checkpoint; the stale Q is value iteration on the stationary model", env)
             return _value_iteration(env, model)
         raise ParamError("checkpoint", f"{env} ships no stale-Q checkpoint; give one (pamcts train makes it)")
-    return _checkpoint_q(env, model, checkpoint)
+    return _checkpoint_q(env, model, checkpoint, spec.stale_q.checkpoint)
 
 
 def _value_iteration(env: str, model: Any) -> Any:
@@ -49,11 +49,21 @@ def _value_iteration(env: str, model: Any) -> Any:
     return TabularQ(model)
 
 
-def _checkpoint_q(env: str, model: Any, checkpoint: str | Path | None) -> Any:
-    from agent.policies.checkpoints import CheckpointError, checkpoint_paths, default_checkpoint
+def shipped_checkpoint(name: str | Path) -> Path:
+    """A spec's checkpoint: a path, or the name of one shipped in ``checkpoints/`` (``dqn_<name>.pt``)."""
+    from agent.policies.checkpoints import CHECKPOINT_DIR
+
+    text = str(name)
+    if "/" in text or text.endswith((".pt", ".json")):
+        return Path(text)
+    return CHECKPOINT_DIR / f"dqn_{text}.pt"
+
+
+def _checkpoint_q(env: str, model: Any, checkpoint: str | Path | None, shipped: str | Path | None) -> Any:
+    from agent.policies.checkpoints import CheckpointError, checkpoint_paths
     from agent.policies.dqn import load_stale_q
 
-    path = checkpoint if checkpoint is not None else default_checkpoint(env)
+    path = checkpoint if checkpoint is not None else shipped_checkpoint(shipped)
     q = load_stale_q(env, path)
     problem = q.misfit(model)
     if problem is None:
@@ -89,4 +99,4 @@ def stale_rollout_policy(env: str, source: str = "dqn", checkpoint: str | None =
     return policy
 
 
-__all__ = ["SOURCES", "optimal_q", "stale_q", "stale_rollout_policy"]
+__all__ = ["SOURCES", "optimal_q", "shipped_checkpoint", "stale_q", "stale_rollout_policy"]
