@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from agent.envs import default_params, make_model, make_params
+from agent.envs import default_params, get, make_model, make_params
 from agent.experiments.evaluate import EvalSpec, run_episode
 from agent.experiments.train_alphazero import add_train_parser, evaluate_alphazero, run_train, train_alphazero
 from agent.models import ParamError
@@ -258,11 +258,11 @@ def test_lunarlander_net_and_search_run_a_few_iterations() -> None:
     (if present) loads and plays a few decisions through ``pamcts evaluate``'s path."""
     model = make_model("lunarlander", default_params("lunarlander"))
     net = _net("lunarlander", model)
-    spec = net.spec
-    assert spec.encoding == az.LUNAR_ENCODING and spec.obs_dim == 8 and spec.value_scale == az.LUNAR_VALUE_SCALE
+    spec, settings = net.spec, get("lunarlander").alphazero
+    assert spec.encoding == settings.encoding and spec.obs_dim == 8 and spec.value_scale == settings.value_scale
     state = model.initial(np.random.default_rng(3))
     x = az.encode(spec, state)
-    np.testing.assert_allclose(x, model.state_vector(state) / np.asarray(az.LUNAR_SCALE), rtol=1e-6)
+    np.testing.assert_allclose(x, model.state_vector(state) / np.asarray(settings.obs_scale), rtol=1e-6)
     ev = az.NumpyEvaluator(net)
     prior, value = ev.evaluate(state)
     with torch.no_grad():
@@ -276,7 +276,7 @@ def test_lunarlander_net_and_search_run_a_few_iterations() -> None:
     if not az.default_checkpoint("lunarlander").is_file():
         pytest.skip("no shipped checkpoints/az_lunarlander")
     _, meta = az.load_checkpoint(env="lunarlander")
-    assert meta["encoding"] == az.LUNAR_ENCODING and "eval" in meta
+    assert meta["encoding"] == settings.encoding and "eval" in meta
     planner = az.load_planner("lunarlander")
     out = run_episode(
         EvalSpec(env="lunarlander", method="alphazero", iterations=5, episodes=1, max_steps=10), planner, 0

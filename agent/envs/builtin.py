@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from agent.envs.spec import EnvSpec, StaleQSpec, number_params
-from agent.models.base import ParamError, parse_number
+from agent.envs.spec import AlphaZeroSpec, EnvSpec, StaleQSpec, number_params
+from agent.models.base import GAMMA, ParamError, parse_number
 from agent.models.cartpole import CartPoleModel, CartPoleParams, CartPoleState
 from agent.models.cliffwalking import CliffParams
 from agent.models.cliffwalking import make_model as cliff_model
@@ -45,6 +45,13 @@ def _state_encoder(params: Any) -> Any:
     return lambda s: np.array(s, dtype=np.float64)
 
 
+def _cartpole_exploring_start(model: Any, rng: np.random.Generator) -> CartPoleState:
+    """Each component uniform in a box well inside the termination bounds (x ±1.5, x_dot ±1, theta ±0.1,
+    theta_dot ±0.5)."""
+    hi = np.array([1.5, 1.0, 0.1, 0.5])
+    return CartPoleState(*(float(v) for v in rng.uniform(-hi, hi)))
+
+
 CARTPOLE = EnvSpec(
     name="cartpole",
     summary="CartPole-v1 with the paper's 2500-step limit; gravity, masses, length, force and tau change",
@@ -61,6 +68,14 @@ CARTPOLE = EnvSpec(
         dqn=dict(hidden=(64, 64), steps=100_000, lr=1e-3, batch_size=64, buffer_size=100_000, learning_starts=1_000,
                  train_every=4, gradient_steps=2, target_every=500, eps_end=0.02, eps_fraction=0.15,
                  eval_every=5_000, eval_episodes=10, target_return=2500.0)),
+    alphazero=AlphaZeroSpec(
+        encoding="cartpole-state4-scaled", encoder=_state_encoder, obs_dim=4,
+        obs_scale=(2.4, 3.0, 0.2095, 3.5),  # x / 2.4, x_dot / 3, theta / 0.21, theta_dot / 3.5: roughly [-1, 1]
+        fields=("x", "x_dot", "theta", "theta_dot"), hidden=(64,) * 5,
+        value_scale=round(1.0 / (1.0 - GAMMA), 9),  # 100 (1/(1-γ) is 99.99999999999991 in floating point)
+        deterministic=True, exploring_start=_cartpole_exploring_start, eval_episodes=10,  # 2500 decisions each
+        train=dict(iterations=20, episodes_per_iter=2, simulations=50, max_episode_steps=500, temperature_moves=20,
+                   grad_steps_per_iter=150, dirichlet_alpha=1.0)),
 )
 
 
@@ -140,6 +155,12 @@ FROZENLAKE = EnvSpec(
         dqn=dict(hidden=(32,), steps=5_000, lr=1e-3, batch_size=32, buffer_size=5_000, learning_starts=200,
                  train_every=1, target_every=100, eps_end=0.05, eps_fraction=0.3, eval_every=1_000,
                  eval_episodes=1)),
+    # tabular AlphaZero: no weight decay (with it the 5-layer ReLU net on one-hot inputs collapsed to a constant
+    # on some seeds), a small replay buffer (stale targets from early failing episodes biased values down) and
+    # 5-step targets bootstrapped with the search value; Cliff also starts half of its episodes from a random cell
+    alphazero=AlphaZeroSpec(
+        train=dict(iterations=10, episodes_per_iter=8, simulations=25, temperature_moves=3, grad_steps_per_iter=100,
+                   weight_decay=0.0, buffer_size=3000, td_steps=5)),
 )
 
 
@@ -173,6 +194,9 @@ CLIFFWALKING = EnvSpec(
         dqn=dict(hidden=(64,), steps=40_000, lr=2e-3, lr_final=1e-4, batch_size=64, buffer_size=40_000,
                  learning_starts=500, train_every=1, target_every=50, eps_end=0.05, eps_fraction=0.3,
                  eval_every=2_500, eval_episodes=1)),
+    alphazero=AlphaZeroSpec(
+        train=dict(iterations=60, episodes_per_iter=8, simulations=100, temperature_moves=5, grad_steps_per_iter=100,
+                   exploring_starts=0.5, weight_decay=0.0, buffer_size=3000, td_steps=5)),
 )
 
 
@@ -225,6 +249,15 @@ LUNARLANDER = EnvSpec(
         dqn=dict(hidden=(128, 128), steps=1_000_000, lr=5e-4, lr_final=5e-5, batch_size=64, buffer_size=200_000,
                  learning_starts=5_000, train_every=4, gradient_steps=1, target_every=4, tau=0.01, eps_end=0.01,
                  eps_fraction=0.2, eval_every=10_000, eval_episodes=20, reselect_top=8, reselect_episodes=100)),
+    alphazero=AlphaZeroSpec(  # a short attempt (the paper's AlphaZero did not converge here)
+        encoding="lunarlander-obs8-scaled", encoder=_lunar_encoder, obs_dim=8,
+        obs_scale=(1.0, 1.5, 2.0, 2.0, 1.0, 2.0, 1.0, 1.0),  # roughly into [-1, 1]
+        fields=("x", "y", "vx", "vy", "angle", "angular_velocity", "leg0_contact", "leg1_contact"),
+        source="model state_vector (gymnasium's 8-dim observation)", hidden=(64,) * 5,
+        value_scale=100.0,  # discounted returns are O(100) (±100 at termination plus the shaping)
+        eval_episodes=5,
+        train=dict(iterations=100, episodes_per_iter=4, simulations=32, max_episode_steps=300, temperature_moves=30,
+                   grad_steps_per_iter=100, dirichlet_alpha=0.5)),
 )
 
 SPECS = (CARTPOLE, FROZENLAKE, CLIFFWALKING, LUNARLANDER)

@@ -39,6 +39,36 @@ class StaleQSpec:
     checkpoint: str | None = None
 
 
+@dataclass(frozen=True)
+class AlphaZeroSpec:
+    """The AlphaZero baseline's settings for an environment (:mod:`agent.policies.alphazero`).
+
+    ``encoding`` names the network input (recorded in checkpoint sidecars): ``"onehot-cell"`` is a
+    one-hot of a tabular model's cell (``obs_dim`` None: the tables' cell count); otherwise
+    ``encoder(params)`` maps a planning state to ``obs_dim`` floats, divided by ``obs_scale``, and
+    ``fields`` / ``source`` describe them in the sidecar. ``hidden``: the default hidden layers;
+    ``value_scale``: the value head predicts the discounted return divided by it. ``train``:
+    :class:`~agent.policies.alphazero.TrainConfig` fields over its defaults (the shipped checkpoints
+    were trained with these); ``eval_episodes``: the final evaluation of ``pamcts train alphazero``.
+    ``deterministic``: whether every transition has one outcome (None: read from the tables; False
+    without). ``exploring_start(model, rng)``: a start state of self-play's exploring starts (None: a
+    random live cell of the tables, else the model's initial state).
+    """
+
+    encoding: str = "onehot-cell"
+    encoder: Callable[[Any], Callable[[Any], np.ndarray]] | None = None
+    obs_dim: int | None = None
+    obs_scale: tuple[float, ...] = ()
+    fields: tuple[str, ...] = ()
+    source: str = "model state"
+    hidden: tuple[int, ...] = (32,) * 5
+    value_scale: float = 1.0
+    train: Mapping[str, Any] = field(default_factory=dict)
+    eval_episodes: int = 30
+    deterministic: bool | None = None
+    exploring_start: Callable[[Any, np.random.Generator], Any] | None = None
+
+
 def number_params(cls: type, sets: Mapping[str, str]) -> Any:
     """``cls(**{key: number})`` from ``--set`` strings (fractions like ``19/30`` are exact)."""
     values = {}
@@ -98,6 +128,7 @@ class EnvSpec:
     * ``exclusive_sets``: groups of ``--set`` keys that replace each other when a change is applied.
     * ``stationary(params)``: the params the stale Q is learned on for a problem played at ``params``
       (default: the stationary params; FrozenLake keeps the map and resets the slip).
+    * ``alphazero``: the AlphaZero baseline's settings (:class:`AlphaZeroSpec`); None: not available.
     """
 
     name: str
@@ -117,6 +148,7 @@ class EnvSpec:
     exclusive_sets: tuple[frozenset[str], ...] = ()
     stale_q: StaleQSpec = StaleQSpec()
     stationary: Callable[[Any], Any] | None = None
+    alphazero: AlphaZeroSpec | None = None
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
@@ -218,5 +250,5 @@ def default_search(model: Any, config: SearchConfig) -> Any:
     return ReferenceSearch(model, config)
 
 
-__all__ = ["EnvSpec", "StaleQSpec", "cell_state", "dataclass_from_dict", "default_search", "model_vector",
-           "number_params"]
+__all__ = ["AlphaZeroSpec", "EnvSpec", "StaleQSpec", "cell_state", "dataclass_from_dict", "default_search",
+           "model_vector", "number_params"]

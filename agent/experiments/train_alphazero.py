@@ -1,18 +1,18 @@
 """``pamcts train alphazero``: self-play AlphaZero on the stationary environment, evaluate it, save it.
 
-    pamcts train alphazero --env {cartpole,frozenlake,cliffwalking,lunarlander} [--iterations N] [--seed S]
-                           [--out PATH] [--simulations K] [--eval-episodes E] [--eval-iterations M]
-                           [--max-wall-s T] [--no-progress]
+    pamcts train alphazero --env ENV [--iterations N] [--seed S] [--out PATH] [--simulations K]
+                           [--eval-episodes E] [--eval-iterations M] [--max-wall-s T] [--no-progress]
 
-Training plays self-play episodes with PUCT on the stationary model (``agent.models.default_params``)
-and fits the policy / value network to the root visit distributions and the discounted returns
-(:func:`agent.policies.alphazero.train`, per-environment defaults in
-:func:`~agent.policies.alphazero.default_train_config`; ``--iterations`` is the number of
-self-play + training rounds, ``--simulations`` the PUCT iterations per self-play decision). The result
-is evaluated in the gymnasium worlds with M PUCT iterations per decision, the most-visited action,
-over E episodes seeded like ``pamcts evaluate --seed 0`` (CartPole on the full 2500-step episodes),
-and written to ``PATH.pt`` + ``PATH.json`` (default: the shipped ``checkpoints/az_<env>``). A progress
-bar on stderr; the summary is printed and the last stdout line is the sidecar as one JSON object.
+ENV is a registered environment whose spec has AlphaZero settings (``EnvSpec.alphazero``). Training
+plays self-play episodes with PUCT on the stationary model (``agent.envs.default_params``) and fits the
+policy / value network to the root visit distributions and the discounted returns
+(:func:`agent.policies.alphazero.train`, the spec's settings through
+:func:`~agent.policies.alphazero.default_train_config`; ``--iterations`` is the number of self-play +
+training rounds, ``--simulations`` the PUCT iterations per self-play decision). The result is evaluated
+in the environment's world with M PUCT iterations per decision, the most-visited action, over E full
+episodes (default: the spec's ``eval_episodes``) seeded like ``pamcts evaluate --seed 0``, and written
+to ``PATH.pt`` + ``PATH.json`` (default: the shipped ``checkpoints/az_<env>``). A progress bar on
+stderr; the summary is printed and the last stdout line is the sidecar as one JSON object.
 """
 
 from __future__ import annotations
@@ -33,9 +33,6 @@ from agent.models import ParamError
 
 #: Seed of the final evaluation's episodes (``SeedSequence([EVAL_SEED, i])``, as ``pamcts evaluate --seed 0``).
 EVAL_SEED = 0
-
-#: Final-evaluation episodes per environment (CartPole episodes are 2500 decisions each).
-EVAL_EPISODES = {"cartpole": 10, "frozenlake": 30, "cliffwalking": 30, "lunarlander": 5}
 
 #: PUCT iterations per decision in the final evaluation (the paper's AlphaZero used <= 100).
 EVAL_ITERATIONS = 100
@@ -109,9 +106,8 @@ def train_alphazero(
 
     from agent.policies import alphazero as az
 
-    if env not in az.AZ_ENVS:
-        raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(az.AZ_ENVS)}")
-    eval_episodes = EVAL_EPISODES[env] if eval_episodes is None else int(eval_episodes)
+    settings = az.alphazero_spec(env)  # refuses an environment without AlphaZero
+    eval_episodes = settings.eval_episodes if eval_episodes is None else int(eval_episodes)
     if eval_episodes < 1:
         raise ParamError("eval_episodes", f"{eval_episodes!r} is outside the accepted range [1, inf)")
     if not 1 <= eval_iterations <= 100_000:
@@ -216,7 +212,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     if isinstance(subparsers, argparse.ArgumentParser):
         acts = [a for a in subparsers._actions if isinstance(a, argparse._SubParsersAction)]
         subparsers = acts[0] if acts else subparsers.add_subparsers(dest="kind", required=True)
-    from agent.policies.alphazero import AZ_ENVS
+    from agent.policies.alphazero import available_envs
 
     az = subparsers.add_parser(
         "alphazero",
@@ -224,12 +220,12 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    az.add_argument("--env", required=True, choices=AZ_ENVS)
+    az.add_argument("--env", required=True, choices=available_envs())
     az.add_argument("--iterations", type=int, help="self-play + training rounds (default: per environment)")
     az.add_argument("--seed", type=int, default=0)
     az.add_argument("--out", help="checkpoint path without suffix (default: the shipped checkpoints/az_ENV)")
     az.add_argument("--simulations", type=int, help="PUCT iterations per self-play decision (default: per env)")
-    az.add_argument("--eval-episodes", type=int, help="final evaluation episodes (default: cartpole 10, else 30)")
+    az.add_argument("--eval-episodes", type=int, help="final evaluation episodes (default: per environment)")
     az.add_argument(
         "--eval-iterations",
         type=int,
@@ -285,7 +281,6 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 __all__ = [
-    "EVAL_EPISODES",
     "EVAL_ITERATIONS",
     "EVAL_SEED",
     "add_train_parser",

@@ -3,26 +3,26 @@
 * :class:`PolicyValueNet` — torch MLP (5 hidden ReLU layers by default) with a softmax policy head over
   the actions and a scalar value head (one linear layer with n_actions + 1 outputs, so the state_dict is
   a plain MLP chain for :mod:`agent.policies.checkpoints`). The value head predicts the discounted return
-  (γ = 0.99) divided by ``value_scale`` (CartPole: 1/(1-γ) = 100, so targets lie in [0, 1]; tabular: 1;
-  LunarLander: 100, the size of its terminal rewards, so targets are O(1)).
-* Observation encoding from **model** states (:func:`encode`): CartPole the 4 floats, divided by
-  fixed scales; LunarLander the 8-dim observation (``state_vector``) divided by :data:`LUNAR_SCALE`;
-  FrozenLake / Cliff a one-hot of the cell.
+  (γ = 0.99) divided by the environment's ``value_scale``, so that targets are O(1).
+* Observation encoding from **model** states (:func:`encode`): a one-hot of the cell for tabular models,
+  else the environment's encoder divided by its ``obs_scale``.
+* Every per-environment setting (encoding, network width, value scale, self-play settings, exploring
+  starts, evaluation episodes) is the ``alphazero`` field of the environment's registered spec
+  (:class:`agent.envs.spec.AlphaZeroSpec`); an environment without one has no AlphaZero.
 * :class:`AlphaZeroSearch` — PUCT (``argmax Q̂ + c·P(s,a)·sqrt(N(s))/(1+N(s,a))`` with Q̂ min-max
   normalised over the tree, MuZero style; unvisited actions take the node's mean value). A new leaf is
   evaluated by the network (priors + value, no rollout); discounted returns with the rewards along the
   path are backed up. Closed loop over chance outcomes: children are keyed by ``model.key(next_state)``,
   transitions come from the model passed in (the up-to-date one). Inference runs in numpy on weights
   exported once from torch (a cached table per cell for the tabular models, a per-state cache for
-  CartPole).
+  the others).
 * The decision is the **most-visited** root action (AlphaZero's rule): :func:`decide_action` on a
   result, or :class:`AlphaZeroPlanner`, a drop-in :class:`~agent.pamcts.Planner` that decides by visits.
   ``SearchResult.values`` stays the honest mean return per root action (NaN where unvisited).
 * :func:`train` — self-play on the stationary model (Dirichlet noise at the root, temperature for the
   first moves), targets = root visit distribution and the discounted return: Monte Carlo (bootstrapped by
-  the network where a self-play episode is cut at its cap; CartPole) or 5-step returns bootstrapped with
-  the search value (tabular), Adam on cross-entropy + MSE. Tabular self-play also uses exploring starts
-  (see :func:`default_train_config`).
+  the network where a self-play episode is cut at its cap) or n-step returns bootstrapped with the search
+  value, Adam on cross-entropy + MSE, optionally from exploring starts (:func:`default_train_config`).
 * :func:`save_checkpoint` / :func:`load_checkpoint` — state_dict ``.pt`` plus a JSON sidecar, through
   :mod:`agent.policies.checkpoints` (kind ``alphazero``; shipped as ``checkpoints/az_<env>``).
 """
@@ -41,31 +41,36 @@ import numpy as np
 import torch
 from torch import nn
 
+from agent.envs import default_params, get, names, specs
+from agent.envs.spec import AlphaZeroSpec
 from agent.models.base import GAMMA, ParamError
 from agent.pamcts import Decision, Planner
 from agent.policies import checkpoints as ckpt
 from agent.policies.checkpoints import CheckpointError
 from agent.search.types import Budget, SearchResult, now
 
-#: Environments AlphaZero is trained for (LunarLander: a short attempt; the paper's did not converge).
-AZ_ENVS = ("cartpole", "frozenlake", "cliffwalking", "lunarlander")
-
-#: CartPole observation scales: x / 2.4, x_dot / 3, theta / 0.21, theta_dot / 3.5 (all roughly in [-1, 1]).
-CARTPOLE_SCALE = (2.4, 3.0, 0.2095, 3.5)
-
 #: ``kind`` of the sidecar; the shipped files are ``checkpoints/az_<env>.pt`` + ``.json``.
 KIND = "alphazero"
 
-CARTPOLE_ENCODING = "cartpole-state4-scaled"
-LUNAR_ENCODING = "lunarlander-obs8-scaled"
-
-#: LunarLander: gymnasium's 8-dim observation (the model's ``state_vector``) divided by these
-#: (x, y, vx, vy, angle, angular velocity, leg contacts), roughly into [-1, 1].
-LUNAR_SCALE = (1.0, 1.5, 2.0, 2.0, 1.0, 2.0, 1.0, 1.0)
-
-#: LunarLander value scale: discounted returns are O(100) (±100 at termination plus the shaping).
-LUNAR_VALUE_SCALE = 100.0
+#: The encoding of tabular models: a one-hot of the cell (any other encoding is an environment's encoder).
 ONEHOT_ENCODING = "onehot-cell"
+
+
+def available_envs() -> tuple[str, ...]:
+    """The registered environments that have AlphaZero settings (``EnvSpec.alphazero``)."""
+    return tuple(s.name for s in specs() if s.alphazero is not None)
+
+
+def _registered(env: str) -> AlphaZeroSpec | None:
+    return get(env).alphazero if env in names() else None
+
+
+def alphazero_spec(env: str) -> AlphaZeroSpec:
+    """The AlphaZero settings of ``env``; :class:`ParamError` naming the environments that have them."""
+    spec = _registered(env)
+    if spec is None:
+        raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(available_envs())}")
+    return spec
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -81,34 +86,41 @@ class NetSpec:
     obs_dim: int
     n_actions: int
     hidden: tuple[int, ...]
-    encoding: str  # CARTPOLE_ENCODING | ONEHOT_ENCODING
+    encoding: str  # ONEHOT_ENCODING or the environment's (AlphaZeroSpec.encoding)
     value_scale: float
     obs_scale: tuple[float, ...] = ()
 
 
 def default_spec(env: str, model: Any, hidden: tuple[int, ...] | None = None) -> NetSpec:
-    """The network of ``env`` for ``model``: 5 hidden layers (64 wide for CartPole, 32 for tabular)."""
-    if env == "cartpole":
-        scale = round(1.0 / (1.0 - GAMMA), 9)  # 100 (1/(1-γ) is 99.99999999999991 in floating point)
-        return NetSpec(env, 4, model.n_actions, hidden or (64,) * 5, CARTPOLE_ENCODING, scale, CARTPOLE_SCALE)
-    if env == "lunarlander":
-        return NetSpec(env, 8, model.n_actions, hidden or (64,) * 5, LUNAR_ENCODING, LUNAR_VALUE_SCALE, LUNAR_SCALE)
-    if env in ("frozenlake", "cliffwalking"):
-        return NetSpec(env, model.tables.n_cells, model.n_actions, hidden or (32,) * 5, ONEHOT_ENCODING, 1.0)
-    raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(AZ_ENVS)}")
+    """The network of ``env`` for ``model``: ``hidden`` (default: the spec's) and the spec's input and scales."""
+    az = alphazero_spec(env)
+    if az.obs_dim is not None:
+        obs_dim = az.obs_dim
+    elif getattr(model, "tables", None) is not None:
+        obs_dim = model.tables.n_cells
+    else:
+        raise ParamError("env", f"{env}: a one-hot AlphaZero input needs a tabular model (or give obs_dim)")
+    return NetSpec(env, obs_dim, model.n_actions, hidden or az.hidden, az.encoding, az.value_scale, tuple(az.obs_scale))
+
+
+def _input(spec: NetSpec) -> Callable[[Any], Any]:
+    """The environment's state -> vector map behind a network's (non one-hot) encoding."""
+    az = alphazero_spec(spec.env)
+    if az.encoder is None or az.encoding != spec.encoding:
+        raise ParamError(
+            "encoding", f"{spec.env} encodes AlphaZero inputs as {az.encoding!r}, the network expects {spec.encoding!r}"
+        )
+    return az.encoder(default_params(spec.env))  # the network is trained on the stationary params
 
 
 def encode(spec: NetSpec, state: Any) -> np.ndarray:
     """The network input of a model state (float32)."""
-    if spec.encoding == CARTPOLE_ENCODING:
-        return np.asarray(state, dtype=np.float64).astype(np.float32) / np.asarray(spec.obs_scale, np.float32)
-    if spec.encoding == LUNAR_ENCODING:
-        from agent.models.lunarlander import observation
-
-        return observation(state) / np.asarray(spec.obs_scale, np.float32)
-    x = np.zeros(spec.obs_dim, np.float32)
-    x[int(state.cell)] = 1.0
-    return x
+    if spec.encoding == ONEHOT_ENCODING:
+        x = np.zeros(spec.obs_dim, np.float32)
+        x[int(state.cell)] = 1.0
+        return x
+    raw = np.asarray(_input(spec)(state), dtype=np.float64)
+    return raw.astype(np.float32) / np.asarray(spec.obs_scale, np.float32)
 
 
 class PolicyValueNet(nn.Module):
@@ -145,7 +157,7 @@ class NumpyEvaluator:
     """Cheap single-state inference on weights exported from a :class:`PolicyValueNet`.
 
     ``evaluate(state) -> (priors as a list, value in return units)``. Tabular nets are tabulated for
-    every cell once; CartPole results are cached per state (bounded).
+    every cell once; other results are cached per state (bounded).
     """
 
     CACHE_MAX = 50_000
@@ -170,11 +182,7 @@ class NumpyEvaluator:
             self._table = (pri.tolist(), val.tolist())
         else:
             self._inv = 1.0 / np.asarray(self.spec.obs_scale, np.float64)
-        self._obs: Callable[[Any], Any] | None = None
-        if self.spec.encoding == LUNAR_ENCODING:
-            from agent.models.lunarlander import observation
-
-            self._obs = observation
+            self._obs = _input(self.spec)
 
     def _forward_batch(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = x
@@ -194,8 +202,7 @@ class NumpyEvaluator:
         hit = self._cache.get(state)
         if hit is not None:
             return hit
-        raw = state if self._obs is None else self._obs(state)
-        h = np.asarray(raw, dtype=np.float64) * self._inv
+        h = np.asarray(self._obs(state), dtype=np.float64) * self._inv
         for w, b in self.layers:
             h = w @ h
             h += b
@@ -257,9 +264,12 @@ class _Node:
 
 
 def is_deterministic(model: Any) -> bool:
-    """True when every transition of ``model`` has a single outcome (then a child is stepped once)."""
-    if getattr(model, "name", "") == "cartpole":
-        return True
+    """True when every transition of ``model`` has a single outcome (then a child is stepped once).
+
+    The environment's ``AlphaZeroSpec.deterministic`` where set, else read from the tables (False without)."""
+    az = _registered(getattr(model, "name", ""))
+    if az is not None and az.deterministic is not None:
+        return az.deterministic
     tables = getattr(model, "tables", None)
     if tables is not None:
         return bool(np.all(np.max(tables.probs, axis=2) == 1.0))
@@ -456,7 +466,7 @@ class AlphaZeroPlanner(Planner):
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Self-play settings (defaults per environment: :func:`default_train_config`)."""
+    """Self-play settings (per environment: :func:`default_train_config`)."""
 
     iterations: int = 20  # rounds of (self-play episodes, then gradient steps)
     episodes_per_iter: int = 4
@@ -474,63 +484,19 @@ class TrainConfig:
     grad_steps_per_iter: int = 100
     buffer_size: int = 20_000
     value_weight: float = 1.0
-    exploring_starts: float = 0.0  # fraction of self-play episodes started from a random state (see below)
+    exploring_starts: float = 0.0  # fraction of self-play episodes started from :func:`exploring_start`
     td_steps: int | None = None  # value target: None = Monte Carlo return; n = n-step return + search value
 
 
 def default_train_config(env: str, iterations: int | None = None) -> TrainConfig:
-    """Per-environment self-play settings (the shipped checkpoints were trained with these).
-
-    Tabular: no weight decay (with it the 5-layer ReLU net on one-hot inputs collapsed to a constant on
-    some seeds), a small replay buffer (stale targets from early failing episodes biased values down),
-    5-step targets bootstrapped with the search value, and exploring starts (half of the episodes start
-    from a random cell) so that the sparse goal reward is found at all.
-    """
-    if env == "cartpole":
-        cfg = TrainConfig(
-            iterations=20,
-            episodes_per_iter=2,
-            simulations=50,
-            max_episode_steps=500,
-            temperature_moves=20,
-            grad_steps_per_iter=150,
-            dirichlet_alpha=1.0,
-        )
-    elif env == "frozenlake":
-        cfg = TrainConfig(
-            iterations=10,
-            episodes_per_iter=8,
-            simulations=25,
-            temperature_moves=3,
-            grad_steps_per_iter=100,
-            weight_decay=0.0,
-            buffer_size=3000,
-            td_steps=5,
-        )
-    elif env == "cliffwalking":
-        cfg = TrainConfig(
-            iterations=60,
-            episodes_per_iter=8,
-            simulations=100,
-            temperature_moves=5,
-            grad_steps_per_iter=100,
-            exploring_starts=0.5,
-            weight_decay=0.0,
-            buffer_size=3000,
-            td_steps=5,
-        )
-    elif env == "lunarlander":  # a short attempt (the paper's AlphaZero did not converge here)
-        cfg = TrainConfig(
-            iterations=100,
-            episodes_per_iter=4,
-            simulations=32,
-            max_episode_steps=300,
-            temperature_moves=30,
-            grad_steps_per_iter=100,
-            dirichlet_alpha=0.5,
-        )
-    else:
-        raise ParamError("env", f"AlphaZero is not available for {env!r}; accepted: {', '.join(AZ_ENVS)}")
+    """The self-play settings of ``env``: its spec's ``alphazero.train`` over the :class:`TrainConfig`
+    defaults (the shipped checkpoints were trained with these); ``iterations`` replaces the rounds."""
+    train = dict(alphazero_spec(env).train)
+    known = TrainConfig.__dataclass_fields__
+    unknown = sorted(set(train) - set(known))
+    if unknown:
+        raise ParamError(unknown[0], f"unknown AlphaZero train setting of {env}; accepted: {', '.join(known)}")
+    cfg = TrainConfig(**train)
     if iterations is not None:
         if iterations < 0:
             raise ParamError("iterations", f"{iterations!r} is outside the accepted range [0, inf)")
@@ -556,9 +522,12 @@ class Episode:
 def exploring_start(model: Any, rng: np.random.Generator) -> Any:
     """A start state off the usual start distribution (stationary dynamics, wider coverage).
 
-    Tabular: a uniformly random non-absorbing cell with 0 moves made. CartPole: each component uniform in
-    a box well inside the termination bounds (x ±1.5, x_dot ±1, theta ±0.1, theta_dot ±0.5).
+    The environment's ``AlphaZeroSpec.exploring_start`` where set; else, tabular: a uniformly random
+    non-absorbing cell with 0 moves made; otherwise the model's initial state.
     """
+    az = _registered(getattr(model, "name", ""))
+    if az is not None and az.exploring_start is not None:
+        return az.exploring_start(model, rng)
     tables = getattr(model, "tables", None)
     if tables is not None:
         from agent.models.tabular import TabularState
@@ -567,11 +536,6 @@ def exploring_start(model: Any, rng: np.random.Generator) -> Any:
         absorbing = np.all(tables.done[:, :, 0] & (tables.nxt[:, :, 0] == cells[:, None]), axis=1)
         live = cells[~absorbing]
         return TabularState(int(live[rng.integers(live.size)]), 0)
-    if getattr(model, "name", "") == "cartpole":
-        from agent.models.cartpole import CartPoleState
-
-        hi = np.array([1.5, 1.0, 0.1, 0.5])
-        return CartPoleState(*(float(v) for v in rng.uniform(-hi, hi)))
     return model.initial(rng)
 
 
@@ -740,19 +704,10 @@ def sidecar_fields(net: PolicyValueNet, params: Any) -> dict:
 
 
 def _encoding_doc(spec: NetSpec) -> dict:
-    if spec.encoding == CARTPOLE_ENCODING:
-        return {
-            "from": "model state",
-            "fields": ["x", "x_dot", "theta", "theta_dot"],
-            "divided_by": list(spec.obs_scale),
-        }
-    if spec.encoding == LUNAR_ENCODING:
-        return {
-            "from": "model state_vector (gymnasium's 8-dim observation)",
-            "fields": ["x", "y", "vx", "vy", "angle", "angular_velocity", "leg0_contact", "leg1_contact"],
-            "divided_by": list(spec.obs_scale),
-        }
-    return {"from": "model state", "one_hot_of": "cell", "size": spec.obs_dim}
+    if spec.encoding == ONEHOT_ENCODING:
+        return {"from": "model state", "one_hot_of": "cell", "size": spec.obs_dim}
+    az = alphazero_spec(spec.env)
+    return {"from": az.source, "fields": list(az.fields), "divided_by": list(spec.obs_scale)}
 
 
 def spec_from_sidecar(meta: dict, path: Any = "") -> NetSpec:
@@ -793,6 +748,11 @@ def load_checkpoint(path: str | Path | None = None, env: str | None = None) -> t
         path = default_checkpoint(env)
     sd, meta = ckpt.load_checkpoint(path, env=env, kind=KIND)
     spec = spec_from_sidecar(meta, path)
+    if spec.encoding != ONEHOT_ENCODING:
+        try:
+            _input(spec)
+        except ParamError as e:
+            raise CheckpointError(path, str(e)) from None
     net = PolicyValueNet(spec)
     try:
         net.load_state_dict(sd)
@@ -829,7 +789,6 @@ def search_config_of(meta: dict) -> AlphaZeroConfig:
 
 
 __all__ = [
-    "AZ_ENVS",
     "AlphaZeroConfig",
     "AlphaZeroPlanner",
     "AlphaZeroSearch",
@@ -838,6 +797,8 @@ __all__ = [
     "NumpyEvaluator",
     "PolicyValueNet",
     "TrainConfig",
+    "alphazero_spec",
+    "available_envs",
     "decide_action",
     "default_checkpoint",
     "default_spec",
