@@ -63,6 +63,8 @@ CARTPOLE = EnvSpec(
     decode_observation=_cartpole_decode,
     noise_keys={"gravity": (1e-3, 1e4), "masspole": (1e-4, 1e4), "masscart": (1e-4, 1e4), "length": (1e-4, 1e3)},
     estimator=_cartpole_estimator,
+    example_change={"gravity": "50"},
+    example_sigma={"gravity": 0.5},
     stale_q=StaleQSpec(
         encoding="cartpole-state4", encoder=_state_encoder, obs_dim=lambda params: 4, checkpoint="cartpole",
         dqn=dict(hidden=(64, 64), steps=100_000, lr=1e-3, batch_size=64, buffer_size=100_000, learning_starts=1_000,
@@ -150,6 +152,8 @@ FROZENLAKE = EnvSpec(
     estimator=_lake_estimator,
     exclusive_sets=(frozenset({"p", "slip"}),),
     stationary=lambda params: FrozenLakeParams(desc=params.desc),
+    example_change={"p": "19/30"},
+    example_sigma={"p": 0.02},
     stale_q=StaleQSpec(
         encoding="onehot-cell", checkpoint="frozenlake",
         dqn=dict(hidden=(32,), steps=5_000, lr=1e-3, batch_size=32, buffer_size=5_000, learning_starts=200,
@@ -189,6 +193,8 @@ CLIFFWALKING = EnvSpec(
     search_config=SearchConfig(c=1.0, share="cell"),
     noise_keys={"p": (0.0, 1.0)},
     estimator=_cliff_estimator,
+    example_change={"p": "0.2"},
+    example_sigma={"p": 0.02},
     stale_q=StaleQSpec(
         encoding="onehot-cell", checkpoint="cliffwalking",
         dqn=dict(hidden=(64,), steps=40_000, lr=2e-3, lr_final=1e-4, batch_size=64, buffer_size=40_000,

@@ -29,7 +29,9 @@ class StaleQSpec:
     ``encoding`` names the network input (recorded in checkpoint sidecars): ``"onehot-cell"`` for
     tabular models, anything else means ``encoder(params)`` maps a planning state to a vector of
     ``obs_dim(params)`` floats. ``dqn`` holds the DDQN training settings (:class:`DQNConfig`
-    fields). ``checkpoint``: the stem of the shipped checkpoint (``dqn_<stem>.pt``), or None.
+    fields). ``checkpoint``: the stale Q's checkpoint — a path (a package ships its own), or the name
+    of one shipped in ``checkpoints/`` (``dqn_<name>.pt``); None: none (tabular models then use
+    value iteration on the stationary model).
     """
 
     encoding: str = "onehot-cell"
@@ -116,7 +118,8 @@ class EnvSpec:
       (:class:`~agent.models.tabular.Tables`) gets the compiled UCT, the Bellman search and the
       exact α sweep on the tables.
     * ``world(params)``: the world the simulator and ``evaluate`` play in (``reset``, ``step``,
-      ``set_params``, ``model_state``, ``t``); None: planning only.
+      ``set_params``, ``model_state``, ``t``); None: episodes are played in the model itself
+      (:class:`~agent.worlds.model_world.ModelWorld`).
     * ``search(model, config)``: the search to use (default: compiled UCT where the model has a
       kernel, else the plain-Python reference UCT); ``search_config``: its defaults.
     * ``encode_observation(model, world)`` / ``decode_observation(model, observation, step)``: the
@@ -128,6 +131,8 @@ class EnvSpec:
     * ``exclusive_sets``: groups of ``--set`` keys that replace each other when a change is applied.
     * ``stationary(params)``: the params the stale Q is learned on for a problem played at ``params``
       (default: the stationary params; FrozenLake keeps the map and resets the slip).
+    * ``example_change`` / ``example_sigma``: a representative change (``--set`` strings) and noise
+      model σ, what ``pamcts demo`` injects and perceives.
     * ``alphazero``: the AlphaZero baseline's settings (:class:`AlphaZeroSpec`); None: not available.
     """
 
@@ -148,6 +153,8 @@ class EnvSpec:
     exclusive_sets: tuple[frozenset[str], ...] = ()
     stale_q: StaleQSpec = StaleQSpec()
     stationary: Callable[[Any], Any] | None = None
+    example_change: Mapping[str, str] = field(default_factory=dict)
+    example_sigma: Mapping[str, float] = field(default_factory=dict)
     alphazero: AlphaZeroSpec | None = None
 
     def __post_init__(self) -> None:
@@ -213,9 +220,12 @@ class EnvSpec:
 
     def make_world(self, params: Any = None) -> Any:
         """The world with ``params`` (default: the stationary ones)."""
-        if self.world is None:
-            raise ParamError("env", f"{self.name} has no world (the spec registers a model only)")
-        return self.world(self.default_params() if params is None else params)
+        params = self.default_params() if params is None else params
+        if self.world is None:  # episodes are played in the model itself
+            from agent.worlds.model_world import ModelWorld
+
+            return ModelWorld(self.model, params)
+        return self.world(params)
 
     def decode(self, model: Any, observation: Sequence[float], step: int) -> Any:
         """The planning state a wire observation stands for; ValueError when it cannot be one."""
