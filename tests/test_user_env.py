@@ -1,0 +1,310 @@
+"""Environments defined outside the package (tests/user_envs.py), end to end.
+
+The tabular ``chain`` through ``pamcts evaluate`` / ``select-alpha`` in-process, in spawned workers and
+in the daemon (lock-step, real Zenoh sessions on 127.0.0.1, the α sweep in a spawned child); the
+gymnasium ``CartPole-v1`` through GymCopyModel (replays, params, noise, hooks, evaluate); the examples.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import io
+import json
+import logging
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agent.cli import main
+from agent.envs import get, register, unregister
+from agent.envs.gym_copy import gym_spec
+from agent.envs.registry import MODULES_VAR
+from agent.models.gym_copy import GymCopyModel
+from agent.search.types import Budget, SearchConfig
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+# user_envs must be importable here and in spawned children (which inherit sys.path), whatever
+# pytest's import mode: "prepend" puts tests/ on sys.path for a rootdir without __init__.py, "importlib"
+# does not.
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+#: The chain's exact values at p = 0.8 (start in cell 1, goal 4 cells right, pit 1 left): the optimum
+#: pushes LEFT (gambler's ruin with 0.8 to the right: (1 - 1/4) / (1 - 1/4**5)); the stale policy pushes
+#: RIGHT (0.2 to the right: 3 / 1023). Both within 30 steps, so a touch below.
+OPTIMUM_08 = 0.75 / (1 - 0.25**5)
+STALE_08 = 3 / 1023
+
+
+@pytest.fixture(scope="module", autouse=True)
+def envs():
+    """Register the user's environments for this module only (and forget them, and the module
+    variable that spawned processes read, afterwards: other tests' subprocesses must not look for them)."""
+    before = os.environ.get(MODULES_VAR)
+    mod = importlib.import_module("user_envs")
+    for spec in mod.SPECS:
+        register(spec, replace=True, module="user_envs")
+    assert "user_envs" in os.environ[MODULES_VAR].split(",")
+    yield mod
+    for spec in mod.SPECS:
+        unregister(spec.name)
+    if before is None:
+        os.environ.pop(MODULES_VAR, None)
+    else:
+        os.environ[MODULES_VAR] = before
+
+
+def cli(*argv: str) -> dict:
+    """``pamcts ARGV --json`` in this process; the last stdout line as a dict."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main([*argv, "--json"]) == 0
+    return json.loads(out.getvalue().strip().splitlines()[-1])
+
+
+# -- the tabular chain ---------------------------------------------------------------------------------
+
+
+def test_the_chain_is_tabular_and_its_world_matches_its_tables(envs) -> None:
+    spec = get("chain")
+    assert spec.tabular and spec.plannable_from_wire
+    world = spec.make_world(spec.make_params({"p": "0.3"}))
+    counts = {2: 0, 0: 0}
+    for seed in range(400):  # cell 1, RIGHT: 0.7 to cell 2, 0.3 into the pit
+        world.reset(seed)
+        obs, r, term, _ = world.step(envs.RIGHT)
+        counts[obs] += 1
+        assert term == (obs == 0) and r == 0.0
+    assert abs(counts[0] / 400 - 0.3) < 0.07
+    dist = spec.make_model(spec.make_params({"p": "0.3"})).tables.distribution(1, envs.RIGHT)
+    assert dist == {2: (0.7, 0.0, False), 0: (0.3, 0.0, True)}
+
+
+def test_evaluate_pamcts_auto_mcts_and_the_dqn_fallback(caplog) -> None:
+    common = ("evaluate", "--env", "chain", "--set", "p=0.8", "--iterations", "50", "--episodes", "20",
+              "--workers", "1")
+    auto = cli(*common, "--method", "pamcts", "--alpha", "auto", "--q", "stale-vi")
+    assert abs(auto["optimal_value"] - OPTIMUM_08) < 1e-3
+    # the stale Q (learned at p = 0) pushes RIGHT: the sweep must turn it (almost) off at p = 0.8
+    assert auto["alpha"] == auto["alpha_selection"]["alpha"] <= 0.3
+    assert auto["mean_return"] >= 0.5 and auto["episodes"] == 20 and auto["mean_iterations"] == 50
+    mcts = cli(*common, "--method", "mcts")
+    assert mcts["alpha"] == 0.0 and mcts["mean_return"] >= 0.5
+    assert mcts["optimal_value"] == auto["optimal_value"]
+    # the default --q dqn: the chain ships no checkpoint, so the stale Q is value iteration (said in the log)
+    with caplog.at_level(logging.INFO, logger="pamcts.stale"):
+        dqn = cli(*common, "--method", "pamcts", "--alpha", "1")
+    assert "value iteration" in caplog.text and "chain" in caplog.text
+    vi = cli(*common, "--method", "pamcts", "--alpha", "1", "--q", "stale-vi")
+    assert dqn["returns"] == vi["returns"] and dqn["mean_return"] <= 0.1  # greedy stale: into the pit
+
+
+def test_select_alpha_on_episodes_and_on_the_tables() -> None:
+    tables = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--score", "tables")
+    assert tables["score"] == "tables" and tables["cells"] == 4  # cells 1..4 are reachable and not terminal
+    # α = 1 is the stale greedy policy, scored exactly on the tables: the gambler's ruin value
+    assert abs(tables["scores"]["1.0"] - STALE_08) < 1e-5 and tables["stderr"]["1.0"] == 0.0
+    assert tables["alpha"] <= 0.3 and tables["scores"][str(tables["alpha"])] > 0.5
+    episodes = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--grid", "0,0.5,1")
+    assert episodes["score"] == "episodes" and episodes["alpha"] == 0.0
+    assert episodes["scores"]["0.0"] > episodes["scores"]["1.0"] + 0.3
+    bellman = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--score", "tables", "--backup", "bellman",
+                  "--grid", "0,1")
+    assert bellman["alpha"] == 0.0
+
+
+def test_evaluate_in_spawned_workers_finds_the_env() -> None:
+    """Workers are spawned: they import user_envs from PAMCTS_ENV_MODULES; results do not depend on them."""
+    argv = ("evaluate", "--env", "chain", "--set", "p=0.8", "--method", "pamcts", "--alpha", "0.2",
+            "--iterations", "30", "--episodes", "6", "--seed", "3")
+    two = cli(*argv, "--workers", "2")
+    one = cli(*argv, "--workers", "1")
+    assert two["workers"] == 2 and one["workers"] == 1
+    assert two["returns"] == one["returns"] and two["decisions"] == one["decisions"]
+
+
+def test_daemon_lockstep_with_a_change_of_p_and_the_alpha_sweep() -> None:
+    """The three nodes in-process on real Zenoh sessions (tests/test_daemon.py's topology); the α sweep
+    runs in a spawned child, which must find the chain through PAMCTS_ENV_MODULES."""
+    from test_daemon import Topology, wait_for
+
+    from agent.nodes.daemon import AgentDaemon, SweepOptions
+    from change_detector.node import DetectorNode
+    from schemas import keys
+    from schemas.messages import AlphaSelected, ChangeCommand, Decision
+    from schemas.wire import decode, encode
+    from simulator_node.node import SimulatorNode
+
+    run, topo = "userchain", Topology()
+    try:
+        sim = SimulatorNode("chain", run, topo.session(listen=True), mode="lockstep")
+        det = DetectorNode("chain", run, topo.session(), sigma={"p": 0.0})
+        # the sweep's seed is the estimate's seq (wall-clock ms): enough searches that α = 0 wins any of them
+        sweep = SweepOptions(grid=(0.0, 0.5, 1.0), iterations=25, episodes=2, horizon=30, time_budget_s=30.0,
+                             score="tables", searches=16)
+        agent = AgentDaemon("chain", run, topo.session(), budget_ms=5, sweep=sweep)
+        watcher = topo.session()
+        alphas: list[AlphaSelected] = []
+        decisions: list[Decision] = []
+        for key, kind, into in ((keys.alpha(run), AlphaSelected, alphas), (keys.decision(run), Decision, decisions)):
+            watcher.declare_subscriber(key, lambda s, k=kind, out=into: out.append(decode(k, s.payload.to_bytes())))
+        for node in (sim, det, agent):
+            topo.start(node)
+        assert wait_for(lambda: sim.applied >= 10), "decisions do not flow"
+        assert agent.version == 0 and all(d.params_version == 0 for d in decisions)
+        watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="chain", set={"p": "0.8"}, seq=1)))
+        assert wait_for(lambda: agent.version > 0), "the agent never got the new estimate"
+        assert sim.params.p == 0.8 and agent.params.p == 0.8 and agent.version == det.seq  # σ = 0
+        assert wait_for(lambda: bool(alphas), 40), "no AlphaSelected: the sweep child did not find the env"
+        assert alphas[0].params_version == agent.version
+        # on the tables at p = 0.8: α = 0 scores ~0.6, α = 1 exactly the stale greedy policy's 3/1023
+        scores = alphas[0].scores
+        assert alphas[0].alpha == 0.0 and scores["0.0"] > 0.3 and abs(scores["1.0"] - STALE_08) < 1e-5
+        assert wait_for(lambda: agent.alpha == 0.0)
+        n = len(decisions)
+        assert wait_for(lambda: len(decisions) > n + 5)
+        assert decisions[-1].params_version == agent.version and decisions[-1].alpha == 0.0
+    finally:
+        topo.close()
+
+
+# -- gymnasium envs through GymCopyModel -----------------------------------------------------------------
+
+
+def test_gym_copy_replays_the_real_env(envs) -> None:
+    spec = get("gymcartpole")
+    world, model = spec.make_world(), spec.make_model()
+    ref = gym.make("CartPole-v1")  # an untouched env, stepped alongside: the model must not disturb the world
+    world.reset(7)
+    obs, _ = ref.reset(seed=7)
+    rng, acts = np.random.default_rng(0), np.random.default_rng(1)
+    for _ in range(60):
+        a = int(acts.integers(2))
+        state = world.model_state()
+        before = state.obs.copy()
+        nxt, r, term = model.step(state, a, rng)
+        again, _, _ = model.step(state, a, rng)  # the state is not modified by a step
+        assert np.array_equal(state.obs, before) and np.array_equal(again.obs, nxt.obs)
+        w_obs, w_r, w_term, _ = world.step(a)
+        obs, ref_r, ref_term, _, _ = ref.step(a)
+        assert np.array_equal(nxt.obs, w_obs) and np.array_equal(w_obs, obs)
+        assert (r, term) == (w_r, w_term) == (ref_r, ref_term)
+        assert np.array_equal(model.state_vector(nxt), np.asarray(obs, dtype=np.float64))
+        if term:
+            break
+    # a deterministic env: one key per (state, action), so repeated steps land on one node
+    assert model.key(model.step(state, 0, rng)[0]) == model.key(model.step(state, 0, rng)[0])
+    assert model.key(model.step(state, 0, rng)[0]) != model.key(model.step(state, 1, rng)[0])
+
+
+def test_gym_copy_plans_with_its_own_params(envs) -> None:
+    spec = get("gymcartpole")
+    heavy = spec.make_params({"gravity": "25", "masspole": "0.5"})
+    model = spec.make_model(heavy)
+    world = spec.make_world()  # the default physics
+    world.reset(3)
+    state = world.model_state()
+    ref = gym.make("CartPole-v1").unwrapped
+    ref.reset(seed=3)
+    envs.set_pole(ref, heavy)
+    nxt, _, _ = model.step(state, 1, np.random.default_rng(0))
+    want, *_ = ref.step(1)
+    assert np.array_equal(nxt.obs, want)
+    assert not np.array_equal(nxt.obs, world.step(1)[0])  # the world's physics would go elsewhere
+    assert world.env.unwrapped.gravity == 9.8  # and the world's env was not touched
+
+
+def test_gym_copy_noise_from_the_search_or_from_the_copy() -> None:
+    def lake(params):
+        return gym.make("FrozenLake-v1", is_slippery=True)
+
+    search_noise = GymCopyModel(lake, None)
+    start = search_noise.initial(np.random.default_rng(0))
+    rng = np.random.default_rng(0)
+    seen = [int(search_noise.step(start, 2, rng)[0].obs) for _ in range(600)]  # RIGHT from 0: 0, 1 or 4
+    for cell in (0, 1, 4):
+        assert abs(seen.count(cell) / 600 - 1 / 3) < 0.07
+    # noise="copy": the copy replays the real env's own draws, step for step
+    replay = GymCopyModel(lake, None, noise="copy")
+    real = lake(None).unwrapped
+    obs, _ = real.reset(seed=11)
+    for a in (2, 2, 1, 1, 2, 1, 2, 1):
+        state = replay.capture(real, obs)
+        nxt, r, term = replay.step(state, a, rng)
+        obs, r2, term2, _, _ = real.step(a)
+        assert (int(nxt.obs), r, term) == (int(obs), r2, term2)
+        if term:
+            break
+
+
+def test_gym_copy_clone_restore_hooks_give_the_same_search(envs) -> None:
+    def clone(env):
+        return (tuple(env.state), env.steps_beyond_terminated)
+
+    def restore(env, snap):
+        env.state, env.steps_beyond_terminated = np.array(snap[0]), snap[1]
+
+    make = gym_spec("cartpole-snap", "CartPole-v1", clone=clone, restore=restore,
+                    search_config=SearchConfig(c=50.0))
+    plain = get("gymcartpole")
+    snap_world, plain_world = make.make_world(), plain.make_world()
+    snap_world.reset(5)
+    plain_world.reset(5)
+    a = make.make_search().search(snap_world.model_state(), 0, Budget(iterations=100), seed=4)
+    b = plain.make_search().search(plain_world.model_state(), 0, Budget(iterations=100), seed=4)
+    assert np.array_equal(a.visits, b.visits) and np.allclose(a.values, b.values) and a.iterations == 100
+    # from the wire: the observation is CartPole's whole state
+    state = plain.decode(plain.make_model(), [0.01, -0.02, 0.03, 0.04], 12)
+    assert np.array_equal(state.env.state, [0.01, -0.02, 0.03, 0.04]) and state.obs.dtype == np.float32
+
+
+def test_evaluate_a_gymnasium_env_with_the_reference_search(capsys) -> None:
+    res = cli("evaluate", "--env", "gymcartpole", "--method", "mcts", "--iterations", "20", "--episodes", "2",
+              "--max-steps", "30", "--workers", "1")
+    assert res["mean_return"] == 30.0 and res["decisions"] == 60 and res["mean_iterations"] == 20
+    assert "optimal_value" not in res  # not tabular: no exact ceiling
+    changed = cli("evaluate", "--env", "gymcartpole", "--set", "gravity=20", "--method", "mcts", "--iterations", "20",
+                  "--episodes", "1", "--max-steps", "30", "--workers", "1")
+    assert changed["params"] == {"gravity": 20.0, "masspole": 0.1} and changed["mean_return"] == 30.0
+    # PA-MCTS needs a stale Q: a non-tabular env without a checkpoint says how to get one
+    capsys.readouterr()
+    assert main(["evaluate", "--env", "gymcartpole", "--method", "pamcts", "--alpha", "0.5", "--iterations", "5",
+                 "--episodes", "1"]) == 2
+    assert "pamcts train" in capsys.readouterr().err
+
+
+def test_a_trained_stale_q_for_a_gymnasium_env(tmp_path) -> None:
+    """``pamcts train dqn`` works on a GymCopyModel env (its observation is the network input), and
+    PA-MCTS then mixes that checkpoint in."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["train", "dqn", "--env", "gymcartpole", "--steps", "300", "--out", str(tmp_path / "q"),
+                     "--eval-episodes", "1", "--no-progress"]) == 0
+    meta = json.loads(out.getvalue().strip().splitlines()[-1])
+    assert meta["env"] == "gymcartpole" and meta["layers"][0] == 4 and meta["layers"][-1] == 2
+    res = cli("evaluate", "--env", "gymcartpole", "--method", "pamcts", "--alpha", "0.5", "--checkpoint",
+              str(tmp_path / "q"), "--iterations", "10", "--episodes", "1", "--max-steps", "20", "--workers", "1")
+    assert res["alpha"] == 0.5 and res["decisions"] == res["mean_return"] > 0  # +1 a step
+
+
+# -- the examples ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("example,needles", [
+    ("own_tabular_env.py", ("α sweep on the tables: α = ", "in 2 workers (optimal 0.584)")),
+    ("gym_copy_env.py", ("-- gravity is now 30.0", "return 10 over 10 steps")),
+])
+def test_examples_run(example: str, needles: tuple[str, ...]) -> None:
+    env = {k: v for k, v in os.environ.items() if k != MODULES_VAR}  # they register their envs themselves
+    p = subprocess.run([sys.executable, f"examples/{example}", "--quick"], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-3000:]
+    for needle in needles:
+        assert needle in p.stdout, p.stdout

@@ -1,0 +1,162 @@
+"""Environments defined outside the package, the way a user writes them (see docs/extending.md).
+
+* ``chain``: a tabular corridor with a slip parameter ``p``, as a functional model with transition
+  tables (so it gets the compiled UCT, the Bellman search and the exact α sweep) and a tiny
+  gymnasium env of its own as the world.
+* ``gymcartpole``: gymnasium's own ``CartPole-v1`` planned by copying it (:mod:`agent.models.gym_copy`).
+
+Importing this module registers both, as a user's module would; the module is named in
+``PAMCTS_ENV_MODULES`` by :func:`agent.envs.register`, so spawned processes (evaluation workers, the
+daemon's α sweep) import it and find the environments too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from agent.envs import EnvSpec, StaleQSpec, number_params, register
+from agent.envs.gym_copy import gym_spec
+from agent.models.base import check_real
+from agent.models.tabular import Tables, TabularModel, TabularState, new_tables
+from agent.search.types import SearchConfig
+
+# -- chain: cells 0..5; 0 is a pit (ends, 0), 5 the goal (ends, +1); start in cell 1 -------------------
+
+N_CELLS, START, PIT, GOAL = 6, 1, 0, 5
+MAX_STEPS = 30
+LEFT, RIGHT = 0, 1
+
+
+@dataclass(frozen=True)
+class ChainParams:
+    """``p``: the probability that a move goes the other way."""
+
+    p: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p", check_real("p", self.p, 0.0, 1.0))
+
+    def to_dict(self) -> dict:
+        return {"p": self.p}
+
+
+def move(cell: int, action: int) -> int:
+    return cell - 1 if action == LEFT else cell + 1
+
+
+def chain_tables(params: ChainParams) -> Tables:
+    """Outcome slots: [the intended move, the slipped (opposite) move]."""
+    t = new_tables(N_CELLS, 2, 2, START)
+    for s in range(N_CELLS):
+        for a in (LEFT, RIGHT):
+            if s in (PIT, GOAL):  # absorbing
+                t.probs[s, a] = (1.0, 0.0)
+                t.nxt[s, a] = s
+                t.done[s, a] = True
+                continue
+            for k, (prob, b) in enumerate(((1.0 - params.p, a), (params.p, 1 - a))):
+                n = move(s, b)
+                t.probs[s, a, k] = prob
+                t.nxt[s, a, k] = n
+                t.rbase[s, a, k] = 1.0 if n == GOAL else 0.0
+                t.done[s, a, k] = n in (PIT, GOAL)
+    return t
+
+
+def chain_model(params: ChainParams) -> TabularModel:
+    return TabularModel("chain", params, chain_tables(params), MAX_STEPS)
+
+
+class ChainEnv(gym.Env):
+    """The chain as a gymnasium env (its own sampling, not the tables), with ``set_params``."""
+
+    def __init__(self, p: float = 0.0) -> None:
+        self.params = ChainParams(p)
+        self.observation_space = spaces.Discrete(N_CELLS)
+        self.action_space = spaces.Discrete(2)
+        self.s = START
+
+    def set_params(self, params: ChainParams) -> None:
+        self.params = params
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.s = START
+        return self.s, {}
+
+    def step(self, action: int):
+        slipped = self.np_random.random() < self.params.p
+        self.s = move(self.s, 1 - int(action) if slipped else int(action))
+        return self.s, float(self.s == GOAL), self.s in (PIT, GOAL), False, {}
+
+
+class ChainWorld:
+    """The world: ``reset(seed)``, ``step``, ``set_params``, ``model_state``, ``t`` (truncates at 30)."""
+
+    def __init__(self, params: ChainParams) -> None:
+        self.env = ChainEnv(params.p)
+        self.params = params
+        self.t = 0
+
+    def reset(self, seed: int) -> int:
+        self.t = 0
+        return self.env.reset(seed=int(seed))[0]
+
+    def step(self, action: int) -> tuple[int, float, bool, bool]:
+        obs, r, term, _, _ = self.env.step(action)
+        self.t += 1
+        return obs, r, term, self.t >= MAX_STEPS
+
+    def set_params(self, params: ChainParams) -> None:
+        self.env.set_params(params)
+        self.params = params
+
+    def model_state(self) -> TabularState:
+        return TabularState(self.env.s, self.t)
+
+
+CHAIN = EnvSpec(
+    name="chain",
+    summary="a 6-cell corridor: pit left, goal right; a move goes the other way with probability p",
+    set_keys=("p",),
+    params=lambda sets: number_params(ChainParams, sets),
+    model=chain_model,
+    world=ChainWorld,
+    search_config=SearchConfig(c=1.0, share="cell"),
+    noise_keys={"p": (0.0, 1.0)},
+    stale_q=StaleQSpec(encoding="onehot-cell"),  # no shipped checkpoint: the stale Q is value iteration
+)
+
+
+# -- gymcartpole: gymnasium's CartPole-v1, copied ------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PoleParams:
+    gravity: float = 9.8
+    masspole: float = 0.1
+
+    def to_dict(self) -> dict:
+        return {"gravity": self.gravity, "masspole": self.masspole}
+
+
+def set_pole(env: gym.Env, params: PoleParams) -> None:
+    env.gravity, env.masspole = params.gravity, params.masspole
+    env.total_mass = env.masspole + env.masscart  # CartPoleEnv derives these once, in __init__
+    env.polemass_length = env.masspole * env.length
+
+
+def put_pole(env: gym.Env, obs: np.ndarray) -> None:
+    env.state = np.array(obs, dtype=np.float64)
+
+
+GYM_CARTPOLE = gym_spec("gymcartpole", "CartPole-v1", PoleParams, set_params=set_pole, put_observation=put_pole,
+                        search_config=SearchConfig(c=50.0), summary="gymnasium CartPole-v1 through GymCopyModel")
+
+SPECS = (CHAIN, GYM_CARTPOLE)
+for _spec in SPECS:
+    register(_spec, replace=True)
