@@ -75,8 +75,8 @@ def specs() -> tuple[EnvSpec, ...]:
 
 
 def _remember(module: str | None) -> None:
-    if not module or module == "__main__" or module.startswith("agent.envs"):
-        return  # __main__ is re-run by spawned children; the built-ins are found by name
+    if not module or module in ("__main__", "__mp_main__") or module.startswith("agent.envs"):
+        return  # __main__ is re-run by spawned children (as __mp_main__); the built-ins are found by name
     known = [m for m in os.environ.get(MODULES_VAR, "").split(",") if m]
     if module not in known:
         os.environ[MODULES_VAR] = ",".join([*known, module])
