@@ -171,6 +171,18 @@ FROZENLAKE = EnvSpec(
 # -- Cliff Walking -----------------------------------------------------------------------------------
 
 
+def cliff_params(sets: Mapping[str, str]) -> CliffParams:
+    """Cliff params from ``p`` and the grid's ``rows`` and ``cols`` (default the paper's 4x12)."""
+    values: dict[str, Any] = {}
+    for key, text in sets.items():
+        try:
+            values[key] = parse_number(text) if key == "p" else int(text.strip())
+        except (ValueError, ZeroDivisionError):
+            want = "a number" if key == "p" else "an integer"
+            raise ParamError(key, f"expected {want}, got {text!r}") from None
+    return CliffParams(**values)
+
+
 def _cliff_world(params: CliffParams) -> Any:
     from agent.worlds.classic import CliffWorld
 
@@ -185,14 +197,16 @@ def _cliff_estimator(params: CliffParams, **options: Any) -> Any:
 
 CLIFFWALKING = EnvSpec(
     name="cliffwalking",
-    summary="the paper's stochastic Cliff Walking: a move other than DOWN slips down with probability p",
-    set_keys=("p",),
-    params=lambda sets: number_params(CliffParams, sets),
+    summary="the paper's stochastic Cliff Walking (default 4x12, any rows x cols): a move other than DOWN "
+            "slips down with probability p",
+    set_keys=("p", "rows", "cols"),
+    params=cliff_params,
     model=cliff_model,
     world=_cliff_world,
     search_config=SearchConfig(c=1.0, share="cell"),
     noise_keys={"p": (0.0, 1.0)},
     estimator=_cliff_estimator,
+    stationary=lambda params: CliffParams(rows=params.rows, cols=params.cols),  # the grid stays, the slip goes
     example_change={"p": "0.2"},
     example_sigma={"p": 0.02},
     stale_q=StaleQSpec(

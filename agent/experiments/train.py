@@ -1,12 +1,16 @@
 """``pamcts train dqn``: train the stale Double DQN of an environment, evaluate it, save the checkpoint.
 
-    pamcts train dqn --env ENV [--steps N] [--seed S] [--out PATH] [--eval-episodes E] [--no-progress]
+    pamcts train dqn --env ENV [--set KEY=VALUE ...] [--steps N] [--seed S] [--out PATH] [--eval-episodes E]
+                     [--no-progress]
 
-Training runs on the stationary parameters (``agent.models.default_params``) with the per-environment
-configuration of :data:`agent.policies.dqn.CONFIGS`; ``--steps`` replaces its step budget. The result
+Training runs on the stationary parameters of the environment, or on the problem ``--set`` gives
+(a FrozenLake map, ``--set map=4x4``; a Cliff size, ``--set rows=5 --set cols=20``; any other key
+of the environment), with the per-environment configuration of its spec (``stale_q.dqn``);
+``--steps`` replaces its step budget. The sidecar records the params, so the checkpoint loads as
+the stale Q of that map or size (``--checkpoint PATH``) and is refused elsewhere. The result
 is evaluated greedily (numpy inference, the path PA-MCTS uses) over E episodes seeded like
-``pamcts evaluate --seed 0`` and written to ``PATH.pt`` + ``PATH.json`` (default: the shipped
-checkpoint ``checkpoints/dqn_<env>``, so the default command regenerates it). A progress bar on stderr
+``pamcts evaluate --seed 0`` and written to ``PATH.pt`` + ``PATH.json`` (default ``runs/dqn_<env>``;
+``--out checkpoints/dqn_<env>`` regenerates the shipped checkpoint). A progress bar on stderr
 shows steps/s and the recent return; the summary is printed and the last stdout line is the sidecar as
 one JSON object.
 """
@@ -34,29 +38,33 @@ def train_dqn(
     out: str | Path | None = None,
     progress: bool = True,
     eval_episodes: int = 30,
+    sets: dict[str, str] | None = None,
 ) -> dict[str, Any]:
     """Train, evaluate over ``eval_episodes`` greedy episodes and save; returns the sidecar (plus ``paths``).
 
     ``steps`` (default: the environment's configured budget) caps environment steps; ``out`` is the
     checkpoint path without suffix (default: ``runs/dqn_ENV``; pass ``checkpoints/dqn_ENV`` to replace
-    the shipped one).
+    the shipped one); ``sets``: ``--set`` strings of the problem to train on (default: the stationary
+    params), recorded in the sidecar.
     """
+    from agent.envs import get
     from agent.policies import dqn
     from agent.policies.checkpoints import default_checkpoint, load_checkpoint, save_checkpoint
 
     if eval_episodes < 1:
         raise ParamError("eval_episodes", f"{eval_episodes!r} is outside the accepted range [1, inf)")
+    params = get(env).make_params(sets)
     cfg = dqn.default_config(env) if steps is None else dqn.default_config(env, steps=int(steps))
     # Default: runs/dqn_ENV in the working directory — never silently overwrite a shipped checkpoint.
     out = Path(out) if out is not None else Path("runs") / default_checkpoint(env, "dqn").stem
     bar = _Bar(progress, cfg.steps, env)
     try:
-        result = dqn.train(cfg, seed, progress=bar.update)
+        result = dqn.train(cfg, seed, progress=bar.update, params=params)
     finally:
         bar.close()
     q = dqn.StaleQ(result.state_dict, result.meta)
     t0 = time.perf_counter()
-    returns = dqn.greedy_returns(env, q, eval_episodes, EVAL_SEED)
+    returns = dqn.greedy_returns(env, q, eval_episodes, EVAL_SEED, params)
     meta = dict(result.meta)
     meta["eval"] = {
         **dqn.summarize(returns),
@@ -128,6 +136,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     dq.add_argument("--env", required=True, choices=env_names())
+    dq.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="the problem to train on (e.g. frozenlake map=4x4, cliffwalking rows=5 cols=20; "
+                         "default: the stationary params)")
     dq.add_argument("--steps", type=int, help="environment steps (default: the env's configured budget)")
     dq.add_argument("--seed", type=int, default=0)
     dq.add_argument("--out", help="path without suffix (default runs/dqn_ENV; checkpoints/dqn_ENV: the shipped one)")
@@ -138,6 +149,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run_train(args: argparse.Namespace) -> int:
     """Run ``train dqn``; prints a summary, then the sidecar as one JSON line. Exit 2 on a bad value."""
+    from agent.models.base import Overrides
     from agent.policies.checkpoints import CheckpointError
 
     if args.kind != "dqn":
@@ -147,13 +159,15 @@ def run_train(args: argparse.Namespace) -> int:
         if args.steps is not None and args.steps < 1:
             raise ParamError("steps", f"{args.steps!r} is outside the accepted range [1, inf)")
         res = train_dqn(
-            args.env, args.steps, args.seed, args.out, progress=not args.no_progress, eval_episodes=args.eval_episodes
+            args.env, args.steps, args.seed, args.out, progress=not args.no_progress, eval_episodes=args.eval_episodes,
+            sets=Overrides.parse(getattr(args, "set", None)).as_dict(),
         )
     except (ParamError, CheckpointError) as e:
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2
     ev = res["eval"]
     print(f"{'env':>14}: {res['env']}")
+    print(f"{'params':>14}: {json.dumps(res['params'])}")
     print(f"{'layers':>14}: {res['layers']}")
     print(f"{'steps':>14}: {res['steps']} (selected at {res['selected_step']})")
     print(f"{'train wall s':>14}: {res['train_wall_s']:.1f}")

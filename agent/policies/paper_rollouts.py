@@ -9,7 +9,8 @@ FrozenLake and Cliff Walking that function is a hand-written per-cell policy, no
 * **Cliff Walking**: the stationary shortest path — UP at the start (36), RIGHT along the row above
   the cliff (24..34), DOWN at 35 — and RIGHT everywhere else. The code has a ``DOWN`` branch for
   the right-hand column that can never fire (``state & 12 == 11`` parses as ``state & False``), so
-  it is not reproduced.
+  it is not reproduced. On another grid size (``--set rows=R --set cols=C``) it is the same path: UP
+  at the start (bottom-left), RIGHT along the row above the cliff, DOWN at that row's last cell.
 
 These policies are domain knowledge: they know where the goal is and which path was short before
 the change. They are what make the paper's tabular MCTS columns as strong as they are (its
@@ -36,7 +37,7 @@ def paper_rollout_policy(env: str, params: object | None = None) -> np.ndarray:
     """``policy[cell, action]`` of the paper's code for ``env`` (rows sum to 1).
 
     FrozenLake's policy is defined for the paper's 3x3 map only; ``params`` (FrozenLake) is checked
-    against it.
+    against it. The Cliff's follows the grid of ``params`` (default: the paper's 4x12).
     """
     if env == "frozenlake":
         desc = tuple(getattr(params, "desc", _FL_MAP)) if params is not None else _FL_MAP
@@ -50,14 +51,16 @@ def paper_rollout_policy(env: str, params: object | None = None) -> np.ndarray:
                 policy[cell, a] = pr
         return policy
     if env == "cliffwalking":
-        from agent.models.cliffwalking import NCOL, NROW, START
+        from agent.models.cliffwalking import CliffParams
 
+        grid = CliffParams() if params is None else params
         up, right, down = 0, 1, 2
-        policy = np.zeros((NROW * NCOL, 4))
+        turn = grid.start - 1  # the right-hand end of the row above the cliff (35 on the paper's grid)
+        policy = np.zeros((grid.n_cells, 4))
         policy[:, right] = 1.0
-        policy[START] = 0.0
-        policy[START, up] = 1.0
-        policy[35] = 0.0
-        policy[35, down] = 1.0
+        policy[grid.start] = 0.0
+        policy[grid.start, up] = 1.0
+        policy[turn] = 0.0
+        policy[turn, down] = 1.0
         return policy
     raise ParamError("rollout", f"the paper's rollout policies exist for {', '.join(PAPER_ROLLOUT_ENVS)}, not {env}")

@@ -7,6 +7,7 @@ before the next step), ``step(action) -> (obs, reward, terminated, truncated)``,
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -96,17 +97,41 @@ class FrozenLakeWorld(_GymWorld):
 
 
 class CliffWorld(_GymWorld):
-    """Our registered ``pamcts/StochasticCliffWalking-v0`` (100-move limit)."""
+    """Our registered ``pamcts/StochasticCliffWalking-v0`` at the params' size (the paper's 4x12: 100 moves).
+
+    A change of ``p`` applies from the next step. A change of size is a new env that replaces this
+    one at the next ``reset``: the episode under way ends on the grid it started on.
+    """
 
     env_name = "cliffwalking"
 
     def __init__(self, params: CliffParams | None = None) -> None:
         params = params or CliffParams()
-        super().__init__(gym.make(_envs.ENV_ID, p=params.p), params)
+        super().__init__(self._make(params), params)
+        self._next_env: gym.Env | None = None
+
+    @staticmethod
+    def _make(params: CliffParams) -> gym.Env:
+        return gym.make(_envs.ENV_ID, p=params.p, rows=params.rows, cols=params.cols,
+                        max_episode_steps=params.max_steps)
+
+    def _size(self) -> tuple[int, int]:
+        u = self.env.unwrapped.params
+        return u.rows, u.cols
 
     def set_params(self, params: CliffParams) -> None:
-        self.env.unwrapped.set_params(params)
+        if (params.rows, params.cols) == self._size():
+            self._next_env = None
+            self.env.unwrapped.set_params(params)
+        else:
+            self._next_env = self._make(params)
+            self.env.unwrapped.set_params(replace(params, rows=self._size()[0], cols=self._size()[1]))
         self.params = params
+
+    def reset(self, seed: int) -> Any:
+        if self._next_env is not None:
+            self.env, self._next_env = self._next_env, None
+        return super().reset(seed)
 
     def model_state(self) -> TabularState:
         return TabularState(int(self.env.unwrapped.s), self.t)
