@@ -117,6 +117,7 @@ class SimulatorNode:
             pending, self.pending = self.pending, []
         for c in pending:
             try:
+                self.spec.check_change(dict(c.set))
                 sets = self.spec.merge_sets(self.sets, dict(c.set))
                 params = self.spec.make_params(sets)
             except ParamError as e:  # valid alone, invalid combined with the sets in force

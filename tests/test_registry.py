@@ -166,3 +166,15 @@ def test_merge_sets_and_the_wire_form_come_from_the_spec() -> None:
     cart = envs.get("cartpole")
     with pytest.raises(ParamError, match="gravity: expected a number"):
         cart.params_from_dict({"gravity": "9.8"})
+
+
+def test_a_change_may_not_set_the_keys_that_define_the_problem() -> None:
+    from schemas.messages import ChangeCommand
+
+    with pytest.raises(ParamError, match="map: fixed for a run of frozenlake.*a change may set: p, slip"):
+        envs.get("frozenlake").check_change({"map": "4x4"})
+    with pytest.raises(ParamError, match="rows: fixed for a run"):
+        envs.get("cliffwalking").check_change({"rows": "5", "p": "0.1"})
+    assert envs.get("cliffwalking").check_change({"p": "0.1"}).p == 0.1
+    with pytest.raises(ValueError, match="set.map: fixed for a run"):
+        ChangeCommand(run="r", env="frozenlake", set={"map": "4x4"}, seq=1)

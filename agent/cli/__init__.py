@@ -146,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--rollout", choices=("uniform", "paper", "stale-q"), default="uniform",
                     help="the swept search's rollout policy (see evaluate --rollout)")
     sa.add_argument("--c", type=float, help="the swept search's UCB1 constant (default: per environment)")
+    sa.add_argument("--q", dest="q_source", default="dqn", choices=("dqn", "stale-vi"),
+                    help="the stale Q: the DDQN checkpoint, or value iteration on the stationary model (tabular)")
+    sa.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one, if it fits the problem)")
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--json", action="store_true")
 

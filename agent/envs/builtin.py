@@ -151,6 +151,7 @@ FROZENLAKE = EnvSpec(
     perturb=lambda true, values: FrozenLakeParams.from_p(values["p"], desc=true.desc) if "p" in values else true,
     estimator=_lake_estimator,
     exclusive_sets=(frozenset({"p", "slip"}),),
+    fixed_keys=("map",),
     stationary=lambda params: FrozenLakeParams(desc=params.desc),
     example_change={"p": "19/30"},
     example_sigma={"p": 0.02},
@@ -207,6 +208,7 @@ CLIFFWALKING = EnvSpec(
     noise_keys={"p": (0.0, 1.0)},
     estimator=_cliff_estimator,
     stationary=lambda params: CliffParams(rows=params.rows, cols=params.cols),  # the grid stays, the slip goes
+    fixed_keys=("rows", "cols"),
     example_change={"p": "0.2"},
     example_sigma={"p": 0.02},
     stale_q=StaleQSpec(

@@ -183,7 +183,7 @@ class RegistryValidator:
         get(env).params_from_dict(params)
 
     def check_sets(self, env: str, sets: dict[str, str]) -> None:
-        get(env).make_params(sets)
+        get(env).check_change(sets)
 
 
 __all__ = ["GROUP", "MODULES_VAR", "RegistryValidator", "default_config", "default_params", "get", "make_estimator",

@@ -131,6 +131,8 @@ class EnvSpec:
     * ``exclusive_sets``: groups of ``--set`` keys that replace each other when a change is applied.
     * ``stationary(params)``: the params the stale Q is learned on for a problem played at ``params``
       (default: the stationary params; FrozenLake keeps the map and resets the slip).
+    * ``fixed_keys``: ``--set`` keys that define the problem for a whole run (a map, a grid size):
+      every node is started with them, and a change may not set them.
     * ``example_change`` / ``example_sigma``: a representative change (``--set`` strings) and noise
       model σ, what ``pamcts demo`` injects and perceives.
     * ``alphazero``: the AlphaZero baseline's settings (:class:`AlphaZeroSpec`); None: not available.
@@ -153,6 +155,7 @@ class EnvSpec:
     exclusive_sets: tuple[frozenset[str], ...] = ()
     stale_q: StaleQSpec = StaleQSpec()
     stationary: Callable[[Any], Any] | None = None
+    fixed_keys: tuple[str, ...] = ()
     example_change: Mapping[str, str] = field(default_factory=dict)
     example_sigma: Mapping[str, float] = field(default_factory=dict)
     alphazero: AlphaZeroSpec | None = None
@@ -188,6 +191,15 @@ class EnvSpec:
         if self.from_dict is not None:
             return self.from_dict(data)
         return dataclass_from_dict(type(self.default_params()), self.name, data)
+
+    def check_change(self, sets: Mapping[str, str]) -> Any:
+        """Validate the ``--set`` strings of a change (not a fixed key); the params they give alone."""
+        free = ", ".join(k for k in self.set_keys if k not in self.fixed_keys)
+        for key in sets:
+            if key in self.fixed_keys:
+                raise ParamError(key, f"fixed for a run of {self.name} (give it to every node with --set at start); "
+                                      f"a change may set: {free}")
+        return self.make_params(sets)
 
     def merge_sets(self, current: Mapping[str, str], new: Mapping[str, str]) -> dict[str, str]:
         """The ``--set`` strings in force after a change's ``new`` ones are applied on ``current``."""

@@ -198,9 +198,9 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) 
     workers = max(1, min(workers or os.cpu_count() or 1, spec.episodes))
     start = time.perf_counter()
     results: list[dict] = []
+    planner = build_planner(spec)  # here first: a bad checkpoint is one clear error, not one per worker
     bar = _progress(progress, spec.episodes)
     if workers == 1:
-        planner = build_planner(spec)
         for i in range(spec.episodes):
             results.append(run_episode(spec, planner, i))
             bar.advance(results[-1])

@@ -779,6 +779,12 @@ def load_planner(
 
     net, meta = load_checkpoint(path, env=env)
     model = make_model(env, params if params is not None else default_params(env))
+    tables = getattr(model, "tables", None)
+    want = tables.n_cells if net.spec.encoding == ONEHOT_ENCODING and tables is not None else net.spec.obs_dim
+    if net.spec.obs_dim != want or net.spec.n_actions != model.n_actions:
+        shown = path if path is not None else default_checkpoint(env)
+        raise CheckpointError(shown, f"the network takes {net.spec.obs_dim} inputs and has {net.spec.n_actions} "
+                                     f"actions, the model needs {want} inputs and {model.n_actions} actions")
     return make_planner(model, net, config or search_config_of(meta))
 
 

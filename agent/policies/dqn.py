@@ -387,7 +387,7 @@ def greedy_returns(
 
     params = params if params is not None else _spec(env).default_params()
     world = make_world(env, params)
-    limit = episode_limit(env)
+    limit = episode_limit(env, params)
     out = np.zeros(episodes)
     for i in range(episodes):
         world.reset(episode_seed(seed, i))
@@ -465,7 +465,7 @@ def train(config: DQNConfig, seed: int = 0, progress: ProgressFn | None = None, 
     buf = ReplayBuffer(cfg.buffer_size, layers[0])
     acting = export_weights(online.state_dict())  # numpy copy of the online net, refreshed after updates
     n_actions = layers[-1]
-    limit = episode_limit(env)
+    limit = episode_limit(env, params)
 
     world = make_world(env, params)
     episode = 0

@@ -69,8 +69,8 @@ def _checkpoint_q(env: str, model: Any, checkpoint: str | Path | None, shipped: 
     if problem is None:
         return q
     if checkpoint is None and getattr(model, "tables", None) is not None:
-        log.warning("%s: the shipped checkpoint does not fit this map (%s); the stale Q is value iteration on "
-                    "the map's stationary model (pamcts train makes a DQN for it)", env, problem)
+        log.warning("%s: the shipped checkpoint does not fit this problem (%s); the stale Q is value iteration "
+                    "on its stationary model (pamcts train --set ... makes a DQN for it)", env, problem)
         return _value_iteration(env, model)
     raise CheckpointError(checkpoint_paths(path)[0], problem)
 
