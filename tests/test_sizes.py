@@ -346,3 +346,36 @@ def test_lockstep_nodes_on_another_map(env: str, sets: dict, change: dict, sweep
                 node.core.rejected
     finally:
         topo.close()
+
+
+def test_an_agent_started_without_the_map_takes_it_from_the_first_estimate() -> None:
+    """The simulator and the detector run the 4x4 map; the agent was started without ``--set map``. The
+    first estimate carries the map: the agent then plans on it, with the stale Q of that map."""
+    from test_daemon import Topology, wait_for
+
+    from agent.nodes.daemon import AgentDaemon
+    from change_detector.node import DetectorNode
+    from schemas import keys
+    from schemas.messages import ChangeCommand
+    from schemas.wire import encode
+    from simulator_node.node import SimulatorNode
+
+    topo = Topology()
+    try:
+        run, sets = "mapless", {"map": "4x4"}
+        sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", sets=sets)
+        det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.0}, sets=sets)
+        agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=None)
+        watcher = topo.session()
+        for node in (sim, det, agent):
+            topo.start(node)
+        assert wait_for(lambda: sim.applied + sim.misses >= 5)
+        watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.8"}, seq=1)))
+        assert wait_for(lambda: agent.version > 0), "the agent never got the new estimate"
+        assert agent.params == make_params("frozenlake", {"map": "4x4", "p": "0.8"})
+        assert agent.q(TabularState(15, 0)).shape == (4,)  # a 16-cell stale Q
+        before = sim.applied
+        assert wait_for(lambda: sim.applied >= before + 20), "decisions do not flow on the 4x4 map"
+        assert "validation" not in agent.core.rejected, agent.core.rejected
+    finally:
+        topo.close()

@@ -206,7 +206,10 @@ class AgentDaemon:
     def _apply_estimate(self, e: ParamEstimate) -> None:
         try:
             params = self.spec.params_from_dict(e.params)
-        except ParamError as err:
+            if self.spec.stationary_params(params) != self.spec.stationary_params(self.params):
+                # another problem (a map the agent was not started with): the stale Q of that problem
+                self.q = stale_q(self.env, checkpoint=self.checkpoint, params=params)
+        except (ParamError, ValueError) as err:  # a CheckpointError is a ValueError
             self.core.reject("validation", str(err))
             return
         self.params, self.version = params, e.seq
