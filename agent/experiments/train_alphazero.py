@@ -212,7 +212,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     if isinstance(subparsers, argparse.ArgumentParser):
         acts = [a for a in subparsers._actions if isinstance(a, argparse._SubParsersAction)]
         subparsers = acts[0] if acts else subparsers.add_subparsers(dest="kind", required=True)
-    from agent.policies.alphazero import available_envs
+    from agent.envs import specs  # not agent.policies.alphazero: the CLI's start-up must not import torch
 
     az = subparsers.add_parser(
         "alphazero",
@@ -220,7 +220,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    az.add_argument("--env", required=True, choices=available_envs())
+    az.add_argument("--env", required=True, choices=tuple(s.name for s in specs() if s.alphazero is not None))
     az.add_argument("--iterations", type=int, help="self-play + training rounds (default: per environment)")
     az.add_argument("--seed", type=int, default=0)
     az.add_argument("--out", help="checkpoint path without suffix (default: the shipped checkpoints/az_ENV)")
