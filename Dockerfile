@@ -1,14 +1,23 @@
-# One image for the three nodes (the router is eclipse/zenoh).
+# One image, pamcts:0.1.0, for the router and the three nodes (docker-compose.yml runs it four times).
 FROM python:3.11-slim
-WORKDIR /app
-# For a CPU-only image point pip at a CPU wheel index of your choice (PIP_INDEX_URL build arg).
-ARG PIP_INDEX_URL
-RUN pip install --no-cache-dir torch==2.13.0
-COPY pyproject.toml README.md ./
-COPY agent agent
-COPY simulator_node simulator_node
-COPY change_detector change_detector
-COPY schemas schemas
-COPY checkpoints checkpoints
-RUN pip install --no-cache-dir .
+
+# torch alone comes from this index: by default the CPU wheels (the PyPI torch==2.13.0 is the multi-GB
+# CUDA build). For CUDA: docker compose build --build-arg TORCH_INDEX_URL=https://download.pytorch.org/whl/cu128
+ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
+RUN pip install --no-cache-dir --index-url "$TORCH_INDEX_URL" torch==2.13.0
+
+# The rest from PyPI (the index above is not used again). The checkpoints are package data
+# (agent/checkpoints), so they are installed with the package; the sources are removed after.
+COPY pyproject.toml README.md /src/
+COPY agent /src/agent
+COPY simulator_node /src/simulator_node
+COPY change_detector /src/change_detector
+COPY schemas /src/schemas
+RUN pip install --no-cache-dir /src && rm -rf /src
+
+RUN useradd --create-home --uid 1000 pamcts
+USER pamcts
+WORKDIR /home/pamcts
+ENV PYTHONUNBUFFERED=1 NUMBA_CACHE_DIR=/home/pamcts/.cache/numba
 ENTRYPOINT ["pamcts"]
+CMD ["--help"]

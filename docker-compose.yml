@@ -1,30 +1,74 @@
-# A Zenoh router and the three pamcts nodes. Docker does not pass UDP multicast, so every node
-# connects to the router explicitly, in client mode. Change the run name / env / budget here.
-# Inject a change from the host:  pamcts inject --run compose --env frozenlake --set p=19/30 \
-#                                   --mode client --connect tcp/127.0.0.1:7447
+# A Zenoh router and the three pamcts nodes, all on one image (pamcts:0.1.0, built from the Dockerfile).
+# Docker does not pass UDP multicast, so every node is a client of the router (ZENOH_MODE, ZENOH_CONNECT).
+# Change the run name / env / budget in the commands below (the healthchecks name the same run).
+# docs/compose.md: start, health, inject and watch from the host or with `docker compose run`, REST.
+#   docker compose up -d --wait
+#   pamcts inject --run compose --env frozenlake --set p=19/30 --mode client --connect tcp/127.0.0.1:7447
+#   docker compose run --rm --no-deps agent watch --run compose --seconds 10
+# tests/test_compose.py runs these exact commands and environments from an installed wheel.
+
+x-pamcts: &pamcts
+  image: pamcts:0.1.0
+  build:
+    context: .
+    args:
+      TORCH_INDEX_URL: https://download.pytorch.org/whl/cpu
+  init: true  # a real PID 1 reaps the agent's sweep children and forwards SIGTERM
+  restart: on-failure
+  environment:
+    ZENOH_MODE: client
+    ZENOH_CONNECT: tcp/router:7447
+
+x-health: &health
+  interval: 5s
+  timeout: 10s
+  retries: 5
+  start_period: 120s
+
 services:
   router:
-    image: eclipse/zenoh:1.10.2
+    <<: *pamcts
+    environment: {}
+    command: ["router", "--listen", "tcp/0.0.0.0:7447"]
     ports:
       - "127.0.0.1:7447:7447"
+    healthcheck:
+      <<: *health
+      test: ["CMD", "pamcts", "health", "--node", "router", "--connect", "tcp/127.0.0.1:7447"]
   simulator:
-    build: .
-    depends_on: [router]
-    environment:
-      ZENOH_MODE: client
-      ZENOH_CONNECT: tcp/router:7447
-    command: ["simulator", "--env", "frozenlake", "--run", "compose", "--period-ms", "50", "--agent-budget-ms", "20"]
+    <<: *pamcts
+    depends_on:
+      router: {condition: service_healthy}
+    command: ["simulator", "--env", "frozenlake", "--run", "compose", "--period-ms", "50", "--agent-budget-ms", "20",
+              "--wait-for-agent", "300"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "pamcts", "health", "--node", "simulator", "--run", "compose"]
   detector:
-    build: .
-    depends_on: [router]
-    environment:
-      ZENOH_MODE: client
-      ZENOH_CONNECT: tcp/router:7447
+    <<: *pamcts
+    depends_on:
+      router: {condition: service_healthy}
     command: ["detector", "--env", "frozenlake", "--run", "compose", "--sigma", "p=0.02"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "pamcts", "health", "--node", "detector", "--run", "compose"]
   agent:
-    build: .
-    depends_on: [router]
-    environment:
-      ZENOH_MODE: client
-      ZENOH_CONNECT: tcp/router:7447
+    <<: *pamcts
+    depends_on:
+      router: {condition: service_healthy}
+      simulator: {condition: service_healthy}
     command: ["agent", "--env", "frozenlake", "--run", "compose", "--budget-ms", "20", "--period-ms", "50"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "pamcts", "health", "--node", "agent", "--run", "compose"]
+  # Optional (docker compose --profile rest up -d): zenohd with its REST plugin, a router linked to ours.
+  # `pamcts router` is a Python Zenoh session, which loads no plugins, so it has no REST port.
+  rest:
+    image: eclipse/zenoh:1.10.2
+    profiles: [rest]
+    restart: on-failure
+    depends_on:
+      router: {condition: service_healthy}
+    command: ["--connect", "tcp/router:7447", "--rest-http-port", "8000", "--no-multicast-scouting"]
+    ports:
+      - "127.0.0.1:8000:8000"

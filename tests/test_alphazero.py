@@ -274,7 +274,7 @@ def test_lunarlander_net_and_search_run_a_few_iterations() -> None:
     assert 0 <= res.extra["action"] < 4
     EvalSpec(env="lunarlander", method="alphazero", iterations=5, episodes=1).validate()  # no refusal
     if not az.default_checkpoint("lunarlander").is_file():
-        pytest.skip("no shipped checkpoints/az_lunarlander")
+        pytest.skip("no shipped agent/checkpoints/az_lunarlander")
     _, meta = az.load_checkpoint(env="lunarlander")
     assert meta["encoding"] == settings.encoding and "eval" in meta
     planner = az.load_planner("lunarlander")

@@ -316,7 +316,7 @@ def test_bad_checkpoints_and_unreachable_router_exit_2(tmp_path) -> None:
     garbage.write_bytes(b"not a checkpoint")
     (tmp_path / "bad.json").write_text("{}")
     for ckpt, needle in ((str(tmp_path / "missing.pt"), "not found"), (str(garbage), "bad"),
-                         ("checkpoints/dqn_cartpole.pt", "cartpole")):
+                         ("agent/checkpoints/dqn_cartpole.pt", "cartpole")):
         p = _cli("agent", "--env", "frozenlake", "--run", "x", "--checkpoint", ckpt)
         assert p.returncode == 2 and needle in p.stderr, p.stderr
     p = _cli("agent", "--env", "frozenlake", "--run", "x", "--mode", "client", "--connect",

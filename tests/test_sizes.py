@@ -252,10 +252,10 @@ def test_checkpoints_that_do_not_fit_are_refused_naming_both_shapes(capsys, tmp_
 
     run = ["--method", "pamcts", "--alpha", "0.5", "--iterations", "5", "--episodes", "1", "--workers", "1"]
     rc, _, err = cli(capsys, "evaluate", "--env", "frozenlake", "--set", "map=4x4", "--checkpoint",
-                     "checkpoints/dqn_frozenlake", *run)
+                     "agent/checkpoints/dqn_frozenlake", *run)
     assert rc == 2 and "9 inputs" in err and "needs 16" in err and "Traceback" not in err
     rc, _, err = cli(capsys, "evaluate", "--env", "cliffwalking", "--set", "rows=3", "--set", "cols=7",
-                     "--checkpoint", "checkpoints/dqn_cliffwalking", *run)
+                     "--checkpoint", "agent/checkpoints/dqn_cliffwalking", *run)
     assert rc == 2 and "48 inputs" in err and "needs 21" in err and "Traceback" not in err
     # the right input size, the wrong number of actions
     layers = [21, 8, 3]

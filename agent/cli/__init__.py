@@ -152,10 +152,12 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--json", action="store_true")
 
+    from agent.cli.health import add_health_parser
     from agent.cli.nodes import add_node_parsers
     from agent.experiments.train import add_train_parser
 
     add_node_parsers(sub)
+    add_health_parser(sub)
     from agent.experiments.train_alphazero import add_train_parser as add_az_parser
 
     add_az_parser(add_train_parser(sub))
@@ -251,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
             from agent.experiments.train import run_train as run_az
 
         return run_az(args)
+    if args.cmd == "health":
+        return args.func(args)
     if args.cmd in ("simulator", "detector", "agent", "inject", "router", "watch"):
         from agent.cli.nodes import run_node
 

@@ -30,7 +30,7 @@ class StaleQSpec:
     tabular models, anything else means ``encoder(params)`` maps a planning state to a vector of
     ``obs_dim(params)`` floats. ``dqn`` holds the DDQN training settings (:class:`DQNConfig`
     fields). ``checkpoint``: the stale Q's checkpoint — a path (a package ships its own), or the name
-    of one shipped in ``checkpoints/`` (``dqn_<name>.pt``); None: none (tabular models then use
+    of one shipped in ``agent/checkpoints/`` (``dqn_<name>.pt``); None: none (tabular models then use
     value iteration on the stationary model).
     """
 

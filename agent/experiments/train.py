@@ -10,7 +10,7 @@ of the environment), with the per-environment configuration of its spec (``stale
 the stale Q of that map or size (``--checkpoint PATH``) and is refused elsewhere. The result
 is evaluated greedily (numpy inference, the path PA-MCTS uses) over E episodes seeded like
 ``pamcts evaluate --seed 0`` and written to ``PATH.pt`` + ``PATH.json`` (default ``runs/dqn_<env>``;
-``--out checkpoints/dqn_<env>`` regenerates the shipped checkpoint). A progress bar on stderr
+``--out agent/checkpoints/dqn_<env>`` regenerates the shipped checkpoint). A progress bar on stderr
 shows steps/s and the recent return; the summary is printed and the last stdout line is the sidecar as
 one JSON object.
 """
@@ -43,7 +43,7 @@ def train_dqn(
     """Train, evaluate over ``eval_episodes`` greedy episodes and save; returns the sidecar (plus ``paths``).
 
     ``steps`` (default: the environment's configured budget) caps environment steps; ``out`` is the
-    checkpoint path without suffix (default: ``runs/dqn_ENV``; pass ``checkpoints/dqn_ENV`` to replace
+    checkpoint path without suffix (default: ``runs/dqn_ENV``; pass ``agent/checkpoints/dqn_ENV`` to replace
     the shipped one); ``sets``: ``--set`` strings of the problem to train on (default: the stationary
     params), recorded in the sidecar.
     """
@@ -141,7 +141,8 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
                          "default: the stationary params)")
     dq.add_argument("--steps", type=int, help="environment steps (default: the env's configured budget)")
     dq.add_argument("--seed", type=int, default=0)
-    dq.add_argument("--out", help="path without suffix (default runs/dqn_ENV; checkpoints/dqn_ENV: the shipped one)")
+    dq.add_argument("--out", help="path without suffix (default runs/dqn_ENV; agent/checkpoints/dqn_ENV: the "
+                                  "shipped one)")
     dq.add_argument("--eval-episodes", type=int, default=30, help="greedy evaluation episodes (default 30)")
     dq.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return tr

@@ -11,7 +11,7 @@ policy / value network to the root visit distributions and the discounted return
 training rounds, ``--simulations`` the PUCT iterations per self-play decision). The result is evaluated
 in the environment's world with M PUCT iterations per decision, the most-visited action, over E full
 episodes (default: the spec's ``eval_episodes``) seeded like ``pamcts evaluate --seed 0``, and written
-to ``PATH.pt`` + ``PATH.json`` (default: the shipped ``checkpoints/az_<env>``). A progress bar on
+to ``PATH.pt`` + ``PATH.json`` (default: the shipped ``agent/checkpoints/az_<env>``). A progress bar on
 stderr; the summary is printed and the last stdout line is the sidecar as one JSON object.
 """
 
@@ -223,7 +223,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     az.add_argument("--env", required=True, choices=tuple(s.name for s in specs() if s.alphazero is not None))
     az.add_argument("--iterations", type=int, help="self-play + training rounds (default: per environment)")
     az.add_argument("--seed", type=int, default=0)
-    az.add_argument("--out", help="checkpoint path without suffix (default: the shipped checkpoints/az_ENV)")
+    az.add_argument("--out", help="checkpoint path without suffix (default: the shipped agent/checkpoints/az_ENV)")
     az.add_argument("--simulations", type=int, help="PUCT iterations per self-play decision (default: per env)")
     az.add_argument("--eval-episodes", type=int, help="final evaluation episodes (default: per environment)")
     az.add_argument(

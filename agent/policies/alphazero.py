@@ -24,7 +24,7 @@
   the network where a self-play episode is cut at its cap) or n-step returns bootstrapped with the search
   value, Adam on cross-entropy + MSE, optionally from exploring starts (:func:`default_train_config`).
 * :func:`save_checkpoint` / :func:`load_checkpoint` — state_dict ``.pt`` plus a JSON sidecar, through
-  :mod:`agent.policies.checkpoints` (kind ``alphazero``; shipped as ``checkpoints/az_<env>``).
+  :mod:`agent.policies.checkpoints` (kind ``alphazero``; shipped as ``agent/checkpoints/az_<env>``).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from agent.policies import checkpoints as ckpt
 from agent.policies.checkpoints import CheckpointError
 from agent.search.types import Budget, SearchResult, now
 
-#: ``kind`` of the sidecar; the shipped files are ``checkpoints/az_<env>.pt`` + ``.json``.
+#: ``kind`` of the sidecar; the shipped files are ``agent/checkpoints/az_<env>.pt`` + ``.json``.
 KIND = "alphazero"
 
 #: The encoding of tabular models: a one-hot of the cell (any other encoding is an environment's encoder).
@@ -678,7 +678,7 @@ def train(
 
 
 def default_checkpoint(env: str) -> Path:
-    """The shipped checkpoint of ``env``: ``<repo>/checkpoints/az_<env>`` (``.pt`` + ``.json``)."""
+    """The shipped checkpoint of ``env``: ``agent/checkpoints/az_<env>`` (``.pt`` + ``.json``)."""
     return ckpt.default_checkpoint(env, "az")
 
 

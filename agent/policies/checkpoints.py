@@ -8,16 +8,21 @@ encoding, training steps, seed, wall time, final evaluation, torch version and t
 environment, tensors whose shapes do not match the sidecar — raises :class:`CheckpointError` naming
 the file and the problem.
 
-The shipped checkpoints live in ``<repo>/checkpoints/`` (``agent/../checkpoints``), found relative to
-this package, so no packaging step is needed to use them.
+The shipped checkpoints are package data, ``agent/checkpoints/`` (declared in ``pyproject.toml``, so
+both the ``.pt`` and the ``.json`` files are in the wheel), found through :mod:`importlib.resources`
+wherever the package is installed: the repository with an editable install, ``site-packages`` after
+``pip install .`` (as in the Docker image).
 """
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import math
 import os
+import tempfile
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +31,23 @@ import torch
 #: Version of the sidecar layout; bumped when fields change meaning.
 FORMAT_VERSION = 1
 
-#: ``<repo>/checkpoints``: agent/policies/checkpoints.py -> agent/ -> the repository root.
-CHECKPOINT_DIR = Path(__file__).resolve().parents[2] / "checkpoints"
+
+def _shipped_dir() -> Path:
+    """``agent/checkpoints`` as a real directory: the package's own folder when the package is on disk (an
+    editable or a wheel install), else (a zip import) a copy extracted for the life of the process."""
+    res = resources.files("agent") / "checkpoints"
+    if isinstance(res, Path):
+        return res.resolve()
+    tmp = tempfile.TemporaryDirectory(prefix="pamcts-checkpoints-")
+    atexit.register(tmp.cleanup)
+    for item in res.iterdir():
+        if item.is_file():
+            (Path(tmp.name) / item.name).write_bytes(item.read_bytes())
+    return Path(tmp.name)
+
+
+#: The shipped checkpoints: the package data folder ``agent/checkpoints``.
+CHECKPOINT_DIR = _shipped_dir()
 
 #: Fields every sidecar must have (more may be present).
 REQUIRED_FIELDS = ("format_version", "kind", "env", "params", "gamma", "layers", "encoding", "sha256")
@@ -43,7 +63,7 @@ class CheckpointError(ValueError):
 
 
 def default_checkpoint(env: str, kind: str = "dqn") -> Path:
-    """The shipped checkpoint of ``env``: ``<repo>/checkpoints/<kind>_<env>.pt`` (sidecar: ``.json``)."""
+    """The shipped checkpoint of ``env``: ``agent/checkpoints/<kind>_<env>.pt`` (sidecar: ``.json``)."""
     return CHECKPOINT_DIR / f"{kind}_{env}.pt"
 
 

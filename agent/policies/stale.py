@@ -50,7 +50,7 @@ def _value_iteration(env: str, model: Any) -> Any:
 
 
 def shipped_checkpoint(name: str | Path) -> Path:
-    """A spec's checkpoint: a path, or the name of one shipped in ``checkpoints/`` (``dqn_<name>.pt``)."""
+    """A spec's checkpoint: a path, or the name of one shipped in ``agent/checkpoints/`` (``dqn_<name>.pt``)."""
     from agent.policies.checkpoints import CHECKPOINT_DIR
 
     text = str(name)
