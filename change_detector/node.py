@@ -9,6 +9,7 @@ key, so a restarted agent recovers it.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from typing import Any
@@ -22,6 +23,8 @@ from agent.nodes.runtime import NodeCore, query_status
 from schemas import keys
 from schemas.messages import ParamEstimate, State, TrueParams
 from schemas.wire import CONTENT_TYPE, encode
+
+log = logging.getLogger("pamcts.detector")
 
 
 class DetectorNode:
@@ -89,6 +92,7 @@ class DetectorNode:
                             seq=self.seq, wall_time=time.time())
         self.latest = est
         self.core.publish(keys.estimate(self.run), est)
+        log.info("detector: estimate #%d (%s): %s", self.seq, source, est.params)
         with self.core.lock:
             self.core.status_fields = {"params": est.params, "params_version": self.seq}
 

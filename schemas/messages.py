@@ -22,13 +22,18 @@ Run = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_\-
 Count = Annotated[int, Field(ge=0, le=2**62)]
 Prob = Annotated[float, Field(ge=0.0, le=1.0)]
 
+_RUN = "the run name: the <run> chunk of every key expression pamcts/<run>/…"
+_ENV = "the registered environment name (as the nodes' --env)"
+_PARAMS = "the to_dict() form of the environment's params (typed per environment in the written schemas)"
+
 
 class Message(BaseModel):
     """Base of all messages: strict, closed, finite, versioned."""
 
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
 
-    schema_version: Literal[1] = SCHEMA_VERSION
+    schema_version: Literal[1] = Field(SCHEMA_VERSION, description="wire contract version; a node refuses "
+                                                                 "any other")
 
 
 def _check_params(env: str, params: dict[str, Any]) -> None:
@@ -41,29 +46,31 @@ def _check_params(env: str, params: dict[str, Any]) -> None:
 class State(Message):
     """A world state, published by the simulator every step (``pamcts/<run>/sim/state``)."""
 
-    kind: Literal["state"] = "state"
-    run: Run
-    episode: Count
-    step: Annotated[int, Field(ge=0, le=1_000_000)]
-    env: EnvName
-    observation: Annotated[list[float], Field(min_length=1, max_length=64)]
-    action: Annotated[int, Field(ge=0, le=63)] | None = None  # the action that led here (None after reset)
-    params_version: Count = 0  # version of the true params in force
-    reward: float
-    terminated: bool
-    truncated: bool
-    wall_time: float
+    kind: Literal["state"] = Field("state", description="message tag")
+    run: Run = Field(description=_RUN)
+    episode: Count = Field(description="episode number, from 0 at the simulator's start")
+    step: Annotated[int, Field(ge=0, le=1_000_000)] = Field(description="step within the episode (0 after a reset)")
+    env: EnvName = Field(description=_ENV)
+    observation: Annotated[list[float], Field(min_length=1, max_length=64)] = Field(
+        description="the world's wire observation (the model's state vector; a tabular env: one cell index)")
+    action: Annotated[int, Field(ge=0, le=63)] | None = Field(
+        None, description="the action that led here (null after a reset)")
+    params_version: Count = Field(0, description="version of the true params in force (0: the start params)")
+    reward: float = Field(description="reward of the transition into this state")
+    terminated: bool = Field(description="the episode ended in a terminal state")
+    truncated: bool = Field(description="the episode was cut at its step limit")
+    wall_time: float = Field(description="the publisher's wall clock, seconds since the Unix epoch")
 
 
 class TrueParams(Message):
     """The world's true parameters, published on every change (``pamcts/<run>/sim/params``)."""
 
-    kind: Literal["true_params"] = "true_params"
-    run: Run
-    env: EnvName
-    params: dict[str, Any]
-    version: Count
-    wall_time: float
+    kind: Literal["true_params"] = Field("true_params", description="message tag")
+    run: Run = Field(description=_RUN)
+    env: EnvName = Field(description=_ENV)
+    params: dict[str, Any] = Field(description=_PARAMS)
+    version: Count = Field(description="params version: 0 at start, then the seq of the change applied")
+    wall_time: float = Field(description="the publisher's wall clock, seconds since the Unix epoch")
 
     @model_validator(mode="after")
     def _valid(self) -> TrueParams:
@@ -74,14 +81,17 @@ class TrueParams(Message):
 class ParamEstimate(Message):
     """The change detector's estimate of the current parameters (``pamcts/<run>/detector/estimate``)."""
 
-    kind: Literal["param_estimate"] = "param_estimate"
-    run: Run
-    env: EnvName
-    params: dict[str, Any]
-    sigma: dict[str, Annotated[float, Field(ge=0.0)]] = Field(default_factory=dict)
-    source: Literal["noise-model", "transition-estimate"]
-    seq: Count
-    wall_time: float
+    kind: Literal["param_estimate"] = Field("param_estimate", description="message tag")
+    run: Run = Field(description=_RUN)
+    env: EnvName = Field(description=_ENV)
+    params: dict[str, Any] = Field(description=_PARAMS)
+    sigma: dict[str, Annotated[float, Field(ge=0.0)]] = Field(
+        default_factory=dict, description="standard deviation per estimated parameter key")
+    source: Literal["noise-model", "transition-estimate"] = Field(
+        description="noise-model: true params + N(0, σ) (the paper's); transition-estimate: fitted from "
+                    "observed transitions")
+    seq: Count = Field(description="sequence number, increasing (older or equal ones are ignored)")
+    wall_time: float = Field(description="the publisher's wall clock, seconds since the Unix epoch")
 
     @model_validator(mode="after")
     def _valid(self) -> ParamEstimate:
@@ -92,18 +102,20 @@ class ParamEstimate(Message):
 class Decision(Message):
     """The agent's decision for one step (``pamcts/<run>/agent/decision``)."""
 
-    kind: Literal["decision"] = "decision"
-    run: Run
-    episode: Count
-    step: Annotated[int, Field(ge=0, le=1_000_000)]
-    action: Annotated[int, Field(ge=0, le=63)]
-    alpha: Prob
-    q_values: Annotated[list[float], Field(max_length=64)] | None = None
-    g_values: Annotated[list[float | None], Field(max_length=64)]  # None: action not visited
-    iterations: Count
-    decision_ms: Annotated[float, Field(ge=0.0)]
-    deadline_met: bool
-    params_version: Count
+    kind: Literal["decision"] = Field("decision", description="message tag")
+    run: Run = Field(description=_RUN)
+    episode: Count = Field(description="episode number, from 0 at the simulator's start")
+    step: Annotated[int, Field(ge=0, le=1_000_000)] = Field(description="step within the episode (0 after a reset)")
+    action: Annotated[int, Field(ge=0, le=63)] = Field(description="the chosen action index")
+    alpha: Prob = Field(description="PA-MCTS weight of the stale Q (0: plain MCTS, 1: greedy on the Q)")
+    q_values: Annotated[list[float], Field(max_length=64)] | None = Field(
+        None, description="the stale Q per action (null: not available)")
+    g_values: Annotated[list[float | None], Field(max_length=64)] = Field(
+        description="the search's mean return per action (null: action not visited)")
+    iterations: Count = Field(description="search iterations done within the budget")
+    decision_ms: Annotated[float, Field(ge=0.0)] = Field(description="time the decision took, milliseconds")
+    deadline_met: bool = Field(description="the decision came within the agent's budget")
+    params_version: Count = Field(description="version of the params planned with (or swept for)")
 
 
 class ChangeCommand(Message):
@@ -112,11 +124,12 @@ class ChangeCommand(Message):
     ``set`` holds ``--set``-style strings (``{"gravity": "50"}``, ``{"p": "19/30"}``).
     """
 
-    kind: Literal["change"] = "change"
-    run: Run
-    env: EnvName
-    set: dict[str, Annotated[str, Field(max_length=256)]]
-    seq: Count
+    kind: Literal["change"] = Field("change", description="message tag")
+    run: Run = Field(description=_RUN)
+    env: EnvName = Field(description=_ENV)
+    set: dict[str, Annotated[str, Field(max_length=256)]] = Field(
+        description="--set-style strings KEY -> VALUE (at least one; a key fixed for the run may not change)")
+    seq: Count = Field(description="sequence number, increasing (older or equal ones are ignored)")
 
     @field_validator("set")
     @classmethod
@@ -137,29 +150,30 @@ class ChangeCommand(Message):
 class AlphaSelected(Message):
     """The result of an α sweep (``pamcts/<run>/agent/alpha``)."""
 
-    kind: Literal["alpha_selected"] = "alpha_selected"
-    run: Run
-    alpha: Prob
-    scores: dict[str, float]  # str(α) -> mean return
-    sweep_ms: Annotated[float, Field(ge=0.0)]
-    iterations_per_decision: Count
-    params_version: Count
+    kind: Literal["alpha_selected"] = Field("alpha_selected", description="message tag")
+    run: Run = Field(description=_RUN)
+    alpha: Prob = Field(description="PA-MCTS weight of the stale Q (0: plain MCTS, 1: greedy on the Q)")
+    scores: dict[str, float] = Field(description="str(α) -> its score (mean or expected return) in the sweep")
+    sweep_ms: Annotated[float, Field(ge=0.0)] = Field(description="from the change to the sweep's result, ms")
+    iterations_per_decision: Count = Field(description="search iterations per decision in the sweep")
+    params_version: Count = Field(description="version of the params planned with (or swept for)")
 
 
 class NodeStatus(Message):
     """Counters of one node, answered by its status queryable (``pamcts/<run>/<node>/status``)."""
 
-    kind: Literal["node_status"] = "node_status"
-    run: Run
-    node: Literal["simulator", "detector", "agent"]
-    received: Count = 0
-    rejected: dict[str, Count] = Field(default_factory=dict)  # reason -> count
-    decisions: Count = 0
-    deadline_misses: Count = 0
-    overruns: Count = 0  # simulator: ticks it was itself too late for (its schedule re-anchored, no miss counted)
-    params: dict[str, Any] | None = None
-    params_version: Count = 0
-    alpha: Prob | None = None
+    kind: Literal["node_status"] = Field("node_status", description="message tag")
+    run: Run = Field(description=_RUN)
+    node: Literal["simulator", "detector", "agent"] = Field(description="which node answers")
+    received: Count = Field(0, description="messages received")
+    rejected: dict[str, Count] = Field(default_factory=dict, description="rejected messages: reason -> count")
+    decisions: Count = Field(0, description="simulator: decisions applied; agent: decisions published")
+    deadline_misses: Count = Field(0, description="decisions that came too late")
+    overruns: Count = Field(0, description="simulator: ticks it was itself too late for (its schedule "
+                                           "re-anchored, no miss counted)")
+    params: dict[str, Any] | None = Field(None, description="the params in force (null: none yet); " + _PARAMS)
+    params_version: Count = Field(0, description="version of the params in force")
+    alpha: Prob | None = Field(None, description="agent: the α in force")
 
 
 MESSAGES: dict[str, type[Message]] = {

@@ -13,6 +13,7 @@ each decision (up to ``lockstep_timeout_s``), for experiments.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from typing import Any
@@ -22,6 +23,8 @@ from agent.models import ParamError
 from agent.nodes.runtime import NodeCore
 from schemas import keys
 from schemas.messages import ChangeCommand, Decision, State, TrueParams
+
+log = logging.getLogger("pamcts.simulator")
 
 #: Sequence numbers are wall-clock milliseconds at most; one more than a day ahead is hostile or broken.
 FUTURE_MS = 86_400_000
@@ -81,6 +84,7 @@ class SimulatorNode:
                 self.cv.notify_all()
 
     def _on_change(self, c: ChangeCommand) -> None:
+        log.info("simulator: change #%d received: %s", c.seq, c.set)
         if c.env != self.env:
             self.core.reject("wrong-env", f"change for {c.env}, this world is {self.env}")
             return

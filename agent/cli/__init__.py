@@ -157,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     from agent.experiments.train import add_train_parser
 
     add_node_parsers(sub)
+    from agent.cli.status import add_status_parser
+
+    add_status_parser(sub)
     add_health_parser(sub)
     from agent.experiments.train_alphazero import add_train_parser as add_az_parser
 
@@ -196,6 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--gravity", type=float, default=50.0)
     de.add_argument("--budget-ms", type=float, default=20.0)
     de.add_argument("--seed", type=int, default=0)
+    de.add_argument("--config", metavar="TOML", help="run config file (or PAMCTS_CONFIG): run, env, period_ms, "
+                    "budget_ms, seed and [demo] duration, topology; flags override it")
     return ap
 
 
@@ -245,7 +250,9 @@ def _envs(as_json: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    from agent.cli.config import parse_args
+
+    args = parse_args(build_parser(), argv)
     if args.cmd == "train":
         if args.kind == "alphazero":
             from agent.experiments.train_alphazero import run_train as run_az
@@ -255,6 +262,10 @@ def main(argv: list[str] | None = None) -> int:
         return run_az(args)
     if args.cmd == "health":
         return args.func(args)
+    if args.cmd == "status":
+        from agent.cli.status import run_status
+
+        return run_status(args)
     if args.cmd in ("simulator", "detector", "agent", "inject", "router", "watch"):
         from agent.cli.nodes import run_node
 
@@ -320,9 +331,10 @@ def main(argv: list[str] | None = None) -> int:
                 for f in res.get("files", []):
                     print(f"  {f}")
         elif args.cmd == "schema":
+            from agent.cli.schema import registry_schemas
             from schemas import write_json_schemas
 
-            for path in write_json_schemas(args.out):
+            for path in write_json_schemas(args.out, **registry_schemas()):
                 print(path)
         elif args.cmd == "demo":
             if args.single_process:

@@ -36,7 +36,23 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default peer, or ZENOH_MODE)")
     p.add_argument("--zenoh-config", help="Zenoh JSON5 config file (or ZENOH_CONFIG), e.g. TLS / user-password")
-    p.add_argument("-v", "--verbose", action="store_true")
+    add_log_args(p)
+    p.add_argument("--config", metavar="TOML",
+                   help="run config file (or PAMCTS_CONFIG): run, env, set, budget, period, sweep, zenoh, seed…; "
+                        "flags override it (see examples/run.toml)")
+
+
+def add_log_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("-v", "--verbose", action="store_true", help="debug logs (default: lifecycle at INFO)")
+    g.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
+
+
+def log_level(args: argparse.Namespace) -> int:
+    """DEBUG with -v, WARNING with -q, else INFO (a node's lifecycle: start, ready, changes, α)."""
+    if getattr(args, "verbose", False):
+        return logging.DEBUG
+    return logging.WARNING if getattr(args, "quiet", False) else logging.INFO
 
 
 def add_rt_arg(p: argparse.ArgumentParser) -> None:
@@ -96,7 +112,7 @@ def add_node_parsers(sub: Any) -> None:
 
     ro = sub.add_parser("router", help="a router-mode Zenoh session (there is no zenohd on PyPI)")
     ro.add_argument("--listen", action="append", required=True, metavar="EP")
-    ro.add_argument("-v", "--verbose", action="store_true")
+    add_log_args(ro)
 
     wa = sub.add_parser("watch", help="print decisions, estimates and α events of a run as a live table")
     wa.add_argument("--every", type=int, default=20, help="print every N-th decision (default 20)")
@@ -136,7 +152,7 @@ def run_node(args: argparse.Namespace) -> int:
     """Entry point of the node sub-commands; returns the exit code."""
 
     logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
+        level=log_level(args),
         stream=sys.stderr,
         format="%(asctime)s %(name)s %(levelname)s %(message)s",
     )
@@ -151,6 +167,8 @@ def run_node(args: argparse.Namespace) -> int:
             from agent.nodes.realtime import realtime_priority
 
             log.info("%s: %s", args.cmd, realtime_priority(args.rt_priority))  # before Zenoh starts its threads
+        log.info("%s: starting (run %s, env %s%s)", args.cmd, args.run, args.env,
+                 "".join(f", {k}={v}" for k, v in Overrides.parse(args.set).items))
         session = _session(args)
         try:
             node = _make_node(args, session)

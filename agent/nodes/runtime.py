@@ -153,6 +153,7 @@ class NodeCore:
 
             settle_gc()
             self.token = self.session.liveliness().declare_token(keys.alive(self.run, self.node))
+            log.info("%s: ready (run %s)", self.node, self.run)
 
     def watch_peers(self, on_change: Callable[[str, bool], None] | None = None) -> None:
         """Log (and report to ``on_change(node, alive)``) when another node of the run appears or dies."""
@@ -162,7 +163,8 @@ class NodeCore:
             if node == self.node:
                 return
             alive = str(sample.kind).endswith("PUT")
-            log.warning("%s: %s %s", self.node, node, "is up" if alive else "is gone")
+            log.log(logging.INFO if alive else logging.WARNING, "%s: %s %s", self.node, node,
+                    "is up" if alive else "is gone")
             with self.lock:
                 self.peers[node] = alive
             if on_change is not None:
