@@ -56,6 +56,8 @@ class State(Message):
     action: Annotated[int, Field(ge=0, le=63)] | None = Field(
         None, description="the action that led here (null after a reset)")
     params_version: Count = Field(0, description="version of the true params in force (0: the start params)")
+    late: bool = Field(False, description="no decision for the previous step arrived in time: action is the "
+                                          "simulator's fallback")
     reward: float = Field(description="reward of the transition into this state")
     terminated: bool = Field(description="the episode ended in a terminal state")
     truncated: bool = Field(description="the episode was cut at its step limit")
@@ -159,6 +161,17 @@ class AlphaSelected(Message):
     params_version: Count = Field(description="version of the params planned with (or swept for)")
 
 
+class ChangeOutcome(BaseModel):
+    """What the simulator did with one :class:`ChangeCommand` (``NodeStatus.last_change``)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+
+    seq: Count = Field(description="the seq of the change command")
+    applied: bool = Field(description="the change is in force (false: refused)")
+    reason: Annotated[str, Field(max_length=1024)] | None = Field(
+        None, description="why it was refused: the field, the value and what is accepted")
+
+
 class NodeStatus(Message):
     """Counters of one node, answered by its status queryable (``pamcts/<run>/<node>/status``)."""
 
@@ -174,6 +187,11 @@ class NodeStatus(Message):
     params: dict[str, Any] | None = Field(None, description="the params in force (null: none yet); " + _PARAMS)
     params_version: Count = Field(0, description="version of the params in force")
     alpha: Prob | None = Field(None, description="agent: the α in force")
+    period_ms: Annotated[float, Field(gt=0.0)] | None = Field(
+        None, description="simulator: its tick period, ms (an agent's budget must be below it)")
+    mode: Literal["realtime", "lockstep"] | None = Field(None, description="simulator: its stepping mode")
+    last_change: ChangeOutcome | None = Field(
+        None, description="simulator: the outcome of the latest change command it received")
 
 
 MESSAGES: dict[str, type[Message]] = {

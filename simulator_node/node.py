@@ -22,7 +22,7 @@ from agent.envs import get as get_env
 from agent.models import ParamError
 from agent.nodes.runtime import NodeCore
 from schemas import keys
-from schemas.messages import ChangeCommand, Decision, State, TrueParams
+from schemas.messages import ChangeCommand, ChangeOutcome, Decision, State, TrueParams
 
 log = logging.getLogger("pamcts.simulator")
 
@@ -59,6 +59,7 @@ class SimulatorNode:
         self.decision: Decision | None = None
         self.pending: list[ChangeCommand] = []
         self.last_change_seq = -1
+        self.last_change: ChangeOutcome | None = None  # reported in the status reply: inject prints the reason
         self.episode = 0
         self.applied = 0
         self.misses = 0
@@ -83,37 +84,46 @@ class SimulatorNode:
                 self.decision = d
                 self.cv.notify_all()
 
+    def _refuse_change(self, c: ChangeCommand, reason: str, detail: str) -> None:
+        self.core.reject(reason, detail)
+        with self.cv:
+            self.last_change = ChangeOutcome(seq=c.seq, applied=False, reason=detail[:1024])
+        self._update_status()
+
     def _on_change(self, c: ChangeCommand) -> None:
         log.info("simulator: change #%d received: %s", c.seq, c.set)
         if c.env != self.env:
-            self.core.reject("wrong-env", f"change for {c.env}, this world is {self.env}")
+            self._refuse_change(c, "wrong-env", f"env: change for {c.env}, this world is {self.env}")
             return
         if c.seq > time.time() * 1000 + FUTURE_MS:
-            self.core.reject("future-seq", f"change seq {c.seq} is more than a day ahead of this clock")
+            self._refuse_change(c, "future-seq", f"seq: {c.seq} is more than a day ahead of this clock")
             return
         with self.cv:
-            if c.seq <= self.last_change_seq:
-                self.core.reject("old-seq", f"change seq {c.seq} ≤ last {self.last_change_seq}")
-                return
-            self.last_change_seq = c.seq
-            self.pending.append(c)
+            last, newer = self.last_change_seq, c.seq > self.last_change_seq
+            if newer:
+                self.last_change_seq = c.seq
+                self.pending.append(c)
+        if not newer:
+            self._refuse_change(c, "old-seq", f"seq: {c.seq} is not above the last change's seq {last}")
 
     # -- the loop -------------------------------------------------------------------------------
     def _update_status(self) -> None:
         with self.core.lock:
             self.core.status_fields = {"decisions": self.applied, "deadline_misses": self.misses,
                                        "overruns": self.overruns, "params": self.params.to_dict(),
-                                       "params_version": self.version}
+                                       "params_version": self.version, "period_ms": self.period_s * 1000.0,
+                                       "mode": self.mode, "last_change": self.last_change}
 
     def _publish_params(self) -> None:
         self.core.publish(keys.true_params(self.run), TrueParams(
             run=self.run, env=self.env, params=self.params.to_dict(), version=self.version, wall_time=time.time()))
 
-    def _publish_state(self, reward: float, terminated: bool, truncated: bool, action: int | None) -> None:
+    def _publish_state(self, reward: float, terminated: bool, truncated: bool, action: int | None,
+                       late: bool = False) -> None:
         self.core.publish(keys.state(self.run), State(
             run=self.run, episode=self.episode, step=self.world.t, env=self.env,
             observation=self.spec.encode_observation(self.model, self.world), action=action,
-            params_version=self.version,
+            params_version=self.version, late=late,
             reward=reward, terminated=terminated, truncated=truncated, wall_time=time.time()))
 
     def _apply_changes(self) -> None:
@@ -126,27 +136,32 @@ class SimulatorNode:
                 params = self.spec.make_params(sets)
             except ParamError as e:  # valid alone, invalid combined with the sets in force
                 self.core.reject("validation", f"change {c.seq}: {e}")
+                with self.cv:
+                    self.last_change = ChangeOutcome(seq=c.seq, applied=False, reason=f"set.{e}"[:1024])
                 continue
             self.sets, self.params = sets, params
             self.world.set_params(params)
             self.model = self.spec.make_model(params)
             self.version += 1
+            with self.cv:
+                self.last_change = ChangeOutcome(seq=c.seq, applied=True)
             self._publish_params()
 
-    def _take_action(self, deadline: float) -> int:
-        """The decision for the current step if it arrives by ``deadline``, else the fallback."""
+    def _take_action(self, deadline: float) -> tuple[int, bool]:
+        """``(action, late)``: the decision for the current step if it arrives by ``deadline``, else
+        ``(fallback, True)``."""
         with self.cv:
             k = self.world.t
             while not (self.decision and self.decision.episode == self.episode and self.decision.step == k):
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self.misses += 1
-                    return self.fallback_action
+                    return self.fallback_action, True
                 self.cv.wait(left)
             action = self.decision.action
             self.decision = None
             self.applied += 1
-            return action
+            return action, False
 
     def _reset(self) -> None:
         with self.cv:
@@ -181,17 +196,17 @@ class SimulatorNode:
                     # action); a late tick is the simulator's overrun, counted apart.
                     self.overruns += 1
                     next_tick = now + self.period_s
-                action = self._take_action(next_tick)
+                action, late = self._take_action(next_tick)
                 sleep = next_tick - time.monotonic()  # the step happens on the tick
                 if sleep > 0:
                     stop.wait(sleep)
             else:
-                action = self._take_action(time.monotonic() + self.lockstep_timeout_s)
+                action, late = self._take_action(time.monotonic() + self.lockstep_timeout_s)
             self._apply_changes()
             with self.cv:
                 _, r, term, trunc = self.world.step(action)
             total += r
-            self._publish_state(r, term, trunc, action)
+            self._publish_state(r, term, trunc, action, late)
             self._update_status()
             if term or trunc:
                 returns.append(total)

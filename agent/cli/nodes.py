@@ -157,6 +157,7 @@ def run_node(args: argparse.Namespace) -> int:
         format="%(asctime)s %(name)s %(levelname)s %(message)s",
     )
     try:
+        _check_args(args)
         if args.cmd == "inject":
             return _inject(args)
         if args.cmd == "router":
@@ -186,6 +187,30 @@ def run_node(args: argparse.Namespace) -> int:
             raise
         print(f"pamcts {args.cmd}: error: {e}", file=sys.stderr)
         return 2
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    """The checks every node and command shares, before any Zenoh session (one line and exit 2 each)."""
+    if getattr(args, "run", None) is not None:
+        from agent.nodes.runtime import check_run
+
+        check_run(args.run, "--run")
+    if args.cmd == "watch" and args.every < 1:
+        raise ParamError("--every", f"{args.every}; accepted: an integer >= 1 (print every N-th decision)")
+
+
+def _one_line(e: Exception) -> ParamError:
+    """A pydantic ValidationError (or any error) as one ParamError naming the field, without pydantic's URL."""
+    errors = getattr(e, "errors", None)
+    if not callable(errors):
+        return e if isinstance(e, ParamError) else ParamError("value", str(e) or repr(e))
+    first = errors()[0]
+    msg = str(first.get("msg", "")).removeprefix("Value error, ")
+    field, sep, rest = msg.partition(": ")
+    if sep and " " not in field:  # our validators' messages already start with the field (set.p: …)
+        return ParamError(field, rest)
+    loc = ".".join(str(x) for x in first.get("loc", ())) or "value"
+    return ParamError(loc, f"{first.get('input')!r}: {msg}")
 
 
 def _make_node(args: argparse.Namespace, session: Any) -> Any:
@@ -244,21 +269,40 @@ def _inject(args: argparse.Namespace) -> int:
     sets = Overrides.parse(args.set).as_dict()
     try:
         cmd = ChangeCommand(run=args.run, env=args.env, set=sets, seq=args.seq or int(time.time() * 1000))
-    except Exception as e:  # pydantic's message names the key
-        raise ParamError("set", str(e).splitlines()[-1] if str(e) else repr(e)) from None
+    except Exception as e:  # a pydantic ValidationError: its first error names the key
+        raise _one_line(e) from None
     session = _session(args)
+
+    def outcome(st: Any) -> Any:
+        lc = getattr(st, "last_change", None)
+        return lc if lc is not None and lc.seq == cmd.seq else None
+
     try:
         before = query_status(session, args.run, "simulator", 5.0)
         if before is None:
             raise StartupError(f"no simulator answers for run {args.run!r}")
         session.put(keys.change(args.run), encode(cmd), encoding="application/msgpack")
         after, end = before, time.monotonic() + 5.0
-        while after is not None and after.params_version <= before.params_version and time.monotonic() < end:
+        # the simulator reports the change's outcome (applied, or refused with the reason) in its status reply;
+        # one without that field is followed by its params version only
+        while (after is not None and outcome(after) is None and after.params_version <= before.params_version
+               and time.monotonic() < end):
             time.sleep(0.05)
             after = query_status(session, args.run, "simulator", 1.0)
     finally:
         session.close()
-    applied = after is not None and after.params_version > before.params_version
+    done = outcome(after)
+    applied = done.applied if done is not None else (after is not None and after.params_version > before.params_version)
+    if not applied:
+        if done is not None and done.reason:
+            reason = done.reason
+        elif after is None:
+            reason = "the simulator stopped answering"
+        else:
+            new = {k: n - before.rejected.get(k, 0) for k, n in after.rejected.items() if n > before.rejected.get(k, 0)}
+            reason = f"no outcome within 5 s (messages it rejected meanwhile: {new or 'none'})"
+        print(f"pamcts inject: error: the simulator refused change {cmd.seq}: {reason}", file=sys.stderr)
+        return 2
     print(
         json.dumps(
             {
@@ -269,7 +313,7 @@ def _inject(args: argparse.Namespace) -> int:
             }
         )
     )
-    return 0 if applied else 1
+    return 0
 
 
 def _router(args: argparse.Namespace) -> int:
@@ -290,11 +334,16 @@ def _router(args: argparse.Namespace) -> int:
 def _watch(args: argparse.Namespace) -> int:
     """Subscribe to a run's decisions, estimates, true params and α events; print them as they come."""
     from schemas import keys
-    from schemas.messages import AlphaSelected, Decision, ParamEstimate, TrueParams
+    from schemas.messages import AlphaSelected, Decision, ParamEstimate, State, TrueParams
     from schemas.wire import WireError, decode
 
     session = _session(args)
     count = [0]
+    lock = threading.Lock()
+    # The "met" column is the simulator's verdict: the state after step k says whether the decision for k was
+    # applied or came too late (State.late: the fallback was applied). A row waits for that state (one period).
+    rows: dict[tuple[int, int], Any] = {}  # (episode, step) -> a decision to print, waiting for its verdict
+    verdicts: dict[tuple[int, int], bool] = {}  # (episode, step) -> late, for a decision not seen yet
 
     def sub(key: str, cls: Any, show: Any) -> None:
         def cb(sample: Any) -> None:
@@ -304,15 +353,41 @@ def _watch(args: argparse.Namespace) -> int:
                 print(f"(rejected {key}: {e.reason})", flush=True)
         session.declare_subscriber(key, cb)
 
+    def row(d: Any, late: bool | None) -> None:
+        g = " ".join("   -  " if x is None else f"{x:6.2f}" for x in d.g_values)
+        met = "?" if late is None else "LATE" if late else "yes"
+        print(f"{d.episode:>4} {d.step:>6} {d.action:>3} {d.alpha:>5.2f} {d.iterations:>7} {d.decision_ms:>7.2f} "
+              f"{met:>4} v{d.params_version:<3} {g}", flush=True)
+
     def decision(d: Any) -> None:
-        count[0] += 1
-        if count[0] % args.every == 1:
-            g = " ".join("   -  " if x is None else f"{x:6.2f}" for x in d.g_values)
-            print(f"{d.episode:>4} {d.step:>6} {d.action:>3} {d.alpha:>5.2f} {d.iterations:>7} {d.decision_ms:>7.2f} "
-                  f"{'yes' if d.deadline_met else 'NO':>4} v{d.params_version:<3} {g}", flush=True)
+        with lock:
+            count[0] += 1
+            if (count[0] - 1) % args.every:
+                return
+            late = verdicts.pop((d.episode, d.step), None)
+            if late is None:
+                rows[(d.episode, d.step)] = d
+                while len(rows) > 1000:
+                    rows.pop(next(iter(rows)))
+                return
+        row(d, late)
+
+    def state(s: Any) -> None:
+        if s.action is None or s.step == 0:
+            return  # a reset: no decision led here
+        key = (s.episode, s.step - 1)
+        with lock:
+            d = rows.pop(key, None)
+            if d is None:
+                verdicts[key] = s.late  # the decision may come after its verdict (it was late)
+                while len(verdicts) > 1000:
+                    verdicts.pop(next(iter(verdicts)))
+                return
+        row(d, s.late)
 
     print(f"{'ep':>4} {'step':>6} {'act':>3} {'α':>5} {'iters':>7} {'ms':>7} {'met':>4} {'ver':<4} Ḡ per action")
     sub(keys.decision(args.run), Decision, decision)
+    sub(keys.state(args.run), State, state)
     sub(keys.true_params(args.run), TrueParams, lambda m: print(f"* true params v{m.version}: {m.params}", flush=True))
     sub(keys.estimate(args.run), ParamEstimate,
         lambda m: print(f"* estimate #{m.seq} ({m.source}): {m.params}", flush=True))
@@ -324,4 +399,6 @@ def _watch(args: argparse.Namespace) -> int:
             session.close()
 
     _serve(_Node(), lambda stop: stop.wait(args.seconds))
+    for d in rows.values():  # no verdict came (the simulator stopped, or the run ended)
+        row(d, None)
     return 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import threading
 import time
 from collections import Counter
@@ -40,6 +41,35 @@ def _split(value: str | None) -> list[str]:
     return [v.strip() for v in (value or "").split(",") if v.strip()]
 
 
+#: Zenoh locators this build can use: ``<protocol>/<address>[?<metadata>][#<config>]``.
+ENDPOINT_FORMS = "tcp/HOST:PORT, udp/HOST:PORT, tls/HOST:PORT, quic/HOST:PORT, ws/HOST:PORT, unixsock-stream/PATH"
+_HOST_PORT = re.compile(r"^(\[[0-9A-Fa-f:.%\w]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})$")
+RUN_FORM = "1-64 characters from A-Z a-z 0-9 _ - (one key-expression chunk: no /, *, $, ?, # or space)"
+_RUN = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")  # the same as schemas.messages.Run
+
+
+def check_run(run: Any, field: str = "run") -> str:
+    """A run name, which is one chunk of every key expression ``pamcts/<run>/…``; ParamError otherwise."""
+    from agent.models import ParamError
+
+    if not isinstance(run, str) or not _RUN.match(run):
+        raise ParamError(field, f"{run!r} is not a valid run name; accepted: {RUN_FORM}")
+    return run
+
+
+def check_endpoints(endpoints: list[str], field: str) -> list[str]:
+    """Zenoh endpoints, checked before Zenoh sees them (its errors name Rust source files)."""
+    for ep in endpoints:
+        proto, sep, rest = ep.partition("/")
+        address = re.split(r"[?#]", rest, maxsplit=1)[0]
+        if proto == "unixsock-stream" and address:
+            continue
+        m = _HOST_PORT.match(address) if sep and proto in ("tcp", "udp", "tls", "quic", "ws") else None
+        if m is None or not 0 <= int(m.group(2)) <= 65535:
+            raise StartupError(f"{field}: endpoint {ep!r} is not a Zenoh locator; accepted: {ENDPOINT_FORMS}")
+    return endpoints
+
+
 def zenoh_config(mode: str | None = None, connect: list[str] | None = None, listen: list[str] | None = None,
                  config_file: str | None = None, env: dict[str, str] | None = None) -> Any:
     """The ``zenoh.Config`` of a node: file (``--config`` / ``ZENOH_CONFIG``), then env, then flags."""
@@ -58,7 +88,12 @@ def zenoh_config(mode: str | None = None, connect: list[str] | None = None, list
     else:
         cfg = zenoh.Config.from_json5(json.dumps({"scouting": {"multicast": {"enabled": False}}}))
     mode = mode or env.get("ZENOH_MODE") or (None if path else "peer")
-    connect = connect or _split(env.get("ZENOH_CONNECT")) or None
+    if connect:
+        check_endpoints(connect, "--connect")
+    else:
+        connect = check_endpoints(_split(env.get("ZENOH_CONNECT")), "ZENOH_CONNECT") or None
+    if listen is not None:
+        check_endpoints(listen, "--listen")
     if mode is not None:
         if mode not in ("peer", "client", "router"):
             raise StartupError(f"mode: {mode!r}; accepted: peer, client, router")
@@ -83,9 +118,15 @@ def open_session(cfg: Any) -> Any:
         return zenoh.open(cfg)
     except Exception as e:
         text = str(e)
+        text = re.sub(r"\s+at \S+\.rs:\d+\.?", "", text).strip()  # Zenoh appends Rust source paths
         if "Address already in use" in text:
-            raise StartupError(f"listen: address already in use ({text.strip()})") from None
-        raise StartupError(f"zenoh: cannot open the session ({text.strip()})") from None
+            raise StartupError(f"listen: address already in use ({text})") from None
+        m = re.search(r"Unable to connect to any of \[(.*?)\]", text)
+        if m:
+            eps = ", ".join(re.findall(r"\w+\(([^()]*)\)", m.group(1))) or m.group(1)
+            raise StartupError(f"connect: cannot reach the router at {eps} (client mode; is it running and "
+                               "listening there?)") from None
+        raise StartupError(f"zenoh: cannot open the session ({text})") from None
 
 
 def query_status(session: Any, run: str, node: str, timeout_s: float = 1.0) -> NodeStatus | None:
@@ -130,6 +171,7 @@ class NodeCore:
     """Session, liveliness token, status queryable, and counted decoding of incoming messages."""
 
     def __init__(self, node: str, run: str, session: Any) -> None:
+        check_run(run)
         self.node, self.run, self.session = node, run, session
         self.lock = threading.Lock()
         self.received = 0
