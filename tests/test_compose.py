@@ -193,9 +193,9 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
 
         agent, cmd = SERVICES["agent"], SERVICES["agent"]["command"]
         run, env_name = cmd[cmd.index("--run") + 1], cmd[cmd.index("--env") + 1]
-        # `docker compose run --rm --no-deps agent watch --run compose --every 1`: the agent service's
+        # `docker compose run --rm --no-deps agent watch --run compose --every 2`: the agent service's
         # environment, the image's entrypoint
-        watch = subprocess.Popen([str(bin_ / entry[0]), "watch", "--run", run, "--every", "1", "--seconds", "90"],
+        watch = subprocess.Popen([str(bin_ / entry[0]), "watch", "--run", run, "--every", "2", "--seconds", "90"],
                                  env=_env(agent["environment"], port), cwd=work, stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True, start_new_session=True)
         lines: queue.Queue = queue.Queue()
