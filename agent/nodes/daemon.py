@@ -6,28 +6,35 @@
   for each; always on time — if the search has nothing at the deadline the decision is greedy on
   the stale Q.
 * On a newer :class:`ParamEstimate` it swaps in a model of the new params value (versioned) and
-  starts a quick low-iteration α sweep (:func:`agent.alpha.select_alpha`) in a **spawned** process
-  (forking after a Zenoh session deadlocks), so decisions go on with the current α. When the sweep
-  ends, α switches and :class:`AlphaSelected` is published; a newer change cancels a running sweep.
+  hands a quick low-iteration α sweep (:func:`agent.alpha.select_alpha`) to a **persistent sweep
+  worker**: one process, spawned at start (forking after a Zenoh session deadlocks) at idle priority
+  and warmed up (imports, numba compilation, the stale Q) before the agent declares itself ready, so
+  decisions go on with the current α and a change costs only the sweep. When the sweep ends, α
+  switches and :class:`AlphaSelected` is published; a newer change cancels a running sweep (a shared
+  job number, polled between the sweep's episodes) and the worker takes the newest job. A worker
+  that dies is respawned (and the job in flight handed to the new one). The sweep's seed comes from
+  the run seed and the params values (:func:`sweep_seed`), so the same change gives the same α.
 * On start it asks the detector's latest-value queryable for the current estimate, so a restarted
   agent recovers the parameters.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import multiprocessing as mp
 import queue
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from agent.alpha import DEFAULT_MAX_EPISODES, check_racing, check_score
 from agent.envs import EnvSpec
 from agent.envs import get as get_env
 from agent.models import ParamError
-from agent.nodes.runtime import NodeCore, StartupError, query_status
+from agent.nodes.runtime import NodeCore, StartupError
 from agent.pamcts import Planner
 from agent.policies.stale import stale_q
 from agent.search.types import Budget
@@ -63,23 +70,60 @@ def model_state(spec: EnvSpec, model: Any, msg: State) -> Any:
     return spec.decode(model, msg.observation, msg.step)
 
 
-def _sweep_worker(env: str, params: dict, options: SweepOptions, seed: int, version: int, out: Any,
-                  checkpoint: str | None = None) -> None:
-    """Child process: the α sweep for one params version; puts ``(version, result dict)`` on ``out``."""
+def sweep_seed(seed: int, params: dict) -> int:
+    """The α sweep's seed for ``params`` (their ``to_dict()`` form) in a run seeded ``seed``: from the
+    values themselves, not from when or in which order they arrived, so two runs (or a restarted
+    agent) given the same change sweep the same episodes and choose the same α."""
+    import numpy as np
+
+    digest = hashlib.sha256(json.dumps(params, sort_keys=True, default=str).encode()).digest()
+    words = [int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4)]
+    return int(np.random.SeedSequence([seed & 0xFFFFFFFF, *words]).generate_state(1)[0])
+
+
+def _sweep(spec: EnvSpec, params: dict, options: SweepOptions, seed: int, checkpoint: str | None,
+           qs: dict[str, Any], cancelled: Any) -> Any:
+    """One α sweep on the model of ``params`` (the stale Q of its problem cached in ``qs``)."""
     from agent.alpha import select_alpha
+
+    values = spec.params_from_dict(params)
+    search = spec.make_search(values)
+    search.warm_up()
+    key = json.dumps(spec.stationary_params(values).to_dict(), sort_keys=True, default=str)
+    if key not in qs:
+        qs[key] = stale_q(spec.name, checkpoint=checkpoint, params=values)
+    return select_alpha(search, qs[key], grid=options.grid, iterations=options.iterations,
+                        episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
+                        seed=seed, racing=options.racing, max_episodes=options.max_episodes, score=options.score,
+                        searches=options.searches, cancelled=cancelled)
+
+
+def _sweep_worker(env: str, params: dict, options: SweepOptions, checkpoint: str | None, jobs: Any, out: Any,
+                  latest: Any, ready: Any) -> None:
+    """The persistent sweep process. Warms up (imports, numba compilation, the stale Q, one tiny sweep
+    on ``params``), sets ``ready``, then serves ``(job, version, params, seed)`` jobs from ``jobs``: the
+    newest only (``latest.value`` is the number of the newest job; an older one is skipped, and a
+    running sweep is cancelled when it changes), putting ``(version, result dict)`` on ``out``.
+    ``None`` ends it."""
     from agent.nodes.realtime import background_priority
 
     background_priority()  # the decision loop (and the other nodes) always come first on a shared core
     spec = get_env(env)
-    values = spec.params_from_dict(params)
-    search = spec.make_search(values)
-    search.warm_up()
-    q = stale_q(env, checkpoint=checkpoint, params=values)
-    res = select_alpha(search, q, grid=options.grid, iterations=options.iterations,
-                       episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
-                       seed=seed, racing=options.racing, max_episodes=options.max_episodes, score=options.score,
-                       searches=options.searches)
-    out.put((version, res.to_dict()))
+    qs: dict[str, Any] = {}
+    tiny = replace(options, grid=(0.0, 1.0), iterations=2, horizon=5, time_budget_s=5.0,
+                   searches=None if options.searches is None else 2)
+    _sweep(spec, params, tiny, 0, checkpoint, qs, None)  # compiles what the real sweeps will run
+    ready.set()
+    while True:
+        job = jobs.get()
+        if job is None:
+            return
+        n, version, job_params, seed = job
+        if n != latest.value:
+            continue  # superseded while it waited: a newer job follows in the queue
+        res = _sweep(spec, job_params, options, seed, checkpoint, qs, lambda n=n: latest.value != n)
+        if not res.cancelled and n == latest.value:
+            out.put((version, res.to_dict()))
 
 
 def _not_newer(s: State, ref: State | None) -> bool:
@@ -104,10 +148,6 @@ class AgentDaemon:
             check_score(sweep.score, self.spec.tabular, sweep.racing, sweep.searches)
         if period_ms is not None and budget_ms >= period_ms:
             raise StartupError(f"budget_ms: {budget_ms} must be below the simulator's period ({period_ms} ms)")
-        sim = query_status(session, run, "simulator", 0.5)  # the simulator publishes its period: check against it
-        if sim is not None and sim.period_ms is not None and budget_ms >= sim.period_ms:
-            raise StartupError(f"budget_ms: {budget_ms} must be below the simulator's period ({sim.period_ms:g} ms, "
-                               f"{sim.mode}) of run {run!r}")
         import sys
 
         # The search runs in this thread and Zenoh's callbacks in others: hand the GIL over quickly
@@ -115,7 +155,6 @@ class AgentDaemon:
         sys.setswitchinterval(0.0005)
         self.env, self.run, self.seed = env, run, seed
         self.budget = Budget(ms=budget_ms)
-        self.budget_ms = budget_ms  # as configured; self.budget is clamped below a shorter simulator period
         self.checkpoint = checkpoint
         self.params, self.version = self.spec.make_params(sets), 0
         # CheckpointError for a missing / corrupt / wrong file, or one that does not fit the problem
@@ -130,37 +169,21 @@ class AgentDaemon:
         self.new_estimate: ParamEstimate | None = None
         self.decided = self.dropped = self.misses = 0
         self._ctx = mp.get_context("spawn")
-        self._results: Any = self._ctx.Queue()
-        self._sweep: Any = None
+        self._worker: Any = None  # the persistent sweep process (see _sweep_worker)
+        self._job: tuple | None = None  # the sweep job in flight: handed again to a respawned worker
         self._sweep_started = 0.0
+        self.worker_respawns = 0
+        if sweep is not None:
+            self._latest_job = self._ctx.Value("q", 0, lock=False)  # the newest job's number: older ones cancel
+            self._spawn_worker()  # it warms up while the rest of the start-up runs
         self.core.subscribe(keys.state(run), State, self._on_state)
         self.core.subscribe(keys.estimate(run), ParamEstimate, self._on_estimate)
         self._recover(recover_timeout_s)
         self._status()
-        self.core.watch_peers(self._on_peer)  # a simulator that appears later (or restarts) has its period checked
+        self.core.watch_peers()
+        if sweep is not None:
+            self._await_worker()
         self.core.ready()
-
-    def _on_peer(self, node: str, alive: bool) -> None:
-        if node == "simulator" and alive:  # on a Zenoh thread: the status query runs in a thread of its own
-            threading.Thread(target=self._check_period, name="agent-period-check", daemon=True).start()
-
-    def _check_period(self) -> None:
-        """Clamp the budget below the period of a simulator that appeared after start (with a warning); the
-        configured budget again when the period allows it."""
-        try:
-            sim = query_status(self.core.session, self.run, "simulator", 2.0)
-        except Exception:  # the session closed meanwhile
-            return
-        if sim is None or sim.period_ms is None:
-            return
-        ms = self.budget_ms if self.budget_ms < sim.period_ms else 0.5 * sim.period_ms
-        if ms != self.budget.ms:
-            if ms < self.budget_ms:
-                log.warning("agent: budget_ms %g is not below the simulator's period (%g ms): clamped to %g ms",
-                            self.budget_ms, sim.period_ms, ms)
-            else:
-                log.warning("agent: simulator period %g ms: budget back to %g ms", sim.period_ms, ms)
-            self.budget = Budget(ms=ms)  # one assignment: the next decision uses it
 
     def _planner(self, params: Any) -> Planner:
         search = self.spec.make_search(params)
@@ -245,27 +268,82 @@ class AgentDaemon:
         if self.sweep_options is not None:
             self._start_sweep()
 
+    # -- the sweep worker -----------------------------------------------------------------------
+    def _spawn_worker(self) -> None:
+        """Start the sweep process (fresh queues: a killed process may have left one half-written)."""
+        self._jobs: Any = self._ctx.Queue()
+        self._results: Any = self._ctx.Queue()
+        self._worker_ready = self._ctx.Event()
+        self._worker = self._ctx.Process(target=_sweep_worker, daemon=True, name="pamcts-sweep", args=(
+            self.env, self.params.to_dict(), self.sweep_options, self.checkpoint, self._jobs, self._results,
+            self._latest_job, self._worker_ready))
+        self._worker.start()
+        if self._job is not None:
+            self._jobs.put(self._job)
+
+    def _await_worker(self, timeout_s: float = 300.0) -> None:
+        """Wait for the sweep worker's warm-up; StartupError if it exits during it."""
+        end = time.monotonic() + timeout_s
+        while not self._worker_ready.wait(0.1):
+            if not self._worker.is_alive():
+                raise StartupError(f"sweep: the α-sweep worker exited (code {self._worker.exitcode}) during its "
+                                   "warm-up; its error is above")
+            if time.monotonic() > end:
+                log.warning("agent: the α-sweep worker is not warm after %.0f s; going on", timeout_s)
+                return
+        log.info("agent: α-sweep worker ready (pid %d)", self._worker.pid)
+
     def _start_sweep(self) -> None:
-        self._stop_sweep()
-        self._sweep = self._ctx.Process(target=_sweep_worker, daemon=True, args=(
-            self.env, self.params.to_dict(), self.sweep_options, self.seed + self.version, self.version,
-            self._results, self.checkpoint))
+        """Hand the sweep of the params now in force to the worker; a running sweep is cancelled."""
+        params = self.params.to_dict()
+        n = self._latest_job.value + 1
+        self._job = (n, self.version, params, sweep_seed(self.seed, params))
+        self._latest_job.value = n  # before the job is queued: the running sweep sees it and stops
         self._sweep_started = time.perf_counter()
-        self._sweep.start()
+        self._jobs.put(self._job)
 
     def _stop_sweep(self) -> None:
-        if self._sweep is not None and self._sweep.is_alive():
-            self._sweep.terminate()
-            self._sweep.join(1.0)
-        self._sweep = None
+        """End the sweep worker: cancel its sweep, ask it to exit, terminate it if it does not at once."""
+        w, self._worker = self._worker, None
+        if w is None:
+            return
+        self._latest_job.value = -1
+        if w.is_alive():
+            try:
+                self._jobs.put(None)
+            except (OSError, ValueError):
+                pass
+            w.join(0.5)
+            if w.is_alive():
+                w.terminate()
+                w.join(1.0)
+        for q in (self._jobs, self._results):
+            q.cancel_join_thread()
+            q.close()
+
+    def _check_worker(self) -> None:
+        """Respawn a sweep worker that died (killed, out of memory); the job in flight goes to the new one."""
+        if self._worker is None or self._worker.is_alive():
+            return
+        log.warning("agent: the α-sweep worker (pid %s) exited with code %s; respawning it",
+                    self._worker.pid, self._worker.exitcode)
+        for q in (self._jobs, self._results):
+            q.cancel_join_thread()
+            q.close()
+        self.worker_respawns += 1
+        self._spawn_worker()
 
     def _poll_sweep(self) -> None:
+        if self._worker is None:
+            return
+        self._check_worker()
         try:
             version, res = self._results.get_nowait()
         except queue.Empty:
             return
         if version != self.version:
             return  # a sweep for params that are no longer in force
+        self._job = None
         self.alpha = float(res["alpha"])
         self.planner.alpha = self.alpha
         self.core.publish(keys.alpha(self.run), AlphaSelected(
