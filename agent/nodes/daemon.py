@@ -34,7 +34,7 @@ from agent.alpha import DEFAULT_MAX_EPISODES, check_racing, check_score
 from agent.envs import EnvSpec
 from agent.envs import get as get_env
 from agent.models import ParamError
-from agent.nodes.runtime import NodeCore, StartupError
+from agent.nodes.runtime import NodeCore, StartupError, query_status
 from agent.pamcts import Planner
 from agent.policies.stale import stale_q
 from agent.search.types import Budget
@@ -148,6 +148,10 @@ class AgentDaemon:
             check_score(sweep.score, self.spec.tabular, sweep.racing, sweep.searches)
         if period_ms is not None and budget_ms >= period_ms:
             raise StartupError(f"budget_ms: {budget_ms} must be below the simulator's period ({period_ms} ms)")
+        sim = query_status(session, run, "simulator", 0.5)  # the simulator publishes its period: check against it
+        if sim is not None and sim.period_ms is not None and budget_ms >= sim.period_ms:
+            raise StartupError(f"budget_ms: {budget_ms} must be below the simulator's period ({sim.period_ms:g} ms, "
+                               f"{sim.mode}) of run {run!r}")
         import sys
 
         # The search runs in this thread and Zenoh's callbacks in others: hand the GIL over quickly
@@ -155,6 +159,7 @@ class AgentDaemon:
         sys.setswitchinterval(0.0005)
         self.env, self.run, self.seed = env, run, seed
         self.budget = Budget(ms=budget_ms)
+        self.budget_ms = budget_ms  # as configured; self.budget is clamped below a shorter simulator period
         self.checkpoint = checkpoint
         self.params, self.version = self.spec.make_params(sets), 0
         # CheckpointError for a missing / corrupt / wrong file, or one that does not fit the problem
@@ -180,10 +185,32 @@ class AgentDaemon:
         self.core.subscribe(keys.estimate(run), ParamEstimate, self._on_estimate)
         self._recover(recover_timeout_s)
         self._status()
-        self.core.watch_peers()
+        self.core.watch_peers(self._on_peer)  # a simulator that appears later (or restarts) has its period checked
         if sweep is not None:
             self._await_worker()
         self.core.ready()
+
+    def _on_peer(self, node: str, alive: bool) -> None:
+        if node == "simulator" and alive:  # on a Zenoh thread: the status query runs in a thread of its own
+            threading.Thread(target=self._check_period, name="agent-period-check", daemon=True).start()
+
+    def _check_period(self) -> None:
+        """Clamp the budget below the period of a simulator that appeared after start (with a warning); the
+        configured budget again when the period allows it."""
+        try:
+            sim = query_status(self.core.session, self.run, "simulator", 2.0)
+        except Exception:  # the session closed meanwhile
+            return
+        if sim is None or sim.period_ms is None:
+            return
+        ms = self.budget_ms if self.budget_ms < sim.period_ms else 0.5 * sim.period_ms
+        if ms != self.budget.ms:
+            if ms < self.budget_ms:
+                log.warning("agent: budget_ms %g is not below the simulator's period (%g ms): clamped to %g ms",
+                            self.budget_ms, sim.period_ms, ms)
+            else:
+                log.warning("agent: simulator period %g ms: budget back to %g ms", sim.period_ms, ms)
+            self.budget = Budget(ms=ms)  # one assignment: the next decision uses it
 
     def _planner(self, params: Any) -> Planner:
         search = self.spec.make_search(params)
