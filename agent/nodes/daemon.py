@@ -121,7 +121,12 @@ def _sweep_worker(env: str, params: dict, options: SweepOptions, checkpoint: str
         n, version, job_params, seed = job
         if n != latest.value:
             continue  # superseded while it waited: a newer job follows in the queue
-        res = _sweep(spec, job_params, options, seed, checkpoint, qs, lambda n=n: latest.value != n)
+        try:
+            res = _sweep(spec, job_params, options, seed, checkpoint, qs, lambda n=n: latest.value != n)
+        except Exception:  # logged here; the agent keeps its α (a crash would only repeat on the respawned worker)
+            log.exception("agent: the α sweep for params version %d failed", version)
+            out.put((version, None))
+            continue
         if not res.cancelled and n == latest.value:
             out.put((version, res.to_dict()))
 
@@ -305,6 +310,7 @@ class AgentDaemon:
             self.env, self.params.to_dict(), self.sweep_options, self.checkpoint, self._jobs, self._results,
             self._latest_job, self._worker_ready))
         self._worker.start()
+        self._worker_spawned = time.monotonic()
         if self._job is not None:
             self._jobs.put(self._job)
 
@@ -350,8 +356,8 @@ class AgentDaemon:
 
     def _check_worker(self) -> None:
         """Respawn a sweep worker that died (killed, out of memory); the job in flight goes to the new one."""
-        if self._worker is None or self._worker.is_alive():
-            return
+        if self._worker is None or self._worker.is_alive() or time.monotonic() - self._worker_spawned < 2.0:
+            return  # (at most one respawn every 2 s: a worker that cannot start does not spin)
         log.warning("agent: the α-sweep worker (pid %s) exited with code %s; respawning it",
                     self._worker.pid, self._worker.exitcode)
         for q in (self._jobs, self._results):
@@ -371,6 +377,9 @@ class AgentDaemon:
         if version != self.version:
             return  # a sweep for params that are no longer in force
         self._job = None
+        if res is None:
+            log.warning("agent: no α for params version %d (the sweep failed); α stays %s", version, self.alpha)
+            return
         self.alpha = float(res["alpha"])
         self.planner.alpha = self.alpha
         self.core.publish(keys.alpha(self.run), AlphaSelected(
@@ -392,7 +401,7 @@ class AgentDaemon:
         while not stop.is_set():
             with self.cv:
                 if self.latest is None and self.new_estimate is None:
-                    self.cv.wait(0.05)
+                    self.cv.wait(0.05 if self._job is None else 0.005)  # a sweep's result is picked up at once
                 s, self.latest = self.latest, None
                 if s is not None:
                     self.taken = s
