@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from dataclasses import replace
 
@@ -118,3 +120,17 @@ def test_a_killed_worker_is_respawned_and_the_job_in_flight_finishes(topo) -> No
     r.estimate("0.5", 2)
     r.alpha_for(2, 30)
     assert r.agent._worker.pid != old and r.agent.worker_respawns == 1
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["inject", "--help"], ["watch", "--help"], ["status", "--help"]])
+def test_the_cli_starts_without_torch_numba_or_gymnasium(argv: list[str]) -> None:
+    """``pamcts --help``, ``inject`` and ``watch`` start in well under a second: the registry and the
+    node commands import none of the heavy packages (what inject / watch run imports none either)."""
+    code = ("import sys, runpy\n"
+            "sys.argv = ['pamcts', *sys.argv[1:]]\n"
+            "try:\n    runpy.run_module('agent.cli', run_name='__main__')\nexcept SystemExit:\n    pass\n"
+            "import agent.nodes.runtime, schemas.messages, schemas.wire  # what inject and watch import to run\n"
+            "print(sorted(m for m in ('torch', 'numba', 'gymnasium') if m in sys.modules))\n")
+    p = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == "[]"
