@@ -1,6 +1,7 @@
 # A Zenoh router and the three pamcts nodes, all on one image (pamcts:0.1.0, built from the Dockerfile).
 # Docker does not pass UDP multicast, so every node is a client of the router (ZENOH_MODE, ZENOH_CONNECT).
-# Change the run name / env / budget in the commands below (the healthchecks name the same run).
+# The run (name, env, budget, period, Zenoh mode and router) is deploy/compose.toml, which every node reads
+# (PAMCTS_CONFIG); the healthchecks name the same run.
 # docs/compose.md: start, health, inject and watch from the host or with `docker compose run`, REST.
 #   docker compose up -d --wait
 #   pamcts inject --run compose --env frozenlake --set p=19/30 --mode client --connect tcp/127.0.0.1:7447
@@ -16,8 +17,9 @@ x-pamcts: &pamcts
   init: true  # a real PID 1 reaps the agent's sweep children and forwards SIGTERM
   restart: on-failure
   environment:
-    ZENOH_MODE: client
-    ZENOH_CONNECT: tcp/router:7447
+    PAMCTS_CONFIG: /etc/pamcts/run.toml
+  volumes:
+    - ./deploy/compose.toml:/etc/pamcts/run.toml:ro
 
 x-health: &health
   interval: 5s
@@ -39,28 +41,30 @@ services:
     <<: *pamcts
     depends_on:
       router: {condition: service_healthy}
-    command: ["simulator", "--env", "frozenlake", "--run", "compose", "--period-ms", "50", "--agent-budget-ms", "20",
-              "--wait-for-agent", "300"]
+    command: ["simulator"]
     healthcheck:
       <<: *health
-      test: ["CMD", "pamcts", "health", "--node", "simulator", "--run", "compose"]
+      test: ["CMD", "pamcts", "health", "--node", "simulator", "--run", "compose", "--mode", "client", "--connect",
+             "tcp/router:7447"]
   detector:
     <<: *pamcts
     depends_on:
       router: {condition: service_healthy}
-    command: ["detector", "--env", "frozenlake", "--run", "compose", "--sigma", "p=0.02"]
+    command: ["detector"]
     healthcheck:
       <<: *health
-      test: ["CMD", "pamcts", "health", "--node", "detector", "--run", "compose"]
+      test: ["CMD", "pamcts", "health", "--node", "detector", "--run", "compose", "--mode", "client", "--connect",
+             "tcp/router:7447"]
   agent:
     <<: *pamcts
     depends_on:
       router: {condition: service_healthy}
       simulator: {condition: service_healthy}
-    command: ["agent", "--env", "frozenlake", "--run", "compose", "--budget-ms", "20", "--period-ms", "50"]
+    command: ["agent"]
     healthcheck:
       <<: *health
-      test: ["CMD", "pamcts", "health", "--node", "agent", "--run", "compose"]
+      test: ["CMD", "pamcts", "health", "--node", "agent", "--run", "compose", "--mode", "client", "--connect",
+             "tcp/router:7447"]
   # Optional (docker compose --profile rest up -d): zenohd with its REST plugin, a router linked to ours.
   # `pamcts router` is a Python Zenoh session, which loads no plugins, so it has no REST port.
   rest:

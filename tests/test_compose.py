@@ -25,6 +25,7 @@ import sys
 import sysconfig
 import threading
 import time
+import tomllib
 from pathlib import Path
 
 import yaml
@@ -35,6 +36,24 @@ ROOT = Path(__file__).resolve().parent.parent
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
 SERVICES = {k: v for k, v in COMPOSE["services"].items() if not v.get("profiles")}  # what `up` starts
 ROUTER_EP = re.compile(r"tcp/(router|0\.0\.0\.0|127\.0\.0\.1):7447")
+#: container path -> the file this test puts there (the compose file's volumes, router endpoint rewritten)
+MOUNTS: dict[str, str] = {}
+
+
+def _config(svc: dict) -> dict:
+    """The run config a service reads: the file its volumes mount at its PAMCTS_CONFIG path."""
+    where = (svc.get("environment") or {}).get("PAMCTS_CONFIG")
+    host = next(v.split(":")[0] for v in svc.get("volumes", []) if v.split(":")[1] == where)
+    return tomllib.loads((ROOT / host).read_text())
+
+
+def _mount(svc: dict, tmp: Path, port: int) -> None:
+    for volume in svc.get("volumes", []):
+        host, container = volume.split(":")[:2]
+        target = tmp / "mounts" / container.lstrip("/")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(ROUTER_EP.sub(f"tcp/127.0.0.1:{port}", (ROOT / host).read_text()))
+        MOUNTS[container] = str(target)
 
 
 def _dockerfile() -> tuple[list[tuple[list[str], str]], list[str]]:
@@ -61,10 +80,11 @@ def test_compose_file_is_coherent() -> None:
         for dep, cond in svc.get("depends_on", {}).items():
             assert cond == {"condition": "service_healthy"} and dep in SERVICES
         if name != "router":
-            assert svc["environment"] == {"ZENOH_MODE": "client", "ZENOH_CONNECT": "tcp/router:7447"}
-            cmd = svc["command"]
-            runs.add((cmd[cmd.index("--run") + 1], cmd[cmd.index("--env") + 1]))
-            assert test[test.index("--run") + 1] == cmd[cmd.index("--run") + 1]
+            assert svc["command"] == [name]  # everything else comes from the run's config file
+            cfg = _config(svc)
+            runs.add((cfg["run"], cfg["env"]))
+            assert cfg["zenoh"] == {"mode": "client", "connect": ["tcp/router:7447"]}
+            assert test[test.index("--run") + 1] == cfg["run"]
     assert len(runs) == 1  # all three nodes on one run and one environment
     _, entry = _dockerfile()
     assert entry == ["pamcts"]
@@ -113,7 +133,7 @@ def _install_image(tmp: Path) -> Path:
 
 def _env(extra: dict[str, str], port: int) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith(("ZENOH_", "PYTHON", "PAMCTS_"))}
-    env.update({k: ROUTER_EP.sub(f"tcp/127.0.0.1:{port}", str(v)) for k, v in extra.items()})
+    env.update({k: MOUNTS.get(v, ROUTER_EP.sub(f"tcp/127.0.0.1:{port}", str(v))) for k, v in extra.items()})
     return env
 
 
@@ -170,6 +190,8 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
     assert not pkg.startswith(str(ROOT))
 
     port = free_port()
+    for svc in SERVICES.values():
+        _mount(svc, tmp_path, port)
     _, entry = _dockerfile()
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}
@@ -191,8 +213,8 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
         health = json.loads(out.strip().splitlines()[-1])
         assert health["healthy"] and health["alive"] and health["status"]["node"] == "agent"
 
-        agent, cmd = SERVICES["agent"], SERVICES["agent"]["command"]
-        run, env_name = cmd[cmd.index("--run") + 1], cmd[cmd.index("--env") + 1]
+        agent = SERVICES["agent"]
+        run, env_name = _config(agent)["run"], _config(agent)["env"]
         # `docker compose run --rm --no-deps agent watch --run compose --every 2`: the agent service's
         # environment, the image's entrypoint
         watch = subprocess.Popen([str(bin_ / entry[0]), "watch", "--run", run, "--every", "2", "--seconds", "90"],
