@@ -165,7 +165,7 @@ def child_pids(pid: int) -> list[int]:
 
 
 def sweep_child(pid: int) -> int | None:
-    """The pid of the agent's running α-sweep process (a multiprocessing ``spawn_main`` child), if any."""
+    """The pid of the agent's α-sweep worker (a multiprocessing ``spawn_main`` child), if any."""
     for c in child_pids(pid):
         try:
             with open(f"/proc/{c}/cmdline", "rb") as f:
@@ -784,6 +784,7 @@ class Sampler(threading.Thread):
         self.rows: list[dict[str, Any]] = []
         self.sweep_samples = 0
         self.sweep_hits = 0
+        self._worker_cpu: float | None = None
         self.sweep_rss_max = 0.0
 
     def sample(self) -> None:
@@ -811,8 +812,11 @@ class Sampler(threading.Thread):
             if agent is not None:
                 child = sweep_child(agent)
                 self.sweep_samples += 1
-                if child is not None:
-                    self.sweep_hits += 1
+                if child is not None:  # the persistent sweep worker: running while its CPU time grows
+                    used = cpu_s(child)
+                    if used is not None and self._worker_cpu is not None and used - self._worker_cpu > 0.02:
+                        self.sweep_hits += 1
+                    self._worker_cpu = used
                     self.sweep_rss_max = max(self.sweep_rss_max, rss_mb(child) or 0.0)
             if now >= next_full:
                 self.sample()
