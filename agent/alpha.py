@@ -8,14 +8,14 @@ score differences come from α, not from luck. Successive halving prunes bad α:
 is scored on the same episodes, the better half survives, and each round adds ``episodes`` more
 (8, 16, 24, … episodes a survivor). It prunes on rank alone, ties going to the larger α.
 
-Racing (``racing=z``, beyond the paper's design) prunes only α that are *clearly* worse: thanks to the
+Racing (``racing=z``) prunes only α that are *clearly* worse: thanks to the
 common random numbers, α and the leader are compared episode by episode, and α is dropped when its
 mean paired difference to the leader is more than ``z`` standard errors below zero. Survivors double
 their episodes each round until one α is left or ``max_episodes`` is reached. Where the scores cannot
 tell the α apart (every α scores ≈ 0 on a sparse reward), nothing is dropped on a tie, and the
 finalists are compared on many more episodes than halving gives them.
 
-Scoring on the tables (``score="tables"``, tabular models only, beyond the paper's design) plays no
+Scoring on the tables (``score="tables"``, tabular models only) plays no
 episodes at all. The search does not depend on α, so the searches from every reachable cell (common
 random numbers: search k of a cell has the same seed for every α) give, for every α at once, the
 action PA-MCTS would take after each of them: an estimate of PA-MCTS's action distribution per cell.

@@ -1,4 +1,4 @@
-"""What the search's discount caps: why no γ = 0.99 search beats 0.8117 at FrozenLake p = 5/6 (README).
+"""What the search's discount caps: why no γ = 0.99 search beats 0.8117 at FrozenLake p = 5/6 (docs/reproduction.md).
 
 Prints, from the exact tables: the undiscounted value at FrozenLake p = 5/6 and 19/30 of (1) the stale
 DDQN's greedy policy, (2) every policy that is optimal on the stationary lake (p = 1, γ = 0.99), and

@@ -1,7 +1,7 @@
-"""Core targets of the search (issue 2): speed, deadline, memory and a decision-quality check.
+"""Core targets of the search: speed, deadline, memory and a decision-quality check.
 
 Run: ``.venv/bin/python benchmarks/run_core.py [--quick]``. Prints one JSON line per measurement and
-a summary table; numbers are what the README and the closing notes report.
+a summary table; numbers are what docs/benchmarks.md reports.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Is a sweep's selection quality more than the luck of one sweep seed? (README, α-selection)
+"""Is a sweep's selection quality more than the luck of one sweep seed? (docs/cli.md, α-selection)
 
 For every tabular (setting, budget) pair of the figure grid below the table's budget (FrozenLake
 25 / 100 / 500, Cliff 25 / 100 iterations: 23 pairs), α is swept at the evaluated budget with sweep

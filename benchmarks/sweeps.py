@@ -1,4 +1,4 @@
-"""α-sweep wall time (issue 5 §1 targets: ≤ 2 s FrozenLake / Cliff, ≤ 10 s CartPole, one core).
+"""α-sweep wall time (targets: ≤ 2 s FrozenLake / Cliff, ≤ 10 s CartPole, one core).
 
 Run: ``.venv/bin/python benchmarks/sweeps.py [--env ENV ...] [--unshared] [--out results/sweep_times.json]``.
 Every Table 1 setting is swept exactly as ``pamcts reproduce`` sweeps it for the PA-MCTS column (the same
@@ -6,7 +6,7 @@ search options, grid, iterations, episodes and horizon; seed 0), in this one pro
 ``--unshared`` also times the sweep with a search for every decision of every α (the baseline that
 :class:`agent.alpha.SharedSearch` replaces) and checks that both choose the same α with the same scores.
 ``--racing Z`` times the racing sweep instead of successive halving and ``--score tables`` the sweep
-scored exactly on the tabular model's tables (both beyond the paper; see :mod:`agent.alpha`),
+scored exactly on the tabular model's tables (see :mod:`agent.alpha`),
 ``--iterations N`` sweeps at N iterations per decision instead of the grid's.
 """
 

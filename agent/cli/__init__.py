@@ -31,22 +31,21 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", help="a DDQN (or AlphaZero) checkpoint instead of the shipped one")
     p.add_argument("--rollout", choices=("uniform", "paper", "stale-q"), default="uniform",
                    help="rollout policy (tabular for all but uniform): uniform random; paper = the hand-written "
-                        "per-cell policy of the paper's code; stale-q = ε-greedy on the stale Q (beyond the paper)")
+                        "per-cell policy of the paper's code; stale-q = ε-greedy on the stale Q")
     p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto' "
                                    "(evaluate: run the α-selection sweep on the evaluated setting first)")
     p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole / lunarlander, 3 "
                                            "frozenlake, 1 cliffwalking)")
     p.add_argument("--backup", choices=("mean", "bellman"), default="mean",
-                   help="tabular: averaged rollout returns (the paper's) or Bellman backups over the known model "
-                        "(beyond the paper)")
+                   help="tabular: averaged rollout returns (the paper's) or Bellman backups over the known model")
     p.add_argument("--reuse", action="store_true",
                    help="with --backup bellman: keep the search graph between the decisions of one episode "
-                        "(beyond the paper; the α sweep still searches afresh at every decision)")
+                        "(the α sweep still searches afresh at every decision)")
     p.add_argument("--share", choices=("none", "cell-step", "cell"),
                    help="tabular only: share statistics between transpositions (default: cell, as the paper's "
                         "tabular code; none: a closed-loop tree)")
     p.add_argument("--gamma", type=float, help="the search's discount (default 0.99, as the stale Q; 1 = the "
-                                               "undiscounted episode return — with --backup bellman, beyond the paper)")
+                                               "undiscounted episode return — with --backup bellman)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
@@ -63,13 +62,13 @@ def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> No
     p.add_argument("--no-halving", action="store_true", help="score every α on every episode")
     p.add_argument("--racing", type=float, metavar="Z",
                    help="prune only α clearly worse than the leader (paired differences more than Z standard "
-                        "errors below 0) and double the episodes each round, instead of halving (beyond the paper)")
+                        "errors below 0) and double the episodes each round, instead of halving")
     p.add_argument("--max-episodes", type=int, default=DEFAULT_MAX_EPISODES,
                    help=f"with --racing: at most this many episodes per α (default {DEFAULT_MAX_EPISODES})")
     p.add_argument("--score", choices=SCORES, default="episodes",
                    help="how α are scored: episodes (simulated, the paper's design), tables (tabular models: "
                         "exact evaluation of PA-MCTS's sampled per-cell action distribution on the model's "
-                        "tables, beyond the paper) or auto (tables where the model has them)")
+                        "tables) or auto (tables where the model has them)")
     p.add_argument("--searches", type=int,
                    help=f"with --score tables: searches per reachable cell, in one round (default: adaptive "
                         f"rounds, {ROUND_SEARCHES} a cell first, then more where the choice is still open, at "

@@ -104,7 +104,7 @@ def add_node_parsers(sub: Any) -> None:
                          "leader) instead of successive halving")
     ag.add_argument("--sweep-score", choices=SCORES, default="episodes",
                     help="how the α sweep scores α: simulated episodes (the paper's design), tables (frozenlake, "
-                         "cliffwalking: exact evaluation on the model's tables, beyond the paper) or auto")
+                         "cliffwalking: exact evaluation on the model's tables) or auto")
     ag.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one for the env)")
     ag.add_argument("--seed", type=int, default=0)
     add_zenoh_args(ag)

@@ -124,7 +124,7 @@ def build_planner(spec: EvalSpec) -> Planner:
                                    ("gamma", spec.gamma)) if v is not None}
     if overrides:
         cfg = type(cfg)(**{**asdict(cfg), **overrides})
-    if spec.backup == "bellman":  # an option beyond the paper: Bellman backups over the known tables
+    if spec.backup == "bellman":  # Bellman backups over the known tables
         from agent.search.dp import DEFAULT_C, BellmanSearch
 
         cfg = type(cfg)(**{**asdict(cfg), "c": DEFAULT_C if spec.c is None else spec.c})
@@ -135,7 +135,7 @@ def build_planner(spec: EvalSpec) -> Planner:
 
         cfg = type(cfg)(**{**asdict(cfg), "rollout": "table"})
         table = (paper_rollout_policy(spec.env, params) if spec.rollout == "paper"  # the paper's code's
-                 else stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint, params=params))  # beyond the paper
+                 else stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint, params=params))
         search = UCTSearch(make_model(spec.env, params), cfg, rollout_policy=table)
     else:
         search = make_search(spec.env, params, cfg)

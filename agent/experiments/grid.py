@@ -86,15 +86,15 @@ class SweepOpts:
     iterations: int = 25
     episodes: int = 8
     horizon: int = 200
-    racing: float | None = None  # beyond the paper: prune by paired z-tests instead of halving
+    racing: float | None = None  # prune by paired z-tests instead of halving
     max_episodes: int = DEFAULT_MAX_EPISODES  # with racing: episodes per α at most
-    score: str = "episodes"  # beyond the paper: "tables" scores α exactly on the tabular model's tables
+    score: str = "episodes"  # "tables" scores α exactly on the tabular model's tables
     searches: int | None = None  # with score "tables": searches per reachable cell (None: adaptive rounds)
     tolerance: float = DEFAULT_TOLERANCE  # with score "tables" and adaptive rounds: when to stop (agent.alpha)
 
 
 #: UCB1 c of the search with the paper's rollout policies (``--rollout paper``), tuned on held-out
-#: episodes (``--seed 7``) over c ∈ {1, 3, 10, 30}; see the README.
+#: episodes (``--seed 7``) over c ∈ {1, 3, 10, 30}; see docs/reproduction.md.
 PAPER_ROLLOUT_C = {"frozenlake": 3.0, "cliffwalking": 30.0}
 #: ... and its discount: the paper's code backs up the undiscounted return; on the held-out episodes
 #: γ = 1 was better on FrozenLake and not on the Cliff (None: the default 0.99).
@@ -129,10 +129,10 @@ class EnvGrid:
     az_episodes: int | None = None  # AlphaZero's episodes when its Python search is too slow for ``episodes``
     max_depth: int | None = None
     sweep: SweepOpts = SweepOpts()
-    stale_q_rollouts: bool = False  # also PA-MCTS with rollouts ε-greedy on the stale Q (beyond the paper)
-    bellman: bool = False  # also MCTS / PA-MCTS with Bellman backups, γ = 1 (beyond the paper)
+    stale_q_rollouts: bool = False  # also PA-MCTS with rollouts ε-greedy on the stale Q
+    bellman: bool = False  # also MCTS / PA-MCTS with Bellman backups, γ = 1
     # Also MCTS / PA-MCTS with the hand-written rollout policy of the paper's code (tabular), at this c
-    # (tuned on held-out episodes, see the README); None: not run.
+    # (tuned on held-out episodes, see docs/reproduction.md); None: not run.
     paper_rollout_c: float | None = None
     runtime_setting: str | None = None  # the changed setting of the runtime table / DDQN fine-tuning
     finetune_max_s: float = 600.0
@@ -290,17 +290,17 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
             ev("pamcts", "wall", auto=True, budget_ms=g.wall_ms)
             if tabular:
                 ev("optimal", "table")
-                # Beyond the paper's low-iteration sweep: α swept at the evaluated budget itself.
+                # Besides the paper's low-iteration sweep: α swept at the evaluated budget itself.
                 ev("pamcts", "matched", auto=True, iterations=g.table_iterations,
                    sweep=replace(g.sweep, iterations=g.table_iterations))
             if tabular and g.paper_rollout_c is not None:  # the paper's code's rollout policy
                 pr = {"rollout": "paper", "c": g.paper_rollout_c, "gamma": PAPER_ROLLOUT_GAMMA.get(env)}
                 ev("mcts", "paperroll", iterations=g.table_iterations, **pr)
                 # Its α is swept at the evaluated budget with 32 episodes a round: at 100 iterations the
-                # sweep prefers the middle α that mix the stale Q with a weak search (see the README).
+                # sweep prefers the middle α that mix the stale Q with a weak search (see docs/reproduction.md).
                 ev("pamcts", "paperroll", auto=True, iterations=g.table_iterations,
                    sweep=replace(g.sweep, iterations=g.table_iterations, episodes=PAPER_ROLLOUT_SWEEP_EPISODES), **pr)
-            if g.bellman:  # beyond the paper: PA-MCTS at the table's budget with Bellman backups and graph reuse
+            if g.bellman:  # PA-MCTS at the table's budget with Bellman backups and graph reuse
                 ev("pamcts", "bellmantable", auto=True, iterations=g.table_iterations, backup="bellman", gamma=1.0,
                    reuse=True)
             for it in g.extra_iterations:
@@ -310,7 +310,7 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                        gamma=PAPER_ROLLOUT_GAMMA.get(env))
                 if g.stale_q_rollouts:
                     ev("pamcts", "extra", auto=True, iterations=it, rollout="stale-q")
-                if g.bellman:  # beyond the paper: Bellman backups over the known tables, undiscounted
+                if g.bellman:  # Bellman backups over the known tables, undiscounted
                     ev("pamcts", "extra", auto=True, iterations=it, backup="bellman", gamma=1.0)
                     ev("mcts", "extra", iterations=it, backup="bellman", gamma=1.0)
                     # and keeping the graph between the decisions of an episode (the same sweep: it never reuses)
@@ -324,7 +324,7 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                     else:
                         ev("pamcts", "fig", alpha=a, **kw)
                 ev("pamcts", "fig", auto=True, iterations=it, episodes=g.fig_episodes or g.episodes)
-                if tabular:  # beyond the paper's low-iteration sweep: α swept at this budget itself,
+                if tabular:  # besides the paper's low-iteration sweep: α swept at this budget itself,
                     # with the grid's episodes a round and with as many as the paper-rollout column's sweep
                     for tag, n in (("figmatched", g.sweep.episodes), ("figmatched32", PAPER_ROLLOUT_SWEEP_EPISODES)):
                         ev("pamcts", tag, auto=True, iterations=it, episodes=g.fig_episodes or g.episodes,

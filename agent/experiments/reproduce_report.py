@@ -196,7 +196,7 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                     stats[f"{method}_paper_rollouts"] = {"mean": st[0], "se": st[1], "episodes": st[2],
                                                          "c": pc.spec.c}
                 bt = next((c for c in cells if c.kind == "eval" and "bellmantable" in c.tags and c.spec.env == env
-                           and c.label == lab), None)  # beyond the paper
+                           and c.label == lab), None)
                 st = _stat(bt, results)
                 if st is None:
                     row.append("—")
@@ -221,7 +221,7 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
                               f"{_verdict(pr, theirs)}")
                 if "pamcts_bellman_reuse_table" in stats:
                     br = stats["pamcts_bellman_reuse_table"]
-                    extra += (f"; with Bellman backups + graph reuse (beyond the paper) {br['mean']:.4g} — "
+                    extra += (f"; with Bellman backups + graph reuse {br['mean']:.4g} — "
                               f"{_verdict(br, theirs)}")
                 checks.append(f"- {env} {lab}: PA-MCTS {ours['mean']:.4g} ± {ours['se']:.2g} vs paper {theirs:g} "
                               f"— {verdict}{extra}")
@@ -240,7 +240,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
     """The chosen α's return against the best fixed α of the figure grid, per setting and budget."""
     out = ["## α-selection: the chosen α against the best fixed α", "",
            "Per setting and iteration count of the figure grid: PA-MCTS with the α the sweep chose, and the "
-           "best of the fixed α (0, 0.25, 0.5, 0.75 and 1 = DDQN) on the same episodes. Beyond the paper's "
+           "best of the fixed α (0, 0.25, 0.5, 0.75 and 1 = DDQN) on the same episodes. Besides the paper's "
            "low-iteration sweep, PA-MCTS with α swept at the evaluated budget itself: tabular with the grid's "
            "episodes per halving round and with 32; every env pruned by racing instead of halving (α dropped "
            f"only when clearly worse than the leader: paired differences more than {RACING_Z:g} s.e. below 0; "
@@ -252,7 +252,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
            "the same, racing | its return | within 1 s.e. | the same, on the tables | its return | within 1 s.e. |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     n_ok = n_all = 0
-    # [within 1 s.e., of] per column beyond the paper's sweep, keyed by its cells' tag
+    # [within 1 s.e., of] per column besides the paper's sweep, keyed by its cells' tag
     tally = {"figmatched": [0, 0], "figmatched32": [0, 0], "figraced": [0, 0], "figtables": [0, 0]}
     # wall time of the racing and the tables sweeps per env
     sweep_s: dict[str, dict[str, list[float]]] = {"figraced": defaultdict(list), "figtables": defaultdict(list)}
@@ -333,7 +333,7 @@ def _tabular_extra(env: str, labels: list[str], cells: list[Cell], results: dict
            "each iteration count (uniform rollouts); the paper's rollouts: the hand-written per-cell policy of the "
            "paper's code (`--rollout paper`); stale-Q rollouts: ε-greedy on the stale Q; Bellman backups: "
            "`--backup bellman --gamma 1`; graph reuse: `--reuse` (the search keeps its graph between the decisions of "
-           "one episode) — the last three options beyond the paper:", "", head,
+           "one episode) — the last three are options of this code, not of the paper's:", "", head,
            "|" + "---|" * (head.count("|") - 1)]
     for lab in labels:
         opt = optimum(env, SETTINGS[env][lab])

@@ -1,1 +1,1 @@
-"""Policies and Q sources: exact value iteration (tabular); the stale networks arrive with issue 3."""
+"""Policies and Q sources: the stale Q (DDQN or value iteration), AlphaZero, the exact optimum (tabular)."""

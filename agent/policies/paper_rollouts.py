@@ -14,7 +14,7 @@ FrozenLake and Cliff Walking that function is a hand-written per-cell policy, no
 
 These policies are domain knowledge: they know where the goal is and which path was short before
 the change. They are what make the paper's tabular MCTS columns as strong as they are (its
-uniform-random reading is far weaker here; see the README), so ``--rollout paper`` exists to
+uniform-random reading is far weaker here; see docs/search.md), so ``--rollout paper`` exists to
 reproduce those columns, not as a general-purpose default. The returned arrays are
 ``policy[cell, action]`` rows for :class:`agent.search.uct.UCTSearch` (``rollout="table"``).
 """

@@ -1,4 +1,4 @@
-"""Trial-based tree search with Bellman backups over a known tabular model (beyond the paper).
+"""Trial-based tree search with Bellman backups over a known tabular model.
 
 The paper's UCT averages sampled rollout returns. On a tabular model the transition tables are
 known, so — in the spirit of DP-UCT / MaxUCT (Keller & Helmert, "Trial-based heuristic tree search
