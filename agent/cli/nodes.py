@@ -61,24 +61,28 @@ def add_rt_arg(p: argparse.ArgumentParser) -> None:
                         "process can delay this node")
 
 
+def _node_parser(sub: Any, name: str, help: str, set_help: str) -> argparse.ArgumentParser:
+    """A node command's parser with what every node takes: --env, --set, --seed, Zenoh and RT options."""
+    p = sub.add_parser(name, help=help)
+    p.add_argument("--env", required=True, choices=env_names())
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_help)
+    p.add_argument("--seed", type=int, default=0)
+    add_zenoh_args(p)
+    add_rt_arg(p)
+    return p
+
+
 def add_node_parsers(sub: Any) -> None:
-    si = sub.add_parser("simulator", help="the world node")
-    si.add_argument("--env", required=True, choices=env_names())
-    si.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    as_given = "the problem the world starts as (e.g. map=4x4), as given to the simulator"
+    si = _node_parser(sub, "simulator", "the world node", "the problem the world starts as (e.g. map=4x4)")
     si.add_argument("--sim-mode", choices=("realtime", "lockstep"), default="realtime")
     si.add_argument("--period-ms", type=float, default=50.0)
     si.add_argument("--agent-budget-ms", type=float, help="refuse to start when this is not below the period")
     si.add_argument("--episodes", type=int, help="stop after this many episodes")
     si.add_argument("--wait-for-agent", type=float, default=0.0, metavar="S",
                     help="wait up to S seconds for an agent's liveliness token before the first tick")
-    si.add_argument("--seed", type=int, default=0)
-    add_zenoh_args(si)
-    add_rt_arg(si)
 
-    de = sub.add_parser("detector", help="the change-detector node")
-    de.add_argument("--env", required=True, choices=env_names())
-    de.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="the problem the world starts as (e.g. map=4x4), as given to the simulator")
+    de = _node_parser(sub, "detector", "the change-detector node", as_given)
     de.add_argument(
         "--detect",
         dest="detect_mode",
@@ -87,14 +91,8 @@ def add_node_parsers(sub: Any) -> None:
         help="noise: true + N(0, σ); estimate: fitted from observed transitions",
     )
     de.add_argument("--sigma", action="append", default=[], metavar="KEY=S", help="noise σ per parameter")
-    de.add_argument("--seed", type=int, default=0)
-    add_zenoh_args(de)
-    add_rt_arg(de)
 
-    ag = sub.add_parser("agent", help="the PA-MCTS decision daemon")
-    ag.add_argument("--env", required=True, choices=env_names())
-    ag.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="the problem the world starts as (e.g. map=4x4), as given to the simulator")
+    ag = _node_parser(sub, "agent", "the PA-MCTS decision daemon", as_given)
     ag.add_argument("--budget-ms", type=float, default=20.0)
     ag.add_argument("--period-ms", type=float, help="the simulator's period; the budget must be below it")
     ag.add_argument("--alpha", type=float, default=0.5, help="α until the first sweep ends")
@@ -106,9 +104,6 @@ def add_node_parsers(sub: Any) -> None:
                     help="how the α sweep scores α: simulated episodes (the paper's design), tables (frozenlake, "
                          "cliffwalking: exact evaluation on the model's tables) or auto")
     ag.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one for the env)")
-    ag.add_argument("--seed", type=int, default=0)
-    add_zenoh_args(ag)
-    add_rt_arg(ag)
 
     ro = sub.add_parser("router", help="a router-mode Zenoh session (there is no zenohd on PyPI)")
     ro.add_argument("--listen", action="append", required=True, metavar="EP")

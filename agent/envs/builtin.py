@@ -132,10 +132,16 @@ def _lake_world(params: FrozenLakeParams) -> Any:
     return FrozenLakeWorld(params)
 
 
-def _lake_estimator(params: FrozenLakeParams, **options: Any) -> Any:
-    from agent.estimation.estimators import LAKE_SLOTS, TabularEstimator
+def tabular_estimator(slots: str, model_of: Any) -> Any:
+    """The estimator factory of a tabular env: slip probabilities fitted on ``model_of(params)``'s tables,
+    with the :class:`~agent.estimation.estimators.SlotModel` named ``slots`` (imported when first used)."""
 
-    return TabularEstimator(params, LAKE_SLOTS, lake_model(params).tables, **options)
+    def make(params: Any, **options: Any) -> Any:
+        from agent.estimation import estimators
+
+        return estimators.TabularEstimator(params, getattr(estimators, slots), model_of(params).tables, **options)
+
+    return make
 
 
 FROZENLAKE = EnvSpec(
@@ -149,7 +155,7 @@ FROZENLAKE = EnvSpec(
     search_config=SearchConfig(c=3.0, share="cell"),
     noise_keys={"p": (0.0, 1.0)},
     perturb=lambda true, values: FrozenLakeParams.from_p(values["p"], desc=true.desc) if "p" in values else true,
-    estimator=_lake_estimator,
+    estimator=tabular_estimator("LAKE_SLOTS", lake_model),
     exclusive_sets=(frozenset({"p", "slip"}),),
     fixed_keys=("map",),
     stationary=lambda params: FrozenLakeParams(desc=params.desc),
@@ -190,10 +196,6 @@ def _cliff_world(params: CliffParams) -> Any:
     return CliffWorld(params)
 
 
-def _cliff_estimator(params: CliffParams, **options: Any) -> Any:
-    from agent.estimation.estimators import CLIFF_SLOTS, TabularEstimator
-
-    return TabularEstimator(params, CLIFF_SLOTS, cliff_model(params).tables, **options)
 
 
 CLIFFWALKING = EnvSpec(
@@ -206,7 +208,7 @@ CLIFFWALKING = EnvSpec(
     world=_cliff_world,
     search_config=SearchConfig(c=1.0, share="cell"),
     noise_keys={"p": (0.0, 1.0)},
-    estimator=_cliff_estimator,
+    estimator=tabular_estimator("CLIFF_SLOTS", cliff_model),
     stationary=lambda params: CliffParams(rows=params.rows, cols=params.cols),  # the grid stays, the slip goes
     fixed_keys=("rows", "cols"),
     example_change={"p": "0.2"},
