@@ -67,10 +67,15 @@ class Planner:
     """Decides with PA-MCTS on one model: a search, an optional Q source and α.
 
     ``search`` is any object with ``search(state, t, budget, seed, deadline) -> SearchResult``.
+    ``iteration_cap``: a budget of milliseconds alone also stops the search after this many
+    iterations (the preset's, :attr:`agent.envs.Preset.iteration_cap`).
     """
 
     def __init__(self, search: Any, q_fn: QFn | None = None, alpha: float = 0.0,
-                 mix_fn: MixFn = mix) -> None:
+                 mix_fn: MixFn = mix, iteration_cap: int | None = None) -> None:
+        if iteration_cap is not None and iteration_cap < 1:
+            raise ParamError("iteration_cap", f"{iteration_cap!r}; accepted: an integer of at least 1, or None")
+        self.iteration_cap = iteration_cap
         self.search = search
         self.q_fn = q_fn
         self.alpha = check_alpha(alpha)
@@ -91,6 +96,8 @@ class Planner:
         """Plan from ``state`` (episode step ``t``) within ``budget``; always returns an action."""
         start = now()
         deadline = budget.deadline(start)
+        if self.iteration_cap is not None and budget.iterations is None:
+            budget = Budget(iterations=self.iteration_cap, ms=budget.ms)
         q = np.asarray(self.q_fn(state), dtype=np.float64) if self.q_fn is not None else None
         n_a = self.n_actions
         if self.alpha == 1.0:

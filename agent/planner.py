@@ -20,6 +20,7 @@ class SearchChoice:
     backup: str = "mean"
     reuse: bool = False
     gamma: float | None = None
+    iteration_cap: int | None = None  # see Preset.iteration_cap
 
 
 def choose_search(spec: EnvSpec, preset: str = "best", *, backup: str | None = None, reuse: bool | None = None,
@@ -34,7 +35,8 @@ def choose_search(spec: EnvSpec, preset: str = "best", *, backup: str | None = N
     b = backup or ("mean" if mean_only else chosen.backup)
     own = b == chosen.backup
     return SearchChoice(backup=b, reuse=bool(chosen.reuse if reuse is None and own else reuse or False),
-                        gamma=gamma if gamma is not None else (chosen.gamma if own else None))
+                        gamma=gamma if gamma is not None else (chosen.gamma if own else None),
+                        iteration_cap=chosen.iteration_cap if own else None)
 
 
 def build_search(spec: EnvSpec, params: Any, choice: SearchChoice = SearchChoice(),
@@ -79,11 +81,11 @@ def make_planner(env: str, params: Any = None, *, alpha: float = 0.5, q: str | N
     spec = get_env(env)
     if params is None:
         params = spec.make_params(sets)
-    search = build_search(spec, params, choose_search(spec, preset, backup=backup, reuse=reuse, gamma=gamma),
-                          config, c=None if config is None else config.c)
+    choice = choose_search(spec, preset, backup=backup, reuse=reuse, gamma=gamma)
+    search = build_search(spec, params, choice, config, c=None if config is None else config.c)
     search.warm_up()
     q_fn = stale_q(env, q, checkpoint, params) if q is not None else None
-    return Planner(search, q_fn, alpha)
+    return Planner(search, q_fn, alpha, iteration_cap=choice.iteration_cap)
 
 
 __all__ = ["SearchChoice", "build_search", "choose_search", "make_planner"]

@@ -37,9 +37,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-LEVELS = ("full", "flag", "none")
+from agent.worlds.nsgym import LAKE_MAP, LEVELS, SCENARIOS  # noqa: E402
+
 AGENTS = ("ours-iter", "ours-20ms", "mcts", "pamcts")
-LAKE_MAP = ("SFFF", "FHFH", "FFFH", "HFFG")
 
 
 @dataclass(frozen=True)
@@ -56,73 +56,23 @@ class Cell:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _notify(level: str) -> dict[str, bool]:
-    return {"change_notification": level != "none", "delta_change_notification": level == "full"}
-
-
-def lake_env(k: float) -> Callable[[str], Any]:
-    """FrozenLake-v1 4x4, intended-move probability -k every step from [1, 0, 0]."""
-
-    def build(level: str) -> Any:
-        import gymnasium as gym
-        from ns_gym.schedulers import ContinuousScheduler
-        from ns_gym.update_functions import DistributionDecrementUpdate
-        from ns_gym.wrappers import NSFrozenLakeWrapper
-
-        fn = DistributionDecrementUpdate(ContinuousScheduler(), k=k)
-        return NSFrozenLakeWrapper(gym.make("FrozenLake-v1", is_slippery=False), {"P": fn},
-                                   initial_prob_dist=[1, 0, 0], **_notify(level))
-
-    return build
-
-
-def cart_env(masspole_k: float) -> Callable[[str], Any]:
-    """CartPole-v1, masspole +k every step, gravity a random walk (σ = 1) every 3 steps."""
-
-    def build(level: str) -> Any:
-        import gymnasium as gym
-        from ns_gym.schedulers import ContinuousScheduler, PeriodicScheduler
-        from ns_gym.update_functions import IncrementUpdate, RandomWalk
-        from ns_gym.wrappers import NSClassicControlWrapper
-
-        params = {"masspole": IncrementUpdate(ContinuousScheduler(), k=masspole_k),
-                  "gravity": RandomWalk(PeriodicScheduler(period=3))}
-        return NSClassicControlWrapper(gym.make("CartPole-v1"), params, **_notify(level))
-
-    return build
-
-
-def cliff_env(k: float) -> Callable[[str], Any]:
-    """CliffWalking-v1 (200-step limit), intended-move probability -k every step from [1, 0, 0, 0]."""
-
-    def build(level: str) -> Any:
-        import gymnasium as gym
-        from ns_gym.schedulers import ContinuousScheduler
-        from ns_gym.update_functions import DistributionDecrementUpdate
-        from ns_gym.wrappers import NSCliffWalkingWrapper
-
-        fn = DistributionDecrementUpdate(ContinuousScheduler(), k=k)
-        return NSCliffWalkingWrapper(gym.make("CliffWalking-v1", max_episode_steps=200), {"P": fn},
-                                     initial_prob_dist=[1, 0, 0, 0], **_notify(level))
-
-    return build
-
-
 LAKE_MCTS = {"d": 50, "m": 100, "c": 1.4, "gamma": 0.99}
 CART_MCTS = {"d": 5, "m": 20, "c": 1.4, "gamma": 0.99}
+
+
+def _cell(name: str, mcts: dict[str, float], agents: tuple[str, ...] = AGENTS, lake_k: float | None = None) -> Cell:
+    """The benchmark cell of NS-Gym scenario ``name`` (agent.worlds.nsgym, the simulator's ``--nsgym`` worlds)."""
+    sc = SCENARIOS[name]
+    return Cell(name, sc.env_id, sc.summary, sc.build, mcts, agents=agents, lake_k=lake_k)
+
+
 CELLS = {
-    "lake": Cell("lake", "FrozenLake-v1", "FrozenLake 4x4, p -0.025 every step", lake_env(0.025), LAKE_MCTS,
-                 lake_k=0.025),
-    "cart": Cell("cart", "CartPole-v1", "CartPole, masspole +0.1 every step, gravity random walk every 3",
-                 cart_env(0.1), CART_MCTS),
-    "lake-slow": Cell("lake-slow", "FrozenLake-v1", "FrozenLake 4x4, p -0.01 every step", lake_env(0.01),
-                      LAKE_MCTS, agents=("ours-iter", "ours-20ms"), lake_k=0.01),
-    "lake-fast": Cell("lake-fast", "FrozenLake-v1", "FrozenLake 4x4, p -0.05 every step", lake_env(0.05),
-                      LAKE_MCTS, agents=("ours-iter", "ours-20ms"), lake_k=0.05),
-    "cliff": Cell("cliff", "CliffWalking-v1", "CliffWalking-v1 (200 steps), p -0.01 every step", cliff_env(0.01),
-                  LAKE_MCTS, agents=("ours-iter", "ours-20ms")),
-    "cart-fast": Cell("cart-fast", "CartPole-v1", "CartPole, masspole +0.3 every step, gravity random walk every 3",
-                      cart_env(0.3), CART_MCTS, agents=("ours-iter",)),
+    "lake": _cell("lake", LAKE_MCTS, lake_k=0.025),
+    "cart": _cell("cart", CART_MCTS),
+    "lake-slow": _cell("lake-slow", LAKE_MCTS, agents=("ours-iter", "ours-20ms"), lake_k=0.01),
+    "lake-fast": _cell("lake-fast", LAKE_MCTS, agents=("ours-iter", "ours-20ms"), lake_k=0.05),
+    "cliff": _cell("cliff", LAKE_MCTS, agents=("ours-iter", "ours-20ms")),
+    "cart-fast": _cell("cart-fast", CART_MCTS, agents=("ours-iter",)),
 }
 
 

@@ -9,6 +9,10 @@ its parameters at the start of every step (or every N steps) and publishes them 
 time; a new episode starts from the params in force at the start of the last one (NS-Gym's reset), or
 with ``drift_persist`` goes on from where the drift is.
 
+An NS-Gym world (``nsgym``: a scenario of :data:`agent.worlds.nsgym.SCENARIOS`) runs NS-Gym's own env:
+its schedulers move the parameters, and each value they move to is published with a new version after
+the step it governed. Changes cannot be injected into it.
+
 Modes: **realtime** — a fixed tick of ``period_ms``; the action for step k must arrive before tick
 k+1, otherwise the fallback action is applied and a deadline miss counted; when the simulator itself
 was descheduled past a tick it re-anchors its schedule (an *overrun*, counted apart) instead of firing
@@ -27,6 +31,7 @@ from agent.envs import get as get_env
 from agent.models import ParamError
 from agent.nodes.runtime import NodeCore
 from agent.worlds.drift import DriftSchedule, parse_drift
+from agent.worlds.nsgym import NSGymWorld, scenario
 from schemas import keys
 from schemas.messages import ChangeCommand, ChangeOutcome, Decision, State, TrueParams
 
@@ -43,7 +48,7 @@ class SimulatorNode:
                  episodes: int | None = None, seed: int = 0, sets: dict[str, str] | None = None,
                  lockstep_timeout_s: float = 10.0, fallback_action: int = 0,
                  wait_for_agent_s: float = 0.0, drift: list[str] | tuple[str, ...] = (),
-                 drift_persist: bool = False) -> None:
+                 drift_persist: bool = False, nsgym: str | None = None, nsgym_level: str = "full") -> None:
         if mode not in ("realtime", "lockstep"):
             raise ParamError("mode", f"{mode!r}; accepted: realtime, lockstep")
         if not 1.0 <= period_ms <= 60_000:
@@ -54,9 +59,14 @@ class SimulatorNode:
         self.lockstep_timeout_s = lockstep_timeout_s
         self.spec = get_env(env)
         self.sets = dict(sets or {})
-        self.params = self.spec.make_params(self.sets)
+        self.nsgym = nsgym
+        if nsgym is not None:
+            self.world: Any = self._nsgym_world(nsgym, nsgym_level, drift)
+            self.params = self.world.params
+        else:
+            self.params = self.spec.make_params(self.sets)
+            self.world = self.spec.make_world(self.params)
         self.version = 0
-        self.world = self.spec.make_world(self.params)
         rules = parse_drift(self.spec, drift)
         self.drift = DriftSchedule(self.spec, rules, seed) if rules else None
         self.drift_persist = drift_persist
@@ -80,6 +90,26 @@ class SimulatorNode:
         self._update_status()
         self.core.watch_peers()
         self.core.ready()
+
+    def _nsgym_world(self, name: str, level: str, drift: Any) -> NSGymWorld:
+        """The NS-Gym world of scenario ``name``; ParamError naming the option that does not fit it."""
+        sc = scenario(name)
+        if sc.env != self.env:
+            raise ParamError("env", f"the NS-Gym scenario {name!r} is {sc.env}, not {self.env}")
+        if self.sets:
+            raise ParamError("set", f"the NS-Gym scenario {name!r} starts from its own parameters ({sc.summary})")
+        if drift:
+            raise ParamError("drift", f"the NS-Gym scenario {name!r} drifts by NS-Gym's own schedulers")
+        self.sets = dict(sc.sets)
+        return NSGymWorld(self.spec, sc, level)
+
+    def _follow_world(self) -> None:
+        """An NS-Gym world: publish the params its schedulers moved to (a new version)."""
+        if self.nsgym is not None and self.world.params != self.params:
+            self.params = self.world.params
+            self.model = self.spec.make_model(self.params)
+            self.version += 1
+            self._publish_params()
 
     # -- Zenoh callbacks: validate, hand over, return -------------------------------------------
     def _on_decision(self, d: Decision) -> None:
@@ -105,6 +135,10 @@ class SimulatorNode:
         log.info("simulator: change #%d received: %s", c.seq, c.set)
         if c.env != self.env:
             self._refuse_change(c, "wrong-env", f"env: change for {c.env}, this world is {self.env}")
+            return
+        if self.nsgym is not None:
+            self._refuse_change(c, "nsgym-world", f"set: the NS-Gym world {self.nsgym!r} moves its parameters "
+                                                  "by its own schedulers")
             return
         if c.seq > time.time() * 1000 + FUTURE_MS:
             self._refuse_change(c, "future-seq", f"seq: {c.seq} is more than a day ahead of this clock")
@@ -211,6 +245,7 @@ class SimulatorNode:
         with self.cv:
             self.world.reset(self.seed + self.episode)
             self.decision = None
+        self._follow_world()
         self._publish_state(0.0, False, False, None)
 
     def agent_alive(self) -> bool:
@@ -250,6 +285,7 @@ class SimulatorNode:
             self._apply_drift()
             with self.cv:
                 _, r, term, trunc = self.world.step(action)
+            self._follow_world()
             total += r
             self._publish_state(r, term, trunc, action, late)
             self._update_status()

@@ -38,7 +38,26 @@ def test_given_options_win_over_the_preset() -> None:
     assert choose_search(fl, gamma=0.9).gamma == 0.9
     mean = choose_search(fl, mean_only=True)  # a rollout policy or --share asks for the mean backup
     assert (mean.backup, mean.reuse, mean.gamma) == ("mean", False, None)
-    assert choose_search(fl, "paper") == choose_search(get("cartpole"))
+    assert choose_search(fl, "paper") == choose_search(get("cartpole"), "paper")
+    assert choose_search(get("cartpole")).iteration_cap == 300
+    assert choose_search(get("cartpole"), "paper").iteration_cap is None
+
+
+def test_a_time_budget_stops_at_the_presets_iteration_cap() -> None:
+    """CartPole's best preset caps a decision under a time budget at 300 iterations; a budget given in
+    iterations is kept, and the paper's preset searches until the clock stops it."""
+    from agent.search.types import Budget
+
+    best = agent.make_planner("cartpole", sets={"gravity": "50"}, alpha=0.9)
+    import numpy as np
+
+    state = best.model.initial(np.random.default_rng(0))
+    assert best.decide(state, 0, Budget(ms=50.0), seed=1).iterations == 300
+    assert best.decide(state, 0, Budget(iterations=500), seed=1).iterations == 500
+    paper = agent.make_planner("cartpole", sets={"gravity": "50"}, alpha=0.9, preset="paper")
+    assert paper.decide(state, 0, Budget(ms=50.0), seed=1).iterations > 300
+    with pytest.raises(ParamError, match="iteration_cap"):
+        agent.Planner(best.search, best.q_fn, 0.5, iteration_cap=0)
 
 
 def test_make_planner_builds_the_preset_search() -> None:

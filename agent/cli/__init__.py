@@ -252,6 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--period-ms", type=float, default=50.0)
     de.add_argument("--drift", action="append", metavar="KEY=RATE[@N]",
                     help="a drifting world instead of one change (as pamcts simulator --drift; repeatable)")
+    de.add_argument("--nsgym", metavar="SCENARIO", help="NS-Gym's own env as the world (as pamcts simulator "
+                    "--nsgym; the nsgym extra): lake, lake-slow, lake-fast, cart, cart-fast or cliff; sets --env")
     de.add_argument("--single-process", action="store_true",
                     help="instead: one process, CartPole whose gravity changes mid-episode (no Zenoh)")
     de.add_argument("--steps", type=int, default=300)
@@ -289,7 +291,8 @@ def _spec(args: argparse.Namespace, alpha: float | None = None):
                     iterations=args.iterations, budget_ms=args.budget_ms,
                     episodes=getattr(args, "episodes", 1), seed=args.seed, c=args.c, share=args.share,
                     max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint,
-                    rollout=args.rollout, backup=choice.backup, gamma=choice.gamma, reuse=choice.reuse)
+                    rollout=args.rollout, backup=choice.backup, gamma=choice.gamma, reuse=choice.reuse,
+                    iteration_cap=choice.iteration_cap if args.method == "pamcts" else None)
 
 
 def _auto_alpha(args: argparse.Namespace) -> dict | None:
@@ -435,7 +438,7 @@ def main(argv: list[str] | None = None) -> int:
                       topology=args.topology, period_ms=args.period_ms, budget_ms=args.budget_ms,
                       json_summary=args.json_summary, dashboard=args.dashboard,
                       dashboard_port=args.dashboard_port, drift=args.drift, rt_priority=args.rt_priority,
-                      **demo_record_kwargs(args.record))
+                      nsgym=args.nsgym, **demo_record_kwargs(args.record))
     except (ValueError, RuntimeError) as e:
         from agent.errors import is_user_error
 

@@ -15,7 +15,8 @@ bad value is one error naming the key, the value and what is accepted (exit 2). 
     budget_ms = 20               # the agent's budget (the simulator refuses one not below its period)
     log = "info"                 # debug | info | warning (-v / -q)
     [zenoh]                      # mode, connect, listen, config (a Zenoh JSON5 file)
-    [simulator]                  # mode, episodes, wait_for_agent, rt_priority, drift = ["p=-0.01"], drift_persist
+    [simulator]                  # mode, episodes, wait_for_agent, rt_priority, drift = ["p=-0.01"], drift_persist,
+                                 # nsgym = "lake", nsgym_level
     [detector]                   # detect, sigma = { p = 0.05 }, rt_priority, drift_half_life, drift_episodes
     [agent]                      # alpha, checkpoint, preset, rt_priority
     [sweep]                      # enabled, racing, score, resweep_s, resweep_move (the agent's α sweep)
@@ -54,6 +55,8 @@ KEYS: dict[str, tuple[str, dict[str, str]]] = {
     "simulator.rt_priority": ("int", {"simulator": "rt_priority"}),
     "simulator.drift": ("strs", {"simulator": "drift", "demo": "drift"}),
     "simulator.drift_persist": ("bool", {"simulator": "drift_persist"}),
+    "simulator.nsgym": ("str", {"simulator": "nsgym", "demo": "nsgym"}),
+    "simulator.nsgym_level": ("str", {"simulator": "nsgym_level"}),
     "detector.detect": ("str", {"detector": "detect_mode"}),
     "detector.sigma": ("sigma", {"detector": "sigma"}),
     "detector.rt_priority": ("int", {"detector": "rt_priority"}),

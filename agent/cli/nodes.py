@@ -87,6 +87,12 @@ def add_node_parsers(sub: Any) -> None:
                          "random walk; repeatable (e.g. masspole=0.1 --drift gravity=walk:1@3)")
     si.add_argument("--drift-persist", action="store_true",
                     help="the drift goes on across episodes (default: each episode starts from the start params)")
+    si.add_argument("--nsgym", metavar="SCENARIO",
+                    help="run NS-Gym's own env as the world (the nsgym extra): lake, lake-slow, lake-fast "
+                         "(frozenlake), cart, cart-fast (cartpole) or cliff (gymcliff); its schedulers move the "
+                         "parameters")
+    si.add_argument("--nsgym-level", choices=("full", "flag", "none"), default="full",
+                    help="the NS-Gym env's notification level (default full)")
 
     de = _node_parser(sub, "detector", "the change-detector node", as_given)
     de.add_argument(
@@ -251,6 +257,8 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
             wait_for_agent_s=args.wait_for_agent,
             drift=args.drift,
             drift_persist=args.drift_persist,
+            nsgym=args.nsgym,
+            nsgym_level=args.nsgym_level,
         )
     if args.cmd == "detector":
         from change_detector.node import DetectorNode

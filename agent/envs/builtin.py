@@ -67,6 +67,10 @@ CARTPOLE = EnvSpec(
     model=CartPoleModel,
     world=_cartpole_world,
     search_config=SearchConfig(c=50.0),  # the paper's c: discounted returns reach ~100
+    # α scored by the margin; under a time budget a decision searches at most 300 iterations, Table 1's
+    # defaults column: at gravity 50, α = 0.9 held 2500 steps at 25-3000 iterations and fell at 10000-11000
+    # (a 20 ms budget); docs/defaults.md
+    best=Preset(sweep_score="auto", iteration_cap=300),
     decode_observation=_cartpole_decode,
     noise_keys={"gravity": (1e-3, 1e4), "masspole": (1e-4, 1e4), "masscart": (1e-4, 1e4), "length": (1e-4, 1e3)},
     estimator=_cartpole_estimator,

@@ -85,7 +85,9 @@ class Preset:
     model, by the reward weighted with the model's margin where it has one, else by episode returns).
     ``sweep_grid`` / ``sweep_iterations`` / ``sweep_episodes`` / ``sweep_horizon``: the sweep's α grid,
     iterations per decision, episodes per round and horizon where a command is not given them (None:
-    the command's own defaults).
+    the command's own defaults). ``iteration_cap``: under a time budget alone, a decision's search also
+    stops after this many iterations (None: only the clock stops it); a budget given in iterations is
+    kept as given.
     """
 
     backup: str = "mean"
@@ -96,6 +98,7 @@ class Preset:
     sweep_iterations: int | None = None
     sweep_episodes: int | None = None
     sweep_horizon: int | None = None
+    iteration_cap: int | None = None
 
 
 #: The paper's faithful algorithm: UCT with averaged rollout returns, a fresh tree at every decision, the

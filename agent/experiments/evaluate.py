@@ -62,6 +62,7 @@ class EvalSpec:
     backup: str = "mean"  # "mean": the paper's averaged rollout returns; "bellman": Bellman backups (tabular)
     gamma: float | None = None  # the search's discount (default 0.99, the stale Q's; 1 = the undiscounted return)
     reuse: bool = False  # bellman backups: keep the search graph between the decisions of one episode
+    iteration_cap: int | None = None  # with budget_ms alone: a decision also stops after this many iterations
 
     def validate(self) -> None:
         make_params(self.env, self.sets)
@@ -147,7 +148,7 @@ def build_planner(spec: EvalSpec) -> Planner:
     else:
         q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint, params) if alpha > 0 else None
     search.warm_up()
-    return Planner(search, q_fn, alpha)
+    return Planner(search, q_fn, alpha, iteration_cap=spec.iteration_cap)
 
 
 def decision_seed(seed: int, episode: int, step: int) -> int:

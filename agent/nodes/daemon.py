@@ -271,7 +271,7 @@ class AgentDaemon:
     def _planner(self, params: Any) -> Planner:
         search = build_search(self.spec, params, self.choice)
         search.warm_up()
-        return Planner(search, self.q, self.alpha)
+        return Planner(search, self.q, self.alpha, iteration_cap=self.choice.iteration_cap)
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_state(self, s: State) -> None:

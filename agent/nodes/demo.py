@@ -5,7 +5,8 @@ agent connect to it as peers; ``--topology router`` — a ``pamcts router`` proc
 node connects to it in client mode (the docker-compose topology). This process joins as one more
 peer to watch and to inject a change at one third of the duration. With ``drift`` the world drifts
 instead (``pamcts simulator --drift ... --drift-persist``), the detector tracks it (``--detect drift``)
-and the agent sweeps α again once the params moved 0.1. All children get SIGTERM
+and the agent sweeps α again once the params moved 0.1. With ``nsgym`` the world is NS-Gym's own env of
+that scenario (``pamcts simulator --nsgym``), tracked the same way. All children get SIGTERM
 (then SIGKILL) when the demo ends or is interrupted.
 """
 
@@ -177,35 +178,49 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
          topology: str = "peer", period_ms: float = 50.0, budget_ms: float = 20.0, alpha: float | None = None,
          change: dict[str, str] | None = None, json_summary: bool = False, record: str | None = None,
          record_schemas: dict[str, dict] | None = None, dashboard: bool = False,
-         dashboard_port: int = 8080, drift: list[str] | None = None, rt_priority: int | None = None) -> dict[str, Any]:
+         dashboard_port: int = 8080, drift: list[str] | None = None, rt_priority: int | None = None,
+         nsgym: str | None = None) -> dict[str, Any]:
     """Run the demo; prints what happens (unless ``json_summary``) and returns the summary.
 
     ``alpha``: the agent's starting α (None: the agent's own start-up choice). ``record``: an MCAP file
     the demo's own peer records the run to (:class:`~agent.nodes.recording.Recorder`). With
     ``dashboard`` a ``pamcts dashboard`` child serves the live page on ``dashboard_port``. ``drift``:
     the simulator's ``--drift`` rules (a drifting world instead of one change). ``rt_priority``: the
-    simulator and the agent run under ``SCHED_FIFO`` at it (None or 0: the normal policy).
+    simulator and the agent run under ``SCHED_FIFO`` at it (None or 0: the normal policy). ``nsgym``: a
+    scenario of :data:`agent.worlds.nsgym.SCENARIOS` run as the world (its env replaces ``env``).
     """
     from agent.envs import get as get_env
 
+    starts: list[str] = []  # the --set values the detector and the agent start from
+    if nsgym is not None:
+        from agent.worlds.nsgym import scenario
+
+        if drift:
+            raise ParamError("drift", f"the NS-Gym scenario {nsgym!r} drifts by NS-Gym's own schedulers")
+        sc = scenario(nsgym)
+        env, change = sc.env, {}
+        starts = [x for k, v in sc.sets.items() for x in ("--set", f"{k}={v}")]
     spec = get_env(env)
     if dashboard and not 0 <= dashboard_port <= 65535:
         raise ParamError("--dashboard-port", f"{dashboard_port}; accepted: 0 to 65535 (0: a free port)")
     if not spec.plannable_from_wire:
         raise ParamError("env", f"the daemon cannot plan {env} from the wire observation (its spec has no "
                                 "decode_observation or decode_snapshot)")
-    change = change or dict(spec.example_change)
+    change = change if nsgym else change or dict(spec.example_change)
     if drift:
         from agent.worlds.drift import parse_drift
 
         parse_drift(spec, drift)  # a bad rule is a ParamError here, before any process starts
-    if not change and not drift:
+    drifts = bool(drift or nsgym)
+    if not change and not drifts:
         raise ParamError("change", f"{env}'s spec gives no example_change; pass the change to inject")
     sigma = [x for k, v in spec.example_sigma.items() for x in ("--sigma", f"{k}={v}")]
     drifting = [x for d in drift or [] for x in ("--drift", d)] + (["--drift-persist"] if drift else [])
     if drift:
         sigma = ["--detect", "drift", "--drift-episodes", "continue"]
-    resweep = ["--resweep-move", "0.1"] if drift else []  # the rule measured best (docs/drift.md)
+    if nsgym:  # NS-Gym's env starts every episode from its initial params
+        drifting, sigma = ["--nsgym", nsgym], ["--detect", "drift", "--drift-episodes", "restart"]
+    resweep = ["--resweep-move", "0.1"] if drifts else []  # the rule measured best (docs/drift.md)
     ep = f"tcp/127.0.0.1:{free_port()}"
     w = _Watch(quiet=json_summary)
     children: list[subprocess.Popen] = []
@@ -220,7 +235,8 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
         sim_net = ["--listen", ep, *extra_listen]
         watch_cfg = zenoh_config("peer", [ep], None)
     w.say(f"pamcts demo: {env}, {topology} topology on {ep}, simulator period {period_ms:g} ms, "
-          + (f"agent budget {budget_ms:g} ms, drift {' '.join(drift)}" if drift else
+          + (f"agent budget {budget_ms:g} ms, NS-Gym world {nsgym}" if nsgym else
+             f"agent budget {budget_ms:g} ms, drift {' '.join(drift)}" if drift else
              f"agent budget {budget_ms:g} ms, change {change} at {duration_s / 3:.0f} s"))
     session = recorder = None
     summary: dict[str, Any] = {}
@@ -233,8 +249,8 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
                                 "--agent-budget-ms", str(budget_ms), "--wait-for-agent", "60", *drifting, *rt]))
         if topology == "peer":
             wait_for_port(ep)
-        children.append(_spawn(["detector", *common, *node_net, *sigma]))
-        children.append(_spawn(["agent", *common, *node_net, "--budget-ms", str(budget_ms), "--period-ms",
+        children.append(_spawn(["detector", *common, *node_net, *starts, *sigma]))
+        children.append(_spawn(["agent", *common, *node_net, *starts, "--budget-ms", str(budget_ms), "--period-ms",
                                 str(period_ms), *(["--alpha", str(alpha)] if alpha is not None else []), *resweep,
                                 *rt]))
         if dashboard:
@@ -268,7 +284,7 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
         sub(keys.state(run), State, w.state)
         sub(keys.decision(run), Decision, w.decision)
         sub(keys.alpha(run), AlphaSelected, w.alpha)
-        every = 20 if drift else 1  # a drifting world publishes params and estimates every step
+        every = 20 if drifts else 1  # a drifting world publishes params and estimates every step
         seen = {"true": 0, "estimate": 0}
 
         def shown(kind: str) -> bool:
@@ -285,7 +301,7 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
         start = time.monotonic()
         while time.monotonic() - start < duration_s:
             _check_children(children)
-            if not drift and w.change_time is None and time.monotonic() - start >= duration_s / 3:
+            if not drifts and w.change_time is None and time.monotonic() - start >= duration_s / 3:
                 changed()
             time.sleep(0.05)
         _await_alpha(w, children)

@@ -1,0 +1,113 @@
+"""NS-Gym's own envs as the simulator's world: the params it publishes follow NS-Gym's schedulers, over real
+Zenoh sessions on 127.0.0.1 (free ports, multicast scouting off), and the options that do not fit are refused."""
+
+from __future__ import annotations
+
+import threading
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("ns_gym", reason="ns-gym is an optional extra: pip install -e '.[nsgym]'")
+
+from test_daemon import _cli, topo  # noqa: E402, F401 (topo: the fixture)
+
+from agent.envs import get  # noqa: E402
+from agent.models import ParamError  # noqa: E402
+from agent.worlds.nsgym import SCENARIOS, NSGymWorld  # noqa: E402
+from schemas import keys  # noqa: E402
+from schemas.messages import ChangeCommand, Decision, State, TrueParams  # noqa: E402
+from schemas.wire import decode, encode  # noqa: E402
+from simulator_node.node import SimulatorNode  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yield
+
+
+def test_the_lake_worlds_params_follow_its_scheduler() -> None:
+    """p falls by 0.025 at the start of every step: after step t the params are those of the move at t."""
+    spec = get("frozenlake")
+    world = NSGymWorld(spec, SCENARIOS["lake"])
+    world.reset(5)
+    assert world.params == spec.make_params(SCENARIOS["lake"].sets)  # the 4x4 map, p = 1
+    rng = np.random.default_rng(0)
+    for t in range(6):
+        _, _, term, trunc = world.step(int(rng.integers(4)))
+        assert world.params.slip[0] == pytest.approx(max(0.0, 1 - 0.025 * (t + 1)))
+        assert world.params.slip == pytest.approx(tuple(world.env.transition_prob))
+        assert world.model_state().cell == int(world.obs)
+        if term or trunc:
+            break
+    world.reset(6)
+    assert world.params.slip[0] == 1.0  # NS-Gym restores the initial params at a reset
+    with pytest.raises(ParamError, match="set"):
+        world.set_params(spec.make_params({"map": "4x4", "p": "0.5"}))
+
+
+def test_the_cart_worlds_state_is_the_envs() -> None:
+    spec = get("cartpole")
+    world = NSGymWorld(spec, SCENARIOS["cart"])
+    world.reset(1)
+    world.step(0)
+    world.step(1)
+    assert world.params.masspole == pytest.approx(0.3)
+    assert tuple(world.model_state()) == pytest.approx(tuple(float(v) for v in world.env.unwrapped.state))
+
+
+def test_the_simulator_publishes_every_value_the_schedulers_move_to(topo) -> None:  # noqa: F811
+    """Lockstep, the test as the agent: one TrueParams version per step, each the env's params after that
+    step; an injected change is refused and counted."""
+    run = "nsgymworld"
+    sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", seed=3,
+                        lockstep_timeout_s=1.0, nsgym="lake")
+    me = topo.session()
+    true: dict[int, dict] = {}
+    states: list[State] = []
+    cv = threading.Condition()
+
+    def on_true(s) -> None:
+        m = decode(TrueParams, s.payload.to_bytes())
+        with cv:
+            true[m.version] = m.params
+
+    def on_state(s) -> None:
+        with cv:
+            states.append(decode(State, s.payload.to_bytes()))
+            cv.notify_all()
+
+    me.declare_subscriber(keys.true_params(run), on_true)
+    me.declare_subscriber(keys.state(run), on_state)
+    topo.start(sim)
+    seen = 0
+    me.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.5"}, seq=1)))
+    while seen < 12:
+        with cv:
+            assert cv.wait_for(lambda n=seen: len(states) > n, 10), "no state"
+            s = states[seen]
+        seen += 1
+        if not (s.terminated or s.truncated):
+            me.put(keys.decision(run), encode(Decision(run=run, episode=s.episode, step=s.step, action=1, alpha=0.0,
+                                                       g_values=[0.0] * 4, iterations=0, decision_ms=0.0,
+                                                       deadline_met=True, params_version=s.params_version)))
+    with cv:
+        got = [(s.step, true[s.params_version]["slip"][0]) for s in states[:seen] if s.params_version in true]
+    assert len(got) >= 10
+    for step, p in got:
+        assert p == pytest.approx(max(0.0, 1 - 0.025 * step))  # step 0 of an episode: the initial p = 1
+    assert sim.core.rejected.get("nsgym-world") == 1
+
+
+def test_options_that_do_not_fit_an_nsgym_world_exit_2_naming_them() -> None:
+    for argv, field in ((("--env", "cartpole", "--nsgym", "lake"), "env"),
+                        (("--env", "frozenlake", "--nsgym", "pond"), "nsgym"),
+                        (("--env", "frozenlake", "--nsgym", "lake", "--set", "p=0.5"), "set"),
+                        (("--env", "frozenlake", "--nsgym", "lake", "--drift", "p=-0.01"), "drift")):
+        out = _cli("simulator", *argv, "--run", "bad")
+        assert out.returncode == 2 and field in out.stderr and "Traceback" not in out.stderr, (argv, out.stderr)
+    out = _cli("demo", "--nsgym", "pond", "--duration", "1")
+    assert out.returncode == 2 and "nsgym" in out.stderr and "Traceback" not in out.stderr
