@@ -25,7 +25,8 @@ e2e p50 / p99 / max, states dropped as superseded (the agent's ``dropped-stale-s
 messages per node and reason, RSS at start / end / max, and the accounting of every real state
 (decided, dropped as superseded, or a terminal state that needs no decision).
 
-``--burst``: the agent alone, fed valid new-step states every ``--burst-interval-ms`` (default 2 ms,
+``--burst``: the agent alone (``--iteration-cap 0``: every decision searches its whole budget), fed valid
+new-step states every ``--burst-interval-ms`` (default 2 ms,
 10× faster than it can decide) by this process acting as the simulator: the agent decides on the
 latest state only, so the drop count rises while memory stays flat (``OUT/burst.json``,
 ``OUT/burst.png``).
@@ -1183,7 +1184,8 @@ def measure_burst(burst_s: float = 30.0, interval_ms: float = 2.0, budget_ms: fl
     try:
         watcher.subscribe(("decision",))
         nodes.start("agent", "--budget-ms", str(budget_ms), "--period-ms", str(max(50.0, 2.5 * budget_ms)),
-                    "--no-sweep", "--alpha", "0.5", "--seed", str(seed), listen=False)  # it searches
+                    "--no-sweep", "--alpha", "0.5", "--iteration-cap", "0", "--seed", str(seed),
+                    listen=False)  # it searches the whole budget, so states come faster than decisions
         wait_for_token(session, run, "agent", nodes, startup_timeout_s)
         sampler = Sampler(session, run, nodes, every_s=sample_s, status_of=("agent",))
         sampler.t0 = time.monotonic()

@@ -174,3 +174,26 @@ def test_agent_sweeps_at_start_off_the_stationary_params_and_reports_returns() -
         assert stationary.alpha == 1.0 and stationary._job is None  # the stored choice: no sweep
     finally:
         topo.close()
+
+
+def test_a_bad_iteration_cap_exits_2_naming_it() -> None:
+    out = subprocess.run([sys.executable, "-m", "agent.cli", "agent", "--env", "cartpole", "--run", "capx",
+                          "--iteration-cap", "-1"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "iteration_cap" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_the_daemon_decides_with_the_presets_iteration_cap() -> None:
+    from test_daemon import Topology
+
+    from agent.nodes.daemon import AgentDaemon
+
+    topo = Topology()
+    try:
+        topo.session(listen=True)
+        for run, kw, cap in (("cap1", {}, 300), ("cap2", {"iteration_cap": 0}, None),
+                             ("cap3", {"preset": "paper"}, None)):
+            node = AgentDaemon("cartpole", run, topo.session(), sweep=None, **kw)
+            topo.nodes.append(node)
+            assert node.planner.iteration_cap == cap, run
+    finally:
+        topo.close()

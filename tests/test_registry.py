@@ -178,3 +178,26 @@ def test_a_change_may_not_set_the_keys_that_define_the_problem() -> None:
     assert envs.get("cliffwalking").check_change({"p": "0.1"}).p == 0.1
     with pytest.raises(ValueError, match="set.map: fixed for a run"):
         ChangeCommand(run="r", env="frozenlake", set={"map": "4x4"}, seq=1)
+
+
+def test_threads_that_look_up_at_once_all_see_the_loaded_registry() -> None:
+    """The first lookups of a fresh process, from eight threads at once: each finds cartpole (a thread must
+    not see the registry half loaded, as a node's publisher threads did)."""
+    code = (
+        "import threading\n"
+        "from agent.envs.registry import get\n"
+        "barrier, errors = threading.Barrier(8), []\n"
+        "def look():\n"
+        "    barrier.wait()\n"
+        "    try:\n"
+        "        get('cartpole')\n"
+        "    except Exception as e:\n"
+        "        errors.append(repr(e))\n"
+        "threads = [threading.Thread(target=look) for _ in range(8)]\n"
+        "[t.start() for t in threads]\n"
+        "[t.join() for t in threads]\n"
+        "print(len(errors), errors[:1])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("0 "), out.stdout

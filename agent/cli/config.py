@@ -18,7 +18,7 @@ bad value is one error naming the key, the value and what is accepted (exit 2). 
     [simulator]                  # mode, episodes, wait_for_agent, rt_priority, drift = ["p=-0.01"], drift_persist,
                                  # nsgym = "lake", nsgym_level
     [detector]                   # detect, sigma = { p = 0.05 }, rt_priority, drift_half_life, drift_episodes
-    [agent]                      # alpha, checkpoint, preset, rt_priority
+    [agent]                      # alpha, checkpoint, preset, iteration_cap, rt_priority
     [sweep]                      # enabled, racing, score, resweep_s, resweep_move (the agent's α sweep)
     [demo]                       # duration, topology
 """
@@ -65,6 +65,7 @@ KEYS: dict[str, tuple[str, dict[str, str]]] = {
     "agent.alpha": ("number", {"agent": "alpha"}),
     "agent.checkpoint": ("str", {"agent": "checkpoint"}),
     "agent.preset": ("str", {"agent": "preset"}),
+    "agent.iteration_cap": ("int", {"agent": "iteration_cap"}),
     "agent.rt_priority": ("int", {"agent": "rt_priority"}),
     "sweep.enabled": ("bool", {"agent": "no_sweep"}),
     "sweep.racing": ("number", {"agent": "sweep_racing"}),

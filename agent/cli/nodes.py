@@ -114,6 +114,9 @@ def add_node_parsers(sub: Any) -> None:
     ag = _node_parser(sub, "agent", "the PA-MCTS decision daemon", as_given)
     ag.add_argument("--budget-ms", type=float, default=20.0)
     ag.add_argument("--period-ms", type=float, help="the simulator's period; the budget must be below it")
+    ag.add_argument("--iteration-cap", type=int, metavar="N",
+                    help="a decision also stops after N search iterations (default: the preset's, 300 on cartpole; "
+                         "0: only the budget stops it)")
     ag.add_argument("--alpha", type=float, help="the starting α (default: 1, the stale policy alone, on the params "
                                                 "its Q was learned on; on others 1 until the start-up sweep ends)")
     ag.add_argument("--preset", choices=PRESETS, default="best",
@@ -287,6 +290,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         checkpoint=args.checkpoint,
         sets=sets,
         preset=args.preset,
+        iteration_cap=args.iteration_cap,
     )
 
 

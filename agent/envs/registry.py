@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib
 import logging
 import os
+import threading
 from collections.abc import Iterable
 from importlib.metadata import entry_points
 from typing import Any
@@ -30,6 +31,8 @@ BUILTIN = ("agent.envs.builtin:SPECS",)
 log = logging.getLogger("pamcts.envs")
 _SPECS: dict[str, EnvSpec] = {}
 _loaded = False
+_loading = False  # the loading thread's own lookups (a plugin that registers) return at once
+_lock = threading.RLock()  # a lookup from another thread waits until the specs are loaded
 
 
 def register(spec: EnvSpec, *, replace: bool = False, module: str | None = None) -> EnvSpec:
@@ -104,10 +107,22 @@ def _entry_points() -> Iterable[tuple[str, str, Any]]:
 
 def _load() -> None:
     """Read the entry points, the built-ins and ``PAMCTS_ENV_MODULES`` once."""
-    global _loaded
+    global _loaded, _loading
     if _loaded:
         return
-    _loaded = True
+    with _lock:
+        if _loaded or _loading:
+            return
+        _loading = True
+        try:
+            _load_all()
+        finally:
+            _loading = False
+            _loaded = True
+
+
+def _load_all() -> None:
+    """The entry points, then the built-ins, then the modules named in ``PAMCTS_ENV_MODULES``."""
     for name, value, load in _entry_points():
         try:
             _add(load(), f"entry point {name} = {value}")

@@ -172,14 +172,19 @@ class AgentDaemon:
     def __init__(self, env: str, run: str, session: Any, *, budget_ms: float = 20.0, period_ms: float | None = None,
                  alpha: float | None = None, sweep: SweepOptions | None = SweepOptions(), seed: int = 0,
                  recover_timeout_s: float = 1.0, checkpoint: str | None = None,
-                 sets: dict[str, str] | None = None, preset: str = "best") -> None:
+                 sets: dict[str, str] | None = None, preset: str = "best", iteration_cap: int | None = None) -> None:
         """``alpha``: the starting α (None: 1 on the params the stale Q was learned on, else the sweep's
-        on the starting params); ``preset``: the search and the sweep's score (agent.envs.Preset)."""
+        on the starting params); ``preset``: the search and the sweep's score (agent.envs.Preset);
+        ``iteration_cap``: a decision's search stops after this many iterations (None: the preset's; 0: none)."""
         self.spec = get_env(env)
         if not self.spec.plannable_from_wire:
             raise StartupError(f"env: the daemon cannot plan {env} from the wire observation (its spec has no "
                                "decode_observation or decode_snapshot: the planning state is not carried on the wire)")
         self.choice = choose_search(self.spec, preset)
+        if iteration_cap is not None:
+            if not 0 <= iteration_cap <= 100_000_000:
+                raise ParamError("iteration_cap", f"{iteration_cap!r} is outside the accepted range [0, 1e8]")
+            self.choice = replace(self.choice, iteration_cap=iteration_cap or None)
         if sweep is not None:  # the env is known now: "tables" needs a tabular one (a ParamError naming score)
             sweep = sweep.for_preset(self.spec.preset(preset), self.choice)
             check_score(sweep.score, self.spec.tabular, sweep.racing, sweep.searches)
