@@ -111,3 +111,20 @@ def test_options_that_do_not_fit_an_nsgym_world_exit_2_naming_them() -> None:
         assert out.returncode == 2 and field in out.stderr and "Traceback" not in out.stderr, (argv, out.stderr)
     out = _cli("demo", "--nsgym", "pond", "--duration", "1")
     assert out.returncode == 2 and "nsgym" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_the_demo_runs_on_nsgyms_lake() -> None:
+    """The three nodes on NS-Gym's own FrozenLake: every step a new params version, the detector's drift
+    estimates, the agent deciding; no message refused."""
+    import json
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "demo", "--nsgym", "lake", "--duration", "10",
+                        "--run", "nsgymdemo", "--json-summary"], capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr[-2000:]
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["env"] == "frozenlake" and r["decisions"] > 20 and r["episodes"] >= 2
+    assert r["changes_applied"] > r["episodes"]  # p moves at every step
+    reasons = {k for by in r["rejected_by_node"].values() for k in by}
+    assert reasons <= {"stale-decision"}, reasons
