@@ -83,6 +83,8 @@ class AgentOptions:
     """Everything ``get_agent`` accepts (as keyword arguments).
 
     * ``iterations`` / ``budget_ms``: the budget of one decision (either or both; default 20 ms).
+    * ``iteration_cap``: under ``budget_ms`` alone a decision also stops after this many iterations (None:
+      the spec's best preset's, :attr:`agent.envs.Preset.iteration_cap`, 300 on CartPole; 0: none).
     * ``alpha``: a fixed α (default 0: the stale Q measured no better than none on NS-Gym's drifts, see
       docs/nsgym.md), or None: :class:`AlphaRule` ``alpha_rule`` re-selects it as the params drift.
     * ``q``: the stale Q's source (:func:`agent.policies.stale.stale_q`: ``"dqn"``, ``"stale-vi"``; ``"auto"``:
@@ -111,6 +113,7 @@ class AgentOptions:
 
     iterations: int | None = None
     budget_ms: float | None = 20.0
+    iteration_cap: int | None = None
     alpha: float | None = 0.0
     alpha_rule: AlphaRule = AlphaRule()
     q: str | None = "auto"
@@ -131,6 +134,8 @@ class AgentOptions:
         if self.iterations is None and self.budget_ms is None:
             raise ParamError("budget", "give iterations or budget_ms")
         Budget(iterations=self.iterations, ms=self.budget_ms)  # validates both
+        if self.iteration_cap is not None and not 0 <= self.iteration_cap <= 100_000_000:
+            raise ParamError("iteration_cap", f"{self.iteration_cap!r} is outside the accepted range [0, 1e8]")
         if self.alpha is not None and not 0.0 <= self.alpha <= 1.0:
             raise ParamError("alpha", f"{self.alpha!r} is outside the accepted range [0, 1]")
         if not isinstance(self.alpha_rule, AlphaRule):
@@ -195,6 +200,8 @@ class NSGymAgent:
         self.options = options
         self.tabular = spec.tabular
         self.max_steps = options.max_steps or self.adapter.max_steps
+        cap = options.iteration_cap
+        self.iteration_cap = spec.preset("best").iteration_cap if cap is None else (cap or None)
         n_cells = spec.make_model(spec.params_from_dict(self.adapter.defaults)).tables.n_cells if self.tabular else 0
         self.base_cells = n_cells  # a tabular model with more cells is an unrolled one
         self.unrollable = self.tabular and n_cells * (self.max_steps + 1) ** 2 <= UNROLL_MAX_KEYS
@@ -330,7 +337,8 @@ class NSGymAgent:
         else:
             self._bind(self._model(planned))
             self._follow_alpha(planned, state, t)
-        self.planner = Planner(self.search, q_fn if self.alpha > 0 else None, self.alpha)
+        self.planner = Planner(self.search, q_fn if self.alpha > 0 else None, self.alpha,
+                               iteration_cap=self.iteration_cap)
         budget = self._budget(start)
         seed = int(np.random.SeedSequence([self.options.seed, self.episode, t]).generate_state(1)[0])
         decision = self.planner.decide(state, t, budget, seed)

@@ -221,3 +221,17 @@ def test_rebind_equals_a_fresh_search():
     np.testing.assert_array_equal(uct.search(state, 0, Budget(iterations=30), seed=3).values,
                                   UCTSearch(cart_spec.make_model(heavy), SearchConfig(c=50.0))
                                   .search(state, 0, Budget(iterations=30), seed=3).values)
+
+
+def test_a_timed_cartpole_decision_stops_at_the_presets_iteration_cap():
+    """CartPole's best preset caps a 20 ms decision at 300 iterations; iteration_cap=0 lifts the cap."""
+    env = cart("full")
+    obs, _ = env.reset(seed=3)
+    capped = get_agent("CartPole-v1", budget_ms=50.0)
+    capped.get_action(obs, env.get_planning_env())
+    assert capped.decisions[-1].iterations == 300
+    free = get_agent("CartPole-v1", budget_ms=50.0, iteration_cap=0)
+    free.get_action(obs, env.get_planning_env())
+    assert free.decisions[-1].iterations > 300
+    with pytest.raises(ParamError, match="iteration_cap"):
+        get_agent("CartPole-v1", iteration_cap=-1)
