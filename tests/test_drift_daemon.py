@@ -151,3 +151,30 @@ def test_resweep_rule() -> None:
 def test_bad_drift_options_exit_2_naming_the_field() -> None:
     out = _cli("simulator", "--env", "frozenlake", "--run", "bad", "--drift", "map=1")
     assert out.returncode == 2 and "drift.map" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize(("env", "sets", "moved", "obs"), [
+    ("gymcliff", {"p": "1"}, {"slip": [0.9, 0.04, 0.03, 0.03]}, [36.0]),
+    ("cartpole", {}, {"gravity": 9.8, "masscart": 1.0, "masspole": 0.3, "length": 0.5, "force_mag": 10.0,
+                      "tau": 0.02}, [0.01, 0.0, 0.02, 0.0]),
+])
+def test_a_drifted_estimate_rebinds_the_search_and_decides_as_a_fresh_one(topo, env, sets, moved, obs) -> None:  # noqa: F811
+    """An estimate of the same problem re-binds the agent's compiled search (no new search per step of a
+    drift) and the next decision equals that of an agent started on those params."""
+    topo.session(listen=True)
+    drifting = AgentDaemon(env, "rb1" + env, topo.session(), sweep=None, alpha=0.0, sets=sets)
+    topo.nodes.append(drifting)
+    search = drifting.planner.search
+    params = {**get(env).make_params(sets).to_dict(), **moved}
+    drifting._apply_estimate(ParamEstimate(run="rb1" + env, env=env, params=params, source="drift-estimate", seq=5,
+                                           wall_time=0.0))
+    assert drifting.planner.search is search and drifting.planner.search.model.params.to_dict() == params
+    fresh = AgentDaemon(env, "rb2" + env, topo.session(), sweep=None, alpha=0.0,
+                        sets={k: ",".join(map(str, v)) if isinstance(v, list) else str(v) for k, v in moved.items()}
+                        if env == "gymcliff" else {k: str(v) for k, v in moved.items()})
+    topo.nodes.append(fresh)
+    s = State(run="x", episode=0, step=0, env=env, observation=obs, reward=0.0, terminated=False, truncated=False,
+              wall_time=0.0)
+    drifting.budget = fresh.budget = replace(drifting.budget, ms=None, iterations=200)
+    a, b = drifting.decide(s), fresh.decide(s)
+    assert (a.action, a.g_values, a.iterations) == (b.action, b.g_values, b.iterations)

@@ -278,6 +278,20 @@ class AgentDaemon:
         search.warm_up()
         return Planner(search, self.q, self.alpha, iteration_cap=self.choice.iteration_cap)
 
+    def _rebound(self, params: Any) -> Planner | None:
+        """A planner whose search is the current one re-bound to ``params``' model, where the search can
+        (the same tables' shape: a drift of probabilities, CartPole's physics); None where it needs a new
+        one. Re-binding costs ~1 ms where a new Bellman search on the gymnasium cliff costs 17-38 ms, which
+        an estimate every step would add to every decision."""
+        rebind = getattr(self.planner.search, "rebind", None)
+        if rebind is None:
+            return None
+        try:
+            rebind(self.spec.make_model(params))
+        except (TypeError, ValueError):
+            return None
+        return Planner(self.planner.search, self.q, self.alpha, iteration_cap=self.choice.iteration_cap)
+
     # -- callbacks ------------------------------------------------------------------------------
     def _on_state(self, s: State) -> None:
         if s.env != self.env:
@@ -352,7 +366,8 @@ class AgentDaemon:
             self.core.reject("validation", str(err))
             return
         self.params, self.version = params, e.seq
-        self.planner = self._planner(params)  # one assignment: the next decision uses the new model
+        # one assignment: the next decision uses the new model
+        self.planner = self._rebound(params) or self._planner(params)
         log.info("agent: params version %d: %s", e.seq, params.to_dict())
         known = self.chosen.get(self._params_key(params))
         if known is not None:  # these exact params have an α already: no sweep (a running one is cancelled)
