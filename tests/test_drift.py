@@ -205,3 +205,26 @@ def test_lake_pooled_over_episodes_by_episode_step() -> None:
     with pytest.raises(ParamError) as info:
         pooled.observe(TabularState(0, 0), 0, TabularState(0, 0), t=-1)
     assert info.value.field == "t"
+
+
+@pytest.mark.parametrize("options", [{}, {"window": 8}, {"half_life": 50.0, "trend": True}])
+def test_cartpole_running_fit_equals_the_direct_fit(options: dict) -> None:
+    """The fit kept up to date at every transition equals the fit computed afresh over the window, step
+    by step, past the window's length and across a reset."""
+    rng = np.random.default_rng(4)
+    est = drift_estimator("cartpole", CartPoleParams(), **options)
+    params, state = CartPoleParams(), initial(CartPoleParams(), rng)
+    for t in range(150):
+        if t == 90:
+            est.reset_episode()
+        params = CartPoleParams(gravity=9.8 + 0.05 * t, masspole=0.1 + 0.02 * t)
+        action = int(rng.integers(2))
+        nxt, _, done = step(params, state, action)
+        est.observe(np.float32(state).astype(float), action, np.float32(nxt).astype(float))
+        got, want = est._solve(), est.direct_solve()
+        for key in want:
+            assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-9), (t, key)
+        state = initial(params, rng) if done else nxt
+    assert est._running
+    est.observe(np.float32(state).astype(float), 0, np.float32(step(params, state, 0)[0]).astype(float), t=3)
+    assert not est._running and est._solve() == est.direct_solve()  # pooled by step: the direct fit

@@ -415,7 +415,90 @@ class CartPoleDrift(DriftEstimator):
     def _row(self, state: Any, action: int, next_state: Any) -> tuple | None:
         return self.per_transition(state, action, next_state)
 
+    # The fit is a weighted least squares over the window. While the clock only advances (no explicit
+    # ``t``), its weighted sums are kept up to date at each ``observe`` (O(1) a step, ~10 us, where the
+    # direct fit over 64 transitions took ~190 us); ``direct_solve`` is the same fit computed afresh.
+
+    def reset(self) -> None:
+        super().reset()
+        # per key: [sum w, sum w d, sum w d^2, sum w y, sum w d y, rows], d = row time - (t - 1)
+        self._sums = {k: [0.0, 0.0, 0.0, 0.0, 0.0, 0] for k in self.keys}
+        self._sums_t = -1
+        self._running = True
+
+    def observe(self, state: Any, action: int, next_state: Any, t: int | None = None) -> None:
+        full = len(self._rows) == self._rows.maxlen
+        oldest = self._rows[0] if full else None
+        used = self.used
+        super().observe(state, action, next_state, t)
+        if t is not None:  # pooled by episode step: times go back and forth, weights by |T - t|
+            self._running = False
+        if not self._running:
+            return
+        now = self.t - 1
+        self._shift(now)
+        if self.used > used:
+            self._add(self._rows[-1], 1.0)
+            if oldest is not None:
+                self._add(oldest, -1.0)
+
+    def _shift(self, now: int) -> None:
+        """Re-reference the running sums from time ``_sums_t`` to ``now`` (weights decay, d moves)."""
+        step = now - self._sums_t
+        if step:
+            for key, s in self._sums.items():
+                f = self.decay[key] ** step
+                s0, s1, s2, s3, s4 = s[:5]
+                s[:5] = [f * s0, f * (s1 - step * s0), f * (s2 - 2 * step * s1 + step * step * s0), f * s3,
+                         f * (s4 - step * s3)]
+            self._sums_t = now
+
+    def _add(self, row: tuple, sign: float) -> None:
+        d = row[0] - self._sums_t
+        for j, key in enumerate(self.keys):
+            y, var = row[1 + 2 * j], row[2 + 2 * j]
+            if not (math.isfinite(var) and math.isfinite(y) and var > 0):
+                continue
+            w = sign * self.decay[key] ** abs(d) / var
+            s = self._sums[key]
+            s[0] += w
+            s[1] += w * d
+            s[2] += w * d * d
+            s[3] += w * y
+            s[4] += w * d * y
+            s[5] += 1 if sign > 0 else -1
+
     def _solve(self) -> dict[str, tuple[float, float, float]]:
+        if not self._running:
+            return self.direct_solve()
+        out = {}
+        for key in self.keys:
+            s0, s1, s2, s3, s4, rows = self._sums[key]
+            v0 = float(getattr(self.params0, key))
+            if rows <= 0:
+                out[key] = (v0, 0.0, abs(v0) * self.prior_sd)
+                continue
+            w0 = self._prior_weight(key) / (self.prior_sd * max(abs(v0), 1e-9)) ** 2
+            d0 = -float(self.t)
+            out[key] = self._line_sums(s0 + w0, s1 + w0 * d0, s2 + w0 * d0 * d0, s3 + w0 * v0, s4 + w0 * d0 * v0,
+                                       v0, self.fit_trend[key])
+        return out
+
+    def _line_sums(self, sw: float, swd: float, swdd: float, swy: float, swdy: float, v0: float,
+                   trend: bool) -> tuple[float, float, float]:
+        """:meth:`_line` from the weighted sums."""
+        if not sw > 0:
+            return v0, 0.0, abs(v0) * self.prior_sd
+        if not trend:
+            return swy / sw, 0.0, 1.0 / math.sqrt(sw)
+        dm, ym = swd / sw, swy / sw
+        sdd = swdd - sw * dm * dm
+        flat = not sdd > 1e-12 * sw
+        slope = 0.0 if flat else (swdy - sw * dm * ym) / sdd
+        return ym - slope * dm, slope, math.sqrt(1.0 / sw + (0.0 if flat else dm * dm / sdd))
+
+    def direct_solve(self) -> dict[str, tuple[float, float, float]]:
+        """The fit computed afresh from the window's transitions."""
         out = {}
         rows = np.array(self._rows, dtype=float).reshape(-1, 5)
         times = rows[:, 0]
