@@ -416,8 +416,9 @@ class CartPoleDrift(DriftEstimator):
         return self.per_transition(state, action, next_state)
 
     # The fit is a weighted least squares over the window. While the clock only advances (no explicit
-    # ``t``), its weighted sums are kept up to date at each ``observe`` (O(1) a step, ~10 us, where the
-    # direct fit over 64 transitions took ~190 us); ``direct_solve`` is the same fit computed afresh.
+    # ``t``), its weighted sums are kept up to date at each ``observe``: observe, params and trend take
+    # ~26 us a step together, where the fit over 64 transitions computed afresh took ~190 us.
+    # ``direct_solve`` is that fit, used with explicit steps.
 
     def reset(self) -> None:
         super().reset()
