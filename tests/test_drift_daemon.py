@@ -155,6 +155,7 @@ def test_bad_drift_options_exit_2_naming_the_field() -> None:
 
 @pytest.mark.parametrize(("env", "sets", "moved", "obs"), [
     ("gymcliff", {"p": "1"}, {"slip": [0.9, 0.04, 0.03, 0.03]}, [36.0]),
+    ("gymcliff", {"p": "0.9"}, {"slip": [1.0, 0.0, 0.0, 0.0]}, [36.0]),  # outcomes become impossible
     ("cartpole", {}, {"gravity": 9.8, "masscart": 1.0, "masspole": 0.3, "length": 0.5, "force_mag": 10.0,
                       "tau": 0.02}, [0.01, 0.0, 0.02, 0.0]),
 ])
@@ -178,3 +179,34 @@ def test_a_drifted_estimate_rebinds_the_search_and_decides_as_a_fresh_one(topo, 
     drifting.budget = fresh.budget = replace(drifting.budget, ms=None, iterations=200)
     a, b = drifting.decide(s), fresh.decide(s)
     assert (a.action, a.g_values, a.iterations) == (b.action, b.g_values, b.iterations)
+
+
+def test_an_estimate_of_another_map_builds_a_new_search(topo) -> None:  # noqa: F811
+    """A map of the same size is another problem: its tables are not the drift of the old ones."""
+    topo.session(listen=True)
+    node = AgentDaemon("frozenlake", "rb3", topo.session(), sweep=None, alpha=0.0, sets={"map": "4x4"})
+    topo.nodes.append(node)
+    search = node.planner.search
+    other = get("frozenlake").make_params({"map": "SFFF/FFFH/FHFH/HFFG", "p": "0.9"}).to_dict()
+    node._apply_estimate(ParamEstimate(run="rb3", env="frozenlake", params=other, source="noise-model", seq=7,
+                                       wall_time=0.0))
+    assert node.planner.search is not search and node.planner.search.model.params.to_dict() == other
+
+
+def test_an_exact_rebind_leaves_the_bound_of_a_fresh_search() -> None:
+    """From a slipping cliff to a deterministic one: outcomes become impossible. An exact rebind bounds the
+    leaves over the outcomes a fresh search allows for, with the fresh search's bound; a plain one keeps
+    allowing for the slipping model's outcomes."""
+    import numpy as np
+
+    from agent.planner import build_search, choose_search
+
+    spec = get("gymcliff")
+    slipping, still = spec.make_params({"p": "0.7"}), spec.make_params({"p": "1"})
+    fresh = build_search(spec, still, choose_search(spec))
+    for exact in (True, False):
+        search = build_search(spec, slipping, choose_search(spec))
+        search.rebind(spec.make_model(still), exact=exact)
+        assert np.array_equal(search._bound_support, fresh._bound_support) is exact
+        if exact:
+            assert np.array_equal(search.bound, fresh.bound)

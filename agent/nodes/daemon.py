@@ -278,16 +278,18 @@ class AgentDaemon:
         search.warm_up()
         return Planner(search, self.q, self.alpha, iteration_cap=self.choice.iteration_cap)
 
-    def _rebound(self, params: Any) -> Planner | None:
+    def _rebound(self, params: Any, same_problem: bool) -> Planner | None:
         """A planner whose search is the current one re-bound to ``params``' model, where the search can
-        (the same tables' shape: a drift of probabilities, CartPole's physics); None where it needs a new
-        one. Re-binding costs ~1 ms where a new Bellman search on the gymnasium cliff costs 17-38 ms, which
-        an estimate every step would add to every decision."""
+        (the same problem, e.g. map, and tables' shape: a drift of probabilities, CartPole's physics) so
+        that it decides as a fresh search would; None where it needs a new one. Re-binding costs ~1 ms
+        where a new Bellman search on the gymnasium cliff costs 17-38 ms, which an estimate every step
+        would add to every decision."""
         rebind = getattr(self.planner.search, "rebind", None)
-        if rebind is None:
+        if rebind is None or not same_problem:
             return None
+        model = self.spec.make_model(params)
         try:
-            rebind(self.spec.make_model(params))
+            rebind(model, exact=True)
         except (TypeError, ValueError):
             return None
         return Planner(self.planner.search, self.q, self.alpha, iteration_cap=self.choice.iteration_cap)
@@ -359,7 +361,8 @@ class AgentDaemon:
     def _apply_estimate(self, e: ParamEstimate) -> None:
         try:
             params = self.spec.params_from_dict(e.params)
-            if self.spec.stationary_params(params) != self.spec.stationary_params(self.params):
+            same_problem = self.spec.stationary_params(params) == self.spec.stationary_params(self.params)
+            if not same_problem:
                 # another problem (a map the agent was not started with): the stale Q of that problem
                 self.q = stale_q(self.env, checkpoint=self.checkpoint, params=params)
         except (ParamError, ValueError) as err:  # a CheckpointError is a ValueError
@@ -367,7 +370,7 @@ class AgentDaemon:
             return
         self.params, self.version = params, e.seq
         # one assignment: the next decision uses the new model
-        self.planner = self._rebound(params) or self._planner(params)
+        self.planner = self._rebound(params, same_problem) or self._planner(params)
         log.info("agent: params version %d: %s", e.seq, params.to_dict())
         known = self.chosen.get(self._params_key(params))
         if known is not None:  # these exact params have an α already: no sweep (a running one is cancelled)

@@ -390,14 +390,15 @@ class BellmanSearch:
         state = self.model.initial(np.random.default_rng(0))
         self.search(state, 0, Budget(iterations=64), seed=0)
 
-    def rebind(self, model: TabularModel, keep_graph: bool = False) -> None:
+    def rebind(self, model: TabularModel, keep_graph: bool = False, exact: bool = False) -> None:
         """Search ``model`` from now on: the same cells, actions, outcomes and step limit, other probabilities.
 
         Cheaper than a new search when the parameters drift every step: the node arrays stay, and the
         leaf bound is recomputed only when an outcome became possible that the current bound did not allow
-        for (a bound computed over more possible outcomes is still admissible, only looser). ``keep_graph=True`` keeps
-        the previous decisions' graph (its values are the old model's: a warm start the trials correct);
-        otherwise the next search starts afresh.
+        for (a bound computed over more possible outcomes is still admissible, only looser); with ``exact``
+        also when one became impossible, so that the search decides as a fresh one on ``model``.
+        ``keep_graph=True`` keeps the previous decisions' graph (its values are the old model's: a warm start
+        the trials correct); otherwise the next search starts afresh.
         """
         tb = model.tables
         if tb.probs.shape != self.tables[0].shape or int(model.max_steps) != self.max_steps:
@@ -407,7 +408,10 @@ class BellmanSearch:
                        np.ascontiguousarray(tb.rbase, np.float64), np.ascontiguousarray(tb.rstep, np.float64),
                        np.ascontiguousarray(tb.done, np.bool_))
         possible = self.tables[0] > 0.0
-        if self.leaf == "bound" and (possible & ~self._bound_support).any():
+        if exact and self.leaf == "bound" and (possible != self._bound_support).any():
+            self._bound_support = possible
+            self.bound = determinization_bound(*self.tables, self.max_steps, self.config.gamma)
+        elif self.leaf == "bound" and (possible & ~self._bound_support).any():
             self._bound_support = possible | self._bound_support
             probs = np.where(self._bound_support, 1.0, 0.0)  # only which outcomes are possible matters
             self.bound = determinization_bound(probs, *self.tables[1:], self.max_steps, self.config.gamma)

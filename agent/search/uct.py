@@ -153,8 +153,9 @@ class UCTSearch:
         state = self.model.initial(np.random.default_rng(0))
         self.search(state, 0, Budget(iterations=64), seed=0)
 
-    def rebind(self, model: CartPoleModel) -> None:
-        """Search ``model`` (CartPole at other parameters) from now on, keeping the tree arrays."""
+    def rebind(self, model: CartPoleModel, exact: bool = True) -> None:
+        """Search ``model`` (CartPole at other parameters) from now on, keeping the tree arrays; it decides
+        as a fresh search on ``model`` would (``exact``: accepted for the tabular searches' signature)."""
         if self.kind != K.KIND_CARTPOLE or not isinstance(model, CartPoleModel):
             raise TypeError("rebind re-parameterises a CartPole search; build a new search for tables")
         self.model = model
