@@ -67,7 +67,7 @@ class Run:
 def test_the_worker_is_warm_at_start_and_reused_across_changes(topo) -> None:
     r = Run(topo, "sw1")
     pid = r.agent._worker.pid
-    assert r.agent._worker_ready.is_set()  # warmed up before the agent declared itself ready
+    assert r.agent._worker_ready.value == 1  # warmed up before the agent declared itself ready
     t = time.monotonic()
     r.estimate("0.7", 1)
     first = r.alpha_for(1)
@@ -134,3 +134,36 @@ def test_the_cli_starts_without_torch_numba_or_gymnasium(argv: list[str]) -> Non
     p = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_the_worker_does_not_outlive_a_killed_agent() -> None:
+    """``pamcts agent`` killed with SIGKILL (it cannot tell its sweep worker to stop): the worker notices
+    that its parent is gone and exits within a few seconds."""
+    import psutil
+
+    from agent.nodes.demo import free_port
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    agent = subprocess.Popen([sys.executable, "-m", "agent.cli", "agent", "--env", "frozenlake", "--run", "orphan",
+                              "--listen", ep, "--budget-ms", "5"], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    try:
+        def workers() -> list:
+            return [c for c in psutil.Process(agent.pid).children() if "spawn_main" in " ".join(c.cmdline())]
+
+        assert wait_for(lambda: bool(workers()), 60), "no sweep worker"
+        worker = workers()[0]
+        time.sleep(2.0)
+        agent.kill()
+        agent.wait(10)
+        # warm-up (imports, compilation) may still be running on a loaded machine; then one check interval
+        def gone() -> bool:
+            try:
+                return not worker.is_running() or worker.status() == psutil.STATUS_ZOMBIE
+            except psutil.NoSuchProcess:
+                return True
+
+        assert wait_for(gone, 60), "the sweep worker outlived its agent"
+    finally:
+        if agent.poll() is None:
+            agent.kill()

@@ -27,6 +27,7 @@ import json
 import logging
 import math
 import multiprocessing as mp
+import os
 import queue
 import threading
 import time
@@ -50,6 +51,8 @@ from schemas.messages import AlphaSelected, Decision, ParamEstimate, State
 from schemas.wire import WireError, decode
 
 log = logging.getLogger("pamcts.agent")
+#: How often an idle sweep worker checks that the agent that started it is still there (seconds).
+PARENT_CHECK_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -127,21 +130,27 @@ def _sweep(spec: EnvSpec, params: dict, options: SweepOptions, seed: int, checkp
 def _sweep_worker(env: str, params: dict, options: SweepOptions, checkpoint: str | None, jobs: Any, out: Any,
                   latest: Any, ready: Any) -> None:
     """The persistent sweep process. Warms up (imports, numba compilation, the stale Q, one tiny sweep
-    on ``params``), sets ``ready``, then serves ``(job, version, params, seed)`` jobs from ``jobs``: the
+    on ``params``), sets the flag ``ready`` to 1, then serves ``(job, version, params, seed)`` jobs from ``jobs``: the
     newest only (``latest.value`` is the number of the newest job; an older one is skipped, and a
     running sweep is cancelled when it changes), putting ``(version, result dict)`` on ``out``.
     ``None`` ends it."""
     from agent.nodes.realtime import background_priority
 
+    parent = os.getppid()  # the agent, before a warm-up it may not live through
     background_priority()  # the decision loop (and the other nodes) always come first on a shared core
     spec = get_env(env)
     qs: dict[str, Any] = {}
     tiny = replace(options, grid=(0.0, 1.0), iterations=2, horizon=5, time_budget_s=5.0,
                    searches=None if options.searches is None else 2)
     _sweep(spec, params, tiny, 0, checkpoint, qs, None)  # compiles what the real sweeps will run
-    ready.set()
+    ready.value = 1  # a flag, not an Event: Event.set waits for its waiters, and a killed agent never wakes
     while True:
-        job = jobs.get()
+        try:
+            job = jobs.get(timeout=PARENT_CHECK_S)
+        except queue.Empty:
+            if os.getppid() != parent:  # the agent was killed (SIGKILL: no None came): do not outlive it
+                os._exit(0)  # at once: a normal exit would wait to flush queues nobody reads any more
+            continue
         if job is None:
             return
         n, version, job_params, seed = job
@@ -398,7 +407,7 @@ class AgentDaemon:
         """Start the sweep process (fresh queues: a killed process may have left one half-written)."""
         self._jobs: Any = self._ctx.Queue()
         self._results: Any = self._ctx.Queue()
-        self._worker_ready = self._ctx.Event()
+        self._worker_ready = self._ctx.Value("b", 0, lock=False)  # set to 1 by the worker once warm
         self._worker = self._ctx.Process(target=_sweep_worker, daemon=True, name="pamcts-sweep", args=(
             self.env, self.params.to_dict(), self.sweep_options, self.checkpoint, self._jobs, self._results,
             self._latest_job, self._worker_ready))
@@ -410,7 +419,8 @@ class AgentDaemon:
     def _await_worker(self, timeout_s: float = 300.0) -> None:
         """Wait for the sweep worker's warm-up; StartupError if it exits during it."""
         end = time.monotonic() + timeout_s
-        while not self._worker_ready.wait(0.1):
+        while not self._worker_ready.value:
+            time.sleep(0.05)
             if not self._worker.is_alive():
                 raise StartupError(f"sweep: the α-sweep worker exited (code {self._worker.exitcode}) during its "
                                    "warm-up; its error is above")
