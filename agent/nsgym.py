@@ -28,6 +28,7 @@ from agent.envs import get as get_env
 from agent.envs import names as env_names
 from agent.models.base import ParamError
 from agent.pamcts import Decision, Planner
+from agent.planner import check_iteration_cap, choose_search
 from agent.search.types import Budget, SearchConfig
 
 ESTIMATE = ("auto", "always", "never")
@@ -134,8 +135,7 @@ class AgentOptions:
         if self.iterations is None and self.budget_ms is None:
             raise ParamError("budget", "give iterations or budget_ms")
         Budget(iterations=self.iterations, ms=self.budget_ms)  # validates both
-        if self.iteration_cap is not None and not 0 <= self.iteration_cap <= 100_000_000:
-            raise ParamError("iteration_cap", f"{self.iteration_cap!r} is outside the accepted range [0, 1e8]")
+        check_iteration_cap(self.iteration_cap)
         if self.alpha is not None and not 0.0 <= self.alpha <= 1.0:
             raise ParamError("alpha", f"{self.alpha!r} is outside the accepted range [0, 1]")
         if not isinstance(self.alpha_rule, AlphaRule):
@@ -200,8 +200,7 @@ class NSGymAgent:
         self.options = options
         self.tabular = spec.tabular
         self.max_steps = options.max_steps or self.adapter.max_steps
-        cap = options.iteration_cap
-        self.iteration_cap = spec.preset("best").iteration_cap if cap is None else (cap or None)
+        self.iteration_cap = choose_search(spec, iteration_cap=options.iteration_cap).iteration_cap
         n_cells = spec.make_model(spec.params_from_dict(self.adapter.defaults)).tables.n_cells if self.tabular else 0
         self.base_cells = n_cells  # a tabular model with more cells is an unrolled one
         self.unrollable = self.tabular and n_cells * (self.max_steps + 1) ** 2 <= UNROLL_MAX_KEYS

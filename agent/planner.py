@@ -23,20 +23,29 @@ class SearchChoice:
     iteration_cap: int | None = None  # see Preset.iteration_cap
 
 
+def check_iteration_cap(cap: int | None) -> None:
+    """ParamError naming ``iteration_cap`` unless it is None or an integer in [0, 1e8] (0: no cap)."""
+    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or not 0 <= cap <= 100_000_000):
+        raise ParamError("iteration_cap", f"{cap!r} is outside the accepted range [0, 1e8]")
+
+
 def choose_search(spec: EnvSpec, preset: str = "best", *, backup: str | None = None, reuse: bool | None = None,
-                  gamma: float | None = None, mean_only: bool = False) -> SearchChoice:
+                  gamma: float | None = None, iteration_cap: int | None = None,
+                  mean_only: bool = False) -> SearchChoice:
     """Fill the search options not given (None) from ``spec``'s preset named ``preset``.
 
     ``mean_only``: the caller asked for an option of the averaged-returns search (a rollout policy,
-    transposition sharing), so the backup defaults to ``"mean"``. The preset's ``reuse`` and ``gamma``
-    apply only when its backup is the one in force.
+    transposition sharing), so the backup defaults to ``"mean"``. The preset's ``reuse``, ``gamma`` and
+    ``iteration_cap`` apply only when its backup is the one in force; an ``iteration_cap`` given as 0
+    means no cap.
     """
+    check_iteration_cap(iteration_cap)
     chosen: Preset = spec.preset(preset)
     b = backup or ("mean" if mean_only else chosen.backup)
     own = b == chosen.backup
+    cap = (chosen.iteration_cap if own else None) if iteration_cap is None else (iteration_cap or None)
     return SearchChoice(backup=b, reuse=bool(chosen.reuse if reuse is None and own else reuse or False),
-                        gamma=gamma if gamma is not None else (chosen.gamma if own else None),
-                        iteration_cap=chosen.iteration_cap if own else None)
+                        gamma=gamma if gamma is not None else (chosen.gamma if own else None), iteration_cap=cap)
 
 
 def build_search(spec: EnvSpec, params: Any, choice: SearchChoice = SearchChoice(),
@@ -88,4 +97,4 @@ def make_planner(env: str, params: Any = None, *, alpha: float = 0.5, q: str | N
     return Planner(search, q_fn, alpha, iteration_cap=choice.iteration_cap)
 
 
-__all__ = ["SearchChoice", "build_search", "choose_search", "make_planner"]
+__all__ = ["SearchChoice", "build_search", "check_iteration_cap", "choose_search", "make_planner"]

@@ -106,10 +106,7 @@ class SimulatorNode:
     def _follow_world(self) -> None:
         """An NS-Gym world: publish the params its schedulers moved to (a new version)."""
         if self.nsgym is not None and self.world.params != self.params:
-            self.params = self.world.params
-            self.model = self.spec.make_model(self.params)
-            self.version += 1
-            self._publish_params()
+            self._set_params(self.sets, self.world.params)
 
     # -- Zenoh callbacks: validate, hand over, return -------------------------------------------
     def _on_decision(self, d: Decision) -> None:

@@ -4,11 +4,10 @@ real Zenoh sessions on 127.0.0.1 (free ports, multicast scouting off)."""
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import replace
 
 import pytest
-from test_daemon import SMALL_SWEEP, _cli, topo, wait_for  # noqa: F401 (topo: the fixture)
+from test_daemon import SMALL_SWEEP, LockstepAgent, _cli, topo, wait_for  # noqa: F401 (topo: the fixture)
 
 from agent.envs import get
 from agent.models import ParamError
@@ -18,8 +17,8 @@ from agent.nodes.resweep import distance, resweep_due
 from agent.worlds.drift import DriftSchedule, parse_drift
 from change_detector.node import DetectorNode
 from schemas import keys
-from schemas.messages import AlphaSelected, Decision, ParamEstimate, State, TrueParams
-from schemas.wire import decode, encode
+from schemas.messages import AlphaSelected, ParamEstimate, State
+from schemas.wire import decode
 from simulator_node.node import SimulatorNode
 
 
@@ -30,42 +29,15 @@ def test_detector_follows_a_drift_step_by_step(topo) -> None:  # noqa: F811
     sim = SimulatorNode("cartpole", run, topo.session(listen=True), mode="lockstep", seed=3, lockstep_timeout_s=1.0,
                         drift=["masspole=0.02", "gravity=walk:0.5@3"])
     det = DetectorNode("cartpole", run, topo.session(), mode="drift")
-    me = topo.session()
-    true: dict[int, dict] = {}
-    states: list[State] = []
-    cv = threading.Condition()
-
-    def on_true(s) -> None:
-        m = decode(TrueParams, s.payload.to_bytes())
-        with cv:
-            true[m.version] = m.params
-
-    def on_state(s) -> None:
-        with cv:
-            states.append(decode(State, s.payload.to_bytes()))
-            cv.notify_all()
-
-    def on_estimate(s) -> None:
-        with cv:
-            estimates.append(decode(ParamEstimate, s.payload.to_bytes()))
-            cv.notify_all()
-
-    estimates: list[ParamEstimate] = []
-    me.declare_subscriber(keys.true_params(run), on_true)
-    me.declare_subscriber(keys.state(run), on_state)
-    me.declare_subscriber(keys.estimate(run), on_estimate)
+    me = LockstepAgent(topo.session(), run)
     for n in (sim, det):
         topo.start(n)
     seen = 0
     while seen < 45:  # one estimate per state (the params move every step), then the next decision
-        with cv:
-            assert cv.wait_for(lambda n=seen: len(states) > n and len(estimates) > n, 10), "no state or estimate"
-            s = states[seen]
+        s = me.state(seen, with_estimate=True)
         seen += 1
-        if not (s.terminated or s.truncated):
-            me.put(keys.decision(run), encode(Decision(run=run, episode=s.episode, step=s.step, action=s.step % 2,
-                                                       alpha=0.0, g_values=[0.0, 0.0], iterations=0, decision_ms=0.0,
-                                                       deadline_met=True, params_version=s.params_version)))
+        me.answer(s, s.step % 2, 2)
+    true, states, estimates = me.true, me.states, me.estimates
     checked = 0
     for s, e in zip(states[:seen], estimates[:seen], strict=True):
         want = true[s.params_version]

@@ -3,7 +3,6 @@ Zenoh sessions on 127.0.0.1 (free ports, multicast scouting off), and the option
 
 from __future__ import annotations
 
-import threading
 import warnings
 
 import numpy as np
@@ -11,14 +10,14 @@ import pytest
 
 pytest.importorskip("ns_gym", reason="ns-gym is an optional extra: pip install -e '.[nsgym]'")
 
-from test_daemon import _cli, topo  # noqa: E402, F401 (topo: the fixture)
+from test_daemon import LockstepAgent, _cli, topo  # noqa: E402, F401 (topo: the fixture)
 
 from agent.envs import get  # noqa: E402
 from agent.models import ParamError  # noqa: E402
 from agent.worlds.nsgym import SCENARIOS, NSGymWorld  # noqa: E402
 from schemas import keys  # noqa: E402
-from schemas.messages import ChangeCommand, Decision, State, TrueParams  # noqa: E402
-from schemas.wire import decode, encode  # noqa: E402
+from schemas.messages import ChangeCommand  # noqa: E402
+from schemas.wire import encode  # noqa: E402
 from simulator_node.node import SimulatorNode  # noqa: E402
 
 
@@ -65,37 +64,16 @@ def test_the_simulator_publishes_every_value_the_schedulers_move_to(topo) -> Non
     run = "nsgymworld"
     sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", seed=3,
                         lockstep_timeout_s=1.0, nsgym="lake")
-    me = topo.session()
-    true: dict[int, dict] = {}
-    states: list[State] = []
-    cv = threading.Condition()
-
-    def on_true(s) -> None:
-        m = decode(TrueParams, s.payload.to_bytes())
-        with cv:
-            true[m.version] = m.params
-
-    def on_state(s) -> None:
-        with cv:
-            states.append(decode(State, s.payload.to_bytes()))
-            cv.notify_all()
-
-    me.declare_subscriber(keys.true_params(run), on_true)
-    me.declare_subscriber(keys.state(run), on_state)
+    me = LockstepAgent(topo.session(), run)
     topo.start(sim)
     seen = 0
-    me.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.5"}, seq=1)))
+    me.session.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.5"}, seq=1)))
     while seen < 12:
-        with cv:
-            assert cv.wait_for(lambda n=seen: len(states) > n, 10), "no state"
-            s = states[seen]
+        s = me.state(seen)
         seen += 1
-        if not (s.terminated or s.truncated):
-            me.put(keys.decision(run), encode(Decision(run=run, episode=s.episode, step=s.step, action=1, alpha=0.0,
-                                                       g_values=[0.0] * 4, iterations=0, decision_ms=0.0,
-                                                       deadline_met=True, params_version=s.params_version)))
-    with cv:
-        got = [(s.step, true[s.params_version]["slip"][0]) for s in states[:seen] if s.params_version in true]
+        me.answer(s, 1, 4)
+    with me.cv:
+        got = [(s.step, me.true[s.params_version]["slip"][0]) for s in me.states[:seen] if s.params_version in me.true]
     assert len(got) >= 10
     for step, p in got:
         assert p == pytest.approx(max(0.0, 1 - 0.025 * step))  # step 0 of an episode: the initial p = 1

@@ -84,7 +84,6 @@ def _record(args: argparse.Namespace) -> int:
         session.close()
         raise
 
-
     print(f"pamcts record: recording run {args.run} to {args.out} (SIGINT / SIGTERM to stop)", file=sys.stderr,
           flush=True)
     _serve(_Closing(rec, session), lambda stop: stop.wait(args.seconds))
@@ -109,7 +108,6 @@ def _replay(args: argparse.Namespace) -> int:
     except BaseException:
         session.close()
         raise
-
 
     pace = "as fast as possible" if speed is None else f"{speed:g}x the recorded pace"
     print(f"pamcts replay: run {rec.run} from {args.recording} as run {args.run}, {pace} "

@@ -13,7 +13,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -123,13 +123,13 @@ def build_planner(spec: EvalSpec) -> Planner:
     cfg = get_env(spec.env).search_config
     overrides = {k: v for k, v in (("share", spec.share), ("max_depth", spec.max_depth)) if v is not None}
     if overrides:
-        cfg = type(cfg)(**{**asdict(cfg), **overrides})
+        cfg = replace(cfg, **overrides)
     if spec.rollout in ("stale-q", "paper"):  # rollouts that follow a per-cell policy table
         from agent.policies.paper_rollouts import paper_rollout_policy
         from agent.search.uct import UCTSearch
 
-        cfg = type(cfg)(**{**asdict(cfg), "rollout": "table", **{k: v for k, v in (("c", spec.c), ("gamma", spec.gamma))
-                                                                 if v is not None}})
+        given = {k: v for k, v in (("c", spec.c), ("gamma", spec.gamma)) if v is not None}
+        cfg = replace(cfg, rollout="table", **given)
         table = (paper_rollout_policy(spec.env, params) if spec.rollout == "paper"  # the paper's code's
                  else stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint, params=params))
         search = UCTSearch(make_model(spec.env, params), cfg, rollout_policy=table)

@@ -189,11 +189,7 @@ class AgentDaemon:
         if not self.spec.plannable_from_wire:
             raise StartupError(f"env: the daemon cannot plan {env} from the wire observation (its spec has no "
                                "decode_observation or decode_snapshot: the planning state is not carried on the wire)")
-        self.choice = choose_search(self.spec, preset)
-        if iteration_cap is not None:
-            if not 0 <= iteration_cap <= 100_000_000:
-                raise ParamError("iteration_cap", f"{iteration_cap!r} is outside the accepted range [0, 1e8]")
-            self.choice = replace(self.choice, iteration_cap=iteration_cap or None)
+        self.choice = choose_search(self.spec, preset, iteration_cap=iteration_cap)
         if sweep is not None:  # the env is known now: "tables" needs a tabular one (a ParamError naming score)
             sweep = sweep.for_preset(self.spec.preset(preset), self.choice)
             check_score(sweep.score, self.spec.tabular, sweep.racing, sweep.searches)
@@ -282,26 +278,27 @@ class AgentDaemon:
             self.chosen[self._params_key(self.params)] = 1.0
         return 1.0
 
-    def _planner(self, params: Any) -> Planner:
-        search = build_search(self.spec, params, self.choice)
-        search.warm_up()
+    def _planner(self, params: Any, same_problem: bool = False) -> Planner:
+        """The planner on ``params``' model: the current search re-bound to it where ``same_problem`` (the
+        same map, so the same tables' shape; CartPole's physics) and the search can, else a new search.
+        Re-binding costs ~1 ms where a new Bellman search on the gymnasium cliff costs 17-38 ms, which an
+        estimate every step would add to every decision; the re-bound search decides as a fresh one."""
+        search = self._rebound(params) if same_problem else None
+        if search is None:
+            search = build_search(self.spec, params, self.choice)
+            search.warm_up()
         return Planner(search, self.q, self.alpha, iteration_cap=self.choice.iteration_cap)
 
-    def _rebound(self, params: Any, same_problem: bool) -> Planner | None:
-        """A planner whose search is the current one re-bound to ``params``' model, where the search can
-        (the same problem, e.g. map, and tables' shape: a drift of probabilities, CartPole's physics) so
-        that it decides as a fresh search would; None where it needs a new one. Re-binding costs ~1 ms
-        where a new Bellman search on the gymnasium cliff costs 17-38 ms, which an estimate every step
-        would add to every decision."""
-        rebind = getattr(self.planner.search, "rebind", None)
-        if rebind is None or not same_problem:
+    def _rebound(self, params: Any) -> Any:
+        """The current search re-bound exactly to ``params``' model, or None where it cannot be."""
+        search = self.planner.search
+        if not hasattr(search, "rebind"):
             return None
-        model = self.spec.make_model(params)
         try:
-            rebind(model, exact=True)
+            search.rebind(self.spec.make_model(params), exact=True)
         except (TypeError, ValueError):
             return None
-        return Planner(self.planner.search, self.q, self.alpha, iteration_cap=self.choice.iteration_cap)
+        return search
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_state(self, s: State) -> None:
@@ -379,7 +376,7 @@ class AgentDaemon:
             return
         self.params, self.version = params, e.seq
         # one assignment: the next decision uses the new model
-        self.planner = self._rebound(params, same_problem) or self._planner(params)
+        self.planner = self._planner(params, same_problem)
         log.info("agent: params version %d: %s", e.seq, params.to_dict())
         known = self.chosen.get(self._params_key(params))
         if known is not None:  # these exact params have an α already: no sweep (a running one is cancelled)

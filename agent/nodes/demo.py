@@ -198,7 +198,7 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
         if drift:
             raise ParamError("drift", f"the NS-Gym scenario {nsgym!r} drifts by NS-Gym's own schedulers")
         sc = scenario(nsgym)
-        env, change = sc.env, {}
+        env = sc.env
         starts = [x for k, v in sc.sets.items() for x in ("--set", f"{k}={v}")]
     spec = get_env(env)
     if dashboard and not 0 <= dashboard_port <= 65535:

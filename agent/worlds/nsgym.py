@@ -25,8 +25,7 @@ class Scenario:
     """One NS-Gym env: our spec ``env``, the gymnasium id NS-Gym wraps and how the env is built.
 
     ``build(level)`` returns the NS-Gym env at notification ``level`` (:data:`LEVELS`); ``sets`` are the
-    ``--set`` values of its initial parameters (what the detector and the agent start from);
-    ``fixed``: params the wrapped env does not expose (FrozenLake's map is read from ``desc``).
+    ``--set`` values of its initial parameters (what the detector and the agent start from).
     """
 
     name: str
@@ -35,7 +34,6 @@ class Scenario:
     summary: str
     build: Callable[[str], Any]
     sets: Mapping[str, str] = field(default_factory=dict)
-    fixed: Mapping[str, Any] = field(default_factory=dict)
 
 
 def notify(level: str) -> dict[str, bool]:
@@ -142,30 +140,27 @@ class NSGymWorld:
         self.spec, self.scenario, self.adapter = spec, sc, spec.nsgym
         self.env = sc.build(level)
         self.t = 0
-        self.obs: Any = None
-        self._raw: Any = None
+        self.obs: Any = None  # the env's state (an NS-Gym observation's "state")
         self.reset(0)
         self.step(0)  # NS-Gym's first step imports and compiles (~0.8 s on FrozenLake): not inside a tick
         self.reset(0)
 
     def read_params(self) -> Any:
         """The env's parameters now, as the spec's params."""
-        return self.spec.params_from_dict({**self.adapter.read(self.env), **self.scenario.fixed})
+        return self.spec.params_from_dict(self.adapter.read(self.env))
 
     def reset(self, seed: int) -> Any:
         obs, _ = self.env.reset(seed=int(seed))
-        self._raw = obs["state"] if isinstance(obs, Mapping) else obs
+        self.obs = obs["state"] if isinstance(obs, Mapping) else obs
         self.t = 0
         self.params = self.read_params()
-        self.obs = self._raw
         return self.obs
 
     def step(self, action: int) -> tuple[Any, float, bool, bool]:
         obs, reward, term, trunc, _ = self.env.step(int(action))
-        self._raw = obs["state"] if isinstance(obs, Mapping) else obs
+        self.obs = obs["state"] if isinstance(obs, Mapping) else obs
         self.t += 1
         self.params = self.read_params()
-        self.obs = self._raw
         return self.obs, float(getattr(reward, "reward", reward)), bool(term), bool(trunc)
 
     def set_params(self, params: Any) -> None:
@@ -174,7 +169,7 @@ class NSGymWorld:
                                     "schedulers; changes cannot be injected")
 
     def model_state(self) -> Any:
-        return self.adapter.state(self.env, self._raw)
+        return self.adapter.state(self.env, self.obs)
 
 
 __all__ = ["LAKE_MAP", "LEVELS", "SCENARIOS", "NSGymWorld", "Scenario", "notify", "scenario"]
