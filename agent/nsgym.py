@@ -22,14 +22,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from agent.envs import get as get_env
 from agent.envs import names as env_names
 from agent.models.base import ParamError
 from agent.pamcts import Decision, Planner
 from agent.planner import check_iteration_cap, choose_search
 from agent.search.types import Budget, SearchConfig
+from agent.seeding import seed_words
 
 ESTIMATE = ("auto", "always", "never")
 Q_SOURCES = ("auto", "dqn", "stale-vi", None)
@@ -168,7 +167,11 @@ def with_limit(model: Any, max_steps: int) -> Any:
     """``model`` with the episode's step limit (a shallow copy: the tables are shared)."""
     if int(getattr(model, "max_steps", max_steps)) == max_steps:
         return model
-    limited = copy.copy(model)
+    if hasattr(model, "__dict__"):  # copy.copy's reduce protocol costs a few µs a decision
+        limited = object.__new__(type(model))
+        limited.__dict__.update(model.__dict__)
+    else:
+        limited = copy.copy(model)
     limited.max_steps = int(max_steps)
     return limited
 
@@ -339,7 +342,7 @@ class NSGymAgent:
         self.planner = Planner(self.search, q_fn if self.alpha > 0 else None, self.alpha,
                                iteration_cap=self.iteration_cap)
         budget = self._budget(start)
-        seed = int(np.random.SeedSequence([self.options.seed, self.episode, t]).generate_state(1)[0])
+        seed = seed_words(self.options.seed, self.episode, t)
         decision = self.planner.decide(state, t, budget, seed)
         self.decisions.append(decision)
         self._prev, self._t = (state, decision.action), t
@@ -363,9 +366,8 @@ class NSGymAgent:
     def _read(self, planning_env: Any) -> Any:
         """The planning env's params (validated by the spec), cached while its raw values repeat."""
         raw = {**self.adapter.read(planning_env), **self.options.fixed}
-        key = repr(sorted(raw.items()))
-        if self._read_cache is None or self._read_cache[0] != key:
-            self._read_cache = (key, self.spec.params_from_dict(raw))
+        if self._read_cache is None or self._read_cache[0] != raw:
+            self._read_cache = (raw, self.spec.params_from_dict(raw))
         return self._read_cache[1]
 
     def informed(self, planning_env: Any) -> bool:

@@ -14,6 +14,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from agent.models.tabular import TabularState
 
 
@@ -106,7 +108,7 @@ def cartpole_state(planning_env: Any, obs_state: Any) -> Any:
     from agent.models.cartpole import CartPoleState
 
     state = getattr(planning_env.unwrapped, "state", None)
-    return CartPoleState(*(float(v) for v in (obs_state if state is None else state)))
+    return CartPoleState(*np.asarray(obs_state if state is None else state, dtype=np.float64).tolist())
 
 
 def cartpole_ahead(params: Any, trend: Mapping[str, float], steps: float) -> Any:

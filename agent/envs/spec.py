@@ -10,6 +10,7 @@ Q comes from. Only the factories named here know the environment; everything els
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -121,9 +122,14 @@ def number_params(cls: type, sets: Mapping[str, str]) -> Any:
     return cls(**values)
 
 
+@functools.cache
+def _field_names(cls: type) -> frozenset[str]:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
 def dataclass_from_dict(cls: type, env: str, data: Mapping[str, Any]) -> Any:
     """Rebuild a params dataclass of numbers from its ``to_dict()`` form, naming any bad field."""
-    names = {f.name for f in dataclasses.fields(cls)}
+    names = _field_names(cls)
     unknown = set(data) - names
     if unknown:
         raise ParamError(sorted(unknown)[0], f"unknown field for {env}; accepted: {', '.join(sorted(names))}")
@@ -227,7 +233,11 @@ class EnvSpec:
         return self.params(sets)
 
     def default_params(self) -> Any:
-        """The stationary (training) parameters."""
+        """The stationary (training) parameters (one value, built once: params are immutable)."""
+        return self._default_params
+
+    @cached_property
+    def _default_params(self) -> Any:
         return self.make_params({})
 
     def stationary_params(self, params: Any = None) -> Any:

@@ -25,6 +25,7 @@ from agent.pamcts import Planner, check_alpha
 from agent.policies.stale import SOURCES as Q_SOURCES
 from agent.policies.stale import optimal_q, stale_q, stale_rollout_policy
 from agent.search.types import Budget
+from agent.seeding import seed_words
 
 
 def tabular_names() -> list[str]:
@@ -152,14 +153,14 @@ def build_planner(spec: EvalSpec) -> Planner:
 
 
 def decision_seed(seed: int, episode: int, step: int) -> int:
-    return int(np.random.SeedSequence([seed, episode, step]).generate_state(1)[0])
+    return seed_words(seed, episode, step)
 
 
 def run_episode(spec: EvalSpec, planner: Planner, index: int) -> dict:
     """Play episode ``index`` of ``spec`` in the world; returns its return and decision timings."""
 
     world = make_world(spec.env, make_params(spec.env, spec.world_sets or spec.sets))
-    world.reset(int(np.random.SeedSequence([spec.seed, index]).generate_state(1)[0]))
+    world.reset(seed_words(spec.seed, index))
     budget = spec.budget()
     limit = spec.max_steps or planner.search.model.max_steps
     total, ms, iters, misses = 0.0, [], 0, 0

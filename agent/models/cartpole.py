@@ -21,6 +21,17 @@ X_THRESHOLD = 2.4
 THETA_THRESHOLD = 12 * 2 * math.pi / 360
 
 
+#: Accepted range (lo, hi] of each physical parameter.
+_BOUNDS = (
+    ("gravity", 0.0, 1e4),
+    ("masscart", 0.0, 1e4),
+    ("masspole", 0.0, 1e4),
+    ("length", 0.0, 1e3),
+    ("force_mag", 0.0, 1e5),
+    ("tau", 0.0, 1.0),
+)
+
+
 @dataclass(frozen=True)
 class CartPoleParams:
     """Physical parameters. Validated on construction; derived masses are properties."""
@@ -33,15 +44,10 @@ class CartPoleParams:
     tau: float = 0.02
 
     def __post_init__(self) -> None:
-        for name, lo, hi in (
-            ("gravity", 0.0, 1e4),
-            ("masscart", 0.0, 1e4),
-            ("masspole", 0.0, 1e4),
-            ("length", 0.0, 1e3),
-            ("force_mag", 0.0, 1e5),
-            ("tau", 0.0, 1.0),
-        ):
-            object.__setattr__(self, name, check_real(name, getattr(self, name), lo, hi, lo_open=True))
+        for name, lo, hi in _BOUNDS:
+            v = getattr(self, name)
+            if type(v) is not float or not lo < v <= hi:  # NaN fails the comparison too
+                object.__setattr__(self, name, check_real(name, v, lo, hi, lo_open=True))
 
     @property
     def total_mass(self) -> float:

@@ -97,11 +97,11 @@ def sweep_seed(seed: int, params: dict) -> int:
     """The α sweep's seed for ``params`` (their ``to_dict()`` form) in a run seeded ``seed``: from the
     values themselves, not from when or in which order they arrived, so two runs (or a restarted
     agent) given the same change sweep the same episodes and choose the same α."""
-    import numpy as np
+    from agent.seeding import seed_words
 
     digest = hashlib.sha256(json.dumps(params, sort_keys=True, default=str).encode()).digest()
     words = [int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4)]
-    return int(np.random.SeedSequence([seed & 0xFFFFFFFF, *words]).generate_state(1)[0])
+    return seed_words(seed & 0xFFFFFFFF, *words)
 
 
 def decision_seed(seed: int, episode: int, step: int) -> int:

@@ -48,6 +48,7 @@ from agent.pamcts import Decision, Planner
 from agent.policies import checkpoints as ckpt
 from agent.policies.checkpoints import CheckpointError
 from agent.search.types import Budget, SearchResult, now
+from agent.seeding import seed_words
 
 #: ``kind`` of the sidecar; the shipped files are ``agent/checkpoints/az_<env>.pt`` + ``.json``.
 KIND = "alphazero"
@@ -505,7 +506,7 @@ def default_train_config(env: str, iterations: int | None = None) -> TrainConfig
 
 
 def _seed(*ints: int) -> int:
-    return int(np.random.SeedSequence(list(ints)).generate_state(1)[0])
+    return seed_words(*ints)
 
 
 @dataclass

@@ -47,6 +47,7 @@ from numba import njit
 from torch import nn
 
 from agent.models import GAMMA, ParamError
+from agent.seeding import seed_words
 
 #: The encoding of tabular models: a one-hot of the cell.
 ONEHOT = "onehot-cell"
@@ -373,7 +374,7 @@ def episode_limit(env: str, params: Any = None) -> int:
 
 
 def episode_seed(seed: int, *stream: int) -> int:
-    return int(np.random.SeedSequence([int(seed), *map(int, stream)]).generate_state(1)[0])
+    return seed_words(seed, *stream)
 
 
 def greedy_returns(

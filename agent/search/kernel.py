@@ -41,6 +41,35 @@ def seed(value: int) -> None:
     np.random.seed(value)
 
 
+@njit(cache=True)
+def start_search(value, root, t, node_state, node_t, node_term, node_reward, node_n, edge_n, edge_w, child,
+                 counts):
+    """Seed the stream and make ``root`` (a model state vector at step ``t``) the tree's only node."""
+    np.random.seed(value)
+    node_state[0, :] = root
+    node_t[0] = t
+    node_term[0] = False
+    node_reward[0] = 0.0
+    node_n[0] = 0
+    edge_n[0, :] = 0
+    edge_w[0, :] = 0.0
+    child[0, :, :] = -1
+    counts[0] = 1
+    counts[1:] = 0
+
+
+@njit(cache=True)
+def root_stats(edge_n, edge_w):
+    """The root's visits per action and mean return Ḡ (NaN where unvisited)."""
+    n_actions = edge_n.shape[1]
+    visits = edge_n[0].copy()
+    values = np.full(n_actions, np.nan)
+    for a in range(n_actions):
+        if visits[a] > 0:
+            values[a] = edge_w[0, a] / visits[a]
+    return visits, values
+
+
 @njit(cache=True, inline="always")
 def cartpole_step(fp, s_in, a, s_out):
     """gymnasium CartPole Euler step, operation for operation; returns ``terminated``."""

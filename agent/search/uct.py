@@ -94,6 +94,10 @@ class UCTSearch:
                              self.edge_n, self.edge_w, self.child), old, strict=True):
             new[:n] = src
 
+    def _grow_if_full(self) -> None:
+        if self.counts[0] >= self.node_state.shape[0]:
+            self._grow()
+
     @property
     def tree_bytes(self) -> int:
         """Bytes held by the tree arrays (the search's memory footprint)."""
@@ -120,30 +124,20 @@ class UCTSearch:
         if budget.iterations is not None and budget.iterations + 1 > self.node_state.shape[0]:
             while budget.iterations + 1 > self.node_state.shape[0]:
                 self._grow()
-        K.seed(int(seed) % (2**32))
-        self.node_state[0, :] = self.model.state_vector(state)
-        self.node_t[0] = t
-        self.node_term[0] = False
-        self.node_reward[0] = 0.0
-        self.node_n[0] = 0
-        self.edge_n[0, :] = 0
-        self.edge_w[0, :] = 0.0
-        self.child[0, :, :] = -1
-        self.counts[:] = (1, 0, 0, 0)
+        K.start_search(int(seed) % (2**32), self.model.state_vector(state), t, self.node_state, self.node_t,
+                       self.node_term, self.node_reward, self.node_n, self.edge_n, self.edge_w, self.child,
+                       self.counts)
         if self.share != K.SHARE_NONE:
             self.tt[:] = -1
             cell = int(self.node_state[0, 0])
             self.tt[cell if self.share == K.SHARE_CELL else cell * (self.model.max_steps + 1) + t] = 0
         limit = budget.iterations if budget.iterations is not None else 1 << 62
-
-        def grow() -> None:
-            if self.counts[0] >= self.node_state.shape[0]:
-                self._grow()
-
-        self._rate = run_anytime(self._run, lambda: int(self.counts[1]), limit, deadline, self._rate, grow)
-        visits = self.edge_n[0].copy()
-        with np.errstate(invalid="ignore", divide="ignore"):
-            values = np.where(visits > 0, self.edge_w[0] / np.maximum(visits, 1), np.nan)
+        if deadline == float("inf") and budget.iterations is not None:
+            self._run(limit)  # the arrays were grown to hold every iteration's node: one kernel call
+        if self.counts[1] < limit:
+            self._rate = run_anytime(self._run, lambda: int(self.counts[1]), limit, deadline, self._rate,
+                                     self._grow_if_full)
+        visits, values = K.root_stats(self.edge_n, self.edge_w)
         return SearchResult(visits=visits, values=values, iterations=int(self.counts[1]),
                             elapsed_ms=(now() - start) * 1000.0, model_steps=int(self.counts[2]),
                             nodes=int(self.counts[0]), max_depth=int(self.counts[3]))
