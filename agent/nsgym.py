@@ -219,7 +219,8 @@ class NSGymAgent:
         if self.tabular:
             self._searches[self.search.tables[0].shape] = (self.search, self._sweep_search)
         self.q_fn: Any = None
-        self.planner = Planner(self.search, None, 0.0)
+        self.planner = Planner(self.search, None, 0.0, iteration_cap=self.iteration_cap)
+        self._iterations_budget = Budget(iterations=options.iterations) if options.iterations is not None else None
         self.episode = -1
         self.decisions: deque[Decision] = deque(maxlen=DECISIONS_KEPT)
         self.sweeps: list[dict[str, Any]] = []
@@ -339,8 +340,7 @@ class NSGymAgent:
         else:
             self._bind(self._model(planned))
             self._follow_alpha(planned, state, t)
-        self.planner = Planner(self.search, q_fn if self.alpha > 0 else None, self.alpha,
-                               iteration_cap=self.iteration_cap)
+        self._plan_with(q_fn if self.alpha > 0 else None)
         budget = self._budget(start)
         seed = seed_words(self.options.seed, self.episode, t)
         decision = self.planner.decide(state, t, budget, seed)
@@ -348,14 +348,21 @@ class NSGymAgent:
         self._prev, self._t = (state, decision.action), t
         return int(decision.action)
 
+    def _plan_with(self, q_fn: Any) -> None:
+        """The planner of the current search, Q and α (a new one only when one of them changed)."""
+        p = self.planner
+        if p.search is not self.search or p.q_fn is not q_fn or p.alpha != self.alpha:
+            self.planner = Planner(self.search, q_fn, self.alpha, iteration_cap=self.iteration_cap)
+
     def _budget(self, start: float) -> Budget:
         """The search's budget: what is left of 90 % of ``budget_ms`` after reading, estimating and re-binding."""
         from agent.search.types import now
 
         ms = self.options.budget_ms
-        if ms is not None:  # 10 % kept for what follows the search and for a loaded machine's scheduling
-            ms = max(0.05 * ms, 0.9 * ms - (now() - start) * 1e3)
-        return Budget(iterations=self.options.iterations, ms=ms)
+        if ms is None:
+            return self._iterations_budget
+        # 10 % kept for what follows the search and for a loaded machine's scheduling
+        return Budget(iterations=self.options.iterations, ms=max(0.05 * ms, 0.9 * ms - (now() - start) * 1e3))
 
     def act(self, obs: Any, planning_env: Any = None, *args: Any, **kwargs: Any) -> int:
         """ns_gym's ``base.Agent`` interface: the same as :meth:`get_action`."""

@@ -54,8 +54,8 @@ def _first_word(words):  # pragma: no cover - compiled
 
 def seed_words(*words: int) -> int:
     """``int(np.random.SeedSequence(list(words)).generate_state(1)[0])``, fast for words in [0, 2**32)."""
-    ints = tuple(int(w) for w in words)
-    if ints and all(0 <= w < _WORD for w in ints):
+    ints = tuple(map(int, words))
+    if ints and min(ints) >= 0 and max(ints) < _WORD:
         return int(_first_word(ints))
     return int(np.random.SeedSequence(list(ints)).generate_state(1)[0])
 

@@ -391,8 +391,8 @@ class CartPoleDrift(DriftEstimator):
     def per_transition(self, state: Any, action: int, next_state: Any) -> tuple[float, float, float, float] | None:
         """``(gravity, var, masspole, var)`` from one transition; None when it is not one Euler step."""
         p = self.params0
-        x, x_dot, th, w = (float(v) for v in state)
-        x2, x_dot2, th2, w2 = (float(v) for v in next_state)
+        x, x_dot, th, w = map(float, state)
+        x2, x_dot2, th2, w2 = map(float, next_state)
         tol = 10.0 * self.noise_floor * (1.0 + abs(x) + abs(th))
         if abs(x2 - (x + p.tau * x_dot)) > tol or abs(th2 - (th + p.tau * w)) > tol:
             return None
