@@ -69,10 +69,10 @@ def _cell(name: str, mcts: dict[str, float], agents: tuple[str, ...] = AGENTS, l
 CELLS = {
     "lake": _cell("lake", LAKE_MCTS, lake_k=0.025),
     "cart": _cell("cart", CART_MCTS),
-    "lake-slow": _cell("lake-slow", LAKE_MCTS, agents=("ours-iter", "ours-20ms"), lake_k=0.01),
-    "lake-fast": _cell("lake-fast", LAKE_MCTS, agents=("ours-iter", "ours-20ms"), lake_k=0.05),
-    "cliff": _cell("cliff", LAKE_MCTS, agents=("ours-iter", "ours-20ms")),
-    "cart-fast": _cell("cart-fast", CART_MCTS, agents=("ours-iter",)),
+    "lake-slow": _cell("lake-slow", LAKE_MCTS, lake_k=0.01),
+    "lake-fast": _cell("lake-fast", LAKE_MCTS, lake_k=0.05),
+    "cliff": _cell("cliff", LAKE_MCTS),
+    "cart-fast": _cell("cart-fast", CART_MCTS),
 }
 
 
@@ -116,6 +116,9 @@ def lake_exact(k: float, steps: int = 100) -> dict[str, float]:
 
 def make_player(cell: Cell, agent: str) -> Callable[[Any, Any], int]:
     """``act(obs, planning_env) -> action`` of one agent on ``cell``."""
+    from agent.envs import get as get_env
+    from agent.nsgym import spec_for
+
     if agent.startswith("ours"):
         from agent.nsgym import get_agent
 
@@ -131,9 +134,11 @@ def make_player(cell: Cell, agent: str) -> Callable[[Any, Any], int]:
 
         return mcts_act
     q_fn = _stale_q_fn(cell)
-    n_s = 16 if cell.lake_k is not None else 4
+    model = get_env(spec_for(cell.env_id).name).make_model()
+    # the sizes are read only by NS-Gym's DDQN wiring, which a q_value_fn replaces
+    n_s = model.tables.n_cells if getattr(model, "tables", None) is not None else 4
     pa = PAMCTS(alpha=0.5, mcts_iter=m["m"], mcts_search_depth=m["d"], mcts_discount_factor=m["gamma"],
-                mcts_exploration_constant=m["c"], state_space_size=n_s, action_space_size=4 if n_s == 16 else 2,
+                mcts_exploration_constant=m["c"], state_space_size=n_s, action_space_size=model.n_actions,
                 q_value_fn=q_fn)
     return lambda obs, env: int(pa.act(obs["state"], env))
 
