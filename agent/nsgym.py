@@ -227,6 +227,7 @@ class NSGymAgent:
         self._new_episode(base)
         self._warm_sweep(base)
         self._warm_unrolled(base)
+        seed_words(options.seed, 0, 0)  # compiles the decision seed's hash outside any timed decision
 
     # -- setup -------------------------------------------------------------------------------------
 

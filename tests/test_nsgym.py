@@ -235,3 +235,44 @@ def test_a_timed_cartpole_decision_stops_at_the_presets_iteration_cap():
     assert free.decisions[-1].iterations > 300
     with pytest.raises(ParamError, match="iteration_cap"):
         get_agent("CartPole-v1", iteration_cap=-1)
+
+
+FIRST_DECISIONS = """
+import sys, warnings
+warnings.simplefilter("ignore")
+sys.path.insert(0, "tests")
+import numba
+from test_nsgym import ENVS
+from agent.nsgym import get_agent
+
+def compiled():
+    return {id(d): len(d.signatures) for m in list(sys.modules.values()) if m and m.__name__.startswith("agent")
+            for d in vars(m).values() if isinstance(d, numba.core.registry.CPUDispatcher)}
+
+for which in ("lake", "cart"):
+    for level in ("full", "none"):
+        env_id, build = ENVS[which]
+        agent = get_agent(env_id, iterations=20, budget_ms=None)
+        before = compiled()
+        env = build(level)
+        obs, _ = env.reset(seed=1)
+        for _ in range(3):
+            obs, *_ = env.step(agent.get_action(obs, env.get_planning_env()))
+        after = compiled()
+        grew = [k for k in after if after[k] != before.get(k, 0)]
+        print(which, level, "compiled during decisions:", len(grew))
+        assert not grew, (which, level)
+"""
+
+
+def test_no_decision_compiles_after_get_agent():
+    """In a fresh process, ``get_agent`` compiles (or loads) every kernel its decisions call."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", FIRST_DECISIONS], cwd=root, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.count("compiled during decisions: 0") == 4, out.stdout
