@@ -6,6 +6,7 @@ function so that other combinations can be swapped in.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -31,13 +32,31 @@ def mix(q: np.ndarray | None, g: np.ndarray, alpha: float) -> np.ndarray:
 def choose(scores: np.ndarray, q: np.ndarray | None) -> np.ndarray | int:
     """The action of each row of ``scores`` (argmax over the last axis, first on ties); a row with no
     finite score — the search had nothing — falls back to argmax Q, or action 0 without a Q source."""
-    if scores.ndim == 1:  # one decision (the planner's path): no array of rows to build
-        if not np.isfinite(scores).any():
-            return int(np.argmax(q)) if q is not None else 0
-        return int(np.argmax(scores))
+    if scores.ndim == 1:
+        return choose_one(scores, q)[0]
     acts = np.argmax(scores, axis=-1)
     empty = ~np.isfinite(scores).any(axis=-1)
     return np.where(empty, int(np.argmax(q)) if q is not None else 0, acts)
+
+
+def choose_one(scores: np.ndarray, q: np.ndarray | None) -> tuple[int, bool]:
+    """:func:`choose` for one decision, and whether it fell back (no finite score). It works on a list:
+    numpy's calls cost more than the few actions they would compare."""
+    s = scores.tolist()
+    if not any(math.isfinite(v) for v in s):
+        return (int(np.argmax(q)) if q is not None else 0), True
+    return first_max(s), False
+
+
+def first_max(values: list[float]) -> int:
+    """``np.argmax`` of a list: the index of the first largest value, or of the first NaN."""
+    best = 0
+    for i, v in enumerate(values):
+        if v != v:
+            return i
+        if v > values[best]:
+            best = i
+    return best
 
 
 @dataclass
@@ -105,8 +124,7 @@ class Planner:
         else:
             res = self.search.search(state, t, budget, seed, deadline=deadline)
         scores = self.mix_fn(q, res.values, self.alpha)
-        fallback = not np.isfinite(scores).any()
-        action = choose(scores, q)
+        action, fallback = choose_one(scores, q)
         elapsed = (now() - start) * 1e3
         met = budget.ms is None or elapsed <= budget.ms
         return Decision(action, self.alpha, q, res.values, res.visits, res.iterations, elapsed, met, fallback,

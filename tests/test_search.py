@@ -10,7 +10,7 @@ import pytest
 from agent.envs import make_model, make_params, make_search
 from agent.models import ParamError
 from agent.models.tabular import TabularState
-from agent.pamcts import Planner, mix
+from agent.pamcts import Planner, choose, choose_one, mix
 from agent.policies.optimal import TabularQ, q_values
 from agent.search.reference import ReferenceSearch
 from agent.search.types import Budget, SearchConfig
@@ -116,6 +116,20 @@ def test_mix_limits() -> None:
     assert np.argmax(mix(q, g, 1.0)) == 0
     assert mix(q, g, 0.5)[2] == -np.inf  # an untried action is never picked by the mix
     assert mix(q, g, 0.5)[0] == pytest.approx(0.5)
+
+
+def test_choose_one_is_numpys_argmax_and_fallback() -> None:
+    """The one-decision choice on a list equals numpy's argmax, with NaN, ±inf and ties, and its fallback."""
+    rng = np.random.default_rng(0)
+    pool = [np.nan, np.inf, -np.inf, 0.0, 1.0, 1.0, -2.5, 3.0]
+    for _ in range(5000):
+        n = int(rng.integers(1, 6))
+        scores = np.array(rng.choice(pool, n))
+        q = None if rng.random() < 0.5 else rng.normal(size=n)
+        empty = not np.isfinite(scores).any()
+        want = (int(np.argmax(q)) if q is not None else 0) if empty else int(np.argmax(scores))
+        assert choose_one(scores, q) == (want, empty), (scores, q)
+        assert choose(scores, q) == want
 
 
 def test_pamcts_reduces_to_mcts_and_to_greedy_q(lake) -> None:
