@@ -25,7 +25,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from nsgym import LAKE_MAP, cart_env, lake_exact  # noqa: E402  (benchmarks/nsgym.py)
+from nsgym import lake_exact  # noqa: E402  (benchmarks/nsgym.py)
+
+from agent.worlds.nsgym import LAKE_MAP, cart_env  # noqa: E402
 
 
 class DriftingLake:
