@@ -3,7 +3,7 @@
 Every seed of an episode or a decision comes from numpy's ``SeedSequence`` hash of a few integers
 (the run's seed, the episode, the step). Building a ``SeedSequence`` costs 10–25 µs, a tenth of a
 20-iteration CartPole decision, so :func:`seed_words` computes the same hash (numpy's
-``mix_entropy`` and ``generate_state``) in compiled code in about 1 µs. Words outside
+``mix_entropy`` and ``generate_state``) in compiled code in 1–2 µs. Words outside
 ``[0, 2**32)`` go to numpy itself, so the value is numpy's for every input.
 """
 

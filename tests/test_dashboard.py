@@ -92,6 +92,7 @@ def test_run_view_counts_returns_per_version_latency_and_links_each_change() -> 
 
 def test_feed_counts_malformed_messages_and_keeps_reading() -> None:
     topo = Topology()
+    feed = None
     try:
         topo.session(listen=True)
         feed = Feed(topo.session(), "feed1", status_every_s=0.2)
@@ -100,13 +101,15 @@ def test_feed_counts_malformed_messages_and_keeps_reading() -> None:
         pub.put(keys.decision("feed1"), b"\xc1 not msgpack")
         pub.put(keys.decision("feed1"), encode(_decision(0, 0).model_copy(update={"run": "feed1"})))
         pub.put(keys.decision("feed1"), encode(_decision(0, 0).model_copy(update={"run": "other"})))
-        assert wait_for(lambda: feed.snapshot()["counts"].get("decisions") == 1, 10)
+        assert wait_for(lambda: feed.snapshot()["received"].get("decision") == 3, 10)
+        rejected = {"decision: decode": 1, "decision: wrong-run": 1}
+        assert wait_for(lambda: feed.snapshot()["rejected"] == rejected, 10), feed.snapshot()["rejected"]
         snap = feed.snapshot()
-        assert snap["rejected"] == {"decision: decode": 1, "decision: wrong-run": 1}
-        assert snap["received"]["decision"] == 3 and snap["dropped"] == 0
+        assert snap["counts"]["decisions"] == 1 and snap["dropped"] == 0
         assert snap["nodes"]["agent"]["alive"] is False
-        feed.close()
     finally:
+        if feed is not None:
+            feed.close()
         topo.close()
 
 
