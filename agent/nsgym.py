@@ -167,11 +167,7 @@ def with_limit(model: Any, max_steps: int) -> Any:
     """``model`` with the episode's step limit (a shallow copy: the tables are shared)."""
     if int(getattr(model, "max_steps", max_steps)) == max_steps:
         return model
-    if hasattr(model, "__dict__"):  # copy.copy's reduce protocol costs a few µs a decision
-        limited = object.__new__(type(model))
-        limited.__dict__.update(model.__dict__)
-    else:
-        limited = copy.copy(model)
+    limited = copy.copy(model)
     limited.max_steps = int(max_steps)
     return limited
 

@@ -10,10 +10,9 @@ Q comes from. Only the factories named here know the environment; everything els
 from __future__ import annotations
 
 import dataclasses
-import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cache, cached_property
 from typing import Any
 
 import numpy as np
@@ -122,7 +121,7 @@ def number_params(cls: type, sets: Mapping[str, str]) -> Any:
     return cls(**values)
 
 
-@functools.cache
+@cache
 def _field_names(cls: type) -> frozenset[str]:
     return frozenset(f.name for f in dataclasses.fields(cls))
 
