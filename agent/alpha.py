@@ -6,7 +6,16 @@ not the world) with few iterations per decision. Common random numbers: episode 
 start state, the same transition noise at step k and the same search seed at step k for every α, so
 score differences come from α, not from luck. Successive halving prunes bad α: every surviving α
 is scored on the same episodes, the better half survives, and each round adds ``episodes`` more
-(8, 16, 24, … episodes a survivor). It prunes on rank alone, ties going to the larger α.
+(8, 16, 24, … episodes a survivor). It prunes on rank alone, ties going to the smaller α.
+
+Ties. Scores a few simulated episodes apart often cannot tell α apart. The sweep then chooses the
+*smallest* α that is not clearly worse than the best scored one (paired differences on the episodes
+they share: less than one standard error below zero), and reports the α so tied (``tied``) and, when
+every α scored is among them, ``tie``. The smallest α leans least on the stale Q and most on the search
+on the up-to-date model, whose decisions only get better with more budget; on the generated quality
+suite (``benchmarks/quality.py``) it beat taking the best mean, ties to the larger α
+(docs/defaults.md). The tables score reports its ties the same way (jackknife standard errors) and
+keeps its own pick among exactly tied α.
 
 Racing (``racing=z``) prunes only α that are *clearly* worse: thanks to the
 common random numbers, α and the leader are compared episode by episode, and α is dropped when its
@@ -42,7 +51,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -86,13 +95,16 @@ class SweepResult:
     shared: int = 0  # decisions that reused a search of another α (see :class:`SharedSearch`)
     score: str = "episodes"  # how α were scored: "episodes" (simulated) or "tables" (exact evaluation)
     cells: int = 0  # score="tables": cells searched (``episodes`` then holds the most searches a cell)
+    tied: list[float] = field(default_factory=list)  # the α not clearly worse than the best (see tie_rule)
+    tie: bool = False  # every α scored is within one standard error of the best: the sweep cannot tell them apart
 
     def to_dict(self) -> dict[str, Any]:
         return {"alpha": self.alpha, "scores": {str(a): s for a, s in self.scores.items()},
                 "stderr": {str(a): s for a, s in self.stderr.items()},
                 "episodes": {str(a): n for a, n in self.episodes.items()}, "iterations": self.iterations,
                 "wall_s": self.wall_s, "rounds": self.rounds, "cancelled": self.cancelled,
-                "searches": self.searches, "shared": self.shared, "score": self.score, "cells": self.cells}
+                "searches": self.searches, "shared": self.shared, "score": self.score, "cells": self.cells,
+                "tied": self.tied, "tie": self.tie}
 
 
 def _seed(*xs: int) -> int:
@@ -409,27 +421,33 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
                     break
                 run(int(c), n_groups)
     se = jack_se(jack)
+    close = est - est[best] + np.maximum(jack_se(jack - jack[best]), 1e-12) >= 0.0
     scores = {a: float(est[i]) for i, a in enumerate(grid)}
     most = max((ac.shape[1] for ac in acts.values()), default=0)
     return SweepResult(alpha=grid[best], scores=scores, stderr={a: float(se[i]) for i, a in enumerate(grid)},
                        episodes={a: most for a in grid}, iterations=iterations,
                        wall_s=time.perf_counter() - t0, rounds=rounds,
                        cancelled=bool(cancelled is not None and cancelled()), history=history,
-                       searches=state["searches"], score="tables", cells=len(acts))
+                       searches=state["searches"], score="tables", cells=len(acts),
+                       tied=[a for i, a in enumerate(grid) if close[i]], tie=bool(close.all()) and len(grid) > 1)
 
 
-def _race(alive: list[float], returns: dict[float, list[float]], z: float) -> list[float]:
-    """The α of ``alive`` not clearly worse than the leader: paired differences on common episodes."""
-    n = min(len(returns[a]) for a in alive)
-    r = {a: np.asarray(returns[a][:n]) for a in alive}
-    leader = max(alive, key=lambda a: (r[a].mean(), a))
-    keep = []
-    for a in alive:
-        d = r[a] - r[leader]
-        se = float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
-        if a == leader or d.mean() + z * se >= 0.0:
-            keep.append(a)
-    return keep
+#: The options of :func:`select_alpha` a caller may give; the others are its own.
+SWEEP_KEYS = ("grid", "iterations", "episodes", "horizon", "time_budget_s", "halving", "racing", "max_episodes",
+              "score", "searches", "tolerance")
+
+
+def sweep_options(preset: Any, given: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """:func:`select_alpha`'s options: those ``given`` (None values are left out), then the ``preset``'s
+    (:class:`agent.envs.Preset`: grid, iterations, episodes, horizon, score); the rest are its defaults.
+    The one place where a preset fills in a sweep's options for ``evaluate``, ``select-alpha`` and ``bench``."""
+    given = {k: v for k, v in (given or {}).items() if v is not None}
+    unknown = set(given) - set(SWEEP_KEYS)
+    if unknown:
+        raise ParamError(sorted(unknown)[0], f"not an α-sweep option; accepted: {', '.join(SWEEP_KEYS)}")
+    from_preset = {"grid": preset.sweep_grid, "iterations": preset.sweep_iterations,
+                   "episodes": preset.sweep_episodes, "horizon": preset.sweep_horizon, "score": preset.sweep_score}
+    return {**{k: v for k, v in from_preset.items() if v is not None}, **given}
 
 
 def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID, iterations: int = SWEEP_ITERATIONS,
@@ -442,9 +460,9 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
 
     ``episodes`` are played per survivor per round (survivors keep all their episodes),
-    ``horizon`` caps each simulated episode, ``time_budget_s`` stops the sweep early (the best α so
-    far is returned), ``start`` plays every episode from a given ``(state, t)`` instead of the start
-    state, and ``cancelled()`` is polled between episodes (a newer change cancels a running sweep).
+    ``horizon`` caps each simulated episode (the model's step limit ends it in any case), ``time_budget_s``
+    stops the sweep early (the best α so far is returned), ``start`` plays every episode from a given
+    ``(state, t)`` instead of the start state, and ``cancelled()`` is polled between episodes (a newer change cancels a running sweep).
     ``share=False`` runs a search for every decision of every α (the same numbers, slower: a baseline).
     ``racing=z`` prunes by paired z-tests instead of halving (see the module docstring), playing at
     most ``max_episodes`` episodes per α. ``score="tables"`` scores every α exactly on the model's
@@ -491,27 +509,42 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
         if stop:
             break
         if racing is not None:
-            alive = _race(alive, returns, racing)
+            alive = not_worse(alive, returns, racing)
             if len(alive) == 1 or n_target >= max_episodes:
                 break
             n_target = min(2 * n_target, max_episodes)
             continue
         if not halving or len(alive) <= 2:
             break
-        alive = sorted(alive, key=lambda a: (-np.mean(returns[a]), -a))[: max(2, math.ceil(len(alive) / 2))]
+        alive = sorted(alive, key=lambda a: (-np.mean(returns[a]), a))[: max(2, math.ceil(len(alive) / 2))]
         alive.sort()
         n_target += episodes
     scored = {a: r for a, r in returns.items() if r}
     if not scored:
         raise ParamError("time_budget_s", "the sweep was stopped before any episode finished")
-    # The best survivor on the episodes all survivors share (a cut round leaves them uneven);
-    # ties go to the larger α (it leans on Q, and α = 1 needs no search at all).
     final = [a for a in alive if a in scored] or list(scored)
-    n_common = min(len(scored[a]) for a in final)
-    best = max(final, key=lambda a: (np.mean(scored[a][:n_common]), a))
+    tied = not_worse(final, scored)
+    best = min(tied)  # the robust α (the module docstring: ties)
     means = {a: float(np.mean(r)) for a, r in scored.items()}
     ses = {a: float(np.std(r, ddof=1) / math.sqrt(len(r))) if len(r) > 1 else float("nan") for a, r in scored.items()}
     return SweepResult(alpha=best, scores=means, stderr=ses, episodes={a: len(r) for a, r in scored.items()},
                        iterations=iterations, wall_s=time.perf_counter() - t0, rounds=rounds,
                        cancelled=bool(cancelled is not None and cancelled()), history=history,
-                       searches=shared.misses, shared=shared.hits, score=score)
+                       searches=shared.misses, shared=shared.hits, score=score, tied=tied,
+                       tie=len(not_worse(list(scored), scored)) == len(scored) > 1)
+
+
+def not_worse(alphas: list[float], returns: dict[float, list[float]], z: float = 1.0) -> list[float]:
+    """The α of ``alphas`` that are not clearly worse than the best of them, in increasing order: the mean
+    of the paired differences to the best (on the episodes they all played, common random numbers) is
+    less than ``z`` standard errors below zero. With one episode each, none is clearly worse."""
+    n = min(len(returns[a]) for a in alphas)
+    r = {a: np.asarray(returns[a][:n], dtype=np.float64) for a in alphas}
+    best = max(alphas, key=lambda a: (r[a].mean(), -a))
+    keep = []
+    for a in alphas:
+        d = r[a] - r[best]
+        se = float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
+        if a == best or d.mean() + z * max(se, 1e-12) >= 0.0:
+            keep.append(a)
+    return sorted(keep)

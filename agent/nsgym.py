@@ -15,7 +15,6 @@ by :class:`AlphaRule`. Nothing here imports ``ns_gym`` except to register the ag
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from collections import OrderedDict, deque
 from collections.abc import Mapping
@@ -24,7 +23,7 @@ from typing import Any
 
 from agent.envs import get as get_env
 from agent.envs import names as env_names
-from agent.models.base import ParamError
+from agent.models.base import ParamError, check_max_steps, with_limit
 from agent.pamcts import Decision, Planner
 from agent.planner import check_iteration_cap, choose_search
 from agent.search.types import Budget, SearchConfig
@@ -147,8 +146,8 @@ class AgentOptions:
             raise ParamError("anticipate", f"{self.anticipate!r} is outside the accepted range [0, 1000]")
         if not 1 <= self.trend_window <= 10_000:
             raise ParamError("trend_window", f"{self.trend_window!r} is outside the accepted range [1, 10000]")
-        if self.max_steps is not None and not 1 <= self.max_steps <= 1_000_000:
-            raise ParamError("max_steps", f"{self.max_steps!r} is outside the accepted range [1, 1e6]")
+        if self.max_steps is not None:
+            check_max_steps(self.max_steps)
 
 
 def spec_for(env_id: str) -> Any:
@@ -161,15 +160,6 @@ def spec_for(env_id: str) -> Any:
                 return spec
             known.extend(spec.nsgym.ids)
     raise ParamError("env_id", f"{env_id!r} is not an NS-Gym env we plan on; accepted: {', '.join(known)}")
-
-
-def with_limit(model: Any, max_steps: int) -> Any:
-    """``model`` with the episode's step limit (a shallow copy: the tables are shared)."""
-    if int(getattr(model, "max_steps", max_steps)) == max_steps:
-        return model
-    limited = copy.copy(model)
-    limited.max_steps = int(max_steps)
-    return limited
 
 
 class TrendTracker:
@@ -252,7 +242,7 @@ class NSGymAgent:
         """The model at ``params`` with the episode's step limit, cached by params."""
         model = self._models.get(params)
         if model is None:
-            model = with_limit(self.spec.make_model(params), self.max_steps)
+            model = self.spec.make_model(params, self.max_steps)
             self._models[params] = model
             if len(self._models) > MODEL_CACHE:
                 self._models.popitem(last=False)

@@ -21,6 +21,7 @@ class SearchChoice:
     reuse: bool = False
     gamma: float | None = None
     iteration_cap: int | None = None  # see Preset.iteration_cap
+    leaf: str = "bound"  # the Bellman search's leaf estimate (agent.search.dp.LEAVES)
 
 
 def check_iteration_cap(cap: int | None) -> None:
@@ -30,13 +31,13 @@ def check_iteration_cap(cap: int | None) -> None:
 
 
 def choose_search(spec: EnvSpec, preset: str = "best", *, backup: str | None = None, reuse: bool | None = None,
-                  gamma: float | None = None, iteration_cap: int | None = None,
+                  gamma: float | None = None, iteration_cap: int | None = None, leaf: str | None = None,
                   mean_only: bool = False) -> SearchChoice:
     """Fill the search options not given (None) from ``spec``'s preset named ``preset``.
 
     ``mean_only``: the caller asked for an option of the averaged-returns search (a rollout policy,
-    transposition sharing), so the backup defaults to ``"mean"``. The preset's ``reuse``, ``gamma`` and
-    ``iteration_cap`` apply only when its backup is the one in force; an ``iteration_cap`` given as 0
+    transposition sharing), so the backup defaults to ``"mean"``. The preset's ``reuse``, ``gamma``, ``leaf``
+    and ``iteration_cap`` apply only when its backup is the one in force; an ``iteration_cap`` given as 0
     means no cap.
     """
     check_iteration_cap(iteration_cap)
@@ -44,16 +45,20 @@ def choose_search(spec: EnvSpec, preset: str = "best", *, backup: str | None = N
     b = backup or ("mean" if mean_only else chosen.backup)
     own = b == chosen.backup
     cap = (chosen.iteration_cap if own else None) if iteration_cap is None else (iteration_cap or None)
+    if leaf is not None and b != "bellman":
+        raise ParamError("leaf", "applies to the Bellman backup (its leaf estimates)")
     return SearchChoice(backup=b, reuse=bool(chosen.reuse if reuse is None and own else reuse or False),
-                        gamma=gamma if gamma is not None else (chosen.gamma if own else None), iteration_cap=cap)
+                        gamma=gamma if gamma is not None else (chosen.gamma if own else None), iteration_cap=cap,
+                        leaf=leaf or (chosen.leaf if own else "bound"))
 
 
 def build_search(spec: EnvSpec, params: Any, choice: SearchChoice = SearchChoice(),
-                 config: SearchConfig | None = None, c: float | None = None) -> Any:
+                 config: SearchConfig | None = None, c: float | None = None, max_steps: int | None = None) -> Any:
     """The search ``choice`` names on ``spec``'s model at ``params`` (not warmed up).
 
     ``config``: settings over the spec's ``search_config``; ``c``: the UCB1 constant (None: the config's
-    for averaged returns, the Bellman search's own ``DEFAULT_C`` for Bellman backups).
+    for averaged returns, the Bellman search's own ``DEFAULT_C`` for Bellman backups); ``max_steps``: the
+    run's step limit, the horizon the search plans for (None: the model's own).
     """
     cfg = config or spec.search_config
     if choice.gamma is not None:
@@ -61,7 +66,7 @@ def build_search(spec: EnvSpec, params: Any, choice: SearchChoice = SearchChoice
     if choice.backup == "mean":
         if choice.reuse:
             raise ParamError("reuse", "applies to the Bellman backup (the graph of (cell, step) nodes)")
-        return spec.make_search(params, cfg if c is None else dataclasses.replace(cfg, c=c))
+        return spec.make_search(params, cfg if c is None else dataclasses.replace(cfg, c=c), max_steps)
     if choice.backup != "bellman":
         raise ParamError("backup", f"{choice.backup!r}; accepted: mean, bellman")
     if not spec.tabular:
@@ -69,7 +74,7 @@ def build_search(spec: EnvSpec, params: Any, choice: SearchChoice = SearchChoice
     from agent.search.dp import DEFAULT_C, BellmanSearch
 
     cfg = dataclasses.replace(cfg, c=DEFAULT_C if c is None else c)
-    return BellmanSearch(spec.make_model(params), cfg, reuse=choice.reuse)
+    return BellmanSearch(spec.make_model(params, max_steps), cfg, reuse=choice.reuse, leaf=choice.leaf)
 
 
 def make_planner(env: str, params: Any = None, *, alpha: float = 0.5, q: str | None = "dqn",

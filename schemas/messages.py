@@ -52,6 +52,9 @@ class State(Message):
     run: Run = Field(description=_RUN)
     episode: Count = Field(description="episode number, from 0 at the simulator's start")
     step: Annotated[int, Field(ge=0, le=1_000_000)] = Field(description="step within the episode (0 after a reset)")
+    max_steps: Annotated[int, Field(ge=1, le=1_000_000)] | None = Field(
+        None, description="the episode's step limit: the world cuts the episode there, and the agent plans for the "
+                          "steps left (null: the environment's own limit)")
     env: EnvName = Field(description=_ENV)
     observation: Annotated[list[float], Field(min_length=1, max_length=64)] = Field(
         description="the world's wire observation (the model's state vector; a tabular env: one cell index)")
@@ -68,6 +71,12 @@ class State(Message):
     terminated: bool = Field(description="the episode ended in a terminal state")
     truncated: bool = Field(description="the episode was cut at its step limit")
     wall_time: float = Field(description="the publisher's wall clock, seconds since the Unix epoch")
+
+    @model_validator(mode="after")
+    def _within_limit(self) -> State:
+        if self.max_steps is not None and self.step > self.max_steps:
+            raise ValueError(f"step {self.step} is beyond the episode's max_steps {self.max_steps}")
+        return self
 
 
 class TrueParams(Message):

@@ -28,6 +28,7 @@ import time
 from typing import Any
 
 from agent.envs import get as get_env
+from agent.envs.spec import step_limit
 from agent.models import ParamError
 from agent.nodes.runtime import NodeCore
 from agent.worlds.drift import DriftSchedule, parse_drift
@@ -48,7 +49,8 @@ class SimulatorNode:
                  episodes: int | None = None, seed: int = 0, sets: dict[str, str] | None = None,
                  lockstep_timeout_s: float = 10.0, fallback_action: int = 0,
                  wait_for_agent_s: float = 0.0, drift: list[str] | tuple[str, ...] = (),
-                 drift_persist: bool = False, nsgym: str | None = None, nsgym_level: str = "full") -> None:
+                 drift_persist: bool = False, nsgym: str | None = None, nsgym_level: str = "full",
+                 max_steps: int | None = None) -> None:
         if mode not in ("realtime", "lockstep"):
             raise ParamError("mode", f"{mode!r}; accepted: realtime, lockstep")
         if not 1.0 <= period_ms <= 60_000:
@@ -61,17 +63,20 @@ class SimulatorNode:
         self.sets = dict(sets or {})
         self.nsgym = nsgym
         if nsgym is not None:
+            if max_steps is not None:
+                raise ParamError("max_steps", f"the NS-Gym scenario {nsgym!r} ends its episodes at its own limit")
             self.world: Any = self._nsgym_world(nsgym, nsgym_level, drift)
             self.params = self.world.params
         else:
             self.params = self.spec.make_params(self.sets)
-            self.world = self.spec.make_world(self.params)
+            self.world = self.spec.make_world(self.params, max_steps)
         self.version = 0
         rules = parse_drift(self.spec, drift)
         self.drift = DriftSchedule(self.spec, rules, seed) if rules else None
         self.drift_persist = drift_persist
         self._episode_sets, self._injected = dict(self.sets), {}  # a drifting episode starts from these
         self.model = self.spec.make_model(self.params)
+        self.max_steps = step_limit(self.world, self.model.max_steps)  # on every state: the agent plans for it
         self.n_actions = self.model.n_actions
         self.fallback_action = fallback_action
         self.wait_for_agent_s = wait_for_agent_s
@@ -163,7 +168,7 @@ class SimulatorNode:
     def _publish_state(self, reward: float, terminated: bool, truncated: bool, action: int | None,
                        late: bool = False) -> None:
         self.core.publish(keys.state(self.run), State(
-            run=self.run, episode=self.episode, step=self.world.t, env=self.env,
+            run=self.run, episode=self.episode, step=self.world.t, max_steps=self.max_steps, env=self.env,
             observation=self.spec.encode_observation(self.model, self.world), action=action,
             snapshot=self.spec.snapshot(self.model, self.world),
             params_version=self.version, late=late,

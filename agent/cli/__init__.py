@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from typing import Any
 
 from agent.alpha import (
-    DEFAULT_GRID,
     DEFAULT_MAX_EPISODES,
     DEFAULT_TOLERANCE,
     MIN_SEARCHES,
@@ -60,6 +60,9 @@ def _env_args(p: argparse.ArgumentParser) -> None:
                         "tabular code; none: a closed-loop tree)")
     p.add_argument("--gamma", type=float, help="the search's discount (default: 1, the undiscounted episode return, "
                                                "with Bellman backups; else 0.99, as the stale Q)")
+    p.add_argument("--leaf", choices=("bound", "discounted", "rollout", "zero"),
+                   help="with --backup bellman: the leaf estimate (default: discounted, the discounted value of the "
+                        "same problem; bound: the all-outcomes determinization)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
@@ -117,48 +120,23 @@ def _grid(text: str) -> list[float]:
         raise ParamError("grid", f"{text!r}: expected START:STOP:STEP or a comma list") from None
 
 
-def _choice(args: argparse.Namespace) -> Any:
-    """The search options in force: those given, the rest from the environment's preset."""
-    from agent.envs import get
-    from agent.planner import choose_search
-
-    mean_only = getattr(args, "rollout", "uniform") != "uniform" or getattr(args, "share", None) is not None
-    return choose_search(get(args.env), args.preset, backup=args.backup, reuse=getattr(args, "reuse", None),
-                         gamma=args.gamma, mean_only=mean_only)
+def _sweep_given(args: argparse.Namespace) -> dict[str, Any]:
+    """The α-sweep options given on the command line (None: the preset's, else the sweep's default)."""
+    return {"grid": _grid(args.grid) if args.grid else None, "iterations": args.sweep_iterations,
+            "episodes": args.sweep_episodes, "horizon": args.horizon, "time_budget_s": args.time_budget,
+            "halving": False if args.no_halving else None, "racing": args.racing, "max_episodes": args.max_episodes,
+            "score": args.score, "searches": args.searches, "tolerance": args.tolerance}
 
 
-def _sweep(env: str, sets: dict[str, str], args: argparse.Namespace) -> dict:
-    """Run the α sweep for ``env`` with ``sets`` (the stale Q of the env, the up-to-date model).
+def _sweep(args: argparse.Namespace) -> dict:
+    """``select-alpha``: the α sweep of the setting, searched as ``evaluate`` would search it."""
+    from agent.envs import make_params
+    from agent.experiments.evaluate import sweep_alpha
 
-    The sweep searches as the evaluated planner will (the command's backup, rollout, c, share and γ),
-    afresh at every decision; its score and iterations, where not given, come from the preset.
-    """
-    from agent.alpha import select_alpha
-    from agent.envs import get, make_params
-    from agent.experiments.evaluate import EvalSpec, build_planner, stale_q
-
-    choice = _choice(args)
-    preset = get(env).preset(args.preset)
-    opt = {k: getattr(args, k, None) for k in ("c", "share", "checkpoint")}
-    spec = EvalSpec(env=env, sets=sets, method="mcts", iterations=1, backup=choice.backup, gamma=choice.gamma,
-                    rollout=getattr(args, "rollout", "uniform"), q_source=getattr(args, "q_source", "dqn"), **opt)
+    spec = replace(_spec(args), iterations=1)  # the sweep searches with its own iterations (spec.sweep)
     spec.validate()
-    search = build_planner(spec).search  # warmed up
-    score = args.score or preset.sweep_score
-    grid = _grid(args.grid) if args.grid else list(preset.sweep_grid or DEFAULT_GRID)
-    def given(value: Any, preset_value: Any, default: Any) -> Any:
-        return value if value is not None else preset_value if preset_value is not None else default
-
-    horizon = given(args.horizon, preset.sweep_horizon, 200)
-    if getattr(args, "max_steps", None):
-        horizon = min(horizon, args.max_steps)
-    res = select_alpha(search, stale_q(env, spec.q_source, spec.checkpoint, search.model.params), grid=grid,
-                       iterations=given(args.sweep_iterations, preset.sweep_iterations, SWEEP_ITERATIONS),
-                       episodes=given(args.sweep_episodes, preset.sweep_episodes, 8), horizon=horizon,
-                       time_budget_s=args.time_budget, seed=args.seed, halving=not args.no_halving,
-                       racing=args.racing, max_episodes=args.max_episodes, score=score,
-                       searches=args.searches, tolerance=args.tolerance)
-    return {"env": env, "params": make_params(env, sets).to_dict(), **res.to_dict()}
+    res = sweep_alpha(spec)
+    return {"env": spec.env, "params": make_params(spec.env, spec.sets).to_dict(), **res.to_dict()}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -170,7 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     _budget_args(ev)
     ev.add_argument("--episodes", type=int, default=10)
     ev.add_argument("--workers", type=int, help="spawned worker processes (default: all cores)")
-    ev.add_argument("--max-steps", type=int, help="cap on episode length (default: the env's limit)")
+    ev.add_argument("--max-steps", type=int, help="the run's step limit (default: the env's): the world cuts the "
+                                                  "episode there, and the search, the α sweep and the printed optimum "
+                                                  "plan for it")
     _sweep_args(ev)
 
     be = sub.add_parser("bench", help="time D consecutive decisions in one process")
@@ -200,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--q", dest="q_source", default="dqn", choices=("dqn", "stale-vi"),
                     help="the stale Q: the DDQN checkpoint, or value iteration on the stationary model (tabular)")
     sa.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one, if it fits the problem)")
+    sa.add_argument("--max-steps", type=int, help="the run's step limit (default: the env's); the sweep plans for it")
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--json", action="store_true")
 
@@ -282,30 +263,29 @@ def _alpha(text: str | None) -> float | None:
         raise ParamError("alpha", f"{text!r}: expected a number in [0, 1] or 'auto'") from None
 
 
-def _spec(args: argparse.Namespace, alpha: float | None = None):
+def _spec(args: argparse.Namespace):
+    """The EvalSpec of a command's flags; options left out stay None, so the preset fills them in."""
     from agent.experiments.evaluate import EvalSpec
 
-    alpha = _alpha(args.alpha) if alpha is None else alpha
-    choice = _choice(args)
-    return EvalSpec(env=args.env, sets=Overrides.parse(args.set).as_dict(), method=args.method, alpha=alpha,
-                    iterations=args.iterations, budget_ms=args.budget_ms,
-                    episodes=getattr(args, "episodes", 1), seed=args.seed, c=args.c, share=args.share,
-                    max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint,
-                    rollout=args.rollout, backup=choice.backup, gamma=choice.gamma, reuse=choice.reuse,
-                    iteration_cap=choice.iteration_cap if args.method == "pamcts" else None)
-
-
-def _auto_alpha(args: argparse.Namespace) -> dict | None:
-    """The α sweep ``--alpha auto`` asks for (the default of ``--method pamcts``), or None."""
-    if args.alpha is None:
-        args.alpha = "auto" if args.method == "pamcts" else None
-    if args.alpha != "auto":
-        return None
-    if args.method != "pamcts":
+    method = getattr(args, "method", "pamcts")
+    if getattr(args, "alpha", None) == "auto" and method != "pamcts":
         raise ParamError("alpha", "'auto' needs --method pamcts")
-    sweep = _sweep(args.env, Overrides.parse(args.set).as_dict(), args)
-    print(f"α-selection: α = {sweep['alpha']} in {sweep['wall_s']:.2f} s ({sweep['score']} score)", file=sys.stderr)
-    return sweep
+    return EvalSpec(env=args.env, sets=Overrides.parse(args.set).as_dict(), method=method,
+                    alpha=_alpha(getattr(args, "alpha", None)), iterations=getattr(args, "iterations", None),
+                    budget_ms=getattr(args, "budget_ms", None), episodes=getattr(args, "episodes", 1),
+                    seed=args.seed, c=args.c, share=getattr(args, "share", None),
+                    max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint,
+                    rollout=args.rollout, backup=args.backup, gamma=args.gamma, reuse=getattr(args, "reuse", None),
+                    leaf=getattr(args, "leaf", None), preset=args.preset, sweep=_sweep_given(args))
+
+
+def _report_sweep(result: dict) -> None:
+    """The α-selection line on stderr (ties said)."""
+    sweep = result.get("alpha_selection")
+    if sweep is not None:
+        tie = "; a tie: every α within 1 s.e. of the best, the smallest chosen" if sweep["tie"] else ""
+        print(f"α-selection: α = {sweep['alpha']} in {sweep['wall_s']:.2f} s ({sweep['score']} score{tie})",
+              file=sys.stderr)
 
 
 def _print(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> None:
@@ -368,29 +348,31 @@ def main(argv: list[str] | None = None) -> int:
         elif args.cmd == "evaluate":
             from agent.experiments.evaluate import evaluate
 
-            sweep = _auto_alpha(args)
-            spec = _spec(args, alpha=sweep["alpha"] if sweep else None)
-            spec.validate()
-            result = evaluate(spec, workers=args.workers)
-            if sweep is not None:
-                result["alpha_selection"] = sweep
-                result["alpha_selection_s"] = sweep["wall_s"]
+            result = evaluate(_spec(args), workers=args.workers)
+            _report_sweep(result)
             _print(result, args.json, skip=("returns", "alpha_selection"))
         elif args.cmd == "bench":
             from agent.experiments.bench import bench
 
             if args.decisions < 1:
                 raise ParamError("decisions", f"{args.decisions!r} is outside the accepted range [1, inf)")
-            sweep = _auto_alpha(args)
-            spec = _spec(args, alpha=sweep["alpha"] if sweep else None)
-            _print(bench(spec, args.decisions), args.json)
+            from agent.experiments.evaluate import with_swept_alpha
+
+            spec = _spec(args)
+            spec.validate()
+            spec, sweep = with_swept_alpha(spec)
+            result = bench(spec, args.decisions)
+            if sweep is not None:
+                result["alpha_selection"] = sweep.to_dict()
+                _report_sweep(result)
+            _print(result, args.json, skip=("alpha_selection",))
         elif args.cmd == "bounds":
             from agent.experiments.bounds import bounds, format_bounds
 
             res = bounds(args.env, Overrides.parse(args.set).as_dict(), delta=args.delta)
             print(json.dumps(res) if args.json else format_bounds(res))
         elif args.cmd == "select-alpha":
-            res = _sweep(args.env, Overrides.parse(args.set).as_dict(), args)
+            res = _sweep(args)
             if args.json:
                 print(json.dumps(res))
             else:
@@ -398,8 +380,9 @@ def main(argv: list[str] | None = None) -> int:
                 how = (f"scored on the tables: {res['cells']} cells, {res['searches']} searches in "
                        f"{res['rounds']} round{'s' if res['rounds'] > 1 else ''}" if tables
                        else f"{res['rounds']} rounds")
+                tie = "; a tie: every α within 1 s.e., the smallest chosen" if res["tie"] else ""
                 print(f"chosen α = {res['alpha']}   ({res['wall_s']:.2f} s, {how}, "
-                      f"{res['iterations']} iterations per decision)")
+                      f"{res['iterations']} iterations per decision{tie})")
                 kind, unit = ("expected", "searches a cell at most") if tables else ("mean", "episodes")
                 for a, sc in res["scores"].items():
                     print(f"  α = {float(a):<5} {kind} return {sc:8.4f} ± {res['stderr'][a]:.4f}  "

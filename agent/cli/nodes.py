@@ -93,6 +93,9 @@ def add_node_parsers(sub: Any) -> None:
                          "parameters")
     si.add_argument("--nsgym-level", choices=("full", "flag", "none"), default="full",
                     help="the NS-Gym env's notification level (default full)")
+    si.add_argument("--max-steps", type=int, metavar="N",
+                    help="the episode's step limit (default: the env's); every state carries it, and the agent "
+                         "plans for the steps left")
 
     de = _node_parser(sub, "detector", "the change-detector node", as_given)
     de.add_argument(
@@ -262,6 +265,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
             drift_persist=args.drift_persist,
             nsgym=args.nsgym,
             nsgym_level=args.nsgym_level,
+            max_steps=args.max_steps,
         )
     if args.cmd == "detector":
         from change_detector.node import DetectorNode

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.models.base import Model, ParamError, parse_number
+from agent.models.base import Model, ParamError, check_max_steps, parse_number, with_limit
 from agent.models.tabular import TabularState
 from agent.search.types import SearchConfig
 
@@ -80,12 +80,14 @@ class Preset:
 
     ``backup``: ``"mean"`` (averaged rollout returns, the paper's) or ``"bellman"`` (Bellman backups over
     a tabular model's tables); ``reuse``: the Bellman search keeps its graph between the decisions of
-    one episode; ``gamma``: the search's discount (None: the spec's ``search_config``); ``sweep_score``:
+    one episode; ``gamma``: the search's discount (None: the spec's ``search_config``); ``leaf``: the Bellman
+    search's leaf estimate (:data:`agent.search.dp.LEAVES`); ``sweep_score``:
     how the α sweep scores α (``agent.alpha.SCORES``; ``"auto"``: exactly on the tables of a tabular
     model, by the reward weighted with the model's margin where it has one, else by episode returns).
     ``sweep_grid`` / ``sweep_iterations`` / ``sweep_episodes`` / ``sweep_horizon``: the sweep's α grid,
     iterations per decision, episodes per round and horizon where a command is not given them (None:
-    the command's own defaults). ``iteration_cap``: under a time budget alone, a decision's search also
+    the command's own defaults; a horizon of :data:`WHOLE_EPISODE`: each episode is played to the run's step
+    limit). ``iteration_cap``: under a time budget alone, a decision's search also
     stops after this many iterations (None: only the clock stops it); a budget given in iterations is
     kept as given.
     """
@@ -93,6 +95,7 @@ class Preset:
     backup: str = "mean"
     reuse: bool = False
     gamma: float | None = None
+    leaf: str = "bound"
     sweep_score: str = "episodes"
     sweep_grid: tuple[float, ...] | None = None
     sweep_iterations: int | None = None
@@ -104,8 +107,13 @@ class Preset:
 #: The paper's faithful algorithm: UCT with averaged rollout returns, a fresh tree at every decision, the
 #: discount of the stale Q, α scored by the returns of simulated episodes.
 PAPER = Preset()
-#: The best configuration measured on tabular models (docs/defaults.md).
-TABULAR_BEST = Preset(backup="bellman", reuse=True, gamma=1.0, sweep_score="episodes")
+#: A sweep horizon that plays every simulated episode to the run's step limit.
+WHOLE_EPISODE = 1_000_000
+#: The best configuration measured on tabular models, on the generated quality suite (docs/defaults.md): Bellman
+#: backups of the undiscounted return over the run's own step limit, leaves started from the discounted value
+#: of the same problem, the graph kept within an episode; α swept on whole simulated episodes.
+TABULAR_BEST = Preset(backup="bellman", reuse=True, gamma=1.0, leaf="discounted", sweep_score="episodes",
+                      sweep_horizon=WHOLE_EPISODE)
 #: The best configuration measured on the other models: the paper's search, α scored with the margin.
 MODEL_BEST = Preset(sweep_score="auto")
 
@@ -289,26 +297,34 @@ class EnvSpec:
         """Whether the model provides transition tables (compiled UCT, Bellman search, exact sweeps)."""
         return getattr(self.model(self.default_params()), "tables", None) is not None
 
-    def make_model(self, params: Any = None) -> Any:
-        """The model bound to ``params`` (default: the stationary ones)."""
-        return self.model(self.default_params() if params is None else params)
+    def make_model(self, params: Any = None, max_steps: int | None = None) -> Any:
+        """The model bound to ``params`` (default: the stationary ones), its episodes ending after ``max_steps``
+        moves (None: the model's own limit)."""
+        return with_limit(self.model(self.default_params() if params is None else params), max_steps)
 
-    def make_search(self, params: Any = None, config: SearchConfig | None = None) -> Any:
-        """The fastest search for this environment on ``params``, with ``config`` (default: the spec's)."""
-        model = self.make_model(params)
+    def make_search(self, params: Any = None, config: SearchConfig | None = None,
+                    max_steps: int | None = None) -> Any:
+        """The fastest search for this environment on ``params``, with ``config`` (default: the spec's), for
+        episodes of ``max_steps`` moves (None: the model's own limit)."""
+        model = self.make_model(params, max_steps)
         config = config or self.search_config
         if self.search is not None:
             return self.search(model, config)
         return default_search(model, config)
 
-    def make_world(self, params: Any = None) -> Any:
-        """The world with ``params`` (default: the stationary ones)."""
+    def make_world(self, params: Any = None, max_steps: int | None = None) -> Any:
+        """The world with ``params`` (default: the stationary ones); ``max_steps``: the run's step limit, set
+        through the world's ``set_limit`` where it has one (a caller's loop ends the episode there otherwise)."""
         params = self.default_params() if params is None else params
         if self.world is None:  # episodes are played in the model itself
             from agent.worlds.model_world import ModelWorld
 
-            return ModelWorld(self.model, params)
-        return self.world(params)
+            world = ModelWorld(self.model, params)
+        else:
+            world = self.world(params)
+        if max_steps is not None and hasattr(world, "set_limit"):
+            world.set_limit(check_max_steps(max_steps))
+        return world
 
     def snapshot(self, model: Any, world: Any) -> list[float] | None:
         """The world's planning state for the wire, where the observation does not carry it (else None)."""
@@ -341,6 +357,21 @@ class EnvSpec:
         return dataclasses.replace(true, **values)
 
 
+def step_limit(world: Any, default: int) -> int:
+    """The step at which ``world`` ends an episode: its ``limit`` (the run's, set by ``set_limit``), else the
+    ``TimeLimit`` among the wrappers of its gymnasium ``env``, else ``default`` (the model's own limit)."""
+    limit = getattr(world, "limit", None)
+    if limit is not None:
+        return int(limit)
+    env = getattr(world, "env", None)
+    while env is not None:
+        steps = getattr(env, "_max_episode_steps", None)  # gymnasium's TimeLimit
+        if isinstance(steps, int):
+            return steps
+        env = getattr(env, "env", None)
+    return int(default)
+
+
 def default_search(model: Any, config: SearchConfig) -> Any:
     """Compiled UCT where a kernel exists for ``model`` (tables, CartPole), else the reference UCT."""
     from agent.search.uct import UCTSearch, has_kernel
@@ -352,6 +383,6 @@ def default_search(model: Any, config: SearchConfig) -> Any:
     return ReferenceSearch(model, config)
 
 
-__all__ = ["MODEL_BEST", "PAPER", "PRESETS", "TABULAR_BEST", "AlphaZeroSpec", "EnvSpec", "Preset",
+__all__ = ["MODEL_BEST", "PAPER", "PRESETS", "TABULAR_BEST", "WHOLE_EPISODE", "AlphaZeroSpec", "EnvSpec", "Preset",
            "StaleQSpec", "cell_state", "dataclass_from_dict", "default_search",
-           "model_vector", "number_params"]
+           "model_vector", "number_params", "step_limit"]

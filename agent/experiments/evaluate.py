@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from agent.envs import get as get_env
-from agent.envs import make_model, make_params, make_world
+from agent.envs import make_params
 from agent.models import ParamError
+from agent.models.base import check_max_steps
 from agent.pamcts import Planner, check_alpha
 from agent.policies.stale import SOURCES as Q_SOURCES
 from agent.policies.stale import optimal_q, stale_q, stale_rollout_policy
@@ -42,28 +43,48 @@ ROLLOUTS = ("uniform", "paper", "stale-q")
 
 @dataclass(frozen=True)
 class EvalSpec:
-    """Everything that defines an evaluation; picklable so spawned workers can rebuild the planner."""
+    """Everything that defines an evaluation; picklable so spawned workers can rebuild the planner.
+
+    Left at their defaults, the options mean what ``pamcts evaluate`` with no flag means: PA-MCTS with α
+    swept on the evaluated setting first (``alpha=None``), the search and the sweep of the environment's
+    ``preset`` (``"best"``; ``"paper"``: the paper's algorithm). ``backup``, ``reuse``, ``gamma``, ``leaf``
+    and ``iteration_cap`` left None come from the preset; ``sweep`` holds :func:`agent.alpha.select_alpha`
+    options given over the preset's (``grid``, ``iterations``, ``episodes``, ``horizon``, ``score``, …).
+    """
 
     env: str
     sets: dict[str, str] = field(default_factory=dict)
-    method: str = "mcts"
-    alpha: float | None = None
+    method: str = "pamcts"
+    alpha: float | None = None  # None with method pamcts: swept on the evaluated setting first
     iterations: int | None = None
     budget_ms: float | None = None
     episodes: int = 10
     seed: int = 0
     c: float | None = None
     share: str | None = None  # tabular transpositions: "none", "cell-step", "cell" (default: per env)
-    max_steps: int | None = None  # cap on episode length (default: the environment's limit)
+    max_steps: int | None = None  # the run's step limit: world, search horizon, sweep and optimum (None: the env's)
     q_source: str = "dqn"  # the stale Q: the shipped DDQN, or value iteration on the stationary model
     checkpoint: str | None = None  # a DDQN / AlphaZero checkpoint other than the shipped one
     rollout: str = "uniform"  # "uniform", "paper" (the paper's code's per-cell rollout policy) or "stale-q" (tabular)
     max_depth: int | None = None  # search depth cap, tree + rollout (default: the config's 500)
     world_sets: dict[str, str] | None = None  # the world's true params when the model's (``sets``) differ
-    backup: str = "mean"  # "mean": the paper's averaged rollout returns; "bellman": Bellman backups (tabular)
-    gamma: float | None = None  # the search's discount (default 0.99, the stale Q's; 1 = the undiscounted return)
-    reuse: bool = False  # bellman backups: keep the search graph between the decisions of one episode
+    backup: str | None = None  # "mean": the paper's averaged rollout returns; "bellman": Bellman backups (tabular)
+    gamma: float | None = None  # the search's discount (1 = the undiscounted return)
+    reuse: bool | None = None  # bellman backups: keep the search graph between the decisions of one episode
     iteration_cap: int | None = None  # with budget_ms alone: a decision also stops after this many iterations
+    preset: str = "best"  # where the options left None come from (agent.envs.PRESETS)
+    leaf: str | None = None  # bellman backups: the leaf estimate (agent.search.dp.LEAVES)
+    sweep: dict[str, Any] = field(default_factory=dict)  # select_alpha options over the preset's
+
+    def choice(self) -> Any:
+        """The search options in force: those given, the rest from the environment's preset."""
+        from agent.planner import choose_search
+
+        mean_only = self.rollout != "uniform" or self.share is not None
+        # the preset's cap is PA-MCTS's; another method searches until its budget ends unless told otherwise
+        cap = self.iteration_cap if self.iteration_cap is not None or self.method == "pamcts" else 0
+        return choose_search(get_env(self.env), self.preset, backup=self.backup, reuse=self.reuse, gamma=self.gamma,
+                             iteration_cap=cap, leaf=self.leaf, mean_only=mean_only)
 
     def validate(self) -> None:
         make_params(self.env, self.sets)
@@ -73,8 +94,7 @@ class EvalSpec:
             raise ParamError("method", f"{self.method!r}; accepted: {', '.join(METHODS)}")
         if self.alpha is not None:
             check_alpha(self.alpha)
-        if self.method == "pamcts" and self.alpha is None:
-            raise ParamError("alpha", "--method pamcts needs --alpha A in [0, 1]")
+        choice = self.choice()  # ParamError naming a preset, backup or leaf it cannot take
         if self.q_source not in Q_SOURCES:
             raise ParamError("q", f"{self.q_source!r}; accepted: {', '.join(Q_SOURCES)}")
         tabular = get_env(self.env).tabular
@@ -85,9 +105,9 @@ class EvalSpec:
         if self.rollout != "uniform" and not tabular:
             raise ParamError("rollout", f"{self.rollout} rollouts need a tabular environment "
                                         f"({', '.join(tabular_names())})")
-        if self.backup not in BACKUPS:
-            raise ParamError("backup", f"{self.backup!r}; accepted: {', '.join(BACKUPS)}")
-        if self.backup == "bellman":
+        if choice.backup not in BACKUPS:
+            raise ParamError("backup", f"{choice.backup!r}; accepted: {', '.join(BACKUPS)}")
+        if choice.backup == "bellman":
             if not tabular:
                 raise ParamError("backup", "bellman backups need a tabular environment "
                                            f"({', '.join(tabular_names())}), not {self.env}")
@@ -97,11 +117,13 @@ class EvalSpec:
             if self.rollout != "uniform":
                 raise ParamError("rollout", f"--rollout {self.rollout} applies to --backup mean; bellman backups start "
                                             "leaves from the determinization bound, not rollouts")
-        if self.reuse and self.backup != "bellman":
+        if choice.reuse and choice.backup != "bellman":
             raise ParamError("reuse", "--reuse applies to --backup bellman (the graph of (cell, step) nodes)")
         if self.method == "optimal" and not tabular:
             raise ParamError("method", f"optimal needs a tabular environment ({', '.join(tabular_names())}), "
                                        f"not {self.env}")
+        if self.max_steps is not None:
+            check_max_steps(self.max_steps)
         if self.episodes < 1:
             raise ParamError("episodes", f"{self.episodes!r} is outside the accepted range [1, inf)")
         self.budget()
@@ -115,7 +137,33 @@ class EvalSpec:
 
     @property
     def effective_alpha(self) -> float:
-        return {"mcts": 0.0, "alphazero": 0.0, "optimal": 1.0, "dqn": 1.0}.get(self.method, self.alpha)
+        """The α the planner mixes with (a PA-MCTS spec must have its α: :func:`with_swept_alpha`)."""
+        alpha = {"mcts": 0.0, "alphazero": 0.0, "optimal": 1.0, "dqn": 1.0}.get(self.method, self.alpha)
+        if alpha is None:
+            raise ParamError("alpha", "PA-MCTS needs α in [0, 1], or the sweep (with_swept_alpha) to choose it")
+        return alpha
+
+
+def sweep_alpha(spec: EvalSpec) -> Any:
+    """The α sweep of ``spec``'s setting: the up-to-date model searched as the evaluated planner will (its
+    backup, leaf, rollout, c, share, γ and step limit), afresh at every decision; the options not in
+    ``spec.sweep`` from the preset (:func:`agent.alpha.sweep_options`). Returns a SweepResult."""
+    from agent.alpha import select_alpha, sweep_options
+
+    probe = replace(spec, method="mcts", alpha=None, iterations=1, budget_ms=None, episodes=1)
+    search = build_planner(probe).search  # warmed up
+    q = stale_q(spec.env, spec.q_source, spec.checkpoint, search.model.params)
+    options = sweep_options(get_env(spec.env).preset(spec.preset), spec.sweep)
+    return select_alpha(search, q, seed=spec.seed, **options)
+
+
+def with_swept_alpha(spec: EvalSpec) -> tuple[EvalSpec, Any]:
+    """``spec`` with its α: as given, or (PA-MCTS with ``alpha=None``) chosen by :func:`sweep_alpha`, and the
+    sweep's result (None when none ran)."""
+    if spec.method != "pamcts" or spec.alpha is not None:
+        return spec, None
+    res = sweep_alpha(spec)
+    return replace(spec, alpha=res.alpha), res
 
 
 def build_planner(spec: EvalSpec) -> Planner:
@@ -133,15 +181,14 @@ def build_planner(spec: EvalSpec) -> Planner:
         cfg = replace(cfg, rollout="table", **given)
         table = (paper_rollout_policy(spec.env, params) if spec.rollout == "paper"  # the paper's code's
                  else stale_rollout_policy(spec.env, spec.q_source, spec.checkpoint, params=params))
-        search = UCTSearch(make_model(spec.env, params), cfg, rollout_policy=table)
+        search = UCTSearch(get_env(spec.env).make_model(params, spec.max_steps), cfg, rollout_policy=table)
     else:  # the spec's search (averaged returns) or Bellman backups over the known tables
-        from agent.planner import SearchChoice, build_search
+        from agent.planner import build_search
 
-        search = build_search(get_env(spec.env), params, SearchChoice(spec.backup, spec.reuse, spec.gamma), cfg,
-                              c=spec.c)
+        search = build_search(get_env(spec.env), params, spec.choice(), cfg, c=spec.c, max_steps=spec.max_steps)
     alpha = spec.effective_alpha
     if spec.method == "optimal":  # greedy on the exact Q of the true params: no search runs
-        q_fn = optimal_q(spec.env, params)
+        q_fn = optimal_q(spec.env, params, spec.max_steps)
     elif spec.method == "alphazero":  # the shipped network's priors and values, the up-to-date model
         from agent.policies.alphazero import load_planner
 
@@ -149,7 +196,7 @@ def build_planner(spec: EvalSpec) -> Planner:
     else:
         q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint, params) if alpha > 0 else None
     search.warm_up()
-    return Planner(search, q_fn, alpha, iteration_cap=spec.iteration_cap)
+    return Planner(search, q_fn, alpha, iteration_cap=spec.choice().iteration_cap)
 
 
 def decision_seed(seed: int, episode: int, step: int) -> int:
@@ -159,10 +206,10 @@ def decision_seed(seed: int, episode: int, step: int) -> int:
 def run_episode(spec: EvalSpec, planner: Planner, index: int) -> dict:
     """Play episode ``index`` of ``spec`` in the world; returns its return and decision timings."""
 
-    world = make_world(spec.env, make_params(spec.env, spec.world_sets or spec.sets))
+    world = get_env(spec.env).make_world(make_params(spec.env, spec.world_sets or spec.sets), spec.max_steps)
     world.reset(seed_words(spec.seed, index))
     budget = spec.budget()
-    limit = spec.max_steps or planner.search.model.max_steps
+    limit = planner.search.model.max_steps if spec.max_steps is None else spec.max_steps
     total, ms, iters, misses = 0.0, [], 0, 0
     while True:
         d = planner.decide(world.model_state(), world.t, budget, decision_seed(spec.seed, index, world.t))
@@ -193,8 +240,10 @@ def _worker_episode(index: int) -> dict:
 
 
 def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) -> dict:
-    """Run ``spec.episodes`` episodes (in ``workers`` spawned processes) and summarise them."""
+    """Run ``spec.episodes`` episodes (in ``workers`` spawned processes) and summarise them; a PA-MCTS spec
+    without α has it swept first (the result's ``alpha_selection``)."""
     spec.validate()
+    spec, sweep = with_swept_alpha(spec)
     workers = max(1, min(workers or os.cpu_count() or 1, spec.episodes))
     start = time.perf_counter()
     results: list[dict] = []
@@ -216,8 +265,9 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) 
     params = make_params(spec.env, spec.world_sets or spec.sets)
     extra = {}
     if get_env(spec.env).tabular:  # the ceiling every method is measured against
-        q = optimal_q(spec.env, params)
+        q = optimal_q(spec.env, params, spec.max_steps)
         extra["optimal_value"] = q.value(q.model.initial(None))
+        extra["max_steps"] = int(q.model.max_steps)
     return {
         "env": spec.env,
         "params": params.to_dict(),
@@ -239,6 +289,7 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) 
         "workers": workers,
         "wall_s": time.perf_counter() - start,
         **extra,
+        **({} if sweep is None else {"alpha_selection": sweep.to_dict(), "alpha_selection_s": sweep.wall_s}),
     }
 
 

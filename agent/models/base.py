@@ -8,6 +8,7 @@ new params value, never a mutated global.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -95,6 +96,27 @@ class Model(Protocol):
     # Optional: ``margin(state) -> float`` in [0, 1], how far a state is from ending the episode (1: far, 0: at
     # the bound). Where a model has it, the α sweep's "margin" score weights each reward by it, so that α
     # whose episodes all survive the sweep's horizon are still told apart (CartPole).
+
+
+def check_max_steps(max_steps: Any) -> int:
+    """``max_steps`` as an int in [1, 1e6], or a ParamError naming ``max_steps``."""
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int | np.integer) or not 1 <= max_steps <= 1_000_000:
+        raise ParamError("max_steps", f"{max_steps!r} is outside the accepted range [1, 1e6]")
+    return int(max_steps)
+
+
+def with_limit(model: Any, max_steps: int | None) -> Any:
+    """``model`` whose episodes end after ``max_steps`` moves (a shallow copy: tables and params are shared).
+
+    The run's step limit is part of the problem: the search's horizon, the α sweep's episodes and the exact
+    optimum all read ``model.max_steps``. None keeps the model's own limit. The rewards stay the model's
+    (the Cliff's goal reward is defined by its grid's own move limit; a run cut earlier only ends sooner).
+    """
+    if max_steps is None or int(getattr(model, "max_steps", -1)) == max_steps:
+        return model
+    limited = copy.copy(model)
+    limited.max_steps = check_max_steps(max_steps)
+    return limited
 
 
 class TabularModelProtocol(Model, Protocol):

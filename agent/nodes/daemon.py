@@ -70,6 +70,7 @@ class SweepOptions:
     searches: int | None = None  # with score "tables": searches per reachable cell (None: adaptive rounds)
     backup: str = "mean"  # the swept search (the decisions' own, afresh at every decision): see agent.planner
     gamma: float | None = None
+    leaf: str = "bound"
     resweep_s: float = 0.0  # drift: at least this long after the last sweep started before the next one
     resweep_move: float = 0.0  # drift: the params moved at least this far from the last sweep's (resweep.distance)
 
@@ -84,6 +85,7 @@ class SweepOptions:
         """These options with what the preset ``best`` sets (its grid, iterations, episodes, horizon; its
         score where none is given) and the decisions' search ``choice``."""
         return replace(self, score=self.score or best.sweep_score, backup=choice.backup, gamma=choice.gamma,
+                       leaf=choice.leaf,
                        grid=best.sweep_grid or self.grid, iterations=best.sweep_iterations or self.iterations,
                        episodes=best.sweep_episodes or self.episodes, horizon=best.sweep_horizon or self.horizon)
 
@@ -111,12 +113,14 @@ def decision_seed(seed: int, episode: int, step: int) -> int:
 
 
 def _sweep(spec: EnvSpec, params: dict, options: SweepOptions, seed: int, checkpoint: str | None,
-           qs: dict[str, Any], cancelled: Any) -> Any:
-    """One α sweep on the model of ``params`` (the stale Q of its problem cached in ``qs``)."""
+           qs: dict[str, Any], cancelled: Any, max_steps: int | None = None) -> Any:
+    """One α sweep on the model of ``params`` for episodes of ``max_steps`` (None: the model's own limit; the
+    stale Q of its problem cached in ``qs``)."""
     from agent.alpha import select_alpha
 
     values = spec.params_from_dict(params)
-    search = build_search(spec, values, SearchChoice(backup=options.backup, gamma=options.gamma))
+    search = build_search(spec, values, SearchChoice(backup=options.backup, gamma=options.gamma, leaf=options.leaf),
+                          max_steps=max_steps)
     search.warm_up()
     key = json.dumps(spec.stationary_params(values).to_dict(), sort_keys=True, default=str)
     if key not in qs:
@@ -130,7 +134,8 @@ def _sweep(spec: EnvSpec, params: dict, options: SweepOptions, seed: int, checkp
 def _sweep_worker(env: str, params: dict, options: SweepOptions, checkpoint: str | None, jobs: Any, out: Any,
                   latest: Any, ready: Any) -> None:
     """The persistent sweep process. Warms up (imports, numba compilation, the stale Q, one tiny sweep
-    on ``params``), sets the flag ``ready`` to 1, then serves ``(job, version, params, seed)`` jobs from ``jobs``: the
+    on ``params``), sets the flag ``ready`` to 1, then serves ``(job, version, params, seed, max_steps)`` jobs from
+    ``jobs``: the
     newest only (``latest.value`` is the number of the newest job; an older one is skipped, and a
     running sweep is cancelled when it changes), putting ``(version, result dict)`` on ``out``.
     ``None`` ends it."""
@@ -153,11 +158,11 @@ def _sweep_worker(env: str, params: dict, options: SweepOptions, checkpoint: str
             continue
         if job is None:
             return
-        n, version, job_params, seed = job
+        n, version, job_params, seed, max_steps = job
         if n != latest.value:
             continue  # superseded while it waited: a newer job follows in the queue
         try:
-            res = _sweep(spec, job_params, options, seed, checkpoint, qs, lambda n=n: latest.value != n)
+            res = _sweep(spec, job_params, options, seed, checkpoint, qs, lambda n=n: latest.value != n, max_steps)
         except Exception:  # logged here; the agent keeps its α (a crash would only repeat on the respawned worker)
             if n != latest.value:  # cancelled by a newer job before any of its episodes ended: not a failure
                 continue
@@ -208,6 +213,7 @@ class AgentDaemon:
         self.budget = Budget(ms=budget_ms)
         self.budget_ms = budget_ms  # as configured; self.budget is clamped below a shorter simulator period
         self.checkpoint = checkpoint
+        self.max_steps: int | None = None  # the episodes' step limit, from the simulator's states (None: the model's)
         self.params, self.version = self.spec.make_params(sets), 0
         # CheckpointError for a missing / corrupt / wrong file, or one that does not fit the problem
         self.q = stale_q(env, checkpoint=checkpoint, params=self.params)
@@ -285,7 +291,7 @@ class AgentDaemon:
         estimate every step would add to every decision; the re-bound search decides as a fresh one."""
         search = self._rebound(params) if same_problem else None
         if search is None:
-            search = build_search(self.spec, params, self.choice)
+            search = build_search(self.spec, params, self.choice, max_steps=self.max_steps)
             search.warm_up()
         return Planner(search, self.q, self.alpha, iteration_cap=self.choice.iteration_cap)
 
@@ -295,7 +301,7 @@ class AgentDaemon:
         if not hasattr(search, "rebind"):
             return None
         try:
-            search.rebind(self.spec.make_model(params), exact=True)
+            search.rebind(self.spec.make_model(params, self.max_steps), exact=True)
         except (TypeError, ValueError):
             return None
         return search
@@ -307,7 +313,7 @@ class AgentDaemon:
             return
         try:  # checked here, so that a state the planner cannot use never displaces a good one
             model_state(self.spec, self.planner.search.model, s)
-            limit = self.planner.search.model.max_steps
+            limit = self.planner.search.model.max_steps if s.max_steps is None else s.max_steps
             if s.step > limit:  # no world of this env gets there: a forged far-future step
                 raise ValueError(f"step {s.step} is beyond the episode limit {limit}")
         except ValueError as err:
@@ -430,7 +436,7 @@ class AgentDaemon:
         """Hand the sweep of the params now in force to the worker; a running sweep is cancelled."""
         params = self.params.to_dict()
         n = self._latest_job.value + 1
-        self._job = (n, self.version, params, sweep_seed(self.seed, params))
+        self._job = (n, self.version, params, sweep_seed(self.seed, params), self.max_steps)
         self._swept = params
         self._latest_job.value = n  # before the job is queued: the running sweep sees it and stops
         self._sweep_started = time.perf_counter()
@@ -498,7 +504,21 @@ class AgentDaemon:
             episodes={a: int(n) for a, n in res["episodes"].items()},
             sweep_ms=sweep_ms, iterations_per_decision=res["iterations"], params_version=version))
 
+    def _adopt_limit(self, max_steps: int | None) -> None:
+        """Plan for the step limit the simulator's states carry: a new search when it is not the planner's."""
+        if max_steps is None or max_steps == self.planner.search.model.max_steps:
+            return
+        log.info("agent: the episodes end after %d steps: the search plans for them", max_steps)
+        self.max_steps = max_steps
+        planner = self._planner(self.params)
+        planner.alpha = self.planner.alpha
+        self.planner = planner
+        if self.sweep_options is not None:  # α chosen for another limit: swept again for this one
+            self.chosen.clear()
+            self._start_sweep()
+
     def decide(self, s: State) -> Decision:
+        self._adopt_limit(s.max_steps)
         state = model_state(self.spec, self.planner.search.model, s)
         d = self.planner.decide(state, s.step, self.budget, seed=decision_seed(self.seed, s.episode, s.step))
         g = [None if x != x else float(x) for x in d.g]  # NaN (unvisited) -> None

@@ -75,12 +75,13 @@ def _checkpoint_q(env: str, model: Any, checkpoint: str | Path | None, shipped: 
     raise CheckpointError(checkpoint_paths(path)[0], problem)
 
 
-def optimal_q(env: str, params: Any) -> Any:
-    """Exact Q of the true params for the undiscounted episode return (what evaluate reports)."""
-    from agent.envs import make_model
+def optimal_q(env: str, params: Any, max_steps: int | None = None) -> Any:
+    """Exact Q of the true params for the undiscounted return of episodes of ``max_steps`` moves (None: the
+    model's own limit): the optimum evaluate reports."""
+    from agent.envs import get
     from agent.policies.optimal import TabularQ
 
-    return TabularQ(make_model(env, params), gamma=1.0)
+    return TabularQ(get(env).make_model(params, max_steps), gamma=1.0)
 
 
 def stale_rollout_policy(env: str, source: str = "dqn", checkpoint: str | None = None, epsilon: float = 0.2,

@@ -60,6 +60,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from agent.models.base import ParamError
 from agent.models.tabular import TabularModel
 from agent.search import kernel as K
 from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
@@ -67,7 +68,8 @@ from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anyt
 LEAF_BOUND = 0
 LEAF_ROLLOUT = 1
 LEAF_ZERO = 2
-_LEAF = {"bound": LEAF_BOUND, "rollout": LEAF_ROLLOUT, "zero": LEAF_ZERO}
+LEAF_DISCOUNTED = 3
+_LEAF = {"bound": LEAF_BOUND, "rollout": LEAF_ROLLOUT, "zero": LEAF_ZERO, "discounted": LEAF_DISCOUNTED}
 #: Accepted ``leaf`` values.
 LEAVES = tuple(_LEAF)
 
@@ -77,6 +79,8 @@ _ROLL = {"uniform": K.ROLL_UNIFORM, "table": K.ROLL_TABLE}
 DEFAULT_C = 0.1
 #: Below the root the constant is ``c * INNER_SCALE``: deep trials mostly refine the best line.
 INNER_SCALE = 0.2
+#: The discount of the ``discounted`` leaf estimate.
+LEAF_GAMMA = 0.995
 
 
 
@@ -96,12 +100,26 @@ def determinization_bound(probs: np.ndarray, nxt: np.ndarray, rbase: np.ndarray,
     return h
 
 
+def discounted_values(probs: np.ndarray, nxt: np.ndarray, rbase: np.ndarray, rstep: np.ndarray,
+                      done: np.ndarray, max_steps: int, gamma: float) -> np.ndarray:
+    """``d[t, cell]`` for t in 0..max_steps (``d[max_steps] = 0``): the optimal ``gamma``-discounted value of
+    the same finite-horizon problem, by one backward pass over the tables (the cost of the bound)."""
+    n_cells = probs.shape[0]
+    d = np.zeros((max_steps + 1, n_cells))
+    cont = ~done
+    for t in range(max_steps - 1, -1, -1):
+        d[t] = (probs * (rbase + rstep * (t + 1) + gamma * cont * d[t + 1][nxt])).sum(axis=2).max(axis=1)
+    return d
+
+
 @njit(cache=True, inline="always")
 def _leaf_value(cell, t, horizon, epoch, bound, ratio, rstamp, leaf_mode, roll_mode, policy,
                 probs, nxt, rbase, rstep, done, max_steps, gamma, fp, buf_s, buf_a, buf_b, counts):
     """The estimate a node (cell, t) starts with (see the module docstring)."""
     if t >= horizon:
         return 0.0
+    if leaf_mode == LEAF_DISCOUNTED:
+        return bound[t, cell]
     if leaf_mode == LEAF_BOUND:
         h = bound[t, cell]
         if h > 0.0 and rstamp[cell] == epoch and ratio[cell] < 1.0:
@@ -286,7 +304,7 @@ class BellmanSearch:
 
     def __init__(self, model: TabularModel, config: SearchConfig | None = None, leaf: str = "bound",
                  rollout_policy: np.ndarray | None = None, inner_scale: float = INNER_SCALE,
-                 reuse: bool = False) -> None:
+                 reuse: bool = False, leaf_gamma: float = LEAF_GAMMA) -> None:
         if not isinstance(model, TabularModel):
             raise TypeError(f"Bellman backups need a tabular model, not {type(model).__name__}")
         if leaf not in _LEAF:
@@ -294,6 +312,9 @@ class BellmanSearch:
         self.model = model
         self.config = config or SearchConfig(c=DEFAULT_C)
         self.leaf = leaf
+        if not 0.0 <= leaf_gamma <= 1.0:
+            raise ParamError("leaf_gamma", f"{leaf_gamma!r} is outside the accepted range [0, 1]")
+        self.leaf_gamma = float(leaf_gamma)
         self.inner_scale = float(inner_scale)
         self.reuse = bool(reuse)
         self._last = (-1, -1)  # (t, horizon) of the previous decision: graph reuse continues after it
@@ -309,8 +330,7 @@ class BellmanSearch:
             self.policy = np.ascontiguousarray(rollout_policy, dtype=np.float64)
         else:
             self.policy = np.zeros((1, 1))
-        self.bound = (determinization_bound(*self.tables, self.max_steps, self.config.gamma)
-                      if leaf == "bound" else np.zeros((1, 1)))
+        self.bound = self._leaf_table(self.tables)
         self._bound_support = self.tables[0] > 0.0  # the outcomes the bound allows for
         n_keys = tb.n_cells * (self.max_steps + 1)
         self.q = np.zeros((n_keys, self.n_actions))
@@ -335,7 +355,15 @@ class BellmanSearch:
         """The same search without graph reuse: results that depend on their (state, step, seed) alone, as an
         α sweep needs."""
         return BellmanSearch(self.model, self.config, self.leaf, self.policy if self.config.rollout == "table"
-                             else None, self.inner_scale, reuse=False)
+                             else None, self.inner_scale, reuse=False, leaf_gamma=self.leaf_gamma)
+
+    def _leaf_table(self, tables: tuple) -> np.ndarray:
+        """The leaf estimates ``[t, cell]`` of the ``bound`` and ``discounted`` leaves (a dummy otherwise)."""
+        if self.leaf == "bound":
+            return determinization_bound(*tables, self.max_steps, self.config.gamma)
+        if self.leaf == "discounted":
+            return discounted_values(*tables, self.max_steps, self.leaf_gamma)
+        return np.zeros((1, 1))
 
     @property
     def tree_bytes(self) -> int:
@@ -408,7 +436,9 @@ class BellmanSearch:
                        np.ascontiguousarray(tb.rbase, np.float64), np.ascontiguousarray(tb.rstep, np.float64),
                        np.ascontiguousarray(tb.done, np.bool_))
         possible = self.tables[0] > 0.0
-        if exact and self.leaf == "bound" and (possible != self._bound_support).any():
+        if self.leaf == "discounted":
+            self.bound = self._leaf_table(self.tables)
+        elif exact and self.leaf == "bound" and (possible != self._bound_support).any():
             self._bound_support = possible
             self.bound = determinization_bound(*self.tables, self.max_steps, self.config.gamma)
         elif self.leaf == "bound" and (possible & ~self._bound_support).any():

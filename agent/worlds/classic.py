@@ -29,8 +29,15 @@ class _GymWorld:
         self.params = params
         self.t = 0
         self.obs: Any = None
+        self.limit: int | None = None  # the run's step limit where it is not the env's own
+
+    def set_limit(self, max_steps: int) -> None:
+        """End every episode after ``max_steps`` steps (the env's ``TimeLimit`` is set to it, from the next reset)."""
+        self.limit = int(max_steps)
 
     def reset(self, seed: int) -> Any:
+        if self.limit is not None:
+            _set_time_limit(self.env, self.limit)
         self.obs, _ = self.env.reset(seed=int(seed))
         self.t = 0
         return self.obs
@@ -39,6 +46,19 @@ class _GymWorld:
         self.obs, r, term, trunc, _ = self.env.step(int(action))
         self.t += 1
         return self.obs, float(r), bool(term), bool(trunc)
+
+
+def _set_time_limit(env: gym.Env, max_steps: int) -> None:
+    """Set the ``TimeLimit`` wrappers of ``env`` to ``max_steps`` (one is added where there is none)."""
+    wrapper: Any = env
+    found = False
+    while isinstance(wrapper, gym.Wrapper):
+        if isinstance(wrapper, gym.wrappers.TimeLimit):
+            wrapper._max_episode_steps = max_steps
+            found = True
+        wrapper = wrapper.env
+    if not found:
+        raise ValueError("max_steps: the world's env has no TimeLimit to set")
 
 
 class CartPoleWorld(_GymWorld):

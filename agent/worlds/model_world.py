@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from agent.models.base import with_limit
+
 
 class ModelWorld:
     """Episodes sampled from ``model_of(params)`` with a generator seeded at every reset.
@@ -17,6 +19,7 @@ class ModelWorld:
 
     def __init__(self, model_of: Callable[[Any], Any], params: Any) -> None:
         self.model_of = model_of
+        self.limit: int | None = None
         self.set_params(params)
         self.rng = np.random.default_rng(0)
         self.state: Any = None
@@ -25,7 +28,12 @@ class ModelWorld:
 
     def set_params(self, params: Any) -> None:
         self.params = params
-        self.model = self.model_of(params)
+        self.model = with_limit(self.model_of(params), self.limit)
+
+    def set_limit(self, max_steps: int) -> None:
+        """End every episode after ``max_steps`` steps (the run's step limit)."""
+        self.limit = int(max_steps)
+        self.model = with_limit(self.model, self.limit)
 
     def reset(self, seed: int) -> Any:
         self.rng = np.random.default_rng(int(seed))
