@@ -462,7 +462,8 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     ``episodes`` are played per survivor per round (survivors keep all their episodes),
     ``horizon`` caps each simulated episode (the model's step limit ends it in any case), ``time_budget_s``
     stops the sweep early (the best α so far is returned), ``start`` plays every episode from a given
-    ``(state, t)`` instead of the start state, and ``cancelled()`` is polled between episodes (a newer change cancels a running sweep).
+    ``(state, t)`` instead of the start state, and ``cancelled()`` is polled between episodes (a newer
+    change cancels a running sweep).
     ``share=False`` runs a search for every decision of every α (the same numbers, slower: a baseline).
     ``racing=z`` prunes by paired z-tests instead of halving (see the module docstring), playing at
     most ``max_episodes`` episodes per α. ``score="tables"`` scores every α exactly on the model's
@@ -523,15 +524,15 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     if not scored:
         raise ParamError("time_budget_s", "the sweep was stopped before any episode finished")
     final = [a for a in alive if a in scored] or list(scored)
-    tied = not_worse(final, scored)
-    best = min(tied)  # the robust α (the module docstring: ties)
+    best = not_worse(final, scored)[0]  # the robust α: the smallest not clearly worse (the module docstring: ties)
+    tied = not_worse(list(scored), scored)  # on the episodes every α played
     means = {a: float(np.mean(r)) for a, r in scored.items()}
     ses = {a: float(np.std(r, ddof=1) / math.sqrt(len(r))) if len(r) > 1 else float("nan") for a, r in scored.items()}
     return SweepResult(alpha=best, scores=means, stderr=ses, episodes={a: len(r) for a, r in scored.items()},
                        iterations=iterations, wall_s=time.perf_counter() - t0, rounds=rounds,
                        cancelled=bool(cancelled is not None and cancelled()), history=history,
                        searches=shared.misses, shared=shared.hits, score=score, tied=tied,
-                       tie=len(not_worse(list(scored), scored)) == len(scored) > 1)
+                       tie=len(tied) == len(scored) > 1)
 
 
 def not_worse(alphas: list[float], returns: dict[float, list[float]], z: float = 1.0) -> list[float]:

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from agent.alpha import SharedSearch, _race, play, select_alpha
+from agent.alpha import SharedSearch, not_worse, play, select_alpha
 from agent.envs import make_params, make_search
 from agent.experiments.evaluate import stale_q
 from agent.models import ParamError
@@ -77,9 +77,9 @@ def test_racing_drops_only_clearly_worse_alpha() -> None:
     # (both kept: a tie is no evidence), 0.25 loses one episode in eight (within 2 s.e.).
     one = [1.0] * 8
     returns = {0.0: [0.0] * 8, 0.25: [1.0] * 7 + [0.0], 0.5: list(one), 1.0: list(one)}
-    assert _race([0.0, 0.25, 0.5, 1.0], returns, 2.0) == [0.25, 0.5, 1.0]
+    assert not_worse([0.0, 0.25, 0.5, 1.0], returns, 2.0) == [0.25, 0.5, 1.0]
     zeros = {a: [0.0] * 8 for a in (0.0, 0.5, 1.0)}
-    assert _race([0.0, 0.5, 1.0], zeros, 2.0) == [0.0, 0.5, 1.0]  # halving would drop one on the tie
+    assert not_worse([0.0, 0.5, 1.0], zeros, 2.0) == [0.0, 0.5, 1.0]  # halving would drop one on the tie
 
 
 def test_racing_sweep_doubles_episodes_and_stops_at_one_survivor(lake_search) -> None:
@@ -95,7 +95,8 @@ def test_racing_sweep_doubles_episodes_and_stops_at_one_survivor(lake_search) ->
     # Where nothing is clearly worse, every α plays up to max_episodes (8, 16, 20).
     flat = select_alpha(make_search("frozenlake", make_params("frozenlake", {})), q, grid=[0.5, 1.0],
                         iterations=5, episodes=8, seed=0, racing=2.0, max_episodes=20)
-    assert flat.episodes == {0.5: 20, 1.0: 20} and flat.rounds == 3 and flat.alpha == 1.0
+    assert flat.episodes == {0.5: 20, 1.0: 20} and flat.rounds == 3
+    assert flat.tie and flat.tied == [0.5, 1.0] and flat.alpha == 0.5  # a tie goes to the smaller α
     with pytest.raises(ParamError, match="racing"):
         select_alpha(lake_search, q, racing=0.0)
     with pytest.raises(ParamError, match="max_episodes"):
@@ -104,10 +105,18 @@ def test_racing_sweep_doubles_episodes_and_stops_at_one_survivor(lake_search) ->
         select_alpha(lake_search, q, racing=2.0, halving=False)
 
 
-def test_stationary_lake_prefers_q() -> None:
+def test_a_sweep_that_cannot_tell_alpha_apart_says_so() -> None:
     s = make_search("frozenlake", make_params("frozenlake", {}))
     res = select_alpha(s, stale_q("frozenlake"), grid=[0.0, 0.5, 1.0], episodes=4, seed=0)
-    assert res.scores[1.0] == 1.0 and res.alpha == 1.0  # all tie at 1.0: ties go to the larger α
+    # every α wins every episode on the deterministic lake: a tie, reported, and the smallest α chosen
+    assert set(res.scores.values()) == {1.0} and res.tie and res.tied == [0.0, 0.5, 1.0] and res.alpha == 0.0
+    assert res.to_dict()["tie"] is True
+
+
+def test_a_clearly_better_alpha_is_not_a_tie() -> None:
+    returns = {0.0: [0.0, 1.0] * 8, 0.5: [1.0] * 16, 1.0: [1.0] * 15 + [0.0]}
+    # 0.0 loses every other episode (clearly worse); 1.0 loses one in 16 (within 1 s.e.): 0.5 and 1.0 tie
+    assert not_worse([0.0, 0.5, 1.0], returns) == [0.5, 1.0]
 
 
 def test_cancel_and_time_budget(lake_search) -> None:

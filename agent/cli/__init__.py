@@ -147,7 +147,10 @@ def build_parser() -> argparse.ArgumentParser:
     _env_args(ev)
     _budget_args(ev)
     ev.add_argument("--episodes", type=int, default=10)
-    ev.add_argument("--workers", type=int, help="spawned worker processes (default: all cores)")
+    ev.add_argument("--workers", type=int, help="spawned worker processes / Ray CPUs (default: all cores)")
+    ev.add_argument("--backend", choices=("local", "ray"), default="local",
+                    help="local process pool (default) or Ray tasks (pip install -e '.[ray]'); the same numbers")
+    ev.add_argument("--address", help="Ray cluster address (default: start a local one)")
     ev.add_argument("--max-steps", type=int, help="the run's step limit (default: the env's): the world cuts the "
                                                   "episode there, and the search, the α sweep and the printed optimum "
                                                   "plan for it")
@@ -348,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
         elif args.cmd == "evaluate":
             from agent.experiments.evaluate import evaluate
 
-            result = evaluate(_spec(args), workers=args.workers)
+            result = evaluate(_spec(args), workers=args.workers, backend=args.backend, address=args.address)
             _report_sweep(result)
             _print(result, args.json, skip=("returns", "alpha_selection"))
         elif args.cmd == "bench":

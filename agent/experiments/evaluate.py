@@ -239,9 +239,18 @@ def _worker_episode(index: int) -> dict:
     return run_episode(_WORKER["spec"], _WORKER["planner"], index)
 
 
-def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) -> dict:
-    """Run ``spec.episodes`` episodes (in ``workers`` spawned processes) and summarise them; a PA-MCTS spec
-    without α has it swept first (the result's ``alpha_selection``)."""
+def _episode_range(task: tuple[EvalSpec, int, int]) -> list[dict]:
+    """Episodes ``lo`` to ``hi`` of a spec, with a planner of their own (one task of a Ray backend)."""
+    spec, lo, hi = task
+    planner = build_planner(spec)
+    return [run_episode(spec, planner, i) for i in range(lo, hi)]
+
+
+def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, backend: str = "local",
+             address: str | None = None) -> dict:
+    """Run ``spec.episodes`` episodes (in ``workers`` spawned processes, or ``backend="ray"``: as Ray tasks of
+    a local cluster or the one at ``address``) and summarise them; a PA-MCTS spec without α has it swept first
+    (the result's ``alpha_selection``). Episodes are seeded by their index: every backend gives the same numbers."""
     spec.validate()
     spec, sweep = with_swept_alpha(spec)
     workers = max(1, min(workers or os.cpu_count() or 1, spec.episodes))
@@ -249,7 +258,21 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True) 
     results: list[dict] = []
     planner = build_planner(spec)  # here first: a bad checkpoint is one clear error, not one per worker
     bar = _progress(progress, spec.episodes)
-    if workers == 1:
+    if backend != "local":
+        from agent.experiments.backends import make_backend
+
+        be = make_backend(backend, workers, address)
+        cuts = np.linspace(0, spec.episodes, workers + 1).astype(int)
+        try:
+            for _, chunk in be.map_unordered(_episode_range, [(spec, int(a), int(b)) for a, b in
+                                                              zip(cuts[:-1], cuts[1:], strict=True) if b > a]):
+                for res in chunk:
+                    results.append(res)
+                    bar.advance(res)
+        finally:
+            be.close()
+        results.sort(key=lambda r: r["episode"])
+    elif workers == 1:
         for i in range(spec.episodes):
             results.append(run_episode(spec, planner, i))
             bar.advance(results[-1])

@@ -24,13 +24,11 @@ from __future__ import annotations
 
 import functools
 import json
-import multiprocessing as mp
 import os
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -39,6 +37,7 @@ import numpy as np
 
 from agent.envs import get as get_env
 from agent.envs import make_params
+from agent.experiments.backends import LocalBackend, RayBackend, make_backend
 from agent.experiments.evaluate import EvalSpec, build_planner, run_episode, stale_q
 from agent.experiments.grid import SETTINGS, Cell, SweepOpts, build_cells, sweep_spec
 from agent.experiments.reproduce_report import write_outputs
@@ -166,71 +165,6 @@ def run_chunk(task: dict[str, Any]) -> dict[str, Any]:
 # Backends
 
 
-class LocalBackend:
-    """A pool of spawned worker processes (never fork: a Zenoh session or torch threads may exist)."""
-
-    def __init__(self, workers: int) -> None:
-        self.workers = workers
-        self.ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
-
-    def map_unordered(self, fn: Callable, tasks: list[dict]) -> Iterable[tuple[dict, dict]]:
-        futs = {self.ex.submit(fn, t): t for t in tasks}
-        pending = set(futs)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                yield futs[f], f.result()
-
-    def close(self) -> None:
-        self.ex.shutdown(cancel_futures=True)
-
-
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-    try:
-        os.nice(5)
-    except OSError:
-        pass
-
-
-class RayBackend:
-    """The same chunks as Ray tasks: a local Ray cluster, or the one at ``address``."""
-
-    def __init__(self, workers: int, address: str | None = None) -> None:
-        try:
-            import ray
-        except ImportError:
-            raise ParamError("backend", "ray is not installed; pip install -e '.[ray]'") from None
-        self.ray = ray
-        if not ray.is_initialized():
-            kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
-            if address:
-                ray.init(address=address, **kw)
-            else:
-                ray.init(num_cpus=workers, **kw)
-        self._remote = ray.remote(num_cpus=1)(_ray_chunk)
-
-    def map_unordered(self, fn: Callable, tasks: list[dict]) -> Iterable[tuple[dict, dict]]:
-        refs = {self._remote.remote(t): t for t in tasks}
-        pending = list(refs)
-        while pending:
-            done, pending = self.ray.wait(pending, num_returns=1)
-            for r in done:
-                yield refs[r], self.ray.get(r)
-
-    def close(self) -> None:
-        self.ray.shutdown()
-
-
-def _ray_chunk(task: dict[str, Any]) -> dict[str, Any]:
-    import torch
-
-    torch.set_num_threads(1)
-    return run_chunk(task)
-
-
 # ---------------------------------------------------------------------------------------------
 # Driver
 
@@ -350,7 +284,7 @@ def reproduce(out: str | Path, quick: bool = False, only: Iterable[str] | None =
             if not tasks:
                 continue
             if be is None:
-                be = RayBackend(workers, address) if backend == "ray" else LocalBackend(workers)
+                be = make_backend(backend, workers, address)
             # Slowest first (fewer idle workers at the end of a phase): CartPole / LunarLander, big budgets.
             tasks.sort(key=lambda t: -_cost_hint(t["cell"]))
             for task, res in be.map_unordered(run_chunk, tasks):
