@@ -450,14 +450,26 @@ def sweep_options(preset: Any, given: Mapping[str, Any] | None = None) -> dict[s
     return {**{k: v for k, v in from_preset.items() if v is not None}, **given}
 
 
-def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID, iterations: int = SWEEP_ITERATIONS,
-                 episodes: int = 8, horizon: int = 200, time_budget_s: float | None = None, seed: int = 0,
-                 halving: bool = True, start: tuple[Any, int] | None = None,
+def _preset_of(model: Any, preset: str) -> Any:
+    """The preset named ``preset`` of the registered environment ``model`` belongs to (None: not registered)."""
+    from agent.envs import get, names
+
+    name = getattr(model, "name", None)
+    return get(name).preset(preset) if name in names() else None
+
+
+def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] | None = None, iterations: int | None = None,
+                 episodes: int | None = None, horizon: int | None = None, time_budget_s: float | None = None,
+                 seed: int = 0, halving: bool = True, start: tuple[Any, int] | None = None,
                  cancelled: Callable[[], bool] | None = None, share: bool = True,
                  racing: float | None = None, max_episodes: int = DEFAULT_MAX_EPISODES,
-                 score: str = "episodes", searches: int | None = None,
-                 tolerance: float = DEFAULT_TOLERANCE) -> SweepResult:
+                 score: str | None = None, searches: int | None = None,
+                 tolerance: float = DEFAULT_TOLERANCE, preset: str = "best") -> SweepResult:
     """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
+
+    ``grid``, ``iterations``, ``episodes``, ``horizon`` and ``score`` left None come from the ``preset`` of
+    the environment the model is registered as (:func:`sweep_options`), else :data:`DEFAULT_GRID`,
+    :data:`SWEEP_ITERATIONS`, 8 episodes, a 200-step horizon and the ``"episodes"`` score.
 
     ``episodes`` are played per survivor per round (survivors keep all their episodes),
     ``horizon`` caps each simulated episode (the model's step limit ends it in any case), ``time_budget_s``
@@ -471,7 +483,13 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] = DEFAULT_GRID
     episodes elsewhere), from ``searches`` searches per reachable cell, or (None) from adaptive rounds
     that stop once no α can be more than ``tolerance`` better than the leader; see the module docstring.
     """
-    grid = sorted({float(a) for a in grid})
+    given = {"grid": grid, "iterations": iterations, "episodes": episodes, "horizon": horizon, "score": score}
+    chosen = _preset_of(search.model, preset)
+    filled = sweep_options(chosen, given) if chosen is not None else {k: v for k, v in given.items() if v is not None}
+    grid = sorted({float(a) for a in filled.get("grid", DEFAULT_GRID)})
+    iterations = int(filled.get("iterations", SWEEP_ITERATIONS))
+    episodes, horizon = int(filled.get("episodes", 8)), int(filled.get("horizon", 200))
+    score = str(filled.get("score", "episodes"))
     if not grid or any(not 0.0 <= a <= 1.0 for a in grid):
         raise ParamError("grid", "α values must lie in [0, 1]")
     if iterations < 1:

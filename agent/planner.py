@@ -80,14 +80,16 @@ def build_search(spec: EnvSpec, params: Any, choice: SearchChoice = SearchChoice
 def make_planner(env: str, params: Any = None, *, alpha: float = 0.5, q: str | None = "dqn",
                  checkpoint: str | None = None, config: SearchConfig | None = None,
                  sets: Mapping[str, str] | None = None, preset: str = "best", backup: str | None = None,
-                 reuse: bool | None = None, gamma: float | None = None) -> Planner:
+                 reuse: bool | None = None, gamma: float | None = None, leaf: str | None = None,
+                 max_steps: int | None = None) -> Planner:
     """The planner that decides on ``env`` at ``params`` (or ``--set``-style ``sets``).
 
     ``q``: where the stale Q comes from (``"dqn"``: the shipped or given ``checkpoint``; ``"stale-vi"``:
     value iteration on the stationary tabular model; None: no stale Q, so α must be 0, plain MCTS).
     ``preset``: ``"best"`` (the environment's best measured search: Bellman backups with graph reuse
     on a tabular model) or ``"paper"`` (UCT with averaged rollout returns); ``backup`` / ``reuse`` /
-    ``gamma`` override it. ``config``: search settings other than the environment's defaults. The
+    ``gamma`` / ``leaf`` override it. ``config``: search settings other than the environment's defaults.
+    ``max_steps``: the run's step limit, which the search plans for (None: the model's own). The
     search is warmed up.
     """
     from agent.policies.stale import stale_q
@@ -95,8 +97,8 @@ def make_planner(env: str, params: Any = None, *, alpha: float = 0.5, q: str | N
     spec = get_env(env)
     if params is None:
         params = spec.make_params(sets)
-    choice = choose_search(spec, preset, backup=backup, reuse=reuse, gamma=gamma)
-    search = build_search(spec, params, choice, config, c=None if config is None else config.c)
+    choice = choose_search(spec, preset, backup=backup, reuse=reuse, gamma=gamma, leaf=leaf)
+    search = build_search(spec, params, choice, config, c=None if config is None else config.c, max_steps=max_steps)
     search.warm_up()
     q_fn = stale_q(env, q, checkpoint, params) if q is not None else None
     return Planner(search, q_fn, alpha, iteration_cap=choice.iteration_cap)

@@ -135,8 +135,11 @@ def test_bad_backup_names_the_field() -> None:
 
 
 def test_wiring_keeps_the_default_and_mixes_with_q() -> None:
-    assert EvalSpec(env="frozenlake").backup == "mean"
-    assert type(build_planner(EvalSpec(env="frozenlake", iterations=10)).search) is UCTSearch
+    assert EvalSpec(env="frozenlake").backup is None  # left out: the preset's
+    best = build_planner(EvalSpec(env="frozenlake", method="mcts", iterations=10)).search
+    assert type(best) is BellmanSearch and best.leaf == "discounted" and best.reuse
+    assert type(build_planner(EvalSpec(env="frozenlake", method="mcts", iterations=10, preset="paper")).search) \
+        is UCTSearch
     assert type(make_search("frozenlake", make_params("frozenlake", {}))) is UCTSearch
     args = build_parser().parse_args(["evaluate", "--env", "cliffwalking", "--set", "p=0.2", "--method", "pamcts",
                                       "--alpha", "0.5", "--q", "stale-vi", "--iterations", "50", "--backup", "bellman"])
@@ -149,10 +152,12 @@ def test_wiring_keeps_the_default_and_mixes_with_q() -> None:
     assert d.iterations == 50 and d.q is not None and 0 <= d.action < m.n_actions
     # left out, the backup is the env's preset's: Bellman with graph reuse on a tabular env, the paper's with --paper
     best = _spec(build_parser().parse_args(["bench", "--env", "frozenlake", "--iterations", "5", "--alpha", "0.5"]))
-    assert (best.backup, best.reuse, best.gamma) == ("bellman", True, 1.0)
+    c = best.choice()
+    assert (c.backup, c.reuse, c.gamma, c.leaf) == ("bellman", True, 1.0, "discounted")
     paper = _spec(build_parser().parse_args(["bench", "--env", "frozenlake", "--iterations", "5", "--alpha", "0.5",
                                              "--paper"]))
-    assert (paper.backup, paper.reuse, paper.gamma) == ("mean", False, None)
+    c = paper.choice()
+    assert (c.backup, c.reuse, c.gamma) == ("mean", False, None)
 
 
 def test_graph_reuse_keeps_the_episode_graph_and_resets_at_a_new_episode() -> None:
@@ -178,8 +183,8 @@ def test_graph_reuse_keeps_the_episode_graph_and_resets_at_a_new_episode() -> No
 def test_graph_reuse_reaches_the_optimum_where_a_fresh_graph_does_not() -> None:
     """Cliff p = 0.3, MCTS at 100 iterations, 500 held-out episodes: 91 % of the optimum fresh, 100 % with reuse."""
     base = dict(env="cliffwalking", sets={"p": "0.3"}, method="mcts", iterations=100, episodes=500, seed=7,
-                backup="bellman", gamma=1.0)
-    fresh = evaluate(EvalSpec(**base), workers=1, progress=False)
+                backup="bellman", gamma=1.0, leaf="bound")
+    fresh = evaluate(EvalSpec(**base, reuse=False), workers=1, progress=False)
     keep = evaluate(EvalSpec(**base, reuse=True), workers=1, progress=False)
     assert keep["mean_return"] >= 0.95 * keep["optimal_value"]
     assert keep["mean_return"] > fresh["mean_return"]
@@ -189,7 +194,7 @@ def test_graph_reuse_is_validated_and_never_shared() -> None:
     from agent.alpha import SharedSearch
 
     with pytest.raises(ParamError) as e:
-        EvalSpec(env="frozenlake", iterations=10, reuse=True).validate()
+        EvalSpec(env="frozenlake", iterations=10, reuse=True, backup="mean").validate()
     assert e.value.field == "reuse" and "bellman" in str(e.value)
     args = build_parser().parse_args(["evaluate", "--env", "cliffwalking", "--method", "mcts", "--iterations", "5",
                                       "--backup", "bellman", "--reuse"])

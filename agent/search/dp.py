@@ -38,6 +38,14 @@ Leaf estimates (``leaf``):
   used only where ``h > 0`` (returns here are non-negative). Building ``h`` is one backward pass
   over the tables, the cost of one exact value iteration; cheap on these maps, and the search never
   uses exact values (on a deterministic model ``h`` *is* exact, so there the search is exact at once).
+* ``"discounted"`` (the best preset's) — ``d[t, s]``, the optimal ``leaf_gamma``-discounted value of the same
+  finite-horizon problem (the real probabilities, rewards and step limit), by one backward pass over the
+  tables, the cost of the bound. With the undiscounted backups (``gamma = 1``) of the best preset it is not
+  the value the search computes: its discount makes a cell nearer the goal worth more, so a search that has
+  expanded little already prefers progress to stalling (with γ = 1 the bound is 1 wherever the goal is
+  still reachable, and stalling looks free); the backups then replace it, level by level, by the
+  undiscounted value of the run's own step limit, so more iterations converge to the exact optimum, not
+  to the discounted one. Measured on the generated quality suite (docs/defaults.md).
 * ``"rollout"`` — one rollout return (uniform, or ``rollout_policy`` with ``config.rollout="table"``).
 * ``"zero"`` — 0.
 
