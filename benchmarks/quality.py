@@ -122,14 +122,27 @@ def main(argv: list[str] | None = None) -> int:
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     budgets = tuple(b.strip() for b in args.budgets.split(",") if b.strip())
     tasks = [QualityTask(c, methods, args.iterations, args.episodes, args.seed, budgets) for c in cells]
-    t0 = time.perf_counter()
-    be = make_backend(args.backend, max(1, min(args.workers, len(tasks))), args.address)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    partial = out / f"{args.name}.partial.jsonl"  # one line a finished cell: a cut run resumes from it
     done: dict[int, dict] = {}
+    if partial.exists():
+        for line in partial.read_text().splitlines():
+            row = json.loads(line)
+            if row.get("task") in [repr(t) for t in tasks]:
+                done[[repr(t) for t in tasks].index(row["task"])] = row
+    t0 = time.perf_counter()
+    todo = [t for i, t in enumerate(tasks) if i not in done]
+    be = make_backend(args.backend, max(1, min(args.workers, len(todo) or 1)), args.address)
     try:
-        for task, row in be.map_unordered(run_task, tasks):
-            done[tasks.index(task)] = row
-            shown = " ".join(f"{m} {fmt(ratio(row, m))}" for m in row["methods"])
-            print(f"[{len(done)}/{len(tasks)}] {row['name']}: optimum {row['optimum']:.3f}; {shown}", flush=True)
+        with partial.open("a") as f:
+            for task, row in be.map_unordered(run_task, todo):
+                row["task"] = repr(task)
+                done[tasks.index(task)] = row
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                shown = " ".join(f"{m} {fmt(ratio(row, m))}" for m in row["methods"])
+                print(f"[{len(done)}/{len(tasks)}] {row['name']}: optimum {row['optimum']:.3f}; {shown}", flush=True)
     finally:
         be.close()
     rows = [done[i] for i in sorted(done)]
@@ -138,12 +151,11 @@ def main(argv: list[str] | None = None) -> int:
         s = summary(rows, m)
         print(f"{m:>14}: {s['cells']} cells, ratio min {fmt(s.get('min'))}, 10th pct {fmt(s.get('p10'))}, "
               f"median {fmt(s.get('median'))}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / f"{args.name}.json").write_text(json.dumps({"seed": args.seed, "args": vars(args), "wall_s": wall,
                                                        "rows": rows}, indent=1) + "\n")
     write_markdown(out / f"{args.name}.md", rows, args, wall)
     write_figure(out / "figures" / f"{args.name}.png", rows)
+    partial.unlink()
     return 0
 
 

@@ -165,7 +165,7 @@ def test_grid_shape() -> None:
 def test_selection_stationary_lake_picks_one() -> None:
     search = make_search("frozenlake", make_params("frozenlake", {}))
     res = select_alpha(search, stale_q("frozenlake"), seed=0)  # the default grid 0, 0.05, ..., 1
-    assert res.alpha == 1.0
+    assert res.tie and res.alpha == 0.0  # every α wins every episode: a tie, which goes to the smallest α
 
 
 def test_selection_uniform_lake_picks_near_zero() -> None:
@@ -175,4 +175,4 @@ def test_selection_uniform_lake_picks_near_zero() -> None:
     search = make_search("frozenlake", make_params("frozenlake", {"p": "1/3"}))
     res = select_alpha(search, stale_q("frozenlake"), iterations=100, seed=0)
     assert res.alpha <= 0.25
-    assert res.scores[res.alpha] > res.scores[1.0]
+    assert 1.0 not in res.history[-1]  # the stale policy alone did not survive the halving

@@ -197,7 +197,10 @@ NOISY_FULL = NoisyGrid()
 NOISY_QUICK = NoisyGrid(settings=("g=50",), sigmas=(1.0,), iterations=5, az_iterations=5, episodes=2,
                         sweep=SweepOpts(grid=(0.0, 1.0), iterations=5, episodes=1, horizon=10))
 
-_SPEC_DEFAULTS = {k: v for k, v in asdict(EvalSpec(env="cartpole")).items() if k != "env"}
+#: What the grid's cells leave out means the paper's algorithm (the grid reproduces the paper; its cells that
+#: measure other searches say so): a cell's identity is its fields that differ from these.
+PAPER_BASE = {"method": "mcts", "backup": "mean", "reuse": False, "preset": "paper"}
+_SPEC_DEFAULTS = {k: v for k, v in asdict(EvalSpec(env="cartpole", **PAPER_BASE)).items() if k != "env"}
 _SWEEP_DEFAULTS = asdict(SweepOpts())
 _SWEEP_BASE = ("grid", "iterations", "episodes", "horizon")  # always part of a sweep's identity
 
@@ -248,8 +251,8 @@ class Cell:
 def sweep_spec(spec: EvalSpec) -> EvalSpec:
     """The spec of the α sweep an auto-α evaluation needs: its setting and search options, nothing else."""
     keep = {k: getattr(spec, k) for k in ("env", "sets", "seed", "c", "share", "max_depth", "q_source", "checkpoint",
-                                          "rollout", "backup", "gamma")}
-    return EvalSpec(**keep, method="mcts", episodes=1, iterations=1)
+                                          "rollout", "backup", "gamma", "preset", "leaf", "max_steps")}
+    return EvalSpec(**{**PAPER_BASE, **keep, "method": "mcts", "episodes": 1, "iterations": 1})
 
 
 def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
@@ -271,7 +274,7 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
         labels = g.settings or tuple(SETTINGS[env])
         for label in labels:
             sets = SETTINGS[env][label]
-            base = EvalSpec(env=env, sets=sets, episodes=g.episodes, seed=seed, max_depth=g.max_depth)
+            base = EvalSpec(env=env, sets=sets, episodes=g.episodes, seed=seed, max_depth=g.max_depth, **PAPER_BASE)
             base_eps = g.baseline_episodes or g.episodes
             def ev(method: str, *tags: str, auto: bool = False, _base: EvalSpec = base, _g: EnvGrid = g,
                    _label: str = label, sweep: SweepOpts | None = None, **kw: Any) -> None:
@@ -352,7 +355,7 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
             sets = SETTINGS["cartpole"][label]
             for sigma in ng.sigmas:
                 base = EvalSpec(env="cartpole", sets=sets, episodes=ng.episodes, seed=seed,
-                                max_depth=grids["cartpole"].max_depth)
+                                max_depth=grids["cartpole"].max_depth, **PAPER_BASE)
                 for method, kw in (("mcts", {"iterations": ng.iterations}), ("dqn", {}),
                                    ("alphazero", {"iterations": ng.az_iterations}),
                                    ("pamcts", {"iterations": ng.iterations})):
