@@ -6,16 +6,17 @@ not the world) with few iterations per decision. Common random numbers: episode 
 start state, the same transition noise at step k and the same search seed at step k for every α, so
 score differences come from α, not from luck. Successive halving prunes bad α: every surviving α
 is scored on the same episodes, the better half survives, and each round adds ``episodes`` more
-(8, 16, 24, … episodes a survivor). It prunes on rank alone, ties going to the smaller α.
+(8, 16, 24, … episodes a survivor). It prunes on rank alone (ties: below).
 
-Ties. Scores a few simulated episodes apart often cannot tell α apart. The sweep then chooses the
-*smallest* α that is not clearly worse than the best scored one (paired differences on the episodes
-they share: less than one standard error below zero), and reports the α so tied (``tied``) and, when
-every α scored is among them, ``tie``. The smallest α leans least on the stale Q and most on the search
-on the up-to-date model, whose decisions only get better with more budget; on the generated quality
-suite (``benchmarks/quality.py``) it beat taking the best mean, ties to the larger α
-(docs/defaults.md). The tables score reports its ties the same way (jackknife standard errors) and
-keeps its own pick among exactly tied α.
+Ties. Scores a few simulated episodes apart often cannot tell α apart. Every sweep reports the α not
+clearly worse than the best scored one (``tied``: paired differences on the episodes they all played,
+less than one standard error below zero) and, when every α scored is among them, ``tie``. How it then
+picks (``ties``): ``"best"`` (the paper's) takes the best mean, ties to the larger α, and halving keeps
+the larger of two equal α; ``"smallest"`` (the tabular preset's) takes the smallest α not clearly worse
+than the best among the last survivors, and halving keeps the smaller. The smallest α leans least on the
+stale Q and most on the search on the up-to-date model, whose decisions only get better with more
+budget (docs/defaults.md has the measurement). The tables score reports its ties the same way
+(jackknife standard errors) and keeps its own pick among exactly tied α.
 
 Racing (``racing=z``) prunes only α that are *clearly* worse: thanks to the
 common random numbers, α and the leader are compared episode by episode, and α is dropped when its
@@ -76,6 +77,8 @@ ROUND_SEARCHES = 16
 TABLES_Z = 2.0
 DEFAULT_TOLERANCE = 0.01
 SCORES = ("episodes", "margin", "tables", "auto")
+#: How a sweep of simulated episodes picks among α it cannot tell apart (the module docstring: ties).
+TIE_RULES = ("best", "smallest")
 
 
 @dataclass
@@ -434,19 +437,20 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
 
 #: The options of :func:`select_alpha` a caller may give; the others are its own.
 SWEEP_KEYS = ("grid", "iterations", "episodes", "horizon", "time_budget_s", "halving", "racing", "max_episodes",
-              "score", "searches", "tolerance")
+              "score", "searches", "tolerance", "ties")
 
 
 def sweep_options(preset: Any, given: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """:func:`select_alpha`'s options: those ``given`` (None values are left out), then the ``preset``'s
-    (:class:`agent.envs.Preset`: grid, iterations, episodes, horizon, score); the rest are its defaults.
+    (:class:`agent.envs.Preset`: grid, iterations, episodes, horizon, score, ties); the rest are its defaults.
     The one place where a preset fills in a sweep's options for ``evaluate``, ``select-alpha`` and ``bench``."""
     given = {k: v for k, v in (given or {}).items() if v is not None}
     unknown = set(given) - set(SWEEP_KEYS)
     if unknown:
         raise ParamError(sorted(unknown)[0], f"not an α-sweep option; accepted: {', '.join(SWEEP_KEYS)}")
     from_preset = {"grid": preset.sweep_grid, "iterations": preset.sweep_iterations,
-                   "episodes": preset.sweep_episodes, "horizon": preset.sweep_horizon, "score": preset.sweep_score}
+                   "episodes": preset.sweep_episodes, "horizon": preset.sweep_horizon, "score": preset.sweep_score,
+                   "ties": preset.sweep_ties}
     return {**{k: v for k, v in from_preset.items() if v is not None}, **given}
 
 
@@ -464,12 +468,13 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] | None = None,
                  cancelled: Callable[[], bool] | None = None, share: bool = True,
                  racing: float | None = None, max_episodes: int = DEFAULT_MAX_EPISODES,
                  score: str | None = None, searches: int | None = None,
-                 tolerance: float = DEFAULT_TOLERANCE, preset: str = "best") -> SweepResult:
+                 tolerance: float = DEFAULT_TOLERANCE, preset: str = "best", ties: str | None = None) -> SweepResult:
     """Sweep α over ``grid`` with PA-MCTS at ``iterations`` per decision on ``search``'s model.
 
-    ``grid``, ``iterations``, ``episodes``, ``horizon`` and ``score`` left None come from the ``preset`` of
-    the environment the model is registered as (:func:`sweep_options`), else :data:`DEFAULT_GRID`,
-    :data:`SWEEP_ITERATIONS`, 8 episodes, a 200-step horizon and the ``"episodes"`` score.
+    ``grid``, ``iterations``, ``episodes``, ``horizon``, ``score`` and ``ties`` left None come from the
+    ``preset`` of the environment the model is registered as (:func:`sweep_options`), else
+    :data:`DEFAULT_GRID`, :data:`SWEEP_ITERATIONS`, 8 episodes, a 200-step horizon, the ``"episodes"`` score
+    and the ``"best"`` tie rule (see the module docstring).
 
     ``episodes`` are played per survivor per round (survivors keep all their episodes),
     ``horizon`` caps each simulated episode (the model's step limit ends it in any case), ``time_budget_s``
@@ -483,13 +488,17 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] | None = None,
     episodes elsewhere), from ``searches`` searches per reachable cell, or (None) from adaptive rounds
     that stop once no α can be more than ``tolerance`` better than the leader; see the module docstring.
     """
-    given = {"grid": grid, "iterations": iterations, "episodes": episodes, "horizon": horizon, "score": score}
+    given = {"grid": grid, "iterations": iterations, "episodes": episodes, "horizon": horizon, "score": score,
+             "ties": ties}
     chosen = _preset_of(search.model, preset)
     filled = sweep_options(chosen, given) if chosen is not None else {k: v for k, v in given.items() if v is not None}
     grid = sorted({float(a) for a in filled.get("grid", DEFAULT_GRID)})
     iterations = int(filled.get("iterations", SWEEP_ITERATIONS))
     episodes, horizon = int(filled.get("episodes", 8)), int(filled.get("horizon", 200))
     score = str(filled.get("score", "episodes"))
+    ties = str(filled.get("ties", "best"))
+    if ties not in TIE_RULES:
+        raise ParamError("ties", f"{ties!r}; accepted: {', '.join(TIE_RULES)}")
     if not grid or any(not 0.0 <= a <= 1.0 for a in grid):
         raise ParamError("grid", "α values must lie in [0, 1]")
     if iterations < 1:
@@ -535,14 +544,19 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] | None = None,
             continue
         if not halving or len(alive) <= 2:
             break
-        alive = sorted(alive, key=lambda a: (-np.mean(returns[a]), a))[: max(2, math.ceil(len(alive) / 2))]
+        larger = 1.0 if ties == "smallest" else -1.0  # which of two equal α halving keeps
+        alive = sorted(alive, key=lambda a: (-np.mean(returns[a]), larger * a))[: max(2, math.ceil(len(alive) / 2))]
         alive.sort()
         n_target += episodes
     scored = {a: r for a, r in returns.items() if r}
     if not scored:
         raise ParamError("time_budget_s", "the sweep was stopped before any episode finished")
     final = [a for a in alive if a in scored] or list(scored)
-    best = not_worse(final, scored)[0]  # the robust α: the smallest not clearly worse (the module docstring: ties)
+    if ties == "smallest":
+        best = not_worse(final, scored)[0]
+    else:  # the best survivor on the episodes all survivors share (a cut round leaves them uneven)
+        n_common = min(len(scored[a]) for a in final)
+        best = max(final, key=lambda a: (np.mean(scored[a][:n_common]), a))
     tied = not_worse(list(scored), scored)  # on the episodes every α played
     means = {a: float(np.mean(r)) for a, r in scored.items()}
     ses = {a: float(np.std(r, ddof=1) / math.sqrt(len(r))) if len(r) > 1 else float("nan") for a, r in scored.items()}

@@ -46,7 +46,8 @@ def test_shared_search_gives_the_unshared_numbers(env, sets) -> None:
     # α played one by one on the plain search, and the sharing must actually happen.
     search = make_search(env, make_params(env, sets))
     q, grid = stale_q(env), [0.0, 0.5, 0.9, 1.0]
-    res = select_alpha(search, q, grid=grid, iterations=10, episodes=3, horizon=60, seed=5, halving=False)
+    res = select_alpha(search, q, grid=grid, iterations=10, episodes=3, horizon=60, seed=5, halving=False,
+                       score="episodes")
     for a in grid:
         planner = Planner(search, q if a > 0 else None, a)
         alone = [play(planner, i, 5, 60, Budget(iterations=10)) for i in range(3)]
@@ -96,7 +97,10 @@ def test_racing_sweep_doubles_episodes_and_stops_at_one_survivor(lake_search) ->
     flat = select_alpha(make_search("frozenlake", make_params("frozenlake", {})), q, grid=[0.5, 1.0],
                         iterations=5, episodes=8, seed=0, racing=2.0, max_episodes=20)
     assert flat.episodes == {0.5: 20, 1.0: 20} and flat.rounds == 3
-    assert flat.tie and flat.tied == [0.5, 1.0] and flat.alpha == 0.5  # a tie goes to the smaller α
+    assert flat.tie and flat.tied == [0.5, 1.0] and flat.alpha == 0.5  # the lake's tie goes to the smaller α
+    paper = select_alpha(make_search("frozenlake", make_params("frozenlake", {})), q, grid=[0.5, 1.0],
+                         iterations=5, episodes=8, seed=0, racing=2.0, max_episodes=20, ties="best")
+    assert paper.tie and paper.alpha == 1.0  # the paper's rule: the best mean, ties to the larger α
     with pytest.raises(ParamError, match="racing"):
         select_alpha(lake_search, q, racing=0.0)
     with pytest.raises(ParamError, match="max_episodes"):

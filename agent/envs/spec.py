@@ -87,9 +87,11 @@ class Preset:
     ``sweep_grid`` / ``sweep_iterations`` / ``sweep_episodes`` / ``sweep_horizon``: the sweep's α grid,
     iterations per decision, episodes per round and horizon where a command is not given them (None:
     the command's own defaults; a horizon of :data:`WHOLE_EPISODE`: each episode is played to the run's step
-    limit). ``iteration_cap``: under a time budget alone, a decision's search also
-    stops after this many iterations (None: only the clock stops it); a budget given in iterations is
-    kept as given.
+    limit). ``sweep_ties``: how the sweep picks among α its episodes cannot tell apart
+    (:data:`agent.alpha.TIE_RULES`: ``"best"``, the best mean, ties to the larger α, the paper's; ``"smallest"``,
+    the smallest α not clearly worse than the best). ``iteration_cap``: under a time budget alone, a decision's
+    search also stops after this many iterations (None: only the clock stops it); a budget given in iterations
+    is kept as given.
     """
 
     backup: str = "mean"
@@ -101,6 +103,7 @@ class Preset:
     sweep_iterations: int | None = None
     sweep_episodes: int | None = None
     sweep_horizon: int | None = None
+    sweep_ties: str = "best"
     iteration_cap: int | None = None
 
 
@@ -111,9 +114,10 @@ PAPER = Preset()
 WHOLE_EPISODE = 1_000_000
 #: The best configuration measured on tabular models, on the generated quality suite (docs/defaults.md): Bellman
 #: backups of the undiscounted return over the run's own step limit, leaves started from the discounted value
-#: of the same problem, the graph kept within an episode; α swept on whole simulated episodes.
+#: of the same problem, the graph kept within an episode; α swept on whole simulated episodes, a tie going to
+#: the smallest α.
 TABULAR_BEST = Preset(backup="bellman", reuse=True, gamma=1.0, leaf="discounted", sweep_score="episodes",
-                      sweep_horizon=WHOLE_EPISODE)
+                      sweep_horizon=WHOLE_EPISODE, sweep_ties="smallest")
 #: The best configuration measured on the other models: the paper's search, α scored with the margin.
 MODEL_BEST = Preset(sweep_score="auto")
 

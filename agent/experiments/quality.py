@@ -29,6 +29,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "paper": {"preset": "paper"},  # --paper: the paper's algorithm, α swept its way
     "alpha0": {"method": "mcts"},  # the default search alone
     "alpha1": {"method": "dqn"},  # the stale Q alone
+    "ties-best": {"sweep": {"ties": "best"}},  # the default, but a sweep's tie goes to the best mean, larger α
 }
 
 

@@ -74,7 +74,7 @@ def _sweep(spec: EvalSpec, opts: SweepOpts) -> dict[str, Any]:
                        grid=opts.grid,
                        iterations=opts.iterations, episodes=opts.episodes, horizon=opts.horizon, seed=spec.seed,
                        racing=opts.racing, max_episodes=opts.max_episodes, score=opts.score,
-                       searches=opts.searches, tolerance=opts.tolerance)
+                       searches=opts.searches, tolerance=opts.tolerance, preset=spec.preset)
     return res.to_dict()
 
 

@@ -68,6 +68,7 @@ class SweepOptions:
     max_episodes: int = DEFAULT_MAX_EPISODES
     score: str | None = None  # see agent.alpha.SCORES; None: the env's preset
     searches: int | None = None  # with score "tables": searches per reachable cell (None: adaptive rounds)
+    ties: str | None = None  # how α it cannot tell apart are picked (agent.alpha.TIE_RULES); None: the preset's
     backup: str = "mean"  # the swept search (the decisions' own, afresh at every decision): see agent.planner
     gamma: float | None = None
     leaf: str = "bound"
@@ -85,7 +86,7 @@ class SweepOptions:
         """These options with what the preset ``best`` sets (its grid, iterations, episodes, horizon; its
         score where none is given) and the decisions' search ``choice``."""
         return replace(self, score=self.score or best.sweep_score, backup=choice.backup, gamma=choice.gamma,
-                       leaf=choice.leaf,
+                       leaf=choice.leaf, ties=self.ties or best.sweep_ties,
                        grid=best.sweep_grid or self.grid, iterations=best.sweep_iterations or self.iterations,
                        episodes=best.sweep_episodes or self.episodes, horizon=best.sweep_horizon or self.horizon)
 
@@ -128,7 +129,7 @@ def _sweep(spec: EnvSpec, params: dict, options: SweepOptions, seed: int, checkp
     return select_alpha(search, qs[key], grid=options.grid, iterations=options.iterations,
                         episodes=options.episodes, horizon=options.horizon, time_budget_s=options.time_budget_s,
                         seed=seed, racing=options.racing, max_episodes=options.max_episodes, score=options.score,
-                        searches=options.searches, cancelled=cancelled)
+                        searches=options.searches, cancelled=cancelled, ties=options.ties)
 
 
 def _sweep_worker(env: str, params: dict, options: SweepOptions, checkpoint: str | None, jobs: Any, out: Any,
