@@ -16,6 +16,7 @@ from agent.alpha import (
     SCORES,
     SEARCH_TOTAL,
     SWEEP_ITERATIONS,
+    TIE_RULES,
 )
 from agent.envs import PRESETS
 from agent.envs import names as env_names
@@ -87,6 +88,9 @@ def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> No
     p.add_argument("--horizon", type=int, help="steps per simulated episode (default 200, or the env's preset's; at "
                                                "most evaluate's --max-steps)")
     p.add_argument("--time-budget", type=float, help="stop the sweep after this many seconds")
+    p.add_argument("--ties", choices=TIE_RULES,
+                   help="how α the sweep cannot tell apart are picked: best (the best mean, ties to the larger α) or "
+                        "smallest (the smallest α not clearly worse); default: the env's preset's")
     p.add_argument("--no-halving", action="store_true", help="score every α on every episode")
     p.add_argument("--racing", type=float, metavar="Z",
                    help="prune only α clearly worse than the leader (paired differences more than Z standard "
@@ -125,7 +129,7 @@ def _sweep_given(args: argparse.Namespace) -> dict[str, Any]:
     return {"grid": _grid(args.grid) if args.grid else None, "iterations": args.sweep_iterations,
             "episodes": args.sweep_episodes, "horizon": args.horizon, "time_budget_s": args.time_budget,
             "halving": False if args.no_halving else None, "racing": args.racing, "max_episodes": args.max_episodes,
-            "score": args.score, "searches": args.searches, "tolerance": args.tolerance}
+            "score": args.score, "searches": args.searches, "tolerance": args.tolerance, "ties": args.ties}
 
 
 def _sweep(args: argparse.Namespace) -> dict:
@@ -286,7 +290,7 @@ def _report_sweep(result: dict) -> None:
     """The α-selection line on stderr (ties said)."""
     sweep = result.get("alpha_selection")
     if sweep is not None:
-        tie = "; a tie: every α within 1 s.e. of the best, the smallest chosen" if sweep["tie"] else ""
+        tie = "; a tie: every α within 1 s.e. of the best" if sweep["tie"] else ""
         print(f"α-selection: α = {sweep['alpha']} in {sweep['wall_s']:.2f} s ({sweep['score']} score{tie})",
               file=sys.stderr)
 
@@ -383,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
                 how = (f"scored on the tables: {res['cells']} cells, {res['searches']} searches in "
                        f"{res['rounds']} round{'s' if res['rounds'] > 1 else ''}" if tables
                        else f"{res['rounds']} rounds")
-                tie = "; a tie: every α within 1 s.e., the smallest chosen" if res["tie"] else ""
+                tie = "; a tie: every α within 1 s.e. of the best" if res["tie"] else ""
                 print(f"chosen α = {res['alpha']}   ({res['wall_s']:.2f} s, {how}, "
                       f"{res['iterations']} iterations per decision{tie})")
                 kind, unit = ("expected", "searches a cell at most") if tables else ("mean", "episodes")
