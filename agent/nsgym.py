@@ -33,9 +33,15 @@ ESTIMATE = ("auto", "always", "never")
 Q_SOURCES = ("auto", "dqn", "stale-vi", None)
 #: Models kept per agent, keyed by their params (NS-Gym's schedules revisit the same values every episode).
 MODEL_CACHE = 512
-#: Discount of the search on a model without tables (CartPole). Tabular models take the spec's best preset:
-#: the undiscounted return over the episode's limit, leaves started from the discounted value (docs/defaults.md).
+#: Discount of the searches: 0.99 breaks the ties with stalling; on the unrolled schedule 0.995, because the
+#: policy a converged search follows at 0.99 is impatient there (worth 0.849 where the schedule's optimum
+#: is 0.967 on FrozenLake 4x4 with p -0.05 a step; 0.955 at 0.995), while 0.999 stalled short searches
+#: on a slow drift (docs/nsgym.md). The agent keeps the bound leaf of these searches, not the tabular preset's
+#: discounted one: NS-Gym's params drift every step, and the discounted leaf is one backward pass over the
+#: (unrolled) tables at every re-bind (~40 ms a decision on the lake; 0.867 ± 0.044 against 0.935 ± 0.017
+#: on its full-notification cell, docs/nsgym.md).
 GAMMA = 0.99
+UNROLLED_GAMMA = 0.995
 #: Node slots (cells x steps x steps) above which the unrolled model is not built (``unroll`` falls back to
 #: ``anticipate``): FrozenLake's 16 cells over 100 steps take 163k, the cliff's 48 over 1000 would take 48M.
 UNROLL_MAX_KEYS = 2_000_000
@@ -85,8 +91,8 @@ class AgentOptions:
       docs/nsgym.md), or None: :class:`AlphaRule` ``alpha_rule`` re-selects it as the params drift.
     * ``q``: the stale Q's source (:func:`agent.policies.stale.stale_q`: ``"dqn"``, ``"stale-vi"``; ``"auto"``:
       value iteration on the stationary model where the env is tabular — it fits any map — else the DQN).
-    * ``gamma``, ``c``, ``max_depth``: search settings (None: the preset's γ on tabular models, :data:`GAMMA`
-      otherwise; the spec's depth; the Bellman search's own c on tabular models).
+    * ``gamma``, ``c``, ``max_depth``: search settings (None: γ :data:`GAMMA`, or :data:`UNROLLED_GAMMA` on the
+      unrolled model; the spec's depth; the Bellman search's own c on tabular models).
     * ``reuse``: tabular models keep the search graph between the decisions of an episode while the model
       stays the same (a drifted model starts a fresh graph: the old values measured worse as a warm start).
     * ``anticipate``: steps of lookahead along the trend the search plans at (1: the params of the
@@ -186,10 +192,10 @@ class NSGymAgent:
         self.options = options
         self.tabular = spec.tabular
         self.max_steps = options.max_steps or self.adapter.max_steps
-        self.choice = choose_search(spec, iteration_cap=options.iteration_cap)  # the spec's best preset
-        self.iteration_cap = self.choice.iteration_cap
+        self.iteration_cap = choose_search(spec, iteration_cap=options.iteration_cap).iteration_cap
         n_cells = spec.make_model(spec.params_from_dict(self.adapter.defaults)).tables.n_cells if self.tabular else 0
         self.unrollable = self.tabular and n_cells * (self.max_steps + 1) ** 2 <= UNROLL_MAX_KEYS
+        self.base_cells = n_cells  # a tabular model with more cells is an unrolled one
         self._models: OrderedDict[Any, Any] = OrderedDict()
         self._rounding: dict[Any, Any] = {}
         self._ahead_tables: OrderedDict[Any, list[Any]] = OrderedDict()
@@ -214,23 +220,23 @@ class NSGymAgent:
 
     # -- setup -------------------------------------------------------------------------------------
 
-    def _config(self) -> SearchConfig:
+    def _config(self, unrolled: bool = False) -> SearchConfig:
         o = self.options
         cfg = self.spec.search_config
         if self.tabular:
             from agent.search.dp import DEFAULT_C
 
             cfg = dataclasses.replace(cfg, c=DEFAULT_C)
-        gamma = o.gamma if o.gamma is not None else (self.choice.gamma if self.tabular else GAMMA)
+        gamma = o.gamma if o.gamma is not None else (UNROLLED_GAMMA if unrolled else GAMMA)
         over = {k: v for k, v in (("c", o.c), ("gamma", gamma), ("max_depth", o.max_depth)) if v is not None}
         return dataclasses.replace(cfg, **over)
 
     def _new_search(self, model: Any, reuse: bool | None = None) -> Any:
-        if self.tabular:  # the preset's Bellman search (its γ and leaf), on the plain or the unrolled tables
+        if self.tabular:
             from agent.search.dp import BellmanSearch
 
-            return BellmanSearch(model, self._config(), reuse=self.options.reuse if reuse is None else reuse,
-                                 leaf=self.choice.leaf)
+            unrolled = model.tables.n_cells > self.base_cells
+            return BellmanSearch(model, self._config(unrolled), reuse=self.options.reuse if reuse is None else reuse)
         from agent.search.uct import UCTSearch
 
         return UCTSearch(model, self._config())
