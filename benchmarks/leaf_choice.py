@@ -36,7 +36,7 @@ ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: (name, search γ, leaf, leaf γ): the previous default, γ = 1 with the bound, and the discounted leaves.
 CANDIDATES = (("bound, γ 0.99", 0.99, "bound", 0.99), ("bound, γ 1", 1.0, "bound", 0.99),
               ("discounted 0.95, γ 1", 1.0, "discounted", 0.95), ("discounted 0.99, γ 1", 1.0, "discounted", 0.99),
-              ("discounted 0.995, γ 1", 1.0, "discounted", 0.995))
+              ("discounted 0.995, γ 1", 1.0, "discounted", 0.995), ("discounted 0.999, γ 1", 1.0, "discounted", 0.999))
 
 
 def exact_values(task: dict[str, Any]) -> dict[str, Any]:
@@ -69,7 +69,7 @@ def exact_values(task: dict[str, Any]) -> dict[str, Any]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument("--iterations", default="25,100")
+    ap.add_argument("--iterations", default="100")
     ap.add_argument("--random-maps", type=int, default=2)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", default="results/leaf_choice.json")

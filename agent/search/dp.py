@@ -88,7 +88,7 @@ DEFAULT_C = 0.1
 #: Below the root the constant is ``c * INNER_SCALE``: deep trials mostly refine the best line.
 INNER_SCALE = 0.2
 #: The discount of the ``discounted`` leaf estimate.
-LEAF_GAMMA = 0.995
+LEAF_GAMMA = 0.999
 
 
 
