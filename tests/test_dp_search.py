@@ -202,3 +202,16 @@ def test_graph_reuse_is_validated_and_never_shared() -> None:
     assert planner.search.reuse
     with pytest.raises(ValueError, match="reuse"):
         SharedSearch(planner.search)
+
+
+def test_the_warm_up_leaves_no_graph_for_the_first_decision() -> None:
+    """A warmed-up search with graph reuse decides a mid-episode state as a new search does (a re-bound or
+    freshly built search joins an episode under way)."""
+    m = _model("frozenlake", "0.8")
+    warm, cold = BellmanSearch(m, SearchConfig(c=DEFAULT_C), reuse=True, leaf="discounted"), \
+        BellmanSearch(m, SearchConfig(c=DEFAULT_C), reuse=True, leaf="discounted")
+    warm.warm_up()
+    state = TabularState(3, 5)
+    a, b = warm.search(state, 5, Budget(iterations=40), seed=3), cold.search(state, 5, Budget(iterations=40), seed=3)
+    np.testing.assert_array_equal(a.values, b.values)
+    np.testing.assert_array_equal(a.visits, b.visits)

@@ -175,10 +175,15 @@ def test_an_exact_rebind_leaves_the_bound_of_a_fresh_search() -> None:
 
     spec = get("gymcliff")
     slipping, still = spec.make_params({"p": "0.7"}), spec.make_params({"p": "1"})
-    fresh = build_search(spec, still, choose_search(spec))
+    bound = choose_search(spec, leaf="bound")
+    fresh = build_search(spec, still, bound)
     for exact in (True, False):
-        search = build_search(spec, slipping, choose_search(spec))
+        search = build_search(spec, slipping, bound)
         search.rebind(spec.make_model(still), exact=exact)
         assert np.array_equal(search._bound_support, fresh._bound_support) is exact
         if exact:
             assert np.array_equal(search.bound, fresh.bound)
+    # the preset's discounted leaf is the new model's own at every rebind
+    search = build_search(spec, slipping, choose_search(spec))
+    search.rebind(spec.make_model(still))
+    assert np.array_equal(search.bound, build_search(spec, still, choose_search(spec)).bound)

@@ -151,7 +151,7 @@ def _table1(out: Path, cells: list[Cell], results: dict, sweep_of: Callable, sum
         head = (f"| {env} | DDQN | MCTS {n_it} it | AlphaZero {n_az} it | PA-MCTS {n_it} it | MCTS {ms:g} ms "
                 f"| PA-MCTS {ms:g} ms |" + (f" PA-MCTS {n_it} it, α swept at {n_it} it | MCTS {n_it} it, the paper's "
                                              f"rollouts | PA-MCTS {n_it} it, the paper's rollouts | PA-MCTS "
-                                             f"{n_it} it, our defaults: Bellman backups + graph reuse | optimum |"
+                                             f"{n_it} it, Bellman backups + graph reuse (the bound leaf) | optimum |"
                                              if tabular else "")
                 + (f" PA-MCTS {n_it} it, our defaults: α scored by the {defaults[0].sweep.score} |"
                    if defaults else ""))

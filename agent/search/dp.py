@@ -425,6 +425,7 @@ class BellmanSearch:
         """Compile (or load from cache) and exercise the kernel so the first real decision is fast."""
         state = self.model.initial(np.random.default_rng(0))
         self.search(state, 0, Budget(iterations=64), seed=0)
+        self._last = (-1, -1)  # the next search starts afresh: the warm-up's graph is no decision's
 
     def rebind(self, model: TabularModel, keep_graph: bool = False, exact: bool = False) -> None:
         """Search ``model`` from now on: the same cells, actions, outcomes and step limit, other probabilities.
