@@ -85,6 +85,7 @@ nav:
       - Table 1 in full: results/table1.md
       - Runtime in full: results/runtime.md
       - Noisy model in full: results/noisy.md
+      - Quality suite (generated problems): results/quality.md
       - Reproducing the paper: reproduction.md
       - Benchmarks: benchmarks.md
   - Extending:

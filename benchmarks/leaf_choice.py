@@ -74,7 +74,7 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", default="results/leaf_choice.json")
     args = ap.parse_args()
-    cells = [c for c in suite(args.seed, args.random_maps) if c.sets["p"] in ("1/3", "0.6", "0.8", "0.1", "0.3")]
+    cells = [c for c in suite(args.seed, args.random_maps) if c.sets["p"] in ("1/3", "0.8", "0.1", "0.3")]
     tasks = [{"env": c.env, "sets": c.sets, "max_steps": c.max_steps, "name": c.name, "candidate": list(cand),
               "iterations": int(it), "seed": args.seed}
              for c in cells for cand in CANDIDATES for it in args.iterations.split(",")]

@@ -39,3 +39,16 @@ def test_more_iterations_do_not_hurt() -> None:
     (cell,) = _cells(("4x4, p = 0.8, 100 steps",))
     row = run_task(QualityTask(cell, methods=("default",), episodes=60, seed=SEED, budgets=("10x",)))
     assert budget_holds(row, "default 10x"), row["methods"]
+
+
+def test_evaluate_gives_the_same_numbers_on_ray() -> None:
+    """``--backend ray`` (evaluate, and the suite through the same backends) plays the same seeded episodes."""
+    import pytest
+
+    pytest.importorskip("ray")
+    from agent.experiments.evaluate import EvalSpec, evaluate
+
+    spec = EvalSpec("frozenlake", {"map": "4x4", "p": "0.7"}, iterations=20, episodes=6, seed=SEED, max_steps=100)
+    local = evaluate(spec, workers=2, progress=False)
+    ray = evaluate(spec, workers=2, progress=False, backend="ray")
+    assert local["returns"] == ray["returns"] and local["alpha"] == ray["alpha"]
