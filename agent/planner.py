@@ -77,7 +77,7 @@ def build_search(spec: EnvSpec, params: Any, choice: SearchChoice = SearchChoice
     return BellmanSearch(spec.make_model(params, max_steps), cfg, reuse=choice.reuse, leaf=choice.leaf)
 
 
-def make_planner(env: str, params: Any = None, *, alpha: float = 0.5, q: str | None = "dqn",
+def make_planner(env: str, params: Any = None, *, alpha: float | None = None, q: str | None = "dqn",
                  checkpoint: str | None = None, config: SearchConfig | None = None,
                  sets: Mapping[str, str] | None = None, preset: str = "best", backup: str | None = None,
                  reuse: bool | None = None, gamma: float | None = None, leaf: str | None = None,
@@ -89,14 +89,17 @@ def make_planner(env: str, params: Any = None, *, alpha: float = 0.5, q: str | N
     ``preset``: ``"best"`` (the environment's best measured search: Bellman backups with graph reuse
     on a tabular model) or ``"paper"`` (UCT with averaged rollout returns); ``backup`` / ``reuse`` /
     ``gamma`` / ``leaf`` override it. ``config``: search settings other than the environment's defaults.
-    ``max_steps``: the run's step limit, which the search plans for (None: the model's own). The
-    search is warmed up.
+    ``max_steps``: the run's step limit, which the search plans for (None: the model's own). ``alpha``: the
+    mix (None: the preset's ``alpha``, 0 on a tabular model, else 0.5). The search is warmed up.
     """
     from agent.policies.stale import stale_q
 
     spec = get_env(env)
     if params is None:
         params = spec.make_params(sets)
+    if alpha is None:
+        fixed = spec.preset(preset).alpha
+        alpha = 0.5 if fixed is None else fixed
     choice = choose_search(spec, preset, backup=backup, reuse=reuse, gamma=gamma, leaf=leaf)
     search = build_search(spec, params, choice, config, c=None if config is None else config.c, max_steps=max_steps)
     search.warm_up()

@@ -40,6 +40,10 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--address", help="Ray cluster address (default: start a local one)")
     ap.add_argument("--out", default="results")
     ap.add_argument("--name", default="quality", help="the output files' stem (default quality)")
+    ap.add_argument("--merge", metavar="JSON", help="add the methods of an earlier run's quality.json (the same seed "
+                                                    "and cells) to the tables")
+    ap.add_argument("--rename", action="append", default=[], metavar="OLD=NEW",
+                    help="with --merge: the earlier run's method OLD is shown as NEW")
     return ap.parse_args(argv)
 
 
@@ -114,6 +118,20 @@ def write_figure(path: Path, rows: list[dict[str, Any]]) -> None:
     fig.savefig(path, dpi=110)
 
 
+def merge(rows: list[dict[str, Any]], path: str, rename: dict[str, str]) -> None:
+    """Add to each row the methods its cell has in the earlier run at ``path`` (renamed), not run again here."""
+    earlier = json.loads(Path(path).read_text())
+    by_name = {r["name"]: r for r in earlier["rows"]}
+    for row in rows:
+        old = by_name.get(row["name"])
+        same = old is not None and all(old["task"].split(k)[i] == row["task"].split(k)[i]
+                                       for k, i in (("methods=", 0), ("iterations=", 1)))
+        if not same:
+            raise SystemExit(f"--merge: {path} has no run of {row['name']!r} with these settings")
+        for m, v in old["methods"].items():
+            row["methods"].setdefault(rename.get(m, m), v)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
     cells = suite(args.seed, args.random_maps, args.large)
@@ -147,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
         be.close()
     rows = [done[i] for i in sorted(done)]
     wall = time.perf_counter() - t0
+    if args.merge:
+        merge(rows, args.merge, dict(r.split("=", 1) for r in args.rename))
     for m in rows[0]["methods"] if rows else ():
         s = summary(rows, m)
         print(f"{m:>14}: {s['cells']} cells, ratio min {fmt(s.get('min'))}, 10th pct {fmt(s.get('p10'))}, "

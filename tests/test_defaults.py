@@ -133,6 +133,13 @@ def test_evaluate_with_no_flags_runs_pamcts_with_a_sweep() -> None:
     assert best.returncode == 0 and paper.returncode == 0, best.stderr + paper.stderr
     assert "α-selection" in best.stderr and "episodes score" in best.stderr
     assert '"method": "pamcts"' in best.stdout
+    # no sweep option: the tabular preset's own α = 0, no sweep; --alpha auto sweeps anyway
+    plain = _cli("evaluate", "--env", "frozenlake", "--set", "p=0.8", "--iterations", "20", "--episodes", "2",
+                 "--workers", "1", "--json")
+    assert plain.returncode == 0 and "α-selection" not in plain.stderr and '"alpha": 0.0' in plain.stdout
+    auto = _cli("evaluate", "--env", "frozenlake", "--set", "p=0.8", "--iterations", "20", "--episodes", "2",
+                "--workers", "1", "--alpha", "auto", "--json")
+    assert auto.returncode == 0 and "α-selection" in auto.stderr
     bad = _cli("evaluate", "--env", "frozenlake", "--iterations", "5", "--preset", "fast")
     assert bad.returncode == 2 and "preset" in bad.stderr and "Traceback" not in bad.stderr
 

@@ -46,8 +46,9 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rollout", choices=("uniform", "paper", "stale-q"), default="uniform",
                    help="rollout policy (tabular for all but uniform): uniform random; paper = the hand-written "
                         "per-cell policy of the paper's code; stale-q = ε-greedy on the stale Q")
-    p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto' (the "
-                                   "default: run the α-selection sweep on the evaluated setting first)")
+    p.add_argument("--alpha", help="PA-MCTS weight of the stale Q (0 = MCTS, 1 = greedy Q), or 'auto': run the "
+                                   "α-selection sweep on the evaluated setting first (default: the env's preset's α, "
+                                   "0 on tabular envs; the sweep where the preset has none)")
     p.add_argument("--c", type=float, help="UCB1 exploration constant (default: 50 cartpole / lunarlander, 3 "
                                            "frozenlake, 1 cliffwalking)")
     p.add_argument("--backup", choices=("mean", "bellman"),
@@ -95,7 +96,7 @@ def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> No
     p.add_argument("--racing", type=float, metavar="Z",
                    help="prune only α clearly worse than the leader (paired differences more than Z standard "
                         "errors below 0) and double the episodes each round, instead of halving")
-    p.add_argument("--max-episodes", type=int, default=DEFAULT_MAX_EPISODES,
+    p.add_argument("--max-episodes", type=int,
                    help=f"with --racing: at most this many episodes per α (default {DEFAULT_MAX_EPISODES})")
     p.add_argument("--score", choices=SCORES,
                    help="how α are scored: episodes (simulated returns, the paper's design), margin (simulated "
@@ -108,7 +109,7 @@ def _sweep_args(p: argparse.ArgumentParser, iterations_flag: bool = False) -> No
                         f"rounds, {ROUND_SEARCHES} a cell first, then more where the choice is still open, at "
                         f"most the one-round default: {SEARCH_TOTAL} spread over the reachable cells, at least "
                         f"{MIN_SEARCHES} each)")
-    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
+    p.add_argument("--tolerance", type=float,
                    help="with --score tables and adaptive searches: stop once no α can be more than this "
                         f"(in return units) better than the leader (default {DEFAULT_TOLERANCE})")
 
@@ -261,9 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _alpha(text: str | None) -> float | None:
+def _alpha(text: str | None) -> float | str | None:
     if text is None or text == "auto":
-        return None
+        return text
     try:
         return float(text)
     except ValueError:

@@ -91,7 +91,8 @@ class Preset:
     (:data:`agent.alpha.TIE_RULES`: ``"best"``, the best mean, ties to the larger α, the paper's; ``"smallest"``,
     the smallest α not clearly worse than the best). ``iteration_cap``: under a time budget alone, a decision's
     search also stops after this many iterations (None: only the clock stops it); a budget given in iterations
-    is kept as given.
+    is kept as given. ``alpha``: the α PA-MCTS mixes with when a command is given none (None: swept on the
+    setting first; ``--alpha auto`` always sweeps).
     """
 
     backup: str = "mean"
@@ -105,6 +106,7 @@ class Preset:
     sweep_horizon: int | None = None
     sweep_ties: str = "best"
     iteration_cap: int | None = None
+    alpha: float | None = None
 
 
 #: The paper's faithful algorithm: UCT with averaged rollout returns, a fresh tree at every decision, the
@@ -114,10 +116,10 @@ PAPER = Preset()
 WHOLE_EPISODE = 1_000_000
 #: The best configuration measured on tabular models, on the generated quality suite (docs/defaults.md): Bellman
 #: backups of the undiscounted return over the run's own step limit, leaves started from the discounted value
-#: of the same problem, the graph kept within an episode; α swept on whole simulated episodes, a tie going to
-#: the smallest α.
+#: of the same problem, the graph kept within an episode; α = 0 unless one is given (the swept α measured
+#: below it on the generated suite); a sweep asked for plays whole episodes, a tie going to the smallest α.
 TABULAR_BEST = Preset(backup="bellman", reuse=True, gamma=1.0, leaf="discounted", sweep_score="episodes",
-                      sweep_horizon=WHOLE_EPISODE, sweep_ties="smallest")
+                      sweep_horizon=WHOLE_EPISODE, sweep_ties="smallest", alpha=0.0)
 #: The best configuration measured on the other models: the paper's search, α scored with the margin.
 MODEL_BEST = Preset(sweep_score="auto")
 

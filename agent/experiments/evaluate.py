@@ -55,7 +55,7 @@ class EvalSpec:
     env: str
     sets: dict[str, str] = field(default_factory=dict)
     method: str = "pamcts"
-    alpha: float | None = None  # None with method pamcts: swept on the evaluated setting first
+    alpha: float | str | None = None  # pamcts: None, the preset's α (swept where it has none); "auto": swept
     iterations: int | None = None
     budget_ms: float | None = None
     episodes: int = 10
@@ -92,7 +92,10 @@ class EvalSpec:
             make_params(self.env, self.world_sets)
         if self.method not in METHODS:
             raise ParamError("method", f"{self.method!r}; accepted: {', '.join(METHODS)}")
-        if self.alpha is not None:
+        if self.alpha == "auto":
+            if self.method != "pamcts":
+                raise ParamError("alpha", "'auto' needs --method pamcts")
+        elif self.alpha is not None:
             check_alpha(self.alpha)
         choice = self.choice()  # ParamError naming a preset, backup or leaf it cannot take
         if self.q_source not in Q_SOURCES:
@@ -139,7 +142,7 @@ class EvalSpec:
     def effective_alpha(self) -> float:
         """The α the planner mixes with (a PA-MCTS spec must have its α: :func:`with_swept_alpha`)."""
         alpha = {"mcts": 0.0, "alphazero": 0.0, "optimal": 1.0, "dqn": 1.0}.get(self.method, self.alpha)
-        if alpha is None:
+        if alpha is None or alpha == "auto":
             raise ParamError("alpha", "PA-MCTS needs α in [0, 1], or the sweep (with_swept_alpha) to choose it")
         return alpha
 
@@ -161,10 +164,15 @@ def sweep_alpha(spec: EvalSpec) -> Any:
 
 
 def with_swept_alpha(spec: EvalSpec) -> tuple[EvalSpec, Any]:
-    """``spec`` with its α: as given, or (PA-MCTS with ``alpha=None``) chosen by :func:`sweep_alpha`, and the
-    sweep's result (None when none ran)."""
-    if spec.method != "pamcts" or spec.alpha is not None:
+    """``spec`` with its α: as given; with ``alpha=None`` the preset's (``Preset.alpha``), or where it has
+    none or a sweep option is given, as with ``"auto"``, the one :func:`sweep_alpha` chooses; and the sweep's
+    result (None when none ran)."""
+    if spec.method != "pamcts" or spec.alpha not in (None, "auto"):
         return spec, None
+    fixed = get_env(spec.env).preset(spec.preset).alpha
+    asked = any(v is not None for v in spec.sweep.values())  # a sweep option given asks for the sweep
+    if spec.alpha is None and fixed is not None and not asked:
+        return replace(spec, alpha=fixed), None
     res = sweep_alpha(spec)
     return replace(spec, alpha=res.alpha), res
 

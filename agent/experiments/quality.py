@@ -4,8 +4,8 @@ Every seed is a fresh held-out set (nothing is tuned on it): gymnasium's 4x4 and
 random maps (gymnasium's ``generate_random_map``, sizes 4-12; with ``large``, also 16x16 and 32x32) at
 every slip p of :data:`LAKE_P` and step limit of :data:`LAKE_LIMITS`, and the Cliff at the sizes of
 :data:`CLIFF_SIZES` and slips of :data:`CLIFF_P`. Each cell is played by the methods of :data:`METHODS`
-(``pamcts evaluate`` with no flag; ``--paper``; α = 0; α = 1) and compared with the exact finite-horizon
-optimum of the cell's own step limit. ``benchmarks/quality.py`` runs it and writes ``results/quality.md``.
+(``pamcts evaluate`` with no flag; ``--alpha auto``; ``--paper``; α = 0; α = 1) and compared with the
+exact finite-horizon optimum of the cell's own step limit. ``benchmarks/quality.py`` runs it and writes ``results/quality.md``.
 """
 
 from __future__ import annotations
@@ -25,11 +25,12 @@ CLIFF_P = ("0", "0.1", "0.2", "0.3", "0.4")
 LARGE = ((16, 400), (32, 400))  # (size, step limit) of the large random maps
 #: Each method's EvalSpec options over the cell's: what the user would type.
 METHODS: dict[str, dict[str, Any]] = {
-    "default": {},  # pamcts evaluate, no flag: PA-MCTS, α swept, the preset "best"
+    "default": {},  # pamcts evaluate, no flag: PA-MCTS with the preset "best" and its α (or its sweep)
+    "auto": {"alpha": "auto"},  # --alpha auto: α swept on the cell first
     "paper": {"preset": "paper"},  # --paper: the paper's algorithm, α swept its way
     "alpha0": {"method": "mcts"},  # the default search alone
     "alpha1": {"method": "dqn"},  # the stale Q alone
-    "ties-best": {"sweep": {"ties": "best"}},  # the default, but a sweep's tie goes to the best mean, larger α
+    "auto-ties-best": {"alpha": "auto", "sweep": {"ties": "best"}},  # the sweep's tie to the best mean, larger α
 }
 
 
