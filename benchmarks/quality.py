@@ -71,14 +71,15 @@ def write_markdown(path: Path, rows: list[dict[str, Any]], args: argparse.Namesp
         lines += ["", "More budget (the default at a larger budget against its 100-iteration result, within 2 s.e.): "
                   + "; ".join(f"{m}: {sum(bool(budget_holds(r, m)) for r in rows)} of "
                               f"{sum(budget_holds(r, m) is not None for r in rows)} cells hold" for m in checks)]
-    ties = [r for r in rows if r["methods"].get("default", {}).get("tie")]
-    lines += ["", f"The default's sweep reported a tie on {len(ties)} of {len(rows)} cells.", "",
-              "| cell | optimum | " + " | ".join(methods) + " | α (default) |",
+    swept = "auto" if any("auto" in r["methods"] for r in rows) else "default"
+    ties = [r for r in rows if r["methods"].get(swept, {}).get("tie")]
+    lines += ["", f"The α sweep of `{swept}` reported a tie on {len(ties)} of {len(rows)} cells.", "",
+              "| cell | optimum | " + " | ".join(methods) + f" | α ({swept}) |",
               "|---|---|" + "---|" * len(methods) + "---|"]
     for r in rows:
         cells = " | ".join(f"{fmt(ratio(r, m))} ± {fmt(r['methods'][m]['stderr'] / r['optimum'])}"
                            if r["optimum"] > 1e-12 else fmt(r["methods"][m]["mean"]) for m in methods)
-        alpha = r["methods"].get("default", {}).get("alpha")
+        alpha = r["methods"].get(swept, {}).get("alpha")
         lines.append(f"| {r['name']} | {r['optimum']:.3f} | {cells} | {alpha} |")
     path.write_text("\n".join(lines) + "\n")
 

@@ -5,7 +5,8 @@ random maps (gymnasium's ``generate_random_map``, sizes 4-12; with ``large``, al
 every slip p of :data:`LAKE_P` and step limit of :data:`LAKE_LIMITS`, and the Cliff at the sizes of
 :data:`CLIFF_SIZES` and slips of :data:`CLIFF_P`. Each cell is played by the methods of :data:`METHODS`
 (``pamcts evaluate`` with no flag; ``--alpha auto``; ``--paper``; α = 0; α = 1) and compared with the
-exact finite-horizon optimum of the cell's own step limit. ``benchmarks/quality.py`` runs it and writes ``results/quality.md``.
+exact finite-horizon optimum of the cell's own step limit. ``benchmarks/quality.py`` runs it and writes
+``results/quality.md``.
 """
 
 from __future__ import annotations
