@@ -15,8 +15,10 @@ picks (``ties``): ``"best"`` (the paper's) takes the best mean, ties to the larg
 the larger of two equal α; ``"smallest"`` (the tabular preset's) takes the smallest α not clearly worse
 than the best among the last survivors, and halving keeps the smaller. The smallest α leans least on the
 stale Q and most on the search on the up-to-date model, whose decisions only get better with more
-budget (docs/defaults.md has the measurement). The tables score reports its ties the same way
-(jackknife standard errors) and keeps its own pick among exactly tied α.
+budget; on the generated quality suite the swept α measured below α = 0 itself on tabular models
+(docs/defaults.md), so their preset mixes with α = 0 unless a sweep is asked for, and a sweep's ties go
+the same way. The tables score reports its ties the same way (jackknife standard errors) and keeps its
+own pick among exactly tied α.
 
 Racing (``racing=z``) prunes only α that are *clearly* worse: thanks to the
 common random numbers, α and the leader are compared episode by episode, and α is dropped when its
@@ -98,7 +100,7 @@ class SweepResult:
     shared: int = 0  # decisions that reused a search of another α (see :class:`SharedSearch`)
     score: str = "episodes"  # how α were scored: "episodes" (simulated) or "tables" (exact evaluation)
     cells: int = 0  # score="tables": cells searched (``episodes`` then holds the most searches a cell)
-    tied: list[float] = field(default_factory=list)  # the α not clearly worse than the best (see tie_rule)
+    tied: list[float] = field(default_factory=list)  # the α not clearly worse than the best (docstring: ties)
     tie: bool = False  # every α scored is within one standard error of the best: the sweep cannot tell them apart
 
     def to_dict(self) -> dict[str, Any]:
@@ -443,7 +445,7 @@ SWEEP_KEYS = ("grid", "iterations", "episodes", "horizon", "time_budget_s", "hal
 def sweep_options(preset: Any, given: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """:func:`select_alpha`'s options: those ``given`` (None values are left out), then the ``preset``'s
     (:class:`agent.envs.Preset`: grid, iterations, episodes, horizon, score, ties); the rest are its defaults.
-    The one place where a preset fills in a sweep's options for ``evaluate``, ``select-alpha`` and ``bench``."""
+    The one place where a preset fills in a sweep's options (:func:`select_alpha` calls it)."""
     given = {k: v for k, v in (given or {}).items() if v is not None}
     unknown = set(given) - set(SWEEP_KEYS)
     if unknown:
