@@ -76,7 +76,8 @@ def main() -> None:
         for env, p in SETTINGS:
             r = run(env, p, preset, args.episodes, args.iterations, args.seed)
             print(f"{preset:<6} {env:<13} p={p:<6} α={r['alpha']:<5g} {r['mean']:.3f} ± {r['se']:.3f} "
-                  f"({100 * r['fraction']:.0f} % of {r['optimum']:.3f}) sweep {r['sweep_s']:.1f} s", flush=True)
+                  f"({100 * r['fraction']:.0f} % of {r['optimum']:.3f})"
+                  + ("" if r["sweep_s"] is None else f" sweep {r['sweep_s']:.1f} s"), flush=True)
             rows.append(r)
     Path(args.out + ".json").write_text(json.dumps(rows, indent=1) + "\n")
     Path(args.out + ".md").write_text(markdown(rows, args.episodes, args.iterations, args.seed))
