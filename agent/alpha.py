@@ -447,9 +447,6 @@ def sweep_options(preset: Any, given: Mapping[str, Any] | None = None) -> dict[s
     (:class:`agent.envs.Preset`: grid, iterations, episodes, horizon, score, ties); the rest are its defaults.
     The one place where a preset fills in a sweep's options (:func:`select_alpha` calls it)."""
     given = {k: v for k, v in (given or {}).items() if v is not None}
-    unknown = set(given) - set(SWEEP_KEYS)
-    if unknown:
-        raise ParamError(sorted(unknown)[0], f"not an α-sweep option; accepted: {', '.join(SWEEP_KEYS)}")
     from_preset = {"grid": preset.sweep_grid, "iterations": preset.sweep_iterations,
                    "episodes": preset.sweep_episodes, "horizon": preset.sweep_horizon, "score": preset.sweep_score,
                    "ties": preset.sweep_ties}

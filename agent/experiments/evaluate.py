@@ -180,6 +180,7 @@ def with_swept_alpha(spec: EvalSpec) -> tuple[EvalSpec, Any]:
 def build_planner(spec: EvalSpec) -> Planner:
     """The planner of ``spec``: the search on the evaluated params, and the stale Q for PA-MCTS."""
     params = make_params(spec.env, spec.sets)
+    choice = spec.choice()
     cfg = get_env(spec.env).search_config
     overrides = {k: v for k, v in (("share", spec.share), ("max_depth", spec.max_depth)) if v is not None}
     if overrides:
@@ -196,7 +197,7 @@ def build_planner(spec: EvalSpec) -> Planner:
     else:  # the spec's search (averaged returns) or Bellman backups over the known tables
         from agent.planner import build_search
 
-        search = build_search(get_env(spec.env), params, spec.choice(), cfg, c=spec.c, max_steps=spec.max_steps)
+        search = build_search(get_env(spec.env), params, choice, cfg, c=spec.c, max_steps=spec.max_steps)
     alpha = spec.effective_alpha
     if spec.method == "optimal":  # greedy on the exact Q of the true params: no search runs
         q_fn = optimal_q(spec.env, params, spec.max_steps)
@@ -207,7 +208,7 @@ def build_planner(spec: EvalSpec) -> Planner:
     else:
         q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint, params) if alpha > 0 else None
     search.warm_up()
-    return Planner(search, q_fn, alpha, iteration_cap=spec.choice().iteration_cap)
+    return Planner(search, q_fn, alpha, iteration_cap=choice.iteration_cap)
 
 
 def decision_seed(seed: int, episode: int, step: int) -> int:
