@@ -167,7 +167,7 @@ def test_agent_sweeps_at_start_off_the_stationary_params_and_reports_returns() -
 
         watcher.declare_subscriber(keys.alpha(run), on_alpha)
         agent_node = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=replace(SMALL_SWEEP),
-                                 sets={"p": "19/30"})
+                                 sets={"p": "19/30"}, alpha="auto")
         assert agent_node.alpha == 1.0  # until the start-up sweep ends
         for n in (sim, agent_node):
             topo.start(n)
@@ -176,7 +176,8 @@ def test_agent_sweeps_at_start_off_the_stationary_params_and_reports_returns() -
         assert wait_for(lambda: sum(t["episodes"] for t in agent_node.tally.summary().values()) >= 2, 60)
         st = status(watcher, run, "agent")
         assert st.returns_by_version["0"].episodes >= 1
-        stationary = AgentDaemon("frozenlake", run + "b", topo.session(), budget_ms=5, sweep=replace(SMALL_SWEEP))
+        stationary = AgentDaemon("frozenlake", run + "b", topo.session(), budget_ms=5, sweep=replace(SMALL_SWEEP),
+                                  alpha="auto")
         topo.nodes.append(stationary)
         assert stationary.alpha == 1.0 and stationary._job is None  # the stored choice: no sweep
     finally:
@@ -204,3 +205,55 @@ def test_the_daemon_decides_with_the_presets_iteration_cap() -> None:
             assert node.planner.iteration_cap == cap, run
     finally:
         topo.close()
+
+
+def test_the_daemon_keeps_the_presets_alpha_without_a_sweep() -> None:
+    """Tabular envs: the preset's α = 0 on every change, published with no scores, and no sweep worker;
+    ``alpha="auto"`` sweeps; a bad α is refused naming it."""
+    from test_daemon import SMALL_SWEEP, Topology, wait_for
+
+    from agent.nodes.daemon import AgentDaemon, fixed_alpha
+    from change_detector.node import DetectorNode
+    from schemas import keys
+    from schemas.messages import AlphaSelected, ChangeCommand
+    from schemas.wire import decode, encode
+    from simulator_node.node import SimulatorNode
+
+    best = get("frozenlake").preset()
+    assert fixed_alpha(best, None) == 0.0 and fixed_alpha(best, "auto") is None and fixed_alpha(best, 0.5) is None
+    assert fixed_alpha(get("cartpole").preset(), None) is None
+    for bad in ("often", 1.5):
+        with pytest.raises(ParamError, match="alpha"):
+            fixed_alpha(best, bad)
+    topo = Topology()
+    try:
+        run = "fixed1"
+        sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep")
+        node = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=replace(SMALL_SWEEP))
+        assert node.alpha == 0.0 and node.sweep_options is None and node._worker is None
+        watcher = topo.session()
+        alphas: list[AlphaSelected] = []
+        watcher.declare_subscriber(keys.alpha(run), lambda s: alphas.append(decode(AlphaSelected,
+                                                                                   s.payload.to_bytes())))
+        det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.0})
+        for n in (sim, det, node):
+            topo.start(n)
+        assert wait_for(lambda: sim.applied >= 5), "decisions do not flow"
+        watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.8"}, seq=1)))
+        assert wait_for(lambda: bool(alphas), 30), "no AlphaSelected after the change"
+        assert alphas[0].alpha == 0.0 and alphas[0].scores == {} and alphas[0].sweep_ms == 0.0
+        assert node.planner.alpha == 0.0 and node._worker is None
+    finally:
+        topo.close()
+
+
+def test_the_agent_cli_asks_for_a_sweep_with_a_sweep_option() -> None:
+    from agent.cli.nodes import _daemon_alpha
+
+    def args(**kw) -> SimpleNamespace:
+        return SimpleNamespace(**{"alpha": None, "sweep_racing": None, "sweep_score": None, **kw})
+
+    assert _daemon_alpha(args()) is None and _daemon_alpha(args(alpha="0.3")) == 0.3
+    assert _daemon_alpha(args(alpha="auto")) == "auto" and _daemon_alpha(args(sweep_score="tables")) == "auto"
+    with pytest.raises(ParamError, match="alpha"):
+        _daemon_alpha(args(alpha="sometimes"))

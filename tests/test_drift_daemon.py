@@ -65,7 +65,7 @@ def test_agent_sweeps_alpha_only_when_the_params_moved_far_enough(topo) -> None:
                         drift_persist=True, lockstep_timeout_s=1.0)
     det = DetectorNode("frozenlake", run, topo.session(), mode="drift", sets=sets, drift_episodes="continue")
     sweep = replace(SMALL_SWEEP, resweep_move=0.1)
-    agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=3, sweep=sweep, sets=sets)
+    agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=3, sweep=sweep, sets=sets, alpha="auto")
     watcher = topo.session()
     alphas: list[AlphaSelected] = []
     estimates: list[ParamEstimate] = []

@@ -321,7 +321,8 @@ def test_lockstep_nodes_on_another_map(env: str, sets: dict, change: dict, sweep
         sim = SimulatorNode(env, run, topo.session(listen=True), mode="lockstep", sets=sets)
         det = DetectorNode(env, run, topo.session(), sigma={"p": 0.0}, sets=sets)
         options = replace(SMALL_SWEEP, score="tables", searches=4) if sweep else None
-        agent = AgentDaemon(env, run, topo.session(), budget_ms=5, sweep=options, sets=sets)
+        agent = AgentDaemon(env, run, topo.session(), budget_ms=5, sweep=options, sets=sets,
+                            alpha="auto" if sweep else None)
         watcher = topo.session()
         alphas: list = []
         watcher.declare_subscriber(keys.alpha(run), lambda s: alphas.append(decode(AlphaSelected,

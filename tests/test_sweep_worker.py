@@ -42,7 +42,7 @@ class Run:
     def __init__(self, topo: Topology, run: str, sweep=SMALL_SWEEP, seed: int = 0) -> None:
         self.run = run
         self.agent = AgentDaemon("frozenlake", run, topo.session(listen=not topo.sessions), budget_ms=5,
-                                 sweep=sweep, seed=seed)
+                                 sweep=sweep, seed=seed, alpha="auto")
         self.pub = topo.session()
         self.alphas: list[AlphaSelected] = []
         self.pub.declare_subscriber(keys.alpha(run), lambda s: self.alphas.append(
@@ -145,7 +145,7 @@ def test_the_worker_does_not_outlive_a_killed_agent() -> None:
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     agent = subprocess.Popen([sys.executable, "-m", "agent.cli", "agent", "--env", "frozenlake", "--run", "orphan",
-                              "--listen", ep, "--budget-ms", "5"], stdout=subprocess.DEVNULL,
+                              "--listen", ep, "--budget-ms", "5", "--alpha", "auto"], stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
     try:
         def workers() -> list:

@@ -149,7 +149,7 @@ def test_daemon_lockstep_with_a_change_of_p_and_the_alpha_sweep() -> None:
         # the sweep's seed is the estimate's seq (wall-clock ms): enough searches that α = 0 wins any of them
         sweep = SweepOptions(grid=(0.0, 0.5, 1.0), iterations=25, episodes=2, horizon=30, time_budget_s=30.0,
                              score="tables", searches=16)
-        agent = AgentDaemon("chain", run, topo.session(), budget_ms=5, sweep=sweep)
+        agent = AgentDaemon("chain", run, topo.session(), budget_ms=5, sweep=sweep, alpha="auto")
         watcher = topo.session()
         alphas: list[AlphaSelected] = []
         decisions: list[Decision] = []

@@ -62,7 +62,7 @@ KEYS: dict[str, tuple[str, dict[str, str]]] = {
     "detector.rt_priority": ("int", {"detector": "rt_priority"}),
     "detector.drift_half_life": ("number", {"detector": "drift_half_life"}),
     "detector.drift_episodes": ("str", {"detector": "drift_episodes"}),
-    "agent.alpha": ("number", {"agent": "alpha"}),
+    "agent.alpha": ("alpha", {"agent": "alpha"}),
     "agent.checkpoint": ("str", {"agent": "checkpoint"}),
     "agent.preset": ("str", {"agent": "preset"}),
     "agent.iteration_cap": ("int", {"agent": "iteration_cap"}),
@@ -77,6 +77,7 @@ KEYS: dict[str, tuple[str, dict[str, str]]] = {
 }
 _TABLES = sorted({k.split(".")[0] for k in KEYS if "." in k})
 _ACCEPTED = {"str": "a string", "int": "an integer", "number": "a number", "bool": "true or false",
+             "alpha": "a number in [0, 1] or \"auto\"",
              "strs": "a string or a list of strings", "sets": "a table KEY = VALUE (or a list of \"KEY=VALUE\")",
              "sigma": "a table KEY = σ (numbers ≥ 0)", "level": "one of " + ", ".join(_LEVELS)}
 
@@ -100,6 +101,12 @@ def _check(key: str, kind: str, v: Any, choices: Any) -> Any:
         raise bad(_ACCEPTED[kind])
     if kind == "number" and not (number and math.isfinite(v)) or kind == "bool" and not isinstance(v, bool):
         raise bad(_ACCEPTED[kind])
+    if kind == "alpha":
+        if v == "auto":
+            return v
+        if not (number and 0.0 <= v <= 1.0):
+            raise bad(_ACCEPTED[kind])
+        return float(v)
     if kind == "number":
         v = float(v)
     if kind == "level" and v not in _LEVELS:

@@ -120,8 +120,10 @@ def add_node_parsers(sub: Any) -> None:
     ag.add_argument("--iteration-cap", type=int, metavar="N",
                     help="a decision also stops after N search iterations (default: the preset's, 300 on cartpole; "
                          "0: only the budget stops it)")
-    ag.add_argument("--alpha", type=float, help="the starting α (default: 1, the stale policy alone, on the params "
-                                                "its Q was learned on; on others 1 until the start-up sweep ends)")
+    ag.add_argument("--alpha", help="a number: the starting α, swept again on changes; auto: swept on every "
+                                    "change (1, the stale policy alone, on the params its Q was learned on); "
+                                    "default: the env's preset's α on every change, no sweep (0 on tabular envs), "
+                                    "else auto")
     ag.add_argument("--preset", choices=PRESETS, default="best",
                     help="best (default): the env's best measured search and sweep score; paper: UCT with averaged "
                          "rollout returns, α scored by simulated episodes")
@@ -287,7 +289,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         session,
         budget_ms=args.budget_ms,
         period_ms=args.period_ms,
-        alpha=args.alpha,
+        alpha=_daemon_alpha(args),
         sweep=None if args.no_sweep else SweepOptions(racing=args.sweep_racing, score=args.sweep_score,
                                                       resweep_s=args.resweep_s, resweep_move=args.resweep_move),
         seed=args.seed,
@@ -296,6 +298,17 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         preset=args.preset,
         iteration_cap=args.iteration_cap,
     )
+
+
+def _daemon_alpha(args: argparse.Namespace) -> float | str | None:
+    """The agent's ``--alpha``: a number, ``"auto"``, or None (the preset's); a sweep option given
+    (``--sweep-racing``, ``--sweep-score``) asks for the sweep, as ``evaluate``'s sweep options do."""
+    from agent.cli import _alpha
+
+    alpha = _alpha(None if args.alpha is None else str(args.alpha))
+    if alpha is None and (args.sweep_racing is not None or args.sweep_score is not None):
+        return "auto"
+    return alpha
 
 
 def _inject(args: argparse.Namespace) -> int:

@@ -16,6 +16,9 @@
   :class:`SweepOptions` re-sweep rule allows it (:mod:`agent.nodes.resweep`). A worker
   that dies is respawned (and the job in flight handed to the new one). The sweep's seed comes from
   the run seed and the params values (:func:`sweep_seed`), so the same change gives the same α.
+  Where the env's preset fixes α (``Preset.alpha``: 0 on the tabular envs) and none is given, there is
+  no sweep and no worker: every change keeps that α and publishes it (``sweep_ms`` 0, no scores);
+  ``alpha="auto"`` sweeps anyway.
 * On start it asks the detector's latest-value queryable for the current estimate, so a restarted
   agent recovers the parameters.
 """
@@ -89,6 +92,14 @@ class SweepOptions:
                        leaf=choice.leaf, ties=self.ties or best.sweep_ties,
                        grid=best.sweep_grid or self.grid, iterations=best.sweep_iterations or self.iterations,
                        episodes=best.sweep_episodes or self.episodes, horizon=best.sweep_horizon or self.horizon)
+
+
+def fixed_alpha(best: Preset, alpha: float | str | None) -> float | None:
+    """The α a daemon keeps on every change without sweeping: the preset's where none is given (None: α is
+    swept; a given number is only the starting α; ``"auto"`` always sweeps). ParamError for another string."""
+    if isinstance(alpha, str) and alpha != "auto" or isinstance(alpha, float | int) and not 0.0 <= alpha <= 1.0:
+        raise ParamError("alpha", f"{alpha!r}: expected a number in [0, 1] or 'auto'")
+    return best.alpha if alpha is None else None
 
 
 def model_state(spec: EnvSpec, model: Any, msg: State) -> Any:
@@ -185,17 +196,25 @@ class AgentDaemon:
     """The decision loop of one run. ``serve(stop)`` returns when ``stop`` is set."""
 
     def __init__(self, env: str, run: str, session: Any, *, budget_ms: float = 20.0, period_ms: float | None = None,
-                 alpha: float | None = None, sweep: SweepOptions | None = SweepOptions(), seed: int = 0,
+                 alpha: float | str | None = None, sweep: SweepOptions | None = SweepOptions(), seed: int = 0,
                  recover_timeout_s: float = 1.0, checkpoint: str | None = None,
                  sets: dict[str, str] | None = None, preset: str = "best", iteration_cap: int | None = None) -> None:
-        """``alpha``: the starting α (None: 1 on the params the stale Q was learned on, else the sweep's
-        on the starting params); ``preset``: the search and the sweep's score (agent.envs.Preset);
+        """``alpha``: None, the preset's α (``Preset.alpha``), kept on every change with no sweep, where the
+        preset has one; else (and with ``"auto"``) 1 on the params the stale Q was learned on and the
+        sweep's on others; a number: the starting α, swept again on changes. ``sweep``: how α is swept
+        on changes (None: never); ``preset``: the search and the sweep's score (agent.envs.Preset);
         ``iteration_cap``: a decision's search stops after this many iterations (None: the preset's; 0: none)."""
         self.spec = get_env(env)
         if not self.spec.plannable_from_wire:
             raise StartupError(f"env: the daemon cannot plan {env} from the wire observation (its spec has no "
                                "decode_observation or decode_snapshot: the planning state is not carried on the wire)")
         self.choice = choose_search(self.spec, preset, iteration_cap=iteration_cap)
+        #: the α kept on every change (None: swept); see :func:`fixed_alpha`
+        self.fixed_alpha = fixed_alpha(self.spec.preset(preset), alpha)
+        if self.fixed_alpha is not None:
+            alpha, sweep = self.fixed_alpha, None
+        elif alpha == "auto":
+            alpha = None
         if sweep is not None:  # the env is known now: "tables" needs a tabular one (a ParamError naming score)
             sweep = sweep.for_preset(self.spec.preset(preset), self.choice)
             check_score(sweep.score, self.spec.tabular, sweep.racing, sweep.searches)
@@ -385,7 +404,7 @@ class AgentDaemon:
         # one assignment: the next decision uses the new model
         self.planner = self._planner(params, same_problem)
         log.info("agent: params version %d: %s", e.seq, params.to_dict())
-        known = self.chosen.get(self._params_key(params))
+        known = self.fixed_alpha if self.fixed_alpha is not None else self.chosen.get(self._params_key(params))
         if known is not None:  # these exact params have an α already: no sweep (a running one is cancelled)
             if self.sweep_options is not None:
                 self._latest_job.value += 1

@@ -138,7 +138,10 @@ class _Watch:
         self.alphas.append(a)
         self.alpha_time = time.monotonic()
         scores = ", ".join(f"{k}: {v:.2f}" for k, v in a.scores.items())
-        self.say(f"* agent: α sweep for v{a.params_version} done in {a.sweep_ms:.0f} ms -> α = {a.alpha} ({scores})")
+        if not a.scores:
+            self.say(f"* agent: v{a.params_version} planned with α = {a.alpha} (no sweep)")
+        else:
+            self.say(f"* agent: α sweep for v{a.params_version} done in {a.sweep_ms:.0f} ms -> α = {a.alpha} ({scores})")
 
 
 def _check_children(children: list[subprocess.Popen]) -> None:
