@@ -141,7 +141,8 @@ class _Watch:
         if not a.scores:
             self.say(f"* agent: v{a.params_version} planned with α = {a.alpha} (no sweep)")
         else:
-            self.say(f"* agent: α sweep for v{a.params_version} done in {a.sweep_ms:.0f} ms -> α = {a.alpha} ({scores})")
+            self.say(f"* agent: α sweep for v{a.params_version} done in {a.sweep_ms:.0f} ms -> α = {a.alpha} "
+                     f"({scores})")
 
 
 def _check_children(children: list[subprocess.Popen]) -> None:
