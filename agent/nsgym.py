@@ -33,15 +33,6 @@ ESTIMATE = ("auto", "always", "never")
 Q_SOURCES = ("auto", "dqn", "stale-vi", None)
 #: Models kept per agent, keyed by their params (NS-Gym's schedules revisit the same values every episode).
 MODEL_CACHE = 512
-#: Discount of the searches: 0.99 breaks the ties with stalling; on the unrolled schedule 0.995, because the
-#: policy a converged search follows at 0.99 is impatient there (worth 0.849 where the schedule's optimum
-#: is 0.967 on FrozenLake 4x4 with p -0.05 a step; 0.955 at 0.995), while 0.999 stalled short searches
-#: on a slow drift (docs/nsgym.md). The agent keeps the bound leaf of these searches, not the tabular preset's
-#: discounted one: NS-Gym's params drift every step, and the discounted leaf is one backward pass over the
-#: (unrolled) tables at every re-bind (~40 ms a decision on the lake; 0.867 ± 0.044 against 0.935 ± 0.017
-#: on its full-notification cell, docs/nsgym.md).
-GAMMA = 0.99
-UNROLLED_GAMMA = 0.995
 #: Node slots (cells x steps x steps) above which the unrolled model is not built (``unroll`` falls back to
 #: ``anticipate``): FrozenLake's 16 cells over 100 steps take 163k, the cliff's 48 over 1000 would take 48M.
 UNROLL_MAX_KEYS = 2_000_000
@@ -87,14 +78,17 @@ class AgentOptions:
     * ``iterations`` / ``budget_ms``: the budget of one decision (either or both; default 20 ms).
     * ``iteration_cap``: under ``budget_ms`` alone a decision also stops after this many iterations (None:
       the spec's best preset's, :attr:`agent.envs.Preset.iteration_cap`, 300 on CartPole; 0: none).
-    * ``alpha``: a fixed α (default 0: the stale Q measured no better than none on NS-Gym's drifts, see
-      docs/nsgym.md), or None: :class:`AlphaRule` ``alpha_rule`` re-selects it as the params drift.
+    * ``alpha``: a fixed α ("preset", the default: the spec's best preset's ``drift.alpha``, 0: the stale Q
+      measured no better than none on NS-Gym's drifts, see docs/nsgym.md), or None: :class:`AlphaRule`
+      ``alpha_rule`` re-selects it as the params drift.
     * ``q``: the stale Q's source (:func:`agent.policies.stale.stale_q`: ``"dqn"``, ``"stale-vi"``; ``"auto"``:
       value iteration on the stationary model where the env is tabular — it fits any map — else the DQN).
-    * ``gamma``, ``c``, ``max_depth``: search settings (None: γ :data:`GAMMA`, or :data:`UNROLLED_GAMMA` on the
-      unrolled model; the spec's depth; the Bellman search's own c on tabular models).
+    * ``gamma``, ``c``, ``max_depth``, ``leaf``: search settings (None: the best preset's
+      (:class:`agent.envs.spec.DriftPreset`): γ 0.99, or 0.995 on the unrolled model, the ``"bound"`` leaf;
+      the spec's depth; the Bellman search's own c on tabular models).
     * ``reuse``: tabular models keep the search graph between the decisions of an episode while the model
-      stays the same (a drifted model starts a fresh graph: the old values measured worse as a warm start).
+      stays the same (a drifted model starts a fresh graph: the old values measured worse as a warm start);
+      None: the preset's (on for tabular models).
     * ``anticipate``: steps of lookahead along the trend the search plans at (1: the params of the
       coming move, which NS-Gym applies before it; 0: the planning env's as they are).
     * ``unroll``: tabular models plan on tables that follow the trend at every future step (the steps
@@ -116,13 +110,13 @@ class AgentOptions:
     iterations: int | None = None
     budget_ms: float | None = 20.0
     iteration_cap: int | None = None
-    alpha: float | None = 0.0
+    alpha: float | str | None = "preset"
     alpha_rule: AlphaRule = AlphaRule()
     q: str | None = "auto"
     gamma: float | None = None
     c: float | None = None
     max_depth: int | None = None
-    reuse: bool = True
+    reuse: bool | None = None
     anticipate: float = 1.0
     estimate: str = "auto"
     estimator: Mapping[str, Any] = field(default_factory=dict)
@@ -130,6 +124,7 @@ class AgentOptions:
     trend_window: int = 10
     max_steps: int | None = None
     unroll: bool | None = None
+    leaf: str | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -137,8 +132,14 @@ class AgentOptions:
             raise ParamError("budget", "give iterations or budget_ms")
         Budget(iterations=self.iterations, ms=self.budget_ms)  # validates both
         check_iteration_cap(self.iteration_cap)
-        if self.alpha is not None and not 0.0 <= self.alpha <= 1.0:
+        if isinstance(self.alpha, str) and self.alpha != "preset":
+            raise ParamError("alpha", f"{self.alpha!r}; accepted: a number in [0, 1], 'preset' or None")
+        if isinstance(self.alpha, float | int) and not 0.0 <= self.alpha <= 1.0:
             raise ParamError("alpha", f"{self.alpha!r} is outside the accepted range [0, 1]")
+        from agent.search.dp import LEAVES
+
+        if self.leaf is not None and self.leaf not in LEAVES:
+            raise ParamError("leaf", f"{self.leaf!r}; accepted: {', '.join(LEAVES)}")
         if not isinstance(self.alpha_rule, AlphaRule):
             object.__setattr__(self, "alpha_rule", AlphaRule(**dict(self.alpha_rule)))
         if self.q not in Q_SOURCES:
@@ -192,7 +193,12 @@ class NSGymAgent:
         self.options = options
         self.tabular = spec.tabular
         self.max_steps = options.max_steps or self.adapter.max_steps
-        self.iteration_cap = choose_search(spec, iteration_cap=options.iteration_cap).iteration_cap
+        # options left out are the best preset's: its search choice, and what it sets for drifting params
+        choice = choose_search(spec, iteration_cap=options.iteration_cap, reuse=options.reuse)
+        self.iteration_cap, self.reuse = choice.iteration_cap, choice.reuse
+        self.drift = spec.preset().drift
+        self.fixed_alpha = self.drift.alpha if options.alpha == "preset" else options.alpha
+        self.leaf = options.leaf or self.drift.leaf
         n_cells = spec.make_model(spec.params_from_dict(self.adapter.defaults)).tables.n_cells if self.tabular else 0
         self.unrollable = self.tabular and n_cells * (self.max_steps + 1) ** 2 <= UNROLL_MAX_KEYS
         self.base_cells = n_cells  # a tabular model with more cells is an unrolled one
@@ -227,7 +233,7 @@ class NSGymAgent:
             from agent.search.dp import DEFAULT_C
 
             cfg = dataclasses.replace(cfg, c=DEFAULT_C)
-        gamma = o.gamma if o.gamma is not None else (UNROLLED_GAMMA if unrolled else GAMMA)
+        gamma = o.gamma if o.gamma is not None else (self.drift.unrolled_gamma if unrolled else self.drift.gamma)
         over = {k: v for k, v in (("c", o.c), ("gamma", gamma), ("max_depth", o.max_depth)) if v is not None}
         return dataclasses.replace(cfg, **over)
 
@@ -236,7 +242,8 @@ class NSGymAgent:
             from agent.search.dp import BellmanSearch
 
             unrolled = model.tables.n_cells > self.base_cells
-            return BellmanSearch(model, self._config(unrolled), reuse=self.options.reuse if reuse is None else reuse)
+            return BellmanSearch(model, self._config(unrolled), reuse=self.reuse if reuse is None else reuse,
+                                 leaf=self.leaf)
         from agent.search.uct import UCTSearch
 
         return UCTSearch(model, self._config())
@@ -255,7 +262,7 @@ class NSGymAgent:
 
     def _stale_q(self, params: Any) -> Any:
         """The stale Q, where α can be above 0 (None otherwise: nothing is loaded)."""
-        if self.options.q is None or self.options.alpha == 0.0:
+        if self.options.q is None or self.fixed_alpha == 0.0:
             return None
         from agent.policies.stale import stale_q
 
@@ -274,7 +281,7 @@ class NSGymAgent:
         self._fit_q(params)
         self._anchor: Any = None
         self._anchor_t = -10**9
-        self.alpha = self.options.alpha if self.options.alpha is not None else self.options.alpha_rule.fixed
+        self.alpha = self.fixed_alpha if self.fixed_alpha is not None else self.options.alpha_rule.fixed
 
     def _fit_q(self, params: Any) -> None:
         """The stale Q of the problem ``params`` belongs to (learned on its stationary params, e.g. the map)."""
@@ -294,7 +301,7 @@ class NSGymAgent:
 
     def _warm_sweep(self, params: Any) -> None:
         """Compile what the first α sweep runs, outside any timed decision."""
-        if self.tabular and self.q_fn is not None and self.options.alpha is None:
+        if self.tabular and self.q_fn is not None and self.fixed_alpha is None:
             from agent.alpha import select_alpha
 
             self._sweep_search.rebind(self._model(params))
@@ -433,7 +440,7 @@ class NSGymAgent:
     def _follow_alpha(self, params: Any, state: Any, t: int) -> None:
         """Re-select α by the :class:`AlphaRule` when the params have drifted far enough, not too often."""
         rule = self.options.alpha_rule
-        if self.options.alpha is None and self.q_fn is not None and self.tabular:
+        if self.fixed_alpha is None and self.q_fn is not None and self.tabular:
             due = self._anchor is None or (self.adapter.distance(params, self._anchor) >= rule.distance
                                            and t - self._anchor_t >= rule.every)
             if due:

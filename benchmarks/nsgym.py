@@ -9,7 +9,8 @@ backward induction knowing the schedule, and the per-step policy that is optimal
 stayed for the steps left (γ = 0.99 breaking the ties with stalling), both evaluated exactly on the
 true schedule.
 
-Agents: ``ours-iter`` (our agent at NS-Gym's iterations per decision), ``ours-20ms`` (a 20 ms budget),
+Agents: ``ours-iter`` (our agent at NS-Gym's iterations per decision), ``ours-10x`` (10 times them: more
+budget must not hurt), ``ours-20ms`` (a 20 ms budget),
 ``mcts`` (``ns_gym.benchmark_algorithms.MCTS`` with the competition template's settings) and ``pamcts``
 (``ns_gym.benchmark_algorithms.PAMCTS`` with the same search settings, α = 0.5 and our stale Q as its
 ``q_value_fn``). NS-Gym's agents only see the planning env, which under flag-only holds the initial
@@ -39,7 +40,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agent.worlds.nsgym import LAKE_MAP, LEVELS, SCENARIOS  # noqa: E402
 
-AGENTS = ("ours-iter", "ours-20ms", "mcts", "pamcts")
+AGENTS = ("ours-iter", "ours-10x", "ours-20ms", "mcts", "pamcts")
+#: Our agents' budgets: NS-Gym's iterations per decision times this, or a time budget.
+OURS = {"ours-iter": {"times": 1}, "ours-10x": {"times": 10}, "ours-20ms": {"budget_ms": 20.0}}
+#: More ``get_agent`` options for our agents (``--ours``; none: its defaults).
+OURS_OPTIONS: dict[str, Any] = {}
 
 
 @dataclass(frozen=True)
@@ -122,8 +127,10 @@ def make_player(cell: Cell, agent: str) -> Callable[[Any, Any], int]:
     if agent.startswith("ours"):
         from agent.nsgym import get_agent
 
-        opts = {"iterations": int(cell.mcts["m"]), "budget_ms": None} if agent == "ours-iter" else {"budget_ms": 20.0}
-        ours = get_agent(cell.env_id, **opts)
+        budget = OURS[agent]
+        opts = ({"iterations": int(cell.mcts["m"]) * budget["times"], "budget_ms": None} if "times" in budget
+                else {"budget_ms": budget["budget_ms"]})
+        ours = get_agent(cell.env_id, **opts, **OURS_OPTIONS)
         return ours.get_action
     from ns_gym.benchmark_algorithms import MCTS, PAMCTS
 
@@ -206,8 +213,8 @@ def _task(args: tuple[str, str, str, int]) -> dict[str, Any]:
 
 
 def run(cells: list[str], agents: list[str], episodes: int, lake_episodes: int, workers: int,
-        log: Callable[[str], None]) -> dict:
-    """Every agent of every cell at every level; NS-Gym's agents' flag cells are their none cells."""
+        log: Callable[[str], None], levels: tuple[str, ...] = LEVELS) -> dict:
+    """Every agent of every cell at every level of ``levels``; NS-Gym's agents' flag cells are their none cells."""
     tasks, exact = [], {}
     for name in cells:
         cell = CELLS[name]
@@ -216,7 +223,7 @@ def run(cells: list[str], agents: list[str], episodes: int, lake_episodes: int, 
             log(f"{name}: exact {exact[name]}")
         for agent in (a for a in cell.agents if a in agents):
             n = lake_episodes if (cell.lake_k is not None and agent.startswith("ours")) else episodes
-            tasks += [(name, agent, level, n) for level in LEVELS
+            tasks += [(name, agent, level, n) for level in levels
                       if not (agent in ("mcts", "pamcts") and level == "flag")]
     rows = []
     if workers > 1:
@@ -247,6 +254,11 @@ def _row(rows: list[dict], cell: str, agent: str, level: str) -> dict | None:
     return next((r for r in rows if r["cell"] == cell and r["agent"] == agent and r["level"] == level), None)
 
 
+def _present(rows: list[dict[str, Any]], name: str) -> list[str]:
+    """The agents of cell ``name`` that have rows, in :data:`AGENTS` order."""
+    return [a for a in CELLS[name].agents if any(r["cell"] == name and r["agent"] == a for r in rows)]
+
+
 def table(result: dict[str, Any], command: str) -> str:
     """The markdown report: one line per (cell, level), ours beside theirs, the time ratio."""
     rows = result["rows"]
@@ -262,11 +274,11 @@ def table(result: dict[str, Any], command: str) -> str:
             e = result["exact"][name]
             out += [f"Exact (our DP over the 100 steps): schedule-aware optimum **{e['schedule_aware']:.3f}**; "
                      f"optimal-if-the-slip-stayed **{e['slip_stays']:.3f}**.", ""]
-        out += ["| level | " + " | ".join(a for a in cell.agents) + " | ratio |",
-                "|---|" + "---|" * (len(cell.agents) + 1)]
+        agents = _present(rows, name)
+        out += ["| level | " + " | ".join(agents) + " | ratio |", "|---|" + "---|" * (len(agents) + 1)]
         for level in LEVELS:
             cells, ratio = [], ""
-            for agent in cell.agents:
+            for agent in agents:
                 r = _row(rows, name, agent, level)
                 cells.append("—" if r is None else f"{r['mean']:.3f} ± {r['se']:.3f} ({r['episodes']} ep; "
                                                    f"{r['ms_mean']:.2f} / {r['ms_p99']:.2f} ms)")
@@ -288,13 +300,15 @@ def figure(result: dict[str, Any], path: Path) -> None:
     rows = result["rows"]
     names = [n for n in ("lake", "cart") if any(r["cell"] == n for r in rows)]
     fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 4), squeeze=False)
-    colors = {"ours-iter": "tab:blue", "ours-20ms": "tab:cyan", "mcts": "tab:red", "pamcts": "tab:orange"}
+    colors = {"ours-iter": "tab:blue", "ours-10x": "tab:purple", "ours-20ms": "tab:cyan", "mcts": "tab:red",
+              "pamcts": "tab:orange"}
     for ax, name in zip(axes[0], names, strict=True):
         cell = CELLS[name]
-        width = 0.8 / len(cell.agents)
-        for i, agent in enumerate(cell.agents):
+        agents = _present(rows, name)
+        width = 0.8 / len(agents)
+        for i, agent in enumerate(agents):
             got = [_row(rows, name, agent, lv) for lv in LEVELS]
-            x = np.arange(len(LEVELS)) + (i - (len(cell.agents) - 1) / 2) * width
+            x = np.arange(len(LEVELS)) + (i - (len(agents) - 1) / 2) * width
             ax.bar(x, [g["mean"] if g else 0 for g in got], width, yerr=[g["se"] if g else 0 for g in got],
                    color=colors[agent], label=agent, capsize=3)
         if name in result["exact"]:
@@ -328,6 +342,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=10, help="episodes per cell (seeds 42, 43, ...)")
     ap.add_argument("--lake-episodes", type=int, default=30, help="episodes of our agents on FrozenLake cells")
     ap.add_argument("--agents", default=",".join(AGENTS), help="comma-separated agents to run")
+    ap.add_argument("--levels", default=",".join(LEVELS), help=f"comma-separated, from {', '.join(LEVELS)}")
+    ap.add_argument("--ours", default="{}", metavar="JSON",
+                    help='more get_agent options for our agents, e.g. \'{"gamma": 1.0, "leaf": "discounted"}\'')
     ap.add_argument("--merge", action="store_true",
                     help="replace only the rows run now in --out's nsgym.json (the rest are kept)")
     ap.add_argument("--workers", type=int, default=1, help="processes (timings are then taken side by side)")
@@ -349,7 +366,17 @@ def main(argv: list[str] | None = None) -> int:
     if not set(agents) <= set(AGENTS):
         print(f"error: --agents: accepted: {', '.join(AGENTS)}", file=sys.stderr)
         return 2
-    result = run(cells, agents, args.episodes, args.lake_episodes, max(1, args.workers), lambda s: print(s, flush=True))
+    try:
+        OURS_OPTIONS.update(json.loads(args.ours))
+    except (ValueError, TypeError):
+        print(f"error: --ours: {args.ours!r} is not a JSON object of get_agent options", file=sys.stderr)
+        return 2
+    levels = tuple(lv.strip() for lv in args.levels.split(",") if lv.strip())
+    if not levels or not set(levels) <= set(LEVELS):
+        print(f"error: --levels: accepted: {', '.join(LEVELS)}", file=sys.stderr)
+        return 2
+    result = run(cells, agents, args.episodes, args.lake_episodes, max(1, args.workers),
+                 lambda s: print(s, flush=True), levels)
     result["machine"] = (f"{platform.machine()}, {os.cpu_count()} CPUs shared with other jobs (loaded), "
                          f"Python {platform.python_version()}")
     command = "python benchmarks/nsgym.py " + " ".join(argv if argv is not None else sys.argv[1:])

@@ -34,7 +34,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                                                  "budget without a cap (20ms), comma list")
     ap.add_argument("--random-maps", type=int, default=4, help="random FrozenLake maps (sizes 4-12)")
     ap.add_argument("--large", action="store_true", help="also a 16x16 and a 32x32 random map (400 steps)")
-    ap.add_argument("--only", help="only cells whose name starts with this text")
+    ap.add_argument("--only", help="only cells whose name starts with this text (alternatives separated by |)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--backend", choices=("local", "ray"), default="local")
     ap.add_argument("--address", help="Ray cluster address (default: start a local one)")
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
     cells = suite(args.seed, args.random_maps, args.large)
     if args.only:
-        cells = [c for c in cells if c.name.startswith(args.only)]
+        cells = [c for c in cells if c.name.startswith(tuple(args.only.split("|")))]
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     budgets = tuple(b.strip() for b in args.budgets.split(",") if b.strip())
     tasks = [QualityTask(c, methods, args.iterations, args.episodes, args.seed, budgets) for c in cells]

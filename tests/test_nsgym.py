@@ -197,6 +197,24 @@ def test_bad_options_name_the_field():
         get_agent("CartPole-v1", anticipat=1)
     with pytest.raises(ParamError, match="estimate"):
         get_agent("CartPole-v1", estimate="sometimes")
+    with pytest.raises(ParamError, match="alpha"):
+        get_agent("CartPole-v1", alpha="sometimes")
+    with pytest.raises(ParamError, match="leaf"):
+        get_agent("FrozenLake-v1", leaf="oracle")
+
+
+def test_options_left_out_are_the_best_presets():
+    """The agent resolves its search, its α and its drift settings through the spec's best preset."""
+    for env_id, name in (("FrozenLake-v1", "frozenlake"), ("CartPole-v1", "cartpole")):
+        spec = get(name)
+        best, agent = spec.preset(), get_agent(env_id)
+        assert agent.fixed_alpha == best.drift.alpha and agent.reuse == best.reuse
+        assert agent.iteration_cap == best.iteration_cap and agent.search.config.gamma == best.drift.gamma
+    lake_agent = get_agent("FrozenLake-v1")
+    assert lake_agent.search.leaf == get("frozenlake").preset().drift.leaf
+    given = get_agent("FrozenLake-v1", alpha=0.5, reuse=False, leaf="discounted", gamma=0.9)
+    assert (given.fixed_alpha, given.reuse, given.search.leaf, given.search.config.gamma) == (0.5, False,
+                                                                                              "discounted", 0.9)
 
 
 def test_rebind_equals_a_fresh_search():

@@ -75,6 +75,25 @@ PRESETS = ("best", "paper")
 
 
 @dataclass(frozen=True)
+class DriftPreset:
+    """How a preset plans where the params move at every step and the planner is told each move (NS-Gym's
+    schedules, :mod:`agent.nsgym`): the search's discount on the params of the coming step (``gamma``) and on
+    tables unrolled along the trend (``unrolled_gamma``), the Bellman search's leaf, and α.
+
+    Measured on NS-Gym's lakes (docs/nsgym.md): 0.99 breaks the ties with stalling and 0.995 keeps a converged
+    search on the unrolled tables patient; the ``"bound"`` leaf, because the discounted one is a backward pass
+    over the (unrolled) tables at every re-bind (45 ms on the lake's 1,616 unrolled cells, over a 20 ms budget)
+    and measured no better (0.920 ± 0.027 against 0.905 ± 0.015 at 100 iterations); α = 0, the stale Q
+    measured no better than none on NS-Gym's drifts.
+    """
+
+    gamma: float = 0.99
+    unrolled_gamma: float = 0.995
+    leaf: str = "bound"
+    alpha: float | None = 0.0
+
+
+@dataclass(frozen=True)
 class Preset:
     """A named configuration of the search and the α sweep: what the options a user leaves out mean.
 
@@ -92,7 +111,8 @@ class Preset:
     the smallest α not clearly worse than the best). ``iteration_cap``: under a time budget alone, a decision's
     search also stops after this many iterations (None: only the clock stops it); a budget given in iterations
     is kept as given. ``alpha``: the α PA-MCTS mixes with when a command is given none (None: swept on the
-    setting first; ``--alpha auto`` always sweeps).
+    setting first; ``--alpha auto`` always sweeps). ``drift``: what changes where the params move at every
+    step (:class:`DriftPreset`; the NS-Gym agent).
     """
 
     backup: str = "mean"
@@ -107,6 +127,7 @@ class Preset:
     sweep_ties: str = "best"
     iteration_cap: int | None = None
     alpha: float | None = None
+    drift: DriftPreset = DriftPreset()
 
 
 #: The paper's faithful algorithm: UCT with averaged rollout returns, a fresh tree at every decision, the
