@@ -36,7 +36,10 @@ ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: (name, search γ, leaf, leaf γ): the previous default, γ = 1 with the bound, and the discounted leaves.
 CANDIDATES = (("bound, γ 0.99", 0.99, "bound", 0.99), ("bound, γ 1", 1.0, "bound", 0.99),
               ("discounted 0.95, γ 1", 1.0, "discounted", 0.95), ("discounted 0.99, γ 1", 1.0, "discounted", 0.99),
-              ("discounted 0.995, γ 1", 1.0, "discounted", 0.995), ("discounted 0.999, γ 1", 1.0, "discounted", 0.999))
+              ("discounted 0.995, γ 1", 1.0, "discounted", 0.995), ("discounted 0.999, γ 1", 1.0, "discounted", 0.999),
+              ("discounted 1, γ 1", 1.0, "discounted", 1.0))
+#: The p values of the training cells (``--all-p``: every p of the suite).
+TRAINING_P = ("1/3", "0.8", "0.1", "0.3")
 
 
 def exact_values(task: dict[str, Any]) -> dict[str, Any]:
@@ -73,11 +76,23 @@ def main() -> int:
     ap.add_argument("--random-maps", type=int, default=2)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", default="results/leaf_choice.json")
+    ap.add_argument("--candidates", help="candidate names separated by | (default: all): "
+                                         + "; ".join(c[0] for c in CANDIDATES))
+    ap.add_argument("--all-p", action="store_true", help=f"every p of the suite (default: {', '.join(TRAINING_P)})")
+    ap.add_argument("--large", action="store_true", help="also the suite's 16x16 and 32x32 maps")
+    ap.add_argument("--only", help="only cells whose name starts with this text (alternatives separated by |)")
     args = ap.parse_args()
-    cells = [c for c in suite(args.seed, args.random_maps) if c.sets["p"] in ("1/3", "0.8", "0.1", "0.3")]
+    cells = [c for c in suite(args.seed, args.random_maps, args.large) if args.all_p or c.sets["p"] in TRAINING_P]
+    if args.only:
+        cells = [c for c in cells if c.name.startswith(tuple(args.only.split("|")))]
+    names = [n.strip() for n in args.candidates.split("|")] if args.candidates else [c[0] for c in CANDIDATES]
+    unknown = set(names) - {c[0] for c in CANDIDATES}
+    if unknown:
+        raise SystemExit(f"--candidates: unknown {sorted(unknown)}; accepted: {[c[0] for c in CANDIDATES]}")
+    candidates = [c for c in CANDIDATES if c[0] in names]
     tasks = [{"env": c.env, "sets": c.sets, "max_steps": c.max_steps, "name": c.name, "candidate": list(cand),
               "iterations": int(it), "seed": args.seed}
-             for c in cells for cand in CANDIDATES for it in args.iterations.split(",")]
+             for c in cells for cand in candidates for it in args.iterations.split(",")]
     rows = []
     be = make_backend("local", max(1, args.workers))
     try:
@@ -86,7 +101,7 @@ def main() -> int:
     finally:
         be.close()
     print(f"{len(cells)} cells of seed {args.seed}; ratio to the optimum, min / 10th pct / median, per α {ALPHAS}")
-    for cand in CANDIDATES:
+    for cand in candidates:
         for it in args.iterations.split(","):
             sel = [r for r in rows if r["candidate"][0] == cand[0] and r["iterations"] == int(it)
                    and r["optimum"] > 1e-12]
@@ -95,7 +110,8 @@ def main() -> int:
                              f"{np.median(ratios[:, i]):.2f}" for i in range(len(ALPHAS)))
             print(f"{cand[0]:>22}, {it:>4} it: {cols}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps({"seed": args.seed, "alphas": ALPHAS, "rows": rows}, indent=1) + "\n")
+    Path(args.out).write_text(json.dumps({"seed": args.seed, "alphas": ALPHAS, "args": vars(args), "rows": rows},
+                                         indent=1) + "\n")
     return 0
 
 

@@ -43,7 +43,7 @@ from agent.worlds.nsgym import LAKE_MAP, LEVELS, SCENARIOS  # noqa: E402
 AGENTS = ("ours-iter", "ours-10x", "ours-20ms", "mcts", "pamcts")
 #: Our agents' budgets: NS-Gym's iterations per decision times this, or a time budget.
 OURS = {"ours-iter": {"times": 1}, "ours-10x": {"times": 10}, "ours-20ms": {"budget_ms": 20.0}}
-#: More ``get_agent`` options for our agents (``--ours``; none: its defaults).
+#: More ``get_agent`` options for our agents, over their budgets (``--ours``; none: its defaults).
 OURS_OPTIONS: dict[str, Any] = {}
 
 
@@ -130,7 +130,7 @@ def make_player(cell: Cell, agent: str) -> Callable[[Any, Any], int]:
         budget = OURS[agent]
         opts = ({"iterations": int(cell.mcts["m"]) * budget["times"], "budget_ms": None} if "times" in budget
                 else {"budget_ms": budget["budget_ms"]})
-        ours = get_agent(cell.env_id, **opts, **OURS_OPTIONS)
+        ours = get_agent(cell.env_id, **{**opts, **OURS_OPTIONS})
         return ours.get_action
     from ns_gym.benchmark_algorithms import MCTS, PAMCTS
 
