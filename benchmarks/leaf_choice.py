@@ -37,7 +37,8 @@ ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
 CANDIDATES = (("bound, γ 0.99", 0.99, "bound", 0.99), ("bound, γ 1", 1.0, "bound", 0.99),
               ("discounted 0.95, γ 1", 1.0, "discounted", 0.95), ("discounted 0.99, γ 1", 1.0, "discounted", 0.99),
               ("discounted 0.995, γ 1", 1.0, "discounted", 0.995), ("discounted 0.999, γ 1", 1.0, "discounted", 0.999),
-              ("discounted 1, γ 1", 1.0, "discounted", 1.0))
+              ("discounted 1, γ 1", 1.0, "discounted", 1.0),
+              ("discounted 0.99999, γ 0.99999", 0.99999, "discounted", 0.99999))
 #: The p values of the training cells (``--all-p``: every p of the suite).
 TRAINING_P = ("1/3", "0.8", "0.1", "0.3")
 

@@ -13,6 +13,7 @@ import pytest
 import agent
 from agent.alpha import check_score, select_alpha
 from agent.envs import PAPER, get
+from agent.envs.spec import PATIENT_GAMMA
 from agent.models import ParamError
 from agent.nodes.episodes import EpisodeTally
 from agent.planner import choose_search
@@ -22,7 +23,7 @@ from agent.policies.stale import stale_q
 def test_presets_come_from_the_spec() -> None:
     for env in ("frozenlake", "cliffwalking"):
         best = get(env).preset()
-        assert (best.backup, best.reuse, best.gamma) == ("bellman", True, 1.0)
+        assert (best.backup, best.reuse, best.gamma) == ("bellman", True, PATIENT_GAMMA)
     assert get("cartpole").preset().sweep_score == "auto" and get("cartpole").preset().backup == "mean"
     assert get("lunarlander").preset().sweep_grid == (0.0, 0.5, 0.9, 1.0)
     for env in agent.names():
@@ -65,7 +66,7 @@ def test_make_planner_builds_the_preset_search() -> None:
     from agent.search.uct import UCTSearch
 
     best = agent.make_planner("frozenlake", sets={"p": "0.8"}, q="stale-vi")
-    assert isinstance(best.search, BellmanSearch) and best.search.reuse and best.search.config.gamma == 1.0
+    assert isinstance(best.search, BellmanSearch) and best.search.reuse and best.search.config.gamma == PATIENT_GAMMA
     paper = agent.make_planner("frozenlake", sets={"p": "0.8"}, q="stale-vi", preset="paper")
     assert isinstance(paper.search, UCTSearch)
     # the sweep searches afresh even when the planner's search keeps its graph

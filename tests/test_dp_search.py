@@ -9,6 +9,7 @@ import pytest
 
 from agent.cli import _spec, build_parser
 from agent.envs import make_model, make_params, make_search
+from agent.envs.spec import PATIENT_GAMMA
 from agent.experiments.evaluate import EvalSpec, build_planner, evaluate
 from agent.models import ParamError
 from agent.models.tabular import TabularModel, TabularState
@@ -153,7 +154,7 @@ def test_wiring_keeps_the_default_and_mixes_with_q() -> None:
     # left out, the backup is the env's preset's: Bellman with graph reuse on a tabular env, the paper's with --paper
     best = _spec(build_parser().parse_args(["bench", "--env", "frozenlake", "--iterations", "5", "--alpha", "0.5"]))
     c = best.choice()
-    assert (c.backup, c.reuse, c.gamma, c.leaf) == ("bellman", True, 1.0, "discounted")
+    assert (c.backup, c.reuse, c.gamma, c.leaf) == ("bellman", True, PATIENT_GAMMA, "discounted")
     paper = _spec(build_parser().parse_args(["bench", "--env", "frozenlake", "--iterations", "5", "--alpha", "0.5",
                                              "--paper"]))
     c = paper.choice()
@@ -215,3 +216,27 @@ def test_the_warm_up_leaves_no_graph_for_the_first_decision() -> None:
     a, b = warm.search(state, 5, Budget(iterations=40), seed=3), cold.search(state, 5, Budget(iterations=40), seed=3)
     np.testing.assert_array_equal(a.values, b.values)
     np.testing.assert_array_equal(a.visits, b.visits)
+
+
+def test_more_iterations_change_no_decision_of_the_default_search() -> None:
+    """The tabular preset's leaf is the exact value of its own backups: on a generated slippery map every
+    (cell, step) gets the same action at 10 and at 1,000 iterations, and the values agree to rounding."""
+    from gymnasium.envs.toy_text.frozen_lake import generate_random_map
+
+    from agent.envs import get
+    from agent.planner import build_search, choose_search
+    from agent.search.types import Budget
+
+    spec = get("frozenlake")
+    params = spec.make_params({"map": "/".join(generate_random_map(6, seed=5)), "p": "0.6"})
+    search = build_search(spec, params, choose_search(spec), max_steps=40)
+    fresh = search.fresh()
+    tb = fresh.model.tables
+    for t in (0, 17, 39):
+        for cell in range(tb.n_cells):
+            if tb.done[cell].all():
+                continue
+            few = fresh.search(TabularState(cell, t), t, Budget(iterations=10), seed=1).values
+            many = fresh.search(TabularState(cell, t), t, Budget(iterations=1000), seed=2).values
+            np.testing.assert_allclose(few, many, atol=1e-9)
+            assert int(np.argmax(few)) == int(np.argmax(many))

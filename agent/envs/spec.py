@@ -135,11 +135,17 @@ class Preset:
 PAPER = Preset()
 #: A sweep horizon that plays every simulated episode to the run's step limit.
 WHOLE_EPISODE = 1_000_000
+#: The discount of the tabular preset: the run's own undiscounted objective, but for a wait costing 1e-5 of the
+#: value a step, so that among moves of the same success the search takes the shorter way (with γ = 1 every
+#: move of a deterministic map ties, and the agent waits until the step limit binds). The policy it converges
+#: to is within 1e-5 x the step limit of the undiscounted optimum (measured: 0.99994 of it or more).
+PATIENT_GAMMA = 1.0 - 1e-5
 #: The best configuration measured on tabular models, on the generated quality suite (docs/defaults.md): Bellman
-#: backups of the undiscounted return over the run's own step limit, leaves started from the discounted value
-#: of the same problem, the graph kept within an episode; α = 0 unless one is given (the swept α measured
-#: below it on the generated suite); a sweep asked for plays whole episodes, a tie going to the smallest α.
-TABULAR_BEST = Preset(backup="bellman", reuse=True, gamma=1.0, leaf="discounted", sweep_score="episodes",
+#: backups of the return over the run's own step limit at :data:`PATIENT_GAMMA`, leaves started from the exact
+#: optimal value of that same problem (so a decision is exact at any budget and more iterations change
+#: nothing), the graph kept within an episode; α = 0 unless one is given (the swept α measured below it on
+#: the generated suite); a sweep asked for plays whole episodes, a tie going to the smallest α.
+TABULAR_BEST = Preset(backup="bellman", reuse=True, gamma=PATIENT_GAMMA, leaf="discounted", sweep_score="episodes",
                       sweep_horizon=WHOLE_EPISODE, sweep_ties="smallest", alpha=0.0)
 #: The best configuration measured on the other models: the paper's search, α scored with the margin.
 MODEL_BEST = Preset(sweep_score="auto")
@@ -410,6 +416,6 @@ def default_search(model: Any, config: SearchConfig) -> Any:
     return ReferenceSearch(model, config)
 
 
-__all__ = ["MODEL_BEST", "PAPER", "PRESETS", "TABULAR_BEST", "WHOLE_EPISODE", "AlphaZeroSpec", "EnvSpec", "Preset",
-           "StaleQSpec", "cell_state", "dataclass_from_dict", "default_search",
+__all__ = ["MODEL_BEST", "PAPER", "PATIENT_GAMMA", "PRESETS", "TABULAR_BEST", "WHOLE_EPISODE", "AlphaZeroSpec",
+           "DriftPreset", "EnvSpec", "Preset", "StaleQSpec", "cell_state", "dataclass_from_dict", "default_search",
            "model_vector", "number_params", "step_limit"]

@@ -40,12 +40,12 @@ Leaf estimates (``leaf``):
   uses exact values (on a deterministic model ``h`` *is* exact, so there the search is exact at once).
 * ``"discounted"`` (the best preset's) — ``d[t, s]``, the optimal ``leaf_gamma``-discounted value of the same
   finite-horizon problem (the real probabilities, rewards and step limit), by one backward pass over the
-  tables, the cost of the bound. With the undiscounted backups (``gamma = 1``) of the best preset it is not
-  the value the search computes: its discount makes a cell nearer the goal worth more, so a search that has
-  expanded little already prefers progress to stalling (with γ = 1 the bound is 1 wherever the goal is
-  still reachable, and stalling looks free); the backups then replace it, level by level, by the
-  undiscounted value of the run's own step limit, so more iterations converge to the exact optimum, not
-  to the discounted one. Measured on the generated quality suite (docs/defaults.md).
+  tables, the cost of the bound. ``leaf_gamma`` is the search's own γ unless given: the leaf is then the exact
+  value the backups compute, so a node starts at its final value, the first trial's root values are exact,
+  and more iterations change no decision (the best preset: γ just below 1, ``PATIENT_GAMMA``). With another
+  ``leaf_gamma`` the backups replace the leaf level by level, so a decision mixes values of two objectives
+  until the trials have swept the graph (measured: at leaf 0.999 under γ = 1, 21 of 76 generated cells lost up
+  to 0.5 % of the optimum from 100 to 1,000 iterations; docs/defaults.md).
 * ``"rollout"`` — one rollout return (uniform, or ``rollout_policy`` with ``config.rollout="table"``).
 * ``"zero"`` — 0.
 
@@ -87,8 +87,6 @@ _ROLL = {"uniform": K.ROLL_UNIFORM, "table": K.ROLL_TABLE}
 DEFAULT_C = 0.1
 #: Below the root the constant is ``c * INNER_SCALE``: deep trials mostly refine the best line.
 INNER_SCALE = 0.2
-#: The discount of the ``discounted`` leaf estimate.
-LEAF_GAMMA = 0.999
 
 
 
@@ -312,7 +310,7 @@ class BellmanSearch:
 
     def __init__(self, model: TabularModel, config: SearchConfig | None = None, leaf: str = "bound",
                  rollout_policy: np.ndarray | None = None, inner_scale: float = INNER_SCALE,
-                 reuse: bool = False, leaf_gamma: float = LEAF_GAMMA) -> None:
+                 reuse: bool = False, leaf_gamma: float | None = None) -> None:
         if not isinstance(model, TabularModel):
             raise TypeError(f"Bellman backups need a tabular model, not {type(model).__name__}")
         if leaf not in _LEAF:
@@ -320,6 +318,8 @@ class BellmanSearch:
         self.model = model
         self.config = config or SearchConfig(c=DEFAULT_C)
         self.leaf = leaf
+        if leaf_gamma is None:  # the search's own discount: the leaf is then the exact value the backups compute
+            leaf_gamma = self.config.gamma
         if not 0.0 <= leaf_gamma <= 1.0:
             raise ParamError("leaf_gamma", f"{leaf_gamma!r} is outside the accepted range [0, 1]")
         self.leaf_gamma = float(leaf_gamma)
