@@ -60,11 +60,12 @@ def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--share", choices=("none", "cell-step", "cell"),
                    help="tabular only: share statistics between transpositions (default: cell, as the paper's "
                         "tabular code; none: a closed-loop tree)")
-    p.add_argument("--gamma", type=float, help="the search's discount (default: 1, the undiscounted episode return, "
-                                               "with Bellman backups; else 0.99, as the stale Q)")
+    p.add_argument("--gamma", type=float, help="the search's discount (default: 1 - 1e-5, the undiscounted episode "
+                                               "return with a wait costing 1e-5 a step, with Bellman backups; else "
+                                               "0.99, as the stale Q)")
     p.add_argument("--leaf", choices=("bound", "discounted", "rollout", "zero"),
-                   help="with --backup bellman: the leaf estimate (default: discounted, the discounted value of the "
-                        "same problem; bound: the all-outcomes determinization)")
+                   help="with --backup bellman: the leaf estimate (default: discounted, the exact value of the same "
+                        "problem at the search's discount; bound: the all-outcomes determinization)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
@@ -180,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--backup", choices=("mean", "bellman"),
                     help="the swept search: averaged rollout returns (the paper's) or Bellman backups (tabular; their "
                          "default)")
-    sa.add_argument("--gamma", type=float, help="the search's discount (default: 1 with Bellman backups, else 0.99)")
+    sa.add_argument("--gamma", type=float, help="the search's discount (default: 1 - 1e-5 with Bellman backups, "
+                                                "else 0.99)")
     _preset_args(sa)
     sa.add_argument("--rollout", choices=("uniform", "paper", "stale-q"), default="uniform",
                     help="the swept search's rollout policy (see evaluate --rollout)")
