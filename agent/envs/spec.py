@@ -81,10 +81,11 @@ class DriftPreset:
     tables unrolled along the trend (``unrolled_gamma``), the Bellman search's leaf, and α.
 
     Measured on NS-Gym's lakes (docs/nsgym.md): 0.99 breaks the ties with stalling and 0.995 keeps a converged
-    search on the unrolled tables patient; the ``"bound"`` leaf, because the discounted one is a backward pass
-    over the (unrolled) tables at every re-bind (45 ms on the lake's 1,616 unrolled cells, over a 20 ms budget)
-    and measured no better (0.920 ± 0.027 against 0.905 ± 0.015 at 100 iterations); α = 0, the stale Q
-    measured no better than none on NS-Gym's drifts.
+    search on the unrolled tables patient; the ``"bound"`` leaf, because the tabular preset's exact leaf is a
+    backward pass over the (unrolled) tables at every re-bind (45 ms on the lake's 1,616 unrolled cells: 29–34 ms
+    decisions, over a 20 ms budget) and measured no better with the tabular preset's γ (0.880 ± 0.033 on the
+    lake's first 100 seeds at 100 and 1,000 iterations, where these settings reach 0.970 ± 0.017 and 0.880 ±
+    0.033); α = 0, the stale Q measured no better than none on NS-Gym's drifts.
     """
 
     gamma: float = 0.99
