@@ -15,6 +15,7 @@ import argparse
 import json
 import math
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -54,7 +55,7 @@ def fmt(x: float | None) -> str:
 def write_markdown(path: Path, rows: list[dict[str, Any]], args: argparse.Namespace, wall_s: float) -> None:
     methods = [m for m in rows[0]["methods"]] if rows else []
     lines = [f"# Quality suite, seed {args.seed}", "",
-             f"`.venv/bin/python benchmarks/quality.py {' '.join(sys.argv[1:])}` — {len(rows)} cells, "
+             f"`.venv/bin/python benchmarks/quality.py {shlex.join(sys.argv[1:])}` — {len(rows)} cells, "
              f"{args.episodes} episodes a method, {args.iterations} iterations a decision, {wall_s:.0f} s. "
              "Ratio: the mean return over the exact optimum of the cell's own step limit (cells whose optimum is 0 "
              "are left out of the summary).", "",
