@@ -4,16 +4,20 @@ One implementation serves ``pamcts select-alpha``, ``evaluate --alpha auto``, ``
 agent daemon. Short simulated episodes are played on the *model* (the up-to-date generative model,
 not the world) with few iterations per decision. Common random numbers: episode i uses the same
 start state, the same transition noise at step k and the same search seed at step k for every α, so
-score differences come from α, not from luck. Successive halving prunes bad α: every surviving α
-is scored on the same episodes, the better half survives, and each round adds ``episodes`` more
-(8, 16, 24, … episodes a survivor). It prunes on rank alone (ties: below).
+score differences come from α, not from luck. An episode is played for every α at once
+(:func:`play_together`): the α that have acted alike so far share their state, so one search serves
+them all, and where the search's values do not depend on its seed (``seed_free``) each (state, step) is
+searched once per sweep. Successive halving prunes bad α: every surviving α is scored on the same
+episodes, the better half survives, and each round adds ``episodes`` more (8, 16, 24, … episodes a
+survivor). It prunes on rank alone (ties: below).
 
 Ties. Scores a few simulated episodes apart often cannot tell α apart. Every sweep reports the α not
 clearly worse than the best scored one (``tied``: paired differences on the episodes they all played,
 less than one standard error below zero) and, when every α scored is among them, ``tie``. How it then
 picks (``ties``): ``"best"`` (the paper's) takes the best mean, ties to the larger α, and halving keeps
 the larger of two equal α; ``"smallest"`` (the tabular preset's) takes the smallest α not clearly worse
-than the best among the last survivors, and halving keeps the smaller. The smallest α leans least on the
+than the best among the last survivors, and halving keeps the smaller and never drops the smallest α
+of the grid, which the sweep falls back to where it cannot tell α apart. The smallest α leans least on the
 stale Q and most on the search on the up-to-date model, whose decisions only get better with more
 budget; on the generated quality suite the swept α measured below α = 0 itself on tabular models
 (docs/defaults.md), so their preset mixes with α = 0 unless a sweep is asked for, and a sweep's ties go
@@ -37,6 +41,15 @@ the noise that keeps episode sweeps from telling success rates a few points apar
 error (jackknife over groups of searches) is the search noise left. One approximation: a cell's
 action distribution is searched at the sweep's start step and used at every step.
 
+Scored exactly (``score="exact"``, the tabular preset's; also ``"tables"`` where the search allows it):
+where the search is seed-free (the tabular preset's exact leaf: its values at a cell and step are the
+optimal discounted values of its model, whatever the seed and the budget), PA-MCTS's policy is known
+at every cell and step without sampling: the search's values of all cells at step t at once
+(``exact_values``) mixed with the stale Q of step t. Each α's expected return over the whole horizon
+is then computed by backward induction, exactly: no outcome noise and no search noise, so every
+sweep seed picks the same α, and the best expected return wins (ties within :data:`EXACT_TIE`: the
+tie rule). Where the search is not seed-free, ``"exact"`` plays episodes.
+
 ``searches=K`` runs one round of K searches at every reachable cell. By default (``searches=None``)
 the searches come in adaptive rounds: ``ROUND_SEARCHES`` at every reachable cell first; then, while
 some α could still be more than ``tolerance`` better than the leader (its jackknife-paired
@@ -51,6 +64,7 @@ one round, that is all it costs.
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 import time
@@ -61,8 +75,8 @@ from typing import Any
 import numpy as np
 
 from agent.models import ParamError
-from agent.pamcts import Planner, QFn, choose, mix
-from agent.search.types import Budget
+from agent.pamcts import Planner, QFn, choose, first_max, mix
+from agent.search.types import Budget, now
 
 DEFAULT_GRID = tuple(round(0.05 * i, 2) for i in range(21))
 SWEEP_ITERATIONS = 25  # iterations per decision of a sweep that is not told otherwise
@@ -78,7 +92,8 @@ JACKKNIFE_GROUPS = 200  # at most this many jackknife replicates (delete-one up 
 ROUND_SEARCHES = 16
 TABLES_Z = 2.0
 DEFAULT_TOLERANCE = 0.01
-SCORES = ("episodes", "margin", "tables", "auto")
+EXACT_TIE = 1e-9  # score="tables" on a seed-free search: α within this of the best expected return are tied
+SCORES = ("episodes", "margin", "tables", "exact", "auto")
 #: How a sweep of simulated episodes picks among α it cannot tell apart (the module docstring: ties).
 TIE_RULES = ("best", "smallest")
 
@@ -97,8 +112,9 @@ class SweepResult:
     cancelled: bool = False
     history: list[list[float]] = field(default_factory=list)  # survivors of each round
     searches: int = 0  # searches run
-    shared: int = 0  # decisions that reused a search of another α (see :class:`SharedSearch`)
-    score: str = "episodes"  # how α were scored: "episodes" (simulated) or "tables" (exact evaluation)
+    shared: int = 0  # decisions that reused a search run for another α (see :func:`play_together`)
+    score: str = "episodes"  # how α were scored: "episodes" / "margin" (simulated), "tables" (a sampled policy
+    # per cell evaluated exactly) or "exact" (the policy known at every cell and step, evaluated exactly)
     cells: int = 0  # score="tables": cells searched (``episodes`` then holds the most searches a cell)
     tied: list[float] = field(default_factory=list)  # the α not clearly worse than the best (docstring: ties)
     tie: bool = False  # every α scored is within one standard error of the best: the sweep cannot tell them apart
@@ -121,36 +137,144 @@ def _seed(*xs: int) -> int:
     return h & 0xFFFFFFFF
 
 
-class SharedSearch:
-    """A search whose results are shared by every α of one sweep.
-
-    PA-MCTS mixes Q into the search's root returns outside the tree, so the search itself does not
-    depend on α: at the same state, step and decision seed (common random numbers) it returns the
-    same Ḡ for every α. Where the trajectories of two α coincide — the tabular envs revisit cells, and
-    every α plays the same opening until their actions differ — one search serves all of them. The
-    numbers are exactly those of unshared searches; only the time changes. Needs an iteration budget
-    (a wall-clock budget would make the result depend on timing, not only on the key).
-    """
-
-    def __init__(self, search: Any) -> None:
-        if getattr(search, "reuse", False):  # its results depend on the decisions before, not only on the key
-            raise ValueError("a search that keeps its graph between decisions (reuse=True) cannot be shared")
-        self.inner = search
-        self.model = search.model
-        self._cache: dict[tuple, Any] = {}
-        self.hits = 0
-        self.misses = 0
-
-    def search(self, state: Any, t: int, budget: Budget, seed: int, deadline: float | None = None) -> Any:
-        """The inner search's result for ``(state, t, seed)``, computed once per sweep."""
-        key = (self.model.key(state), t, seed, budget.iterations)
-        res = self._cache.get(key)
-        if res is None:
-            self.misses += 1
-            res = self._cache[key] = self.inner.search(state, t, budget, seed, deadline=deadline)
+def mixed_actions(q: np.ndarray | None, g: np.ndarray, alphas: Sequence[float]) -> list[int]:
+    """The action a :class:`~agent.pamcts.Planner` with each α of ``alphas`` takes from the search values
+    ``g`` and a finite stale ``q`` (None where every α is 0): :func:`~agent.pamcts.mix` then
+    :func:`~agent.pamcts.choose_one`, with the same floating-point operations (on Python floats: numpy's
+    calls cost more than the few actions they compare)."""
+    gl = g.tolist()
+    ql = q.tolist() if q is not None else None
+    tried = [v == v for v in gl]
+    acts = []
+    for a in alphas:
+        if a == 1.0:
+            row = ql
+        elif a == 0.0:  # 0·q + 1·g is g itself
+            row = [v if ok else -math.inf for v, ok in zip(gl, tried, strict=True)]
         else:
-            self.hits += 1
-        return res
+            b = 1.0 - a
+            row = [a * x + b * v if ok else -math.inf for x, v, ok in zip(ql, gl, tried, strict=True)]
+        if any(math.isfinite(v) for v in row):
+            acts.append(first_max(row))
+        else:  # the search had nothing: greedy on Q, or action 0 without one (α = 0)
+            acts.append(int(np.argmax(q)) if a > 0 and q is not None else 0)
+    return acts
+
+
+@dataclass
+class _Branch:
+    """The α of one sweep episode that are in the same state at the same step with the same transition
+    stream (common random numbers), and each α's return so far."""
+
+    alphas: list[float]
+    totals: list[float]
+    state: Any
+    t: int
+    rng: np.random.Generator
+
+
+def _merged(branches: list[_Branch], model: Any) -> list[_Branch]:
+    """``branches`` with those in the same state at the same step, with their streams at the same place,
+    made one: from there their α play the same episode."""
+    by_key: dict[tuple, list[_Branch]] = {}
+    for b in branches:
+        by_key.setdefault((model.key(b.state), b.t), []).append(b)
+    out = []
+    for group in by_key.values():
+        while group:
+            first, rest = group[0], group[1:]
+            if rest:
+                place = first.rng.bit_generator.state
+                same = [b for b in rest if b.rng.bit_generator.state == place]
+                first = _Branch(first.alphas + [a for b in same for a in b.alphas],
+                                first.totals + [x for b in same for x in b.totals], first.state, first.t, first.rng)
+                rest = [b for b in rest if all(b is not x for x in same)]
+            out.append(first)
+            group = rest
+    return out
+
+
+def play_together(search: Any, q_fn: QFn | None, alphas: Sequence[float], episode: int, seed: int, horizon: int,
+                  budget: Budget, start: tuple[Any, int] | None = None, margin: bool = False,
+                  memo: dict | None = None) -> tuple[dict[float, float], int, int]:
+    """:func:`play` for every α of ``alphas`` at once: the same returns, with one search per state.
+
+    PA-MCTS mixes Q in outside the tree, so at a given state, step and decision seed the search returns
+    the same Ḡ for every α. The α in the same state at the same step, with their transition streams at
+    the same place (common random numbers), play on as one branch, with one search and one Q a step; a
+    branch splits where its α choose differently, each part going on with its own copy of the stream,
+    and branches that meet again merge. ``memo`` (a dict kept over a sweep's episodes) keeps the values of
+    the searches whose result does not depend on their seed (``search.seed_free(t, budget)``) by state and
+    step. Returns the returns by α, the searches run, and the decisions that reused a search run for
+    another α or another episode."""
+    if getattr(search, "reuse", False):  # its results depend on the decisions before, not only on the state
+        raise ValueError("a search that keeps its graph between decisions (reuse=True) cannot be shared")
+    if not hasattr(search, "seed_free"):  # a search that does not say keeps its seed's word
+        memo = None
+    model = search.model
+    rng = np.random.default_rng(_seed(seed, episode, 2))
+    if start is None:
+        state, t = model.initial(np.random.default_rng(_seed(seed, episode))), 0
+    else:
+        state, t = start
+    grid = sorted(float(a) for a in alphas)
+    branches = [_Branch(grid, [0.0] * len(grid), state, t, rng)]
+    returns: dict[float, float] = {}
+    counts = [0, 0]  # searches run, decisions that reused one
+    for k in range(horizon):
+        going = []
+        for b in branches:
+            if b.t >= model.max_steps:
+                returns.update(zip(b.alphas, b.totals, strict=True))
+                continue
+            acts = _actions(search, q_fn, b, budget, _seed(seed, episode, k, 1), memo, counts)
+            choices = sorted(set(acts))
+            streams = [copy.deepcopy(b.rng) for _ in choices[1:]] + [b.rng]
+            for action, stream in zip(choices, streams, strict=True):
+                nstate, r, term = model.step(b.state, action, stream)
+                gain = r * model.margin(nstate) if margin else r
+                sel = [i for i, x in enumerate(acts) if x == action]
+                part = _Branch([b.alphas[i] for i in sel], [b.totals[i] + gain for i in sel], nstate, b.t + 1, stream)
+                if term:
+                    returns.update(zip(part.alphas, part.totals, strict=True))
+                else:
+                    going.append(part)
+        branches = _merged(going, model) if len(going) > 1 else going
+        if not branches:
+            break
+    for b in branches:
+        returns.update(zip(b.alphas, b.totals, strict=True))
+    return returns, counts[0], counts[1]
+
+
+def _actions(search: Any, q_fn: QFn | None, b: _Branch, budget: Budget, seed: int, memo: dict | None,
+             counts: list[int]) -> list[int]:
+    """The action of each α of ``b`` at its state: the search run there (or its values kept in ``memo``,
+    with the actions already mixed from them) mixed with the stale Q; ``counts``: searches run and
+    decisions that reused one, updated."""
+    model = search.model
+    searching = sum(1 for a in b.alphas if a < 1.0)
+    key = (model.key(b.state), b.t) if memo is not None and searching else None
+    g, known = memo.get(key, (None, None)) if key is not None else (None, None)
+    if known is not None and all(a in known for a in b.alphas):
+        counts[1] += searching
+        return [known[a] for a in b.alphas]
+    q = np.asarray(q_fn(b.state), dtype=np.float64) if q_fn is not None and max(b.alphas) > 0 else None
+    if not searching:
+        return mixed_actions(q, np.full(model.n_actions, np.nan), b.alphas)
+    free = key is not None and (known is not None or search.seed_free(b.t, budget))
+    if g is not None:
+        counts[1] += searching
+    else:  # a seed-free search has its values after one trial per action: more trials only repeat them
+        run = Budget(iterations=search.n_actions) if free else budget
+        g = search.search(b.state, b.t, run, seed, deadline=run.deadline(now())).values
+        counts[0] += 1
+        counts[1] += searching - 1
+    acts = mixed_actions(q, g, b.alphas)
+    if free:
+        known = memo.setdefault(key, (g, {}))[1]
+        known.update(zip(b.alphas, acts, strict=True))
+    return acts
 
 
 def play(planner: Planner, episode: int, seed: int, horizon: int, budget: Budget,
@@ -194,10 +318,15 @@ def check_racing(racing: float | None, episodes: int, max_episodes: int) -> None
 def check_score(score: str, tabular: bool | None, racing: float | None = None, searches: int | None = None,
                 tolerance: float = DEFAULT_TOLERANCE, has_margin: bool | None = None) -> str:
     """The scoring rule ``score`` resolves to ("auto" → "tables" on a ``tabular`` model, else "margin" on a
-    model with a ``margin``, else "episodes"; ``tabular=None``: model not known yet, "auto" kept); a
-    ``ParamError`` naming the option it cannot take."""
+    model with a ``margin``, else "episodes"; "exact" → "episodes" with ``racing``, which prunes simulated
+    episodes; ``tabular=None``: model not known yet, "auto" kept); a ``ParamError`` naming the option it
+    cannot take."""
     if score not in SCORES:
         raise ParamError("score", f"{score!r}; accepted: {', '.join(SCORES)}")
+    if score == "exact" and tabular is False:
+        raise ParamError("score", "'exact' needs a tabular model (frozenlake, cliffwalking)")
+    if score == "exact" and racing is not None:
+        score = "episodes"
     if score == "auto" and tabular is not None:  # racing prunes simulated episodes: not the tables
         score = "tables" if tabular and racing is None else "margin" if has_margin else "episodes"
     if score == "tables" and tabular is False:
@@ -437,6 +566,61 @@ def _tables_sweep(search: Any, q_fn: QFn, grid: list[float], iterations: int, se
                        tied=[a for i, a in enumerate(grid) if close[i]], tie=bool(close.all()) and len(grid) > 1)
 
 
+def _seed_free_from(search: Any, start: tuple[Any, int] | None, budget: Budget) -> bool:
+    """Whether ``search`` gives its values for every cell at once (``exact_values``) and is seed-free
+    from the sweep's start step on (the later steps are then too)."""
+    return hasattr(search, "exact_values") and search.seed_free(0 if start is None else int(start[1]), budget)
+
+
+def _q_at(q_fn: QFn | None, t: int, n_cells: int, n_actions: int) -> np.ndarray:
+    """``[cell, action]``: the stale Q of every cell at step ``t`` (zeros without a Q source)."""
+    from agent.models.tabular import TabularState
+
+    if q_fn is None:
+        return np.zeros((n_cells, n_actions))
+    at = getattr(q_fn, "at_step", None)
+    table = at(t) if at is not None else None  # a Q source that has them all at once
+    if table is not None:
+        return np.asarray(table, dtype=np.float64)
+    return np.array([np.asarray(q_fn(TabularState(c, t)), dtype=np.float64) for c in range(n_cells)])
+
+
+def exact_policy(alphas: np.ndarray, q: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``[α, cell]``: the action of PA-MCTS with each α of ``alphas`` at every cell, from the stale ``q`` and
+    the search values ``g`` (``[cell, action]``, every action tried): :func:`mixed_actions` for all at once."""
+    mixed = alphas[:, None, None] * q[None] + (1.0 - alphas)[:, None, None] * g[None]
+    mixed[alphas == 0.0] = g  # 0·q + 1·g is g itself
+    mixed[alphas == 1.0] = q
+    return mixed.argmax(axis=-1)
+
+
+def _exact_sweep(search: Any, q_fn: QFn | None, grid: list[float], iterations: int, horizon: int,
+                 start: tuple[Any, int] | None, ties: str, cancelled: Callable[[], bool] | None) -> SweepResult:
+    """``select_alpha(score="tables")`` on a seed-free search: every α scored by the exact expected return
+    of its PA-MCTS policy, step by step (see the module docstring)."""
+    from agent.policies.optimal import policy_backup
+
+    t0 = time.perf_counter()
+    model = search.model
+    tb = model.tables
+    n_cells, n_a, _ = tb.probs.shape
+    cell0, step0 = (tb.start, 0) if start is None else (int(start[0].cell), int(start[1]))
+    alphas = np.asarray(grid, dtype=np.float64)
+    tables = search.tables  # contiguous copies of the model's tables
+    v, out = np.zeros((len(grid), n_cells)), np.zeros((len(grid), n_cells))  # each α's return from each cell
+    for t in range(min(model.max_steps, step0 + horizon) - 1, step0 - 1, -1):
+        acts = exact_policy(alphas, _q_at(q_fn, t, n_cells, n_a), search.exact_values(t))
+        policy_backup(*tables, acts, t, v, out)
+        v, out = out, v
+    est = v[:, cell0]
+    tied = [a for a, e in zip(grid, est.tolist(), strict=True) if e >= est.max() - EXACT_TIE]
+    return SweepResult(alpha=min(tied) if ties == "smallest" else max(tied),
+                       scores={a: float(e) for a, e in zip(grid, est, strict=True)}, stderr=dict.fromkeys(grid, 0.0),
+                       episodes=dict.fromkeys(grid, 0), iterations=iterations, wall_s=time.perf_counter() - t0,
+                       rounds=1, cancelled=bool(cancelled is not None and cancelled()), history=[list(grid)],
+                       score="exact", cells=n_cells, tied=tied, tie=len(tied) == len(grid) > 1)
+
+
 #: The options of :func:`select_alpha` a caller may give; the others are its own.
 SWEEP_KEYS = ("grid", "iterations", "episodes", "horizon", "time_budget_s", "halving", "racing", "max_episodes",
               "score", "searches", "tolerance", "ties")
@@ -509,6 +693,10 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] | None = None,
                         has_margin=hasattr(search.model, "margin"))
     if getattr(search, "reuse", False):  # the planner keeps its graph between decisions; a sweep searches afresh
         search = search.fresh()
+    if score in ("tables", "exact") and _seed_free_from(search, start, Budget(iterations=iterations)):
+        return _exact_sweep(search, q_fn, grid, iterations, horizon, start, ties, cancelled)
+    if score == "exact":  # a search that is not seed-free: its policy is known only where it plays
+        score = "episodes"
     if score == "tables":
         return _tables_sweep(search, q_fn, grid, iterations, searches, horizon, time_budget_s, seed, start,
                              cancelled, tolerance)
@@ -516,23 +704,33 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] | None = None,
         raise ParamError("racing", "prunes instead of halving: it cannot be combined with halving=False (--no-halving)")
     t0 = time.perf_counter()
     budget = Budget(iterations=iterations)
-    shared = SharedSearch(search)
-    planners = {a: Planner(shared if share else search, q_fn if a > 0 else None, a) for a in grid}
+    planners = {a: Planner(search, q_fn if a > 0 else None, a) for a in grid}
     returns: dict[float, list[float]] = {a: [] for a in grid}
     alive, n_target, rounds, stop = list(grid), episodes, 0, False
-    history = []
+    history, counts = [], [0, 0]  # searches run, decisions that reused another α's or episode's search
+    memo: dict = {}
+
+    def play_round(i: int) -> None:
+        """Episode ``i`` for every survivor: all at once, or (``share=False``) one α after another."""
+        if share:
+            got, ran, reused = play_together(search, q_fn, alive, i, seed, horizon, budget, start, score == "margin",
+                                              memo)
+            counts[0] += ran
+            counts[1] += reused
+        else:
+            got = {a: play(planners[a], i, seed, horizon, budget, start, margin=score == "margin") for a in alive}
+        for a in alive:
+            returns[a].append(got[a])
+
     while not stop:
         rounds += 1
         history.append(list(alive))
         for i in range(len(returns[alive[0]]), n_target):  # play the new episodes for every survivor
-            for a in alive:
-                if (cancelled is not None and cancelled()) or (
-                        time_budget_s is not None and time.perf_counter() - t0 > time_budget_s):
-                    stop = True
-                    break
-                returns[a].append(play(planners[a], i, seed, horizon, budget, start, margin=score == "margin"))
-            if stop:
+            if (cancelled is not None and cancelled()) or (
+                    time_budget_s is not None and time.perf_counter() - t0 > time_budget_s):
+                stop = True
                 break
+            play_round(i)
         if stop:
             break
         if racing is not None:
@@ -543,9 +741,7 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] | None = None,
             continue
         if not halving or len(alive) <= 2:
             break
-        larger = 1.0 if ties == "smallest" else -1.0  # which of two equal α halving keeps
-        alive = sorted(alive, key=lambda a: (-np.mean(returns[a]), larger * a))[: max(2, math.ceil(len(alive) / 2))]
-        alive.sort()
+        alive = _halved(alive, returns, ties)
         n_target += episodes
     scored = {a: r for a, r in returns.items() if r}
     if not scored:
@@ -562,8 +758,19 @@ def select_alpha(search: Any, q_fn: QFn, *, grid: Sequence[float] | None = None,
     return SweepResult(alpha=best, scores=means, stderr=ses, episodes={a: len(r) for a, r in scored.items()},
                        iterations=iterations, wall_s=time.perf_counter() - t0, rounds=rounds,
                        cancelled=bool(cancelled is not None and cancelled()), history=history,
-                       searches=shared.misses, shared=shared.hits, score=score, tied=tied,
+                       searches=counts[0], shared=counts[1], score=score, tied=tied,
                        tie=len(tied) == len(scored) > 1)
+
+
+def _halved(alive: list[float], returns: dict[float, list[float]], ties: str) -> list[float]:
+    """The better half of ``alive`` (at least two), in increasing order. ``ties="best"``: by mean return, the
+    larger of two equal α kept. ``"smallest"``: the smallest α is always kept (the one the sweep falls back
+    to where it cannot tell α apart) and the rest by mean, the smaller of two equal α kept."""
+    keep = max(2, math.ceil(len(alive) / 2))
+    if ties == "smallest":
+        anchor, rest = alive[0], sorted(alive[1:], key=lambda a: (-np.mean(returns[a]), a))
+        return sorted([anchor] + rest[: keep - 1])
+    return sorted(sorted(alive, key=lambda a: (-np.mean(returns[a]), -a))[:keep])
 
 
 def not_worse(alphas: list[float], returns: dict[float, list[float]], z: float = 1.0) -> list[float]:

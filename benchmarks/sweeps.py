@@ -4,7 +4,7 @@ Run: ``.venv/bin/python benchmarks/sweeps.py [--env ENV ...] [--unshared] [--out
 Every Table 1 setting is swept exactly as ``pamcts reproduce`` sweeps it for the PA-MCTS column (the same
 search options, grid, iterations, episodes and horizon; seed 0), in this one process, one after the other.
 ``--unshared`` also times the sweep with a search for every decision of every α (the baseline that
-:class:`agent.alpha.SharedSearch` replaces) and checks that both choose the same α with the same scores.
+:func:`agent.alpha.play_together` replaces) and checks that both choose the same α with the same scores.
 ``--racing Z`` times the racing sweep instead of successive halving and ``--score tables`` the sweep
 scored exactly on the tabular model's tables (see :mod:`agent.alpha`),
 ``--iterations N`` sweeps at N iterations per decision instead of the grid's.
@@ -20,7 +20,7 @@ from pathlib import Path
 
 from agent.alpha import DEFAULT_MAX_EPISODES, select_alpha
 from agent.experiments.evaluate import EvalSpec, build_planner, stale_q
-from agent.experiments.grid import FULL, SETTINGS, sweep_spec
+from agent.experiments.grid import FULL, PAPER_BASE, SETTINGS, sweep_spec
 
 TARGET_S = {"cartpole": 10.0, "frozenlake": 2.0, "cliffwalking": 2.0}
 
@@ -30,13 +30,14 @@ def sweep_once(env: str, label: str, share: bool, racing: float | None = None, i
     """One sweep of ``env``'s setting ``label`` with the reproduce grid's options; its timing and choice."""
     opts = replace(FULL[env].sweep, racing=racing, iterations=iterations or FULL[env].sweep.iterations,
                    max_episodes=max_episodes, score=score, searches=searches)
-    spec = sweep_spec(EvalSpec(env=env, sets=SETTINGS[env][label], method="pamcts", seed=0))
+    spec = sweep_spec(EvalSpec(**{**PAPER_BASE, "env": env, "sets": SETTINGS[env][label], "method": "pamcts",
+                                  "seed": 0}))
     search = build_planner(spec).search  # compiled and warmed up before the clock starts
     q = stale_q(env)
     t0 = time.perf_counter()
     res = select_alpha(search, q, grid=opts.grid, iterations=opts.iterations, episodes=opts.episodes,
                        horizon=opts.horizon, seed=0, share=share, racing=opts.racing, max_episodes=opts.max_episodes,
-                       score=opts.score, searches=opts.searches)
+                       score=opts.score, searches=opts.searches, preset=spec.preset)
     wall = time.perf_counter() - t0
     return {"env": env, "setting": label, "shared": share, "alpha": res.alpha, "wall_s": wall,
             "iterations": opts.iterations, "episodes_per_round": opts.episodes, "horizon": opts.horizon,

@@ -5,15 +5,16 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
 
-from agent.alpha import SharedSearch, not_worse, play, select_alpha
-from agent.envs import make_params, make_search
+from agent.alpha import mixed_actions, not_worse, play, play_together, select_alpha
+from agent.envs import make_model, make_params, make_search
 from agent.experiments.evaluate import stale_q
 from agent.models import ParamError
-from agent.pamcts import Planner
+from agent.pamcts import Planner, choose_one, mix
 from agent.search.types import Budget
 
 
@@ -22,6 +23,16 @@ def lake_search():
     s = make_search("frozenlake", make_params("frozenlake", {"p": "19/30"}))
     s.warm_up()
     return s
+
+
+def _bellman(env: str, p: str, leaf: str) -> Any:
+    """The tabular preset's search (Bellman backups at its discount) with ``leaf``."""
+    from agent.envs.spec import PATIENT_GAMMA
+    from agent.search.dp import DEFAULT_C, BellmanSearch
+    from agent.search.types import SearchConfig
+
+    model = make_model(env, make_params(env, {"p": p}))
+    return BellmanSearch(model, SearchConfig(c=DEFAULT_C, gamma=PATIENT_GAMMA), leaf=leaf)
 
 
 def test_same_seed_same_sweep(lake_search) -> None:
@@ -55,15 +66,51 @@ def test_shared_search_gives_the_unshared_numbers(env, sets) -> None:
     assert res.shared > 0 and res.searches > 0
 
 
-def test_shared_search_keys_on_state_step_and_seed(lake_search) -> None:
-    shared = SharedSearch(lake_search)
-    model, b = lake_search.model, Budget(iterations=20)
-    s0 = model.initial(np.random.default_rng(0))
-    first = shared.search(s0, 0, b, seed=1)
-    assert shared.search(s0, 0, b, seed=1) is first and shared.hits == 1
-    shared.search(s0, 0, b, seed=2)
-    shared.search(s0, 1, b, seed=1)
-    assert shared.misses == 3  # another seed or step is another search
+def test_branches_play_every_alpha_as_alone(lake_search) -> None:
+    # Episodes played for every α at once (branches that split and merge) give each α's own returns,
+    # with one search per branch and step, on episodes where the α part ways.
+    q, grid, budget = stale_q("frozenlake"), [0.0, 0.3, 0.6, 0.9, 1.0], Budget(iterations=30)
+    exact, bound = _bellman("frozenlake", "19/30", "discounted"), _bellman("frozenlake", "19/30", "bound")
+    for search in (lake_search, exact, bound):
+        memo: dict = {}
+        for i in range(6):
+            together, searches, reused = play_together(search, q, grid, i, 11, 200, budget, memo=memo)
+            for a in grid:
+                alone = play(Planner(search, q if a > 0 else None, a), i, 11, 200, budget)
+                assert together[a] == alone, (i, a)
+            assert searches > 0 and reused > 0
+        assert bool(memo) == (hasattr(search, "seed_free") and search.seed_free(0, budget))
+
+
+def test_mixed_actions_are_the_planners() -> None:
+    rng = np.random.default_rng(0)
+    grid = [0.0, 0.05, 0.5, 0.95, 1.0]
+    for _ in range(200):
+        q, g = rng.normal(size=4), rng.normal(size=4)
+        g[rng.random(4) < 0.3] = np.nan
+        want = [choose_one(mix(q if a > 0 else None, g, a), q if a > 0 else None)[0] for a in grid]
+        assert mixed_actions(q, g, grid) == want
+    assert mixed_actions(np.array([0.0, 2.0]), np.full(2, np.nan), [0.0, 0.5, 1.0]) == [0, 1, 1]
+
+
+def test_seed_free_searches_return_the_same_values_for_every_seed() -> None:
+    # The exact leaf at the search's own γ: the values at a (state, step) are the same for every seed, which
+    # is what lets a sweep search each (state, step) once; another leaf is not seed-free.
+    from agent.models.tabular import TabularState
+
+    for env, p in (("frozenlake", "0.8"), ("cliffwalking", "0.2")):
+        search = _bellman(env, p, "discounted")
+        for budget in (Budget(iterations=search.n_actions), Budget(iterations=25)):
+            for cell in range(search.model.tables.n_cells):
+                for t in (0, 7, search.max_steps - 2):
+                    assert search.seed_free(t, budget)
+                    first = search.search(TabularState(cell, t), t, budget, seed=0).values
+                    for seed in (1, 2, 3):
+                        assert np.array_equal(search.search(TabularState(cell, t), t, budget, seed).values, first,
+                                              equal_nan=True)
+        assert not search.seed_free(0, Budget(iterations=search.n_actions - 1))
+        assert not search.seed_free(0, Budget(ms=5.0))
+    assert not _bellman("frozenlake", "0.8", "bound").seed_free(0, Budget(iterations=100))
 
 
 def test_halving_prunes_and_keeps_the_best(lake_search) -> None:
@@ -132,7 +179,9 @@ def test_cancel_and_time_budget(lake_search) -> None:
         return len(calls) > 5
 
     res = select_alpha(lake_search, q, episodes=4, seed=0, cancelled=cancelled)
-    assert res.cancelled and sum(res.episodes.values()) == 5
+    # polled before each episode of the survivors (the first round's 4, one of the second's, then stop), and by
+    # the result
+    assert res.cancelled and len(calls) == 7 and sorted(set(res.episodes.values())) == [4, 5]
     with pytest.raises(ParamError, match="grid"):
         select_alpha(lake_search, q, grid=[1.5])
 
@@ -337,7 +386,9 @@ def test_tables_errors_and_time_budget(lake_search) -> None:
     with pytest.raises(ParamError, match="score"):
         select_alpha(cart, q, score="tables")
     with pytest.raises(ParamError, match="score"):
-        select_alpha(lake_search, q, score="exact")
+        select_alpha(cart, q, score="exact")
+    with pytest.raises(ParamError, match="score"):
+        select_alpha(lake_search, q, score="bogus")
     with pytest.raises(ParamError, match="racing"):
         select_alpha(lake_search, q, score="tables", racing=2.0)
     with pytest.raises(ParamError, match="searches"):
@@ -354,12 +405,80 @@ def test_tables_errors_and_time_budget(lake_search) -> None:
 
 
 def test_select_alpha_cli_tables() -> None:
-    p = subprocess.run([sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cliffwalking", "--set", "p=0.1",
-                        "--iterations", "10", "--grid", "0,0.5,1", "--score", "tables", "--searches", "4", "--json"],
-                       capture_output=True, text=True, timeout=300)
+    # The paper's search samples a policy per cell; the default (seed-free) search's policy is known exactly
+    base = [sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cliffwalking", "--set", "p=0.1",
+            "--iterations", "10", "--grid", "0,0.5,1", "--score", "tables", "--json"]
+    p = subprocess.run(base + ["--backup", "mean", "--searches", "4"], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     r = json.loads(p.stdout.strip().splitlines()[-1])
     assert r["score"] == "tables" and r["searches"] == 4 * r["cells"] and set(r["episodes"].values()) == {4}
+    p = subprocess.run(base, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["score"] == "exact" and r["searches"] == 0 and r["cells"] == 48 and set(r["stderr"].values()) == {0.0}
     p = subprocess.run([sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cartpole", "--score", "tables"],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode != 0 and "score" in p.stderr and "tabular" in p.stderr
+
+
+def test_exact_values_are_the_searchs() -> None:
+    # What the exact sweep reads for every cell at once is what a search at that cell and step returns.
+    from agent.models.tabular import TabularState
+
+    for env, p in (("frozenlake", "0.8"), ("cliffwalking", "0.2")):
+        search = _bellman(env, p, "discounted")
+        for t in (0, 5, search.max_steps - 1):
+            table = search.exact_values(t)
+            for cell in range(search.model.tables.n_cells):
+                got = search.search(TabularState(cell, t), t, Budget(iterations=25), seed=cell).values
+                assert np.array_equal(got, table[cell]), (env, t, cell)
+
+
+def _planner_value(search: Any, q: Any, alpha: float, max_steps: int) -> float:
+    """The expected return of PA-MCTS with ``alpha`` from the start, by asking its planner at every cell and
+    step (an independent, slow evaluation)."""
+    from agent.models.tabular import TabularState
+
+    tb = search.model.tables
+    planner = Planner(search, q if alpha > 0 else None, alpha)
+    v = np.zeros(tb.n_cells)
+    for t in range(max_steps - 1, -1, -1):
+        new = np.zeros(tb.n_cells)
+        for c in range(tb.n_cells):
+            a = planner.decide(TabularState(c, t), t, Budget(iterations=25), seed=c + 7 * t).action
+            for k in range(tb.probs.shape[2]):
+                later = 0.0 if tb.done[c, a, k] else v[tb.nxt[c, a, k]]
+                new[c] += tb.probs[c, a, k] * (tb.rbase[c, a, k] + tb.rstep[c, a, k] * (t + 1) + later)
+        v = new
+    return float(v[tb.start])
+
+
+def test_the_exact_sweep_scores_each_alpha_by_its_planners_expected_return() -> None:
+    from agent.envs import get
+    from agent.envs.builtin import NAMED_MAPS
+    from agent.envs.spec import PATIENT_GAMMA
+    from agent.search.dp import DEFAULT_C, BellmanSearch
+    from agent.search.types import SearchConfig
+
+    params = make_params("frozenlake", {"map": "/".join(NAMED_MAPS["4x4"]), "p": "0.8"})
+    model = get("frozenlake").make_model(params, 30)
+    search = BellmanSearch(model, SearchConfig(c=DEFAULT_C, gamma=PATIENT_GAMMA), leaf="discounted")
+    q = stale_q("frozenlake", "stale-vi", params=params)
+    grid = [0.0, 0.5, 0.9, 1.0]
+    res = select_alpha(search, q, grid=grid, score="exact", horizon=10**6, seed=3)
+    assert res.score == "exact" and res.searches == 0 and set(res.stderr.values()) == {0.0}
+    for a in grid:
+        assert res.scores[a] == pytest.approx(_planner_value(search, q, a, 30), abs=1e-12), a
+    assert res.alpha == min(res.tied) and res.scores[res.alpha] == max(res.scores.values())
+    again = select_alpha(search, q, grid=grid, score="exact", horizon=10**6, seed=4)
+    assert again.scores == res.scores and again.alpha == res.alpha  # nothing random is left
+
+
+def test_exact_falls_back_to_episodes_where_the_search_is_not_seed_free() -> None:
+    q = stale_q("frozenlake", "stale-vi")
+    res = select_alpha(_bellman("frozenlake", "0.8", "bound"), q, grid=[0.0, 1.0], score="exact", episodes=2,
+                       iterations=10)
+    assert res.score == "episodes" and res.searches > 0
+    raced = select_alpha(_bellman("frozenlake", "0.8", "discounted"), q, grid=[0.0, 1.0], score="exact",
+                         episodes=2, iterations=10, racing=2.0, max_episodes=4)
+    assert raced.score == "episodes"  # racing prunes simulated episodes

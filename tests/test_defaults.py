@@ -132,7 +132,7 @@ def test_evaluate_with_no_flags_runs_pamcts_with_a_sweep() -> None:
             "--workers", "1", "--horizon", "20", "--grid", "0,1", "--json")
     best, paper = _cli(*base), _cli(*base, "--paper")
     assert best.returncode == 0 and paper.returncode == 0, best.stderr + paper.stderr
-    assert "α-selection" in best.stderr and "episodes score" in best.stderr
+    assert "α-selection" in best.stderr and "exact score" in best.stderr
     assert '"method": "pamcts"' in best.stdout
     # no sweep option: the tabular preset's own α = 0, no sweep; --alpha auto sweeps anyway
     plain = _cli("evaluate", "--env", "frozenlake", "--set", "p=0.8", "--iterations", "20", "--episodes", "2",

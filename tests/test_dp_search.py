@@ -192,7 +192,8 @@ def test_graph_reuse_reaches_the_optimum_where_a_fresh_graph_does_not() -> None:
 
 
 def test_graph_reuse_is_validated_and_never_shared() -> None:
-    from agent.alpha import SharedSearch
+    from agent.alpha import play_together
+    from agent.search.types import Budget
 
     with pytest.raises(ParamError) as e:
         EvalSpec(env="frozenlake", iterations=10, reuse=True, backup="mean").validate()
@@ -202,7 +203,7 @@ def test_graph_reuse_is_validated_and_never_shared() -> None:
     planner = build_planner(_spec(args))
     assert planner.search.reuse
     with pytest.raises(ValueError, match="reuse"):
-        SharedSearch(planner.search)
+        play_together(planner.search, None, [0.0, 0.5], 0, 0, 10, Budget(iterations=5))
 
 
 def test_the_warm_up_leaves_no_graph_for_the_first_decision() -> None:

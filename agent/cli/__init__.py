@@ -289,6 +289,25 @@ def _spec(args: argparse.Namespace):
                     leaf=getattr(args, "leaf", None), preset=args.preset, sweep=_sweep_given(args))
 
 
+def _print_sweep(res: dict) -> None:
+    """``select-alpha``'s table: the chosen α, how it was scored, and every α's return."""
+    tables, exact = res["score"] == "tables", res["score"] == "exact"
+    how = (f"scored on the tables: {res['cells']} cells, {res['searches']} searches in "
+           f"{res['rounds']} round{'s' if res['rounds'] > 1 else ''}" if tables
+           else f"scored exactly on the tables: {res['cells']} cells, the policy known at every step" if exact
+           else f"{res['rounds']} rounds")
+    tie = "; a tie: every α within 1 s.e. of the best" if res["tie"] else ""
+    print(f"chosen α = {res['alpha']}   ({res['wall_s']:.2f} s, {how}, "
+          f"{res['iterations']} iterations per decision{tie})")
+    kind, unit = ("expected", "searches a cell at most") if tables else ("mean", "episodes")
+    for a, sc in res["scores"].items():
+        if exact:
+            print(f"  α = {float(a):<5} expected return {sc:8.4f}")
+        else:
+            print(f"  α = {float(a):<5} {kind} return {sc:8.4f} ± {res['stderr'][a]:.4f}  "
+                  f"({res['episodes'][a]} {unit})")
+
+
 def _report_sweep(result: dict) -> None:
     """The α-selection line on stderr (ties said)."""
     sweep = result.get("alpha_selection")
@@ -386,17 +405,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.json:
                 print(json.dumps(res))
             else:
-                tables = res["score"] == "tables"
-                how = (f"scored on the tables: {res['cells']} cells, {res['searches']} searches in "
-                       f"{res['rounds']} round{'s' if res['rounds'] > 1 else ''}" if tables
-                       else f"{res['rounds']} rounds")
-                tie = "; a tie: every α within 1 s.e. of the best" if res["tie"] else ""
-                print(f"chosen α = {res['alpha']}   ({res['wall_s']:.2f} s, {how}, "
-                      f"{res['iterations']} iterations per decision{tie})")
-                kind, unit = ("expected", "searches a cell at most") if tables else ("mean", "episodes")
-                for a, sc in res["scores"].items():
-                    print(f"  α = {float(a):<5} {kind} return {sc:8.4f} ± {res['stderr'][a]:.4f}  "
-                          f"({res['episodes'][a]} {unit})")
+                _print_sweep(res)
         elif args.cmd == "reproduce":
             from agent.experiments.reproduce import reproduce
 

@@ -73,6 +73,14 @@ def sample_outcome(probs: np.ndarray, u: float) -> int:
     return int(np.argmax(np.cumsum(probs) > u))
 
 
+def _first_above(cum: list[float], u: float) -> int:
+    """:func:`sample_outcome` on the row's cumulative probabilities: the first index where they pass ``u``."""
+    for k, c in enumerate(cum):
+        if c > u:
+            return k
+    return 0
+
+
 class TabularModel:
     """A :class:`~agent.models.base.Model` over :class:`Tables`; state is ``(cell, moves)``."""
 
@@ -82,13 +90,16 @@ class TabularModel:
         self.tables = tables
         self.n_actions = tables.n_actions
         self.max_steps = max_steps
+        self._cum: list | None = None  # the cumulative outcome probabilities as Python floats, made at first use
 
     def initial(self, rng: np.random.Generator) -> TabularState:
         return TabularState(self.tables.start, 0)
 
     def step(self, state: TabularState, action: int, rng: np.random.Generator) -> tuple:
         t = self.tables
-        k = sample_outcome(t.probs[state.cell, action], rng.random())
+        if self._cum is None:
+            self._cum = np.cumsum(t.probs, axis=-1).tolist()
+        k = _first_above(self._cum[state.cell][action], rng.random())
         moves = state.moves + 1
         reward = float(t.rbase[state.cell, action, k] + t.rstep[state.cell, action, k] * moves)
         return TabularState(int(t.nxt[state.cell, action, k]), moves), reward, bool(t.done[state.cell, action, k])

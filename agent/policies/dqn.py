@@ -326,6 +326,11 @@ class StaleQ:
     def __call__(self, state: Any) -> np.ndarray:
         return self._call(state)
 
+    def at_step(self, t: int) -> np.ndarray | None:
+        """``Q[cell, action]`` of every cell at step ``t`` where the network sees the cell alone (one-hot
+        encodings), else None."""
+        return self.table
+
     def _lookup(self, state: Any) -> np.ndarray:
         return self.table[state.cell]
 

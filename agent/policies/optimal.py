@@ -7,6 +7,7 @@ optimal values depend on the step t: ``Q[t, cell, action]``.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from agent.models.base import GAMMA
 from agent.models.tabular import Tables, TabularModel, TabularState
@@ -25,6 +26,24 @@ def q_values(tables: Tables, max_steps: int, gamma: float = GAMMA) -> np.ndarray
     return q
 
 
+@njit(cache=True)
+def policy_backup(probs, nxt, rbase, rstep, done, acts, t, v_next, out):
+    """One step of exact policy evaluation, for several policies at once: ``out[i, cell]`` is the expected
+    undiscounted return from ``cell`` at step ``t`` of policy i, which takes ``acts[i, cell]`` there and is
+    worth ``v_next[i, ·]`` at step t + 1."""
+    for i in range(acts.shape[0]):
+        for cell in range(probs.shape[0]):
+            a = acts[i, cell]
+            total = 0.0
+            for k in range(probs.shape[2]):
+                p = probs[cell, a, k]
+                if p == 0.0:
+                    continue
+                later = 0.0 if done[cell, a, k] else v_next[i, nxt[cell, a, k]]
+                total += p * (rbase[cell, a, k] + rstep[cell, a, k] * (t + 1) + later)
+            out[i, cell] = total
+
+
 class TabularQ:
     """A Q source (``q(state) -> Q[a]``) backed by a value-iteration table."""
 
@@ -34,6 +53,10 @@ class TabularQ:
 
     def __call__(self, state: TabularState) -> np.ndarray:
         return self.table[min(state.moves, self.model.max_steps), state.cell]
+
+    def at_step(self, t: int) -> np.ndarray:
+        """``Q[cell, action]`` of every cell at step ``t`` (what calling it on each cell's state returns)."""
+        return self.table[min(t, self.model.max_steps)]
 
     def value(self, state: TabularState) -> float:
         return float(self(state).max())

@@ -165,6 +165,25 @@ def _q_value(cell, t, a, horizon, stride, epoch, stamp, vnode, bound, ratio, rst
     return total
 
 
+@njit(cache=True)
+def _root_values(probs, nxt, rbase, rstep, done, leaf, t, horizon, gamma, out):
+    """``out[cell, a]``: the backup of every (cell, t, a) from the leaf values of step t + 1, summed as
+    :func:`_q_value` sums them (the values a seed-free search returns)."""
+    for cell in range(probs.shape[0]):
+        for a in range(probs.shape[1]):
+            total = 0.0
+            for j in range(probs.shape[2]):
+                p = probs[cell, a, j]
+                if p == 0.0:
+                    continue
+                r = rbase[cell, a, j] + rstep[cell, a, j] * (t + 1)
+                v = 0.0
+                if not done[cell, a, j] and t + 1 < horizon:
+                    v = leaf[t + 1, nxt[cell, a, j]]
+                total += p * (r + gamma * v)
+            out[cell, a] = total
+
+
 @njit(cache=True, inline="always")
 def _learn_ratio(cell, t, value, epoch, bound, ratio, rstamp):
     """Remember ``V / h`` of (cell, t) for the cell's other steps (bound leaves only, where h > 0)."""
@@ -365,6 +384,24 @@ class BellmanSearch:
         return BellmanSearch(self.model, self.config, self.leaf, self.policy if self.config.rollout == "table"
                              else None, self.inner_scale, reuse=False, leaf_gamma=self.leaf_gamma)
 
+    def seed_free(self, t: int, budget: Budget) -> bool:
+        """Whether a search at step ``t`` within ``budget`` returns the same values whatever its seed and
+        whatever its iteration budget of at least one trial per action: with the exact leaf
+        (``"discounted"`` at the search's own γ) and a horizon that reaches the step limit, every node's
+        value is the optimal discounted value whichever nodes the trials expand (to rounding; bit for bit on
+        FrozenLake and the Cliff, tested), and one trial per action has every root action tried. An α sweep
+        then searches each (state, step) once, with one trial per action."""
+        return (self.leaf == "discounted" and self.leaf_gamma == self.config.gamma and self.config.rollout != "table"
+                and t + self.config.max_depth >= self.max_steps and budget.ms is None
+                and budget.iterations is not None and budget.iterations >= self.n_actions)
+
+    def exact_values(self, t: int) -> np.ndarray:
+        """``[cell, action]``: the values that a seed-free search (:meth:`seed_free`) at step ``t`` returns, for
+        every cell at once."""
+        out = np.empty((self.tables[0].shape[0], self.n_actions))
+        _root_values(*self.tables, self.bound, int(t), self.max_steps, self.config.gamma, out)
+        return out
+
     def _leaf_table(self, tables: tuple) -> np.ndarray:
         """The leaf estimates ``[t, cell]`` of the ``bound`` and ``discounted`` leaves (a dummy otherwise)."""
         if self.leaf == "bound":
@@ -397,7 +434,7 @@ class BellmanSearch:
         if deadline is None:
             deadline = budget.deadline(start)
         K.seed(int(seed) % (2**32))
-        cell = int(self.model.state_vector(state)[0])
+        cell = int(state.cell)
         t = int(t)
         n_a = self.n_actions
         self.counts[:] = 0
@@ -411,8 +448,11 @@ class BellmanSearch:
         self._last = (t, horizon)
         root = cell * (self.max_steps + 1) + t
         limit = budget.iterations if budget.iterations is not None else 1 << 62
-        self._rate = run_anytime(lambda n: self._run(cell, t, n), lambda: int(self.counts[1]), limit, deadline,
-                                 self._rate)
+        if deadline == float("inf"):  # iterations alone: one kernel call runs them all
+            self._run(cell, t, limit)
+        else:
+            self._rate = run_anytime(lambda n: self._run(cell, t, n), lambda: int(self.counts[1]), limit, deadline,
+                                     self._rate)
         expanded = self.xstamp[root] == self.epoch
         visits = self.n[root].copy() if expanded else np.zeros(n_a, np.int64)
         values = np.where(visits > 0, self.q[root], np.nan)
