@@ -19,9 +19,9 @@ the larger of two equal α; ``"smallest"`` (the tabular preset's) takes the smal
 than the best among the last survivors, and halving keeps the smaller and never drops the smallest α
 of the grid, which the sweep falls back to where it cannot tell α apart. The smallest α leans least on the
 stale Q and most on the search on the up-to-date model, whose decisions only get better with more
-budget; on the generated quality suite the swept α measured below α = 0 itself on tabular models
-(docs/defaults.md), so their preset mixes with α = 0 unless a sweep is asked for, and a sweep's ties go
-the same way. The tables score reports its ties the same way (jackknife standard errors) and keeps its
+budget; on the generated quality suite an episode sweep's α measured below α = 0 itself on tabular
+models and the exact score (below) picks α = 0 on every cell (docs/defaults.md), so their preset mixes
+with α = 0 unless a sweep is asked for, and a sweep's ties go the same way. The tables score reports its ties the same way (jackknife standard errors) and keeps its
 own pick among exactly tied α.
 
 Racing (``racing=z``) prunes only α that are *clearly* worse: thanks to the
