@@ -21,8 +21,8 @@ of the grid, which the sweep falls back to where it cannot tell α apart. The sm
 stale Q and most on the search on the up-to-date model, whose decisions only get better with more
 budget; on the generated quality suite an episode sweep's α measured below α = 0 itself on tabular
 models and the exact score (below) picks α = 0 on every cell (docs/defaults.md), so their preset mixes
-with α = 0 unless a sweep is asked for, and a sweep's ties go the same way. The tables score reports its ties the same way (jackknife standard errors) and keeps its
-own pick among exactly tied α.
+with α = 0 unless a sweep is asked for, and a sweep's ties go the same way. The tables score reports
+its ties the same way (jackknife standard errors) and keeps its own pick among exactly tied α.
 
 Racing (``racing=z``) prunes only α that are *clearly* worse: thanks to the
 common random numbers, α and the leader are compared episode by episode, and α is dropped when its

@@ -223,12 +223,13 @@ def test_other_cliff_sizes_evaluate_and_select_alpha(capsys, rows: int, cols: in
         rc, out, _ = cli(capsys, "evaluate", "--env", "cliffwalking", *sets, "--method", "mcts", *how,
                          "--iterations", "30", "--episodes", "2", "--json", "--workers", "1")
         assert rc == 0 and last_json(out)["params"]["rows"] == rows, how
-    for score in ("episodes", "tables"):
+    # the default search is seed-free: the tables score it exactly
+    for score, scored in (("episodes", "episodes"), ("tables", "exact"), ("exact", "exact")):
         rc, out, _ = cli(capsys, "select-alpha", "--env", "cliffwalking", *sets, "--score", score, "--iterations",
                          "10", "--sweep-episodes", "2", "--grid", "0,0.5,1", "--json")
         assert rc == 0
         res = last_json(out)
-        assert res["score"] == score and res["alpha"] in (0.0, 0.5, 1.0) and res["params"]["cols"] == cols
+        assert res["score"] == scored and res["alpha"] in (0.0, 0.5, 1.0) and res["params"]["cols"] == cols
 
 
 def test_grid_helpers_sweep_and_evaluate_another_cliff_size() -> None:
@@ -240,7 +241,12 @@ def test_grid_helpers_sweep_and_evaluate_another_cliff_size() -> None:
                     episodes=2)
     sweep = run_chunk({"cell": Cell("sweep", sweep_spec(spec), sweep=SweepOpts(grid=(0.0, 1.0), iterations=10,
                                                                                  episodes=2, score="tables"))})
-    assert sweep["sweep"]["alpha"] in (0.0, 1.0) and sweep["sweep"]["cells"] == 81  # 100 cells less the 19 ends
+    # the default search is seed-free: every one of the 100 cells' policy is evaluated exactly
+    got = sweep["sweep"]
+    assert got["alpha"] in (0.0, 1.0) and got["score"] == "exact" and got["cells"] == 100
+    paper = run_chunk({"cell": Cell("sweep", sweep_spec(replace(spec, preset="paper", backup="mean")),
+                                    sweep=SweepOpts(grid=(0.0, 1.0), iterations=10, episodes=2, score="tables"))})
+    assert paper["sweep"]["score"] == "tables" and paper["sweep"]["cells"] == 81  # 100 cells less the 19 ends
     rows = run_chunk({"cell": Cell("eval", spec), "lo": 0, "hi": 2})["rows"]
     assert len(rows) == 2 and all(0.0 <= r["return"] < 1.0 for r in rows)
 

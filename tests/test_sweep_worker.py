@@ -21,8 +21,9 @@ from schemas.messages import AlphaSelected, ParamEstimate
 from schemas.wire import decode, encode
 
 #: about 20 s of sweep uncapped; the time cap makes every sweep last ``time_budget_s``
-LONG_SWEEP = replace(SMALL_SWEEP, grid=tuple(i / 10 for i in range(11)), iterations=100, episodes=2000, horizon=100,
-                     time_budget_s=6.0)
+# scored by episodes (the tabular preset's exact score takes milliseconds), more than its 6 s cap allows
+LONG_SWEEP = replace(SMALL_SWEEP, grid=tuple(i / 10 for i in range(11)), iterations=100, episodes=20000, horizon=100,
+                     time_budget_s=6.0, score="episodes")
 
 
 @pytest.fixture

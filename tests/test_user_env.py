@@ -108,11 +108,15 @@ def test_evaluate_pamcts_auto_mcts_and_the_dqn_fallback(caplog) -> None:
 
 def test_select_alpha_on_episodes_and_on_the_tables() -> None:
     tables = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--score", "tables")
-    assert tables["score"] == "tables" and tables["cells"] == 4  # cells 1..4 are reachable and not terminal
+    assert tables["score"] == "exact" and tables["cells"] == 6  # the default search is seed-free: every cell
+    sampled = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--score", "tables", "--backup", "mean")
+    assert sampled["score"] == "tables" and sampled["cells"] == 4  # cells 1..4 are reachable and not terminal
     # α = 1 is the stale greedy policy, scored exactly on the tables: the gambler's ruin value
     assert abs(tables["scores"]["1.0"] - STALE_08) < 1e-5 and tables["stderr"]["1.0"] == 0.0
     assert tables["alpha"] <= 0.3 and tables["scores"][str(tables["alpha"])] > 0.5
-    episodes = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--grid", "0,0.5,1")
+    exact = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--grid", "0,0.5,1")  # the preset's score
+    assert exact["score"] == "exact" and exact["alpha"] == 0.0 and exact["scores"]["1.0"] == tables["scores"]["1.0"]
+    episodes = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--grid", "0,0.5,1", "--score", "episodes")
     assert episodes["score"] == "episodes" and episodes["alpha"] == 0.0
     assert episodes["scores"]["0.0"] > episodes["scores"]["1.0"] + 0.3
     bellman = cli("select-alpha", "--env", "chain", "--set", "p=0.8", "--score", "tables", "--backup", "bellman",

@@ -145,9 +145,9 @@ PATIENT_GAMMA = 1.0 - 1e-5
 #: backups of the return over the run's own step limit at :data:`PATIENT_GAMMA`, leaves started from the exact
 #: optimal value of that same problem (so a decision is exact at any budget and more iterations change
 #: nothing), the graph kept within an episode; α = 0 unless one is given (the exact sweep picks it on every
-#: cell of the generated suite, and episode sweeps measured below it); a sweep asked for scores every α by the exact expected return of its policy over the
-#: whole episode on the tables (the exact leaf makes that policy known at every cell and step), a tie going to
-#: the smallest α.
+#: cell of the generated suite, and episode sweeps measured below it); a sweep asked for scores every α by the
+#: exact expected return of its policy over the whole episode on the tables (the exact leaf makes that policy
+#: known at every cell and step), a tie going to the smallest α.
 TABULAR_BEST = Preset(backup="bellman", reuse=True, gamma=PATIENT_GAMMA, leaf="discounted", sweep_score="exact",
                       sweep_horizon=WHOLE_EPISODE, sweep_ties="smallest", alpha=0.0)
 #: The best configuration measured on the other models: the paper's search, α scored with the margin.
