@@ -227,6 +227,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     en = sub.add_parser("envs", help="the registered environments: --set keys, tabular or not, plannable by the daemon")
     en.add_argument("--json", action="store_true", help="one JSON object per environment")
+    en.add_argument("--check", nargs="*", metavar="ENV",
+                    help="check these specs (none named: every one) with agent.envs.check_spec: params that "
+                         "round-trip, a pure step, tables that sum to 1, a wire codec that decodes what it "
+                         "encodes; exit code 1 if one fails")
 
     sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
     sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
@@ -342,6 +346,28 @@ def _envs(as_json: bool) -> None:
             print(f"{spec.name:<14} {kind:<8} {daemon:<10} --set {','.join(spec.set_keys):<40} {spec.summary}")
 
 
+def _check_envs(names: list[str], as_json: bool) -> int:
+    """``envs --check``: each named spec (none: every one) through ``check_spec``; 1 if one fails."""
+    from agent.envs import check_spec, get, specs
+    from agent.envs.check import SpecCheckError
+
+    failed = 0
+    for spec in [get(n) for n in names] or specs():
+        try:
+            check_spec(spec)
+            problems = []
+        except SpecCheckError as e:
+            problems = e.problems
+        failed += bool(problems)
+        if as_json:
+            print(json.dumps({"env": spec.name, "ok": not problems, "problems": problems}))
+        else:
+            print(f"{spec.name}: ok" if not problems else f"{spec.name}: {len(problems)} problem(s)")
+            for p in problems:
+                print(f"  - {p}")
+    return 1 if failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     from agent.cli.config import parse_args
 
@@ -372,6 +398,8 @@ def main(argv: list[str] | None = None) -> int:
 
         return run_node(args)
     try:
+        if args.cmd == "envs" and args.check is not None:
+            return _check_envs(args.check, args.json)
         if args.cmd == "envs":
             _envs(args.json)
         elif args.cmd == "evaluate":

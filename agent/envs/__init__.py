@@ -1,5 +1,6 @@
 """The environment registry: one :class:`EnvSpec` per environment, looked up by name."""
 
+from agent.envs.check import check_spec
 from agent.envs.registry import (
     GROUP,
     default_config,
@@ -27,6 +28,7 @@ __all__ = [
     "Preset",
     "StaleQSpec",
     "cell_state",
+    "check_spec",
     "default_config",
     "default_params",
     "get",
