@@ -110,3 +110,44 @@ def test_no_import_cycle_between_packages() -> None:
 def test_the_cycle_finder_finds_a_cycle() -> None:
     assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert _cycle({"a": {"b"}, "b": set()}) is None
+
+
+def _readme_layers() -> list[list[str]]:
+    """The module prefixes of each row of the README's layer table, in the table's order."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    table = text[text.index("| layer | where | what |"):].split("\n\n")[0].splitlines()[2:]
+    rows = []
+    for line in table:
+        where = line.split("|")[2]
+        paths = re.findall(r"`([^`]+)`", where)
+        rows.append([p.removesuffix("/").removesuffix(".py").removesuffix("/__init__").replace("/", ".")
+                     for p in paths])
+    return rows
+
+
+def _row(module: str, rows: list[list[str]]) -> int | None:
+    """The README row a module belongs to (the longest prefix that names it), or None."""
+    best, length = None, -1
+    for i, prefixes in enumerate(rows):
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and len(p) > length:
+                best, length = i, len(p)
+    return best
+
+
+def test_the_readme_lists_the_layers_in_their_dependency_order() -> None:
+    # Every module is in a row, and imports only from its own row or the rows above it.
+    rows = _readme_layers()
+    assert len(rows) >= 10 and all(rows)
+    unplaced = sorted(m for m in MODULES if _row(m, rows) is None)
+    assert unplaced == []
+    upward = sorted((m, t) for m, ts in GRAPH.items() for t in ts if _row(t, rows) > _row(m, rows))
+    assert upward == []
+
+
+def test_the_layer_order_check_sees_an_upward_import() -> None:
+    rows = [["agent.models"], ["agent.search"]]
+    assert _row("agent.search.dp", rows) == 1 and _row("agent.models.base", rows) == 0
+    assert _row("agent.models.base", [["agent"], ["agent.models"]]) == 1  # the longest prefix
