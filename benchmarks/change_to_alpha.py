@@ -31,16 +31,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from deadlines import Nodes, wait_for_token
 
-from deadlines import Nodes, wait_for_token  # noqa: E402
-
-from agent.envs import get  # noqa: E402
-from agent.nodes.runtime import open_session, zenoh_config  # noqa: E402
-from schemas import keys  # noqa: E402
-from schemas.messages import AlphaSelected, ChangeCommand, ParamEstimate  # noqa: E402
-from schemas.wire import decode, encode  # noqa: E402
+from agent.envs import get
+from agent.nodes.runtime import open_session, zenoh_config
+from schemas import keys
+from schemas.messages import AlphaSelected, ChangeCommand, ParamEstimate
+from schemas.wire import decode, encode
 
 #: the changes cycled through, per environment (each differs from the one before)
 CHANGES = {

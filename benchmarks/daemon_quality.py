@@ -24,17 +24,14 @@ import threading
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from deadlines import Nodes, wait_for_token
 
-from deadlines import Nodes, wait_for_token  # noqa: E402
-
-from agent.envs import get  # noqa: E402
-from agent.nodes.episodes import EpisodeTally  # noqa: E402
-from agent.nodes.runtime import open_session, query_status, zenoh_config  # noqa: E402
-from schemas import keys  # noqa: E402
-from schemas.messages import AlphaSelected, ChangeCommand, State  # noqa: E402
-from schemas.wire import decode, encode  # noqa: E402
+from agent.envs import get
+from agent.nodes.episodes import EpisodeTally
+from agent.nodes.runtime import open_session, query_status, zenoh_config
+from schemas import keys
+from schemas.messages import AlphaSelected, ChangeCommand, State
+from schemas.wire import decode, encode
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import zenoh
 
-from agent.nodes.demo import free_port, stop_children
+from agent.nodes.harness import free_port, stop_children
 from agent.nodes.runtime import open_session, zenoh_config
 from schemas import keys
 from schemas.messages import Decision

@@ -60,15 +60,11 @@ from typing import Any
 import msgpack
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from agent.envs import default_params  # noqa: E402
-from agent.nodes.demo import free_port, wait_for_port  # noqa: E402
-from agent.nodes.runtime import open_session, query_status, zenoh_config  # noqa: E402
-from schemas import keys  # noqa: E402
-from schemas.messages import (  # noqa: E402
+from agent.envs import default_params
+from agent.nodes.harness import free_port, wait_for_port
+from agent.nodes.runtime import open_session, query_status, zenoh_config
+from schemas import keys
+from schemas.messages import (
     AlphaSelected,
     ChangeCommand,
     Decision,
@@ -78,7 +74,9 @@ from schemas.messages import (  # noqa: E402
     State,
     TrueParams,
 )
-from schemas.wire import MAX_PAYLOAD, WireError, decode, encode  # noqa: E402
+from schemas.wire import MAX_PAYLOAD, WireError, decode, encode
+
+REPO = Path(__file__).resolve().parents[1]
 
 #: Gravity values the change injector cycles through (CartPole).
 GRAVITIES = ("20", "50", "9.8")

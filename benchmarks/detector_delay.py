@@ -22,19 +22,15 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 from agent.envs import (
-    make_estimator,  # noqa: E402
-    make_params,  # noqa: E402
-    make_world,  # noqa: E402
+    make_estimator,
+    make_params,
+    make_world,
 )
 
 #: (name, env, sets before, sets after, key compared, relative error?)

@@ -18,24 +18,21 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import threading
 import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from agent.nodes.daemon import AgentDaemon, SweepOptions  # noqa: E402
-from agent.nodes.demo import free_port  # noqa: E402
-from agent.nodes.resweep import distance  # noqa: E402
-from agent.nodes.runtime import open_session, zenoh_config  # noqa: E402
-from change_detector.node import DetectorNode  # noqa: E402
-from schemas import keys  # noqa: E402
-from schemas.messages import AlphaSelected, Decision, ParamEstimate  # noqa: E402
-from schemas.wire import decode  # noqa: E402
-from simulator_node.node import SimulatorNode  # noqa: E402
+from agent.nodes.daemon import AgentDaemon, SweepOptions
+from agent.nodes.harness import free_port
+from agent.nodes.resweep import distance
+from agent.nodes.runtime import open_session, zenoh_config
+from change_detector.node import DetectorNode
+from schemas import keys
+from schemas.messages import AlphaSelected, Decision, ParamEstimate
+from schemas.wire import decode
+from simulator_node.node import SimulatorNode
 
 RULES = ((0.0, 0.0), (0.0, 0.05), (0.0, 0.1), (2.0, 0.1), (2.0, 0.0))
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -33,12 +32,10 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from agent.envs import make_drift_estimator  # noqa: E402
-from agent.models.cartpole import CartPoleParams  # noqa: E402
-from agent.models.frozenlake import FrozenLakeParams  # noqa: E402
-from agent.models.tabular import TabularState  # noqa: E402
+from agent.envs import make_drift_estimator
+from agent.models.cartpole import CartPoleParams
+from agent.models.frozenlake import FrozenLakeParams
+from agent.models.tabular import TabularState
 
 LAKE4 = ("SFFF", "FHFH", "FFFH", "HFFG")
 

@@ -43,9 +43,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from deadlines import (  # noqa: E402
+from deadlines import (
     KEY_NAMES,
     Flooder,
     Hostile,
@@ -63,11 +61,11 @@ from deadlines import (  # noqa: E402
     write_report,
 )
 
-from agent.nodes.demo import wait_for_port  # noqa: E402
-from agent.nodes.runtime import open_session, query_status, zenoh_config  # noqa: E402
-from schemas import keys  # noqa: E402
-from schemas.messages import ChangeCommand, NodeStatus  # noqa: E402
-from schemas.wire import encode  # noqa: E402
+from agent.nodes.harness import wait_for_port
+from agent.nodes.runtime import open_session, query_status, zenoh_config
+from schemas import keys
+from schemas.messages import ChangeCommand, NodeStatus
+from schemas.wire import encode
 
 #: A change to the params already in force (sets the run's change sequence number, changes nothing).
 NO_OP_CHANGE = {"cartpole": {"gravity": "9.8"}, "frozenlake": {"p": "1"}, "cliffwalking": {"p": "0"}}

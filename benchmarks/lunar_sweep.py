@@ -23,11 +23,9 @@ import time
 from dataclasses import asdict, replace
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from agent.envs import get  # noqa: E402
-from agent.nodes.daemon import SweepOptions, _sweep  # noqa: E402
-from agent.planner import choose_search  # noqa: E402
+from agent.envs import get
+from agent.nodes.daemon import SweepOptions, _sweep
+from agent.planner import choose_search
 
 
 def main(argv: list[str] | None = None) -> int:

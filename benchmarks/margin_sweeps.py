@@ -18,10 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import agent  # noqa: E402
-from agent.policies.stale import stale_q  # noqa: E402
+import agent
+from agent.policies.stale import stale_q
 
 SETTINGS = [{"gravity": g} for g in ("9.8", "15", "20", "30", "50", "500")] + [
     {"masspole": m} for m in ("1.0", "1.5")]

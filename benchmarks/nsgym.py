@@ -36,9 +36,7 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from agent.worlds.nsgym import LAKE_MAP, LEVELS, SCENARIOS  # noqa: E402
+from agent.worlds.nsgym import LAKE_MAP, LEVELS, SCENARIOS
 
 AGENTS = ("ours-iter", "ours-10x", "ours-20ms", "mcts", "pamcts")
 #: Our agents' budgets: NS-Gym's iterations per decision times this, or a time budget.

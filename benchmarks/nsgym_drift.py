@@ -21,13 +21,9 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+from nsgym import lake_exact  # benchmarks/nsgym.py
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from nsgym import lake_exact  # noqa: E402  (benchmarks/nsgym.py)
-
-from agent.worlds.nsgym import LAKE_MAP, cart_env  # noqa: E402
+from agent.worlds.nsgym import LAKE_MAP, cart_env
 
 
 class DriftingLake:

@@ -19,19 +19,16 @@ import argparse
 import json
 import os
 import platform
-import sys
 import tempfile
 import threading
 import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-
-from agent.nodes.demo import free_port  # noqa: E402
-from agent.nodes.recording import Recorder, Replayer, read_recording  # noqa: E402
-from agent.nodes.runtime import open_session, zenoh_config  # noqa: E402
-from schemas import keys  # noqa: E402
-from schemas.messages import State  # noqa: E402
-from schemas.wire import encode  # noqa: E402
+from agent.nodes.harness import free_port
+from agent.nodes.recording import Recorder, Replayer, read_recording
+from agent.nodes.runtime import open_session, zenoh_config
+from schemas import keys
+from schemas.messages import State
+from schemas.wire import encode
 
 
 def _wait(pred, timeout_s: float = 120.0) -> None:

@@ -16,7 +16,7 @@ import sys
 import time
 from typing import Any
 
-from agent.nodes.demo import free_port, wait_for_port
+from agent.nodes.harness import free_port, wait_for_port
 from agent.nodes.runtime import open_session, query_status, zenoh_config
 from schemas import keys
 from schemas.messages import ChangeCommand, Decision, NodeStatus, State

@@ -186,6 +186,7 @@ def test_cancel_and_time_budget(lake_search) -> None:
         select_alpha(lake_search, q, grid=[1.5])
 
 
+@pytest.mark.slow
 def test_select_alpha_cli() -> None:
     p = subprocess.run([sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cliffwalking", "--set", "p=0.1",
                         "--iterations", "10", "--grid", "0,0.5,1", "--sweep-episodes", "2", "--json"],
@@ -307,6 +308,7 @@ def test_tables_adaptive_rounds_spend_searches_where_the_choice_is_open(lake_sea
     assert loose.searches <= res.searches
 
 
+@pytest.mark.slow
 def test_tables_adaptive_rounds_find_the_cliff_cell_one_round_misses() -> None:
     # the Cliff at p = 0.2, 1000 iterations: one round of 16 searches a cell leaves α = 0 (the best, 0.365
     # over the grid's 100 episodes) far below α = 0.05 with a huge s.e.; the adaptive second round spends
@@ -404,6 +406,7 @@ def test_tables_errors_and_time_budget(lake_search) -> None:
     assert res.score == "margin"
 
 
+@pytest.mark.slow
 def test_select_alpha_cli_tables() -> None:
     # The paper's search samples a policy per cell; the default (seed-free) search's policy is known exactly
     base = [sys.executable, "-m", "agent.cli", "select-alpha", "--env", "cliffwalking", "--set", "p=0.1",

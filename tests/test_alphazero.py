@@ -134,6 +134,7 @@ def test_planner_decides_by_visits_not_by_mean_return(lake) -> None:
     assert d0.fallback and d0.iterations == 0 and 0 <= d0.action < 4
 
 
+@pytest.mark.slow
 def test_tiny_training_run_improves_over_its_initial_network(lake) -> None:
     tcfg = az.default_train_config("frozenlake", iterations=8)  # a few seconds
     torch.manual_seed(0)

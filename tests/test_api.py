@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import agent
 
@@ -20,6 +21,7 @@ def _quick_start() -> str:
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
+@pytest.mark.slow
 def test_readme_quick_start_runs_as_written() -> None:
     code = _quick_start()
     assert len(code.strip().splitlines()) <= 16
@@ -30,6 +32,7 @@ def test_readme_quick_start_runs_as_written() -> None:
     assert 0.0 <= float(lines[-1].split()[1]) <= 1.0
 
 
+@pytest.mark.slow
 def test_importing_the_api_loads_no_zenoh_pydantic_or_matplotlib() -> None:
     code = ("import sys, agent\n"
             "planner = agent.make_planner('cliffwalking', alpha=0.5)\n"

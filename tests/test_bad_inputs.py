@@ -14,10 +14,9 @@ import threading
 import time
 
 import pytest
-from test_daemon import Topology, wait_for
 
 from agent.nodes.daemon import AgentDaemon
-from agent.nodes.demo import free_port
+from agent.nodes.harness import Topology, free_port, wait_for
 from agent.nodes.runtime import StartupError, check_endpoints, check_run, query_status, zenoh_config
 from schemas import keys
 from schemas.messages import Decision, NodeStatus, State
@@ -55,6 +54,7 @@ def _errors(stderr: str) -> list[str]:
     return [ln for ln in stderr.strip().splitlines() if not INFO.match(ln)]
 
 
+@pytest.mark.slow
 def test_every_bad_input_is_one_line_and_exit_2() -> None:
     env = {k: v for k, v in os.environ.items() if not k.startswith("ZENOH_")}
     procs = [(argv, words, subprocess.Popen([sys.executable, "-m", "agent.cli", *argv], env={**env, **extra},
@@ -153,6 +153,7 @@ def test_a_budget_above_the_simulators_period_exits_2(topo) -> None:
         "pamcts agent: error: budget_ms: 60")
 
 
+@pytest.mark.slow
 def test_a_simulator_that_appears_later_has_the_budget_clamped_below_its_period(topo) -> None:
     agent = AgentDaemon("frozenlake", "bud2", topo.session(listen=True), budget_ms=30, sweep=None,
                         recover_timeout_s=0.2)
@@ -164,6 +165,7 @@ def test_a_simulator_that_appears_later_has_the_budget_clamped_below_its_period(
     assert agent.budget_ms == 30  # the configured value, back when a simulator's period allows it
 
 
+@pytest.mark.slow
 def test_watch_shows_the_simulators_verdict_not_the_agents_deadline(topo) -> None:
     """A fake agent answers every other step too late (yet claims deadline_met): watch says LATE for those."""
     run, period = "late1", 40

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
-import user_envs  # noqa: F401 - registers the user-defined environments
 
 from agent.envs import check_spec, get, names
 from agent.envs.check import SpecCheckError
@@ -14,8 +14,13 @@ from agent.models.tabular import TabularModel, TabularState
 
 
 @pytest.mark.parametrize("name", sorted(names()))
-def test_every_registered_spec_passes(name: str) -> None:
+def test_every_built_in_spec_passes(name: str) -> None:
     check_spec(get(name), episodes=2, steps=12)
+
+
+def test_the_users_specs_pass(user_envs) -> None:
+    for spec in user_envs.SPECS:
+        check_spec(spec, episodes=2, steps=12)
 
 
 def _problems(spec) -> list[str]:
@@ -25,7 +30,7 @@ def _problems(spec) -> list[str]:
     return e.value.problems
 
 
-def test_tables_that_do_not_sum_to_one_are_named() -> None:
+def test_tables_that_do_not_sum_to_one_are_named(user_envs) -> None:
     def leaky(params):
         m = user_envs.chain_model(params)
         m.tables.probs[2, 1] = (0.5, 0.2)
@@ -35,7 +40,7 @@ def test_tables_that_do_not_sum_to_one_are_named() -> None:
     assert any("cell 2, action 1 sum to 0.7" in p for p in problems)
 
 
-def test_a_step_that_draws_from_outside_its_generator_is_impure() -> None:
+def test_a_step_that_draws_from_outside_its_generator_is_impure(user_envs) -> None:
     class Loose(TabularModel):
         def step(self, state, action, rng):
             return super().step(state, action, np.random.default_rng())  # ignores the seed it is given
@@ -50,7 +55,7 @@ def test_a_step_that_draws_from_outside_its_generator_is_impure() -> None:
         check_spec(spec, params=user_envs.ChainParams(0.5), episodes=3, steps=10)
 
 
-def test_a_step_that_changes_its_state_is_named() -> None:
+def test_a_step_that_changes_its_state_is_named(user_envs) -> None:
     @dataclass
     class Cell:
         cell: int
@@ -76,7 +81,7 @@ def test_a_step_that_changes_its_state_is_named() -> None:
     assert any("changed it" in p for p in problems)
 
 
-def test_params_that_do_not_survive_to_dict_are_named() -> None:
+def test_params_that_do_not_survive_to_dict_are_named(user_envs) -> None:
     @dataclass(frozen=True)
     class Lossy(user_envs.ChainParams):
         def to_dict(self) -> dict:
@@ -87,7 +92,7 @@ def test_params_that_do_not_survive_to_dict_are_named() -> None:
     assert any("rebuild as" in p for p in _problems(spec))
 
 
-def test_a_codec_that_decodes_to_another_state_is_named() -> None:
+def test_a_codec_that_decodes_to_another_state_is_named(user_envs) -> None:
     def off_by_one(model, observation, step):
         return TabularState(int(observation[0]) + 1, int(step))
 
@@ -95,9 +100,8 @@ def test_a_codec_that_decodes_to_another_state_is_named() -> None:
     assert any("decodes to another state" in p for p in problems)
 
 
-def test_envs_check_on_the_command_line(tmp_path) -> None:
+def test_envs_check_on_the_command_line(tmp_path, user_envs) -> None:
     import json
-    import os
     import subprocess
     import sys
 

@@ -32,6 +32,7 @@ def cliff_runs() -> tuple[dict, dict]:
     return last_json(one.stdout), last_json(two.stdout)
 
 
+@pytest.mark.slow
 def test_evaluate_json_contract(cliff_runs) -> None:
     r, _ = cliff_runs
     assert EVAL_KEYS <= set(r)
@@ -46,6 +47,7 @@ def test_same_seed_same_numbers_whatever_the_worker_count(cliff_runs) -> None:
     assert one["returns"] == two["returns"] and one["decisions"] == two["decisions"]
 
 
+@pytest.mark.slow
 def test_evaluate_with_a_time_budget_on_cartpole() -> None:
     p = pamcts("evaluate", "--env", "cartpole", "--set", "gravity=50", "--method", "mcts", "--budget-ms", "2",
                "--episodes", "2", "--max-steps", "40", "--workers", "1", "--json")
@@ -83,12 +85,14 @@ def test_bench_json_contract() -> None:
     assert r["iterations_per_s"] > 0 and r["decisions"] == 20
 
 
+@pytest.mark.slow
 def test_demo_runs_and_changes_gravity() -> None:
     p = pamcts("demo", "--single-process", "--steps", "30", "--change-at", "10", "--budget-ms", "2")
     assert p.returncode == 0, p.stderr
     assert "gravity changed to 50.0" in p.stdout and "return" in p.stdout
 
 
+@pytest.mark.slow
 def test_evaluate_lunarlander_end_to_end() -> None:
     p = pamcts("evaluate", "--env", "lunarlander", "--set", "wind_power=10", "--method", "mcts", "--iterations", "4",
                "--episodes", "1", "--max-steps", "8", "--workers", "1", "--json")

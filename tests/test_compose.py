@@ -28,9 +28,12 @@ import time
 import tomllib
 from pathlib import Path
 
+import pytest
 import yaml
 
-from agent.nodes.demo import free_port, stop_children
+from agent.nodes.harness import free_port, stop_children
+
+pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
@@ -174,6 +177,7 @@ def _own_processes(marker: str) -> list[str]:
     return left
 
 
+@pytest.mark.slow
 def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_path: Path) -> None:
     bin_ = _install_image(tmp_path)
     work = tmp_path / "work"  # the container's working directory: not the repository

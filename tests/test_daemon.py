@@ -5,125 +5,27 @@ from __future__ import annotations
 import socket
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import replace
 
 import msgpack
 import pytest
+from node_helpers import SMALL_SWEEP, cli_run
 
-from agent.nodes.daemon import AgentDaemon, SweepOptions
-from agent.nodes.demo import free_port, wait_for_port
-from agent.nodes.runtime import StartupError, open_session, query_status, zenoh_config
+from agent.nodes.daemon import AgentDaemon
+from agent.nodes.harness import free_port, node_status, wait_for, wait_for_port
+from agent.nodes.runtime import StartupError, open_session, zenoh_config
 from change_detector.node import DetectorNode
 from schemas import keys
-from schemas.messages import AlphaSelected, ChangeCommand, Decision, NodeStatus, ParamEstimate, State, TrueParams
+from schemas.messages import AlphaSelected, ChangeCommand, Decision, ParamEstimate, State, TrueParams
 from schemas.wire import decode, encode
 from simulator_node.node import SimulatorNode
 
-SMALL_SWEEP = SweepOptions(grid=(0.0, 0.5, 1.0), iterations=5, episodes=2, horizon=20, time_budget_s=20.0)
-
-
-class LockstepAgent:
-    """The test as the agent of a lockstep run: keeps the simulator's ``TrueParams`` (by version), its
-    ``State`` messages and the detector's estimates, and answers a state with a decision."""
-
-    def __init__(self, session, run: str) -> None:
-        self.session, self.run = session, run
-        self.true: dict[int, dict] = {}
-        self.states: list[State] = []
-        self.estimates: list[ParamEstimate] = []
-        self.cv = threading.Condition()
-
-        def keep(cls, add):
-            def cb(sample) -> None:
-                msg = decode(cls, sample.payload.to_bytes())
-                with self.cv:
-                    add(msg)
-                    self.cv.notify_all()
-            return cb
-
-        session.declare_subscriber(keys.true_params(run),
-                                   keep(TrueParams, lambda m: self.true.update({m.version: m.params})))
-        session.declare_subscriber(keys.state(run), keep(State, self.states.append))
-        session.declare_subscriber(keys.estimate(run), keep(ParamEstimate, self.estimates.append))
-
-    def state(self, n: int, with_estimate: bool = False, timeout: float = 10.0) -> State:
-        """The ``n``-th state (0-based) once it (and, ``with_estimate``, the ``n``-th estimate) arrived."""
-        with self.cv:
-            assert self.cv.wait_for(lambda: len(self.states) > n and (not with_estimate or len(self.estimates) > n),
-                                    timeout), "no state" + (" or estimate" if with_estimate else "")
-            return self.states[n]
-
-    def answer(self, s: State, action: int, n_actions: int) -> None:
-        """Decide ``action`` for ``s`` unless it ends its episode."""
-        if not (s.terminated or s.truncated):
-            self.session.put(keys.decision(self.run), encode(Decision(
-                run=self.run, episode=s.episode, step=s.step, action=action, alpha=0.0, g_values=[0.0] * n_actions,
-                iterations=0, decision_ms=0.0, deadline_met=True, params_version=s.params_version)))
-
-
-
-
-class Topology:
-    """A listening simulator session plus any number of connecting peers, all closed at the end."""
-
-    def __init__(self) -> None:
-        self.ep = f"tcp/127.0.0.1:{free_port()}"
-        self.sessions: list = []
-        self.nodes: list = []
-        self.threads: list[threading.Thread] = []
-        self.stop = threading.Event()
-
-    def session(self, listen: bool = False):
-        s = open_session(zenoh_config("peer", None if listen else [self.ep], [self.ep] if listen else None))
-        self.sessions.append(s)
-        return s
-
-    def start(self, node) -> None:
-        self.nodes.append(node)
-        result: dict = {}
-        t = threading.Thread(target=lambda: result.update(node.serve(self.stop) or {}), daemon=True)
-        t.result = result
-        t.start()
-        self.threads.append(t)
-
-    def close(self) -> None:
-        self.stop.set()
-        for t in self.threads:
-            t.join(5)
-        for n in self.nodes:
-            n.close()
-        for s in self.sessions:
-            try:
-                s.close()
-            except Exception:
-                pass
-
-
-@pytest.fixture
-def topo():
-    t = Topology()
-    yield t
-    t.close()
-
-
-def status(session, run: str, node: str) -> NodeStatus:
-    st = query_status(session, run, node, timeout_s=20.0)
-    assert st is not None, f"no status from {node}"
-    return st
-
-
-def wait_for(pred, timeout: float = 20.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return False
+pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 
 
 @pytest.mark.parametrize("racing,score", [(None, "episodes"), (2.0, "episodes"), (None, "tables")])
+@pytest.mark.slow
 def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo, racing: float | None, score: str) -> None:
     run = {(None, "episodes"): "lock1", (2.0, "episodes"): "lock1race", (None, "tables"): "lock1tab"}[racing, score]
     sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", episodes=None)
@@ -144,9 +46,9 @@ def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo, racing: float | Non
     assert wait_for(lambda: bool(alphas), 60), "no AlphaSelected"
     assert alphas[0].params_version == agent.version and alphas[0].alpha in (0.0, 0.5, 1.0)
     assert wait_for(lambda: agent.alpha == alphas[0].alpha)
-    st = status(watcher, run, "agent")
+    st = node_status(watcher, run, "agent")
     assert st.params_version == agent.version and st.decisions > 0
-    assert status(watcher, run, "simulator").params_version == 1
+    assert node_status(watcher, run, "simulator").params_version == 1
 
 
 def test_bad_messages_are_counted_and_the_agent_keeps_deciding(topo) -> None:
@@ -172,14 +74,14 @@ def test_bad_messages_are_counted_and_the_agent_keeps_deciding(topo) -> None:
     attacker.put(keys.estimate(run), est_bad)
     before = sim.applied
     reasons = ("empty", "decode", "not-a-map", "schema-version", "validation", "oversized", "wrong-env", "wrong-run")
-    assert wait_for(lambda: all(status(attacker, run, "agent").rejected.get(r, 0) >= 1 for r in reasons)), \
-        status(attacker, run, "agent").rejected
+    assert wait_for(lambda: all(node_status(attacker, run, "agent").rejected.get(r, 0) >= 1 for r in reasons)), \
+        node_status(attacker, run, "agent").rejected
     assert agent.version == 0  # the bad estimate changed nothing
     assert wait_for(lambda: sim.applied > before + 5), "the agent stopped deciding"
 
 
+@pytest.mark.slow
 def test_hostile_decisions_and_changes_change_nothing(topo) -> None:
-    from schemas.messages import Decision
 
     run = "hostile1"
     sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", lockstep_timeout_s=0.2)
@@ -216,13 +118,13 @@ def test_hostile_decisions_and_changes_change_nothing(topo) -> None:
     assert wait_for(lambda: sim.misses > before + 2)  # and the world keeps running
 
 
+@pytest.mark.slow
 def test_restarted_agent_recovers_the_estimate(topo) -> None:
     run = "rec1"
     det_session = topo.session(listen=True)
     det = DetectorNode("cartpole", run, det_session, sigma={"gravity": 0.0})
     topo.start(det)
     pub = topo.session()
-    from schemas.messages import TrueParams
 
     lake = {"slip": [0.5, 0.25, 0.25]}
     pub.put(keys.true_params(run), encode(TrueParams(run=run, env="frozenlake", params=lake, version=1,
@@ -303,33 +205,31 @@ def test_realtime_mode_applies_fallback_on_misses(topo) -> None:
     assert sim.applied == 0
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "agent.cli", *args], capture_output=True, text=True, timeout=60)
-
-
+@pytest.mark.slow
 def test_startup_errors_exit_2() -> None:
     busy = socket.socket()
     busy.bind(("127.0.0.1", 0))
     busy.listen()
     port = busy.getsockname()[1]
     try:
-        p = _cli("simulator", "--env", "frozenlake", "--run", "x", "--listen", f"tcp/127.0.0.1:{port}")
+        p = cli_run("simulator", "--env", "frozenlake", "--run", "x", "--listen", f"tcp/127.0.0.1:{port}")
         assert p.returncode == 2 and "in use" in p.stderr
     finally:
         busy.close()
-    p = _cli("simulator", "--env", "frozenlake", "--run", "x", "--period-ms", "20", "--agent-budget-ms", "20")
+    p = cli_run("simulator", "--env", "frozenlake", "--run", "x", "--period-ms", "20", "--agent-budget-ms", "20")
     assert p.returncode == 2 and "below" in p.stderr
-    p = _cli("agent", "--env", "frozenlake", "--run", "x", "--budget-ms", "60", "--period-ms", "50")
+    p = cli_run("agent", "--env", "frozenlake", "--run", "x", "--budget-ms", "60", "--period-ms", "50")
     assert p.returncode == 2 and "below" in p.stderr
-    p = _cli("agent", "--env", "frozenlake", "--run", "x", "--sweep-racing", "0")
+    p = cli_run("agent", "--env", "frozenlake", "--run", "x", "--sweep-racing", "0")
     assert p.returncode == 2 and "racing" in p.stderr and "(0, inf)" in p.stderr
-    p = _cli("agent", "--env", "cartpole", "--run", "x", "--sweep-score", "tables")
+    p = cli_run("agent", "--env", "cartpole", "--run", "x", "--sweep-score", "tables")
     assert p.returncode == 2 and "score" in p.stderr and "tabular" in p.stderr
-    p = _cli("agent", "--env", "frozenlake", "--run", "x", "--sweep-score", "tables", "--sweep-racing", "2")
+    p = cli_run("agent", "--env", "frozenlake", "--run", "x", "--sweep-score", "tables", "--sweep-racing", "2")
     assert p.returncode == 2 and "racing" in p.stderr
 
 
 @pytest.mark.parametrize("topology", ["peer", "router"])
+@pytest.mark.slow
 def test_demo_end_to_end(topology: str) -> None:
     """Spawned processes, a change injected, estimate, model version bumped, α sweep, new α published."""
     import json
@@ -350,20 +250,22 @@ def test_demo_end_to_end(topology: str) -> None:
     assert left.stdout.strip() == "", "orphan node processes"
 
 
+@pytest.mark.slow
 def test_bad_checkpoints_and_unreachable_router_exit_2(tmp_path) -> None:
     garbage = tmp_path / "bad.pt"
     garbage.write_bytes(b"not a checkpoint")
     (tmp_path / "bad.json").write_text("{}")
     for ckpt, needle in ((str(tmp_path / "missing.pt"), "not found"), (str(garbage), "bad"),
                          ("agent/checkpoints/dqn_cartpole.pt", "cartpole")):
-        p = _cli("agent", "--env", "frozenlake", "--run", "x", "--checkpoint", ckpt)
+        p = cli_run("agent", "--env", "frozenlake", "--run", "x", "--checkpoint", ckpt)
         assert p.returncode == 2 and needle in p.stderr, p.stderr
-    p = _cli("agent", "--env", "frozenlake", "--run", "x", "--mode", "client", "--connect",
+    p = cli_run("agent", "--env", "frozenlake", "--run", "x", "--mode", "client", "--connect",
              f"tcp/127.0.0.1:{free_port()}")
     assert p.returncode == 2 and "connect" in p.stderr
 
 
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.slow
 def test_nodes_exit_0_within_a_second_of_a_signal(sig: str) -> None:
     import signal
 
@@ -398,16 +300,17 @@ def test_nodes_exit_0_within_a_second_of_a_signal(sig: str) -> None:
     assert left.stdout.strip() == ""
 
 
+@pytest.mark.slow
 def test_inject_confirms_the_change_or_says_why_not(topo) -> None:
     import json
 
     sim = SimulatorNode("frozenlake", "inj1", topo.session(listen=True), mode="realtime", period_ms=20)
     topo.start(sim)
-    p = _cli("inject", "--env", "frozenlake", "--run", "inj1", "--connect", topo.ep, "--set", "p=0.7")
+    p = cli_run("inject", "--env", "frozenlake", "--run", "inj1", "--connect", topo.ep, "--set", "p=0.7")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["applied"] and out["params"]["slip"][0] == 0.7 and sim.params.p == 0.7
-    p = _cli("inject", "--env", "frozenlake", "--run", "nobody", "--connect", topo.ep, "--set", "p=0.7")
+    p = cli_run("inject", "--env", "frozenlake", "--run", "nobody", "--connect", topo.ep, "--set", "p=0.7")
     assert p.returncode == 2 and "no simulator" in p.stderr
-    p = _cli("inject", "--env", "frozenlake", "--run", "inj1", "--connect", topo.ep, "--set", "p=1.7")
+    p = cli_run("inject", "--env", "frozenlake", "--run", "inj1", "--connect", topo.ep, "--set", "p=1.7")
     assert p.returncode == 2 and "p" in p.stderr

@@ -16,12 +16,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from test_daemon import SMALL_SWEEP, Topology, wait_for
+from node_helpers import SMALL_SWEEP
 
 from agent.cli import main
 from agent.nodes.daemon import AgentDaemon
 from agent.nodes.dashboard import Feed, RunView
-from agent.nodes.demo import start_dashboard, stop_children
+from agent.nodes.demo import start_dashboard
+from agent.nodes.harness import Topology, stop_children, wait_for
 from change_detector.node import DetectorNode
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, Decision, NodeStatus, ParamEstimate, State, TrueParams

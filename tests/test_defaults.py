@@ -127,6 +127,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "agent.cli", *args], capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_evaluate_with_no_flags_runs_pamcts_with_a_sweep() -> None:
     base = ("evaluate", "--env", "frozenlake", "--set", "p=0.8", "--iterations", "20", "--episodes", "2",
             "--workers", "1", "--horizon", "20", "--grid", "0,1", "--json")
@@ -145,10 +146,13 @@ def test_evaluate_with_no_flags_runs_pamcts_with_a_sweep() -> None:
     assert bad.returncode == 2 and "preset" in bad.stderr and "Traceback" not in bad.stderr
 
 
+@pytest.mark.slow
 def test_agent_sweeps_at_start_off_the_stationary_params_and_reports_returns() -> None:
-    from test_daemon import SMALL_SWEEP, Topology, status, wait_for
+    from node_helpers import SMALL_SWEEP
 
     from agent.nodes.daemon import AgentDaemon
+    from agent.nodes.harness import Topology, wait_for
+    from agent.nodes.harness import node_status as status
     from schemas import keys
     from schemas.messages import AlphaSelected
     from schemas.wire import decode
@@ -191,10 +195,10 @@ def test_a_bad_iteration_cap_exits_2_naming_it() -> None:
     assert out.returncode == 2 and "iteration_cap" in out.stderr and "Traceback" not in out.stderr
 
 
+@pytest.mark.slow
 def test_the_daemon_decides_with_the_presets_iteration_cap() -> None:
-    from test_daemon import Topology
-
     from agent.nodes.daemon import AgentDaemon
+    from agent.nodes.harness import Topology
 
     topo = Topology()
     try:
@@ -211,9 +215,10 @@ def test_the_daemon_decides_with_the_presets_iteration_cap() -> None:
 def test_the_daemon_keeps_the_presets_alpha_without_a_sweep() -> None:
     """Tabular envs: the preset's α = 0 on every change, published with no scores, and no sweep worker;
     ``alpha="auto"`` sweeps; a bad α is refused naming it."""
-    from test_daemon import SMALL_SWEEP, Topology, wait_for
+    from node_helpers import SMALL_SWEEP
 
     from agent.nodes.daemon import AgentDaemon, fixed_alpha
+    from agent.nodes.harness import Topology, wait_for
     from change_detector.node import DetectorNode
     from schemas import keys
     from schemas.messages import AlphaSelected, ChangeCommand

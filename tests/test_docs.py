@@ -40,6 +40,7 @@ def _all_parsers(p: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
     return [q for a in subs for sub in a.choices.values() for q in (sub, *_all_parsers(sub))]
 
 
+@pytest.mark.slow
 def test_cli_reference_has_every_command_and_option(site: Path) -> None:
     text = _page_text(site, "reference/cli")
     parsers = _all_parsers(build_parser())

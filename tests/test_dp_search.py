@@ -181,6 +181,7 @@ def test_graph_reuse_keeps_the_episode_graph_and_resets_at_a_new_episode() -> No
     np.testing.assert_array_equal(c.values, first.values)
 
 
+@pytest.mark.slow
 def test_graph_reuse_reaches_the_optimum_where_a_fresh_graph_does_not() -> None:
     """Cliff p = 0.3, MCTS at 100 iterations, 500 held-out episodes: 91 % of the optimum fresh, 100 % with reuse."""
     base = dict(env="cliffwalking", sets={"p": "0.3"}, method="mcts", iterations=100, episodes=500, seed=7,

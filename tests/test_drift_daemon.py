@@ -7,12 +7,13 @@ import math
 from dataclasses import replace
 
 import pytest
-from test_daemon import SMALL_SWEEP, LockstepAgent, _cli, topo, wait_for  # noqa: F401 (topo: the fixture)
+from node_helpers import SMALL_SWEEP, LockstepAgent, cli_run
 
 from agent.envs import get
 from agent.models import ParamError
 from agent.models.cartpole import CartPoleParams
 from agent.nodes.daemon import AgentDaemon
+from agent.nodes.harness import wait_for
 from agent.nodes.resweep import distance, resweep_due
 from agent.worlds.drift import DriftSchedule, parse_drift
 from change_detector.node import DetectorNode
@@ -22,7 +23,8 @@ from schemas.wire import decode
 from simulator_node.node import SimulatorNode
 
 
-def test_detector_follows_a_drift_step_by_step(topo) -> None:  # noqa: F811
+@pytest.mark.slow
+def test_detector_follows_a_drift_step_by_step(topo) -> None:
     """Lockstep, the test as the agent: after each transition the detector's estimate equals the true
     params of that step (masspole +0.02 a step, gravity a random walk every 3 steps, restarted each episode)."""
     run = "drift1"
@@ -55,7 +57,8 @@ def test_detector_follows_a_drift_step_by_step(topo) -> None:  # noqa: F811
     assert sim.version >= 40
 
 
-def test_agent_sweeps_alpha_only_when_the_params_moved_far_enough(topo) -> None:  # noqa: F811
+@pytest.mark.slow
+def test_agent_sweeps_alpha_only_when_the_params_moved_far_enough(topo) -> None:
     """FrozenLake 4x4, p -0.005 every step across episodes: the agent swaps its model on every estimate but
     sweeps α again only after a move of 0.1; sweeps end (AlphaSelected) instead of being cancelled by the next
     estimate."""
@@ -121,7 +124,7 @@ def test_resweep_rule() -> None:
 
 
 def test_bad_drift_options_exit_2_naming_the_field() -> None:
-    out = _cli("simulator", "--env", "frozenlake", "--run", "bad", "--drift", "map=1")
+    out = cli_run("simulator", "--env", "frozenlake", "--run", "bad", "--drift", "map=1")
     assert out.returncode == 2 and "drift.map" in out.stderr and "Traceback" not in out.stderr
 
 
@@ -131,7 +134,8 @@ def test_bad_drift_options_exit_2_naming_the_field() -> None:
     ("cartpole", {}, {"gravity": 9.8, "masscart": 1.0, "masspole": 0.3, "length": 0.5, "force_mag": 10.0,
                       "tau": 0.02}, [0.01, 0.0, 0.02, 0.0]),
 ])
-def test_a_drifted_estimate_rebinds_the_search_and_decides_as_a_fresh_one(topo, env, sets, moved, obs) -> None:  # noqa: F811
+@pytest.mark.slow
+def test_a_drifted_estimate_rebinds_the_search_and_decides_as_a_fresh_one(topo, env, sets, moved, obs) -> None:
     """An estimate of the same problem re-binds the agent's compiled search (no new search per step of a
     drift) and the next decision equals that of an agent started on those params."""
     topo.session(listen=True)
@@ -153,7 +157,7 @@ def test_a_drifted_estimate_rebinds_the_search_and_decides_as_a_fresh_one(topo, 
     assert (a.action, a.g_values, a.iterations) == (b.action, b.g_values, b.iterations)
 
 
-def test_an_estimate_of_another_map_builds_a_new_search(topo) -> None:  # noqa: F811
+def test_an_estimate_of_another_map_builds_a_new_search(topo) -> None:
     """A map of the same size is another problem: its tables are not the drift of the old ones."""
     topo.session(listen=True)
     node = AgentDaemon("frozenlake", "rb3", topo.session(), sweep=None, alpha=0.0, sets={"map": "4x4"})

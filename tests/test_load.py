@@ -10,12 +10,17 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 import deadlines  # noqa: E402
 import flood  # noqa: E402
 
+pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 
+
+@pytest.mark.slow
 def test_deadlines_under_flood_and_sweep_load(tmp_path: Path) -> None:
     r = deadlines.measure(decisions=100, budget_ms=20.0, period_ms=100.0, flood_rate=100.0, out=tmp_path,
                           run="load-deadlines", sample_s=1.0)
@@ -45,6 +50,7 @@ def test_deadlines_under_flood_and_sweep_load(tmp_path: Path) -> None:
     assert (tmp_path / "deadlines_decisions.csv").read_text().count("\n") == r["decisions"] + 1
 
 
+@pytest.mark.slow
 def test_burst_decides_on_the_latest_state_and_drops_the_rest(tmp_path: Path) -> None:
     r = deadlines.measure_burst(burst_s=4.0, interval_ms=2.0, budget_ms=20.0, out=tmp_path, run="load-burst",
                                 figures=False)
@@ -57,6 +63,7 @@ def test_burst_decides_on_the_latest_state_and_drops_the_rest(tmp_path: Path) ->
     assert r["rejected"] == {}
 
 
+@pytest.mark.slow
 def test_flood_of_hostile_messages_crashes_nothing(tmp_path: Path) -> None:
     r = flood.measure(env="frozenlake", baseline_s=2.0, flood_s=5.0, recovery_s=2.0, rate=500.0, out=tmp_path,
                       run="load-flood", figures=False, settle_s=0.0)

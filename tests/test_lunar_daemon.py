@@ -12,6 +12,8 @@ from agent.envs import get as get_env
 from agent.models.lunarlander import CHUNKS, LunarLanderState
 from agent.models.lunarlander_snapshot import FIXED, MAX_LENGTH, decode, encode
 from agent.nodes.daemon import AgentDaemon, SweepOptions
+from agent.nodes.harness import node_status as status
+from agent.nodes.harness import wait_for
 from agent.pamcts import Planner
 from agent.policies.stale import stale_q
 from agent.search.types import Budget
@@ -22,7 +24,6 @@ from schemas.wire import MAX_PAYLOAD, WireError
 from schemas.wire import decode as wire_decode
 from schemas.wire import encode as wire_encode
 from simulator_node.node import SimulatorNode
-from tests.test_daemon import status, topo, wait_for  # noqa: F401 (topo is a fixture)
 
 SPEC = get_env("lunarlander")
 
@@ -147,6 +148,7 @@ def test_malformed_snapshots_are_refused_naming_the_entry() -> None:
         SPEC.decode(None, [0.0] * 8, 3, None)
 
 
+@pytest.mark.slow
 def test_snapshots_at_the_edges_of_their_ranges_step_without_crashing_box2d() -> None:
     """Box2D aborts the process on a failed assertion (a negative normal impulse of a two-point manifold
     did): every snapshot the decoder accepts must step. Each entry at each edge value alone, then mixes."""
@@ -186,7 +188,7 @@ def _decodes(flat: list[float], t: int) -> bool:
     return True
 
 
-def test_a_malformed_snapshot_is_rejected_counted_and_the_agent_keeps_deciding(topo) -> None:  # noqa: F811
+def test_a_malformed_snapshot_is_rejected_counted_and_the_agent_keeps_deciding(topo) -> None:
     import msgpack
     import zenoh
 
@@ -215,7 +217,8 @@ def test_a_malformed_snapshot_is_rejected_counted_and_the_agent_keeps_deciding(t
     assert wait_for(lambda: sim.applied > before + 3), "the agent stopped deciding"
 
 
-def test_a_wind_change_in_lockstep_ends_with_an_alpha_selection_and_no_misses(topo) -> None:  # noqa: F811
+@pytest.mark.slow
+def test_a_wind_change_in_lockstep_ends_with_an_alpha_selection_and_no_misses(topo) -> None:
     run = "llwind"
     sim = SimulatorNode("lunarlander", run, topo.session(listen=True), mode="lockstep", lockstep_timeout_s=5.0)
     det = DetectorNode("lunarlander", run, topo.session(), sigma=dict(SPEC.example_sigma))

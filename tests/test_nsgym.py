@@ -283,6 +283,7 @@ for which in ("lake", "cart"):
 """
 
 
+@pytest.mark.slow
 def test_no_decision_compiles_after_get_agent():
     """In a fresh process, ``get_agent`` compiles (or loads) every kernel its decisions call."""
     import subprocess

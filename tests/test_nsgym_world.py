@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("ns_gym", reason="ns-gym is an optional extra: pip install -e '.[nsgym]'")
 
-from test_daemon import LockstepAgent, _cli, topo  # noqa: E402, F401 (topo: the fixture)
+from node_helpers import LockstepAgent, cli_run  # noqa: E402
 
 from agent.envs import get  # noqa: E402
 from agent.models import ParamError  # noqa: E402
@@ -58,7 +58,7 @@ def test_the_cart_worlds_state_is_the_envs() -> None:
     assert tuple(world.model_state()) == pytest.approx(tuple(float(v) for v in world.env.unwrapped.state))
 
 
-def test_the_simulator_publishes_every_value_the_schedulers_move_to(topo) -> None:  # noqa: F811
+def test_the_simulator_publishes_every_value_the_schedulers_move_to(topo) -> None:
     """Lockstep, the test as the agent: one TrueParams version per step, each the env's params after that
     step; an injected change is refused and counted."""
     run = "nsgymworld"
@@ -80,17 +80,19 @@ def test_the_simulator_publishes_every_value_the_schedulers_move_to(topo) -> Non
     assert sim.core.rejected.get("nsgym-world") == 1
 
 
+@pytest.mark.slow
 def test_options_that_do_not_fit_an_nsgym_world_exit_2_naming_them() -> None:
     for argv, field in ((("--env", "cartpole", "--nsgym", "lake"), "env"),
                         (("--env", "frozenlake", "--nsgym", "pond"), "nsgym"),
                         (("--env", "frozenlake", "--nsgym", "lake", "--set", "p=0.5"), "set"),
                         (("--env", "frozenlake", "--nsgym", "lake", "--drift", "p=-0.01"), "drift")):
-        out = _cli("simulator", *argv, "--run", "bad")
+        out = cli_run("simulator", *argv, "--run", "bad")
         assert out.returncode == 2 and field in out.stderr and "Traceback" not in out.stderr, (argv, out.stderr)
-    out = _cli("demo", "--nsgym", "pond", "--duration", "1")
+    out = cli_run("demo", "--nsgym", "pond", "--duration", "1")
     assert out.returncode == 2 and "nsgym" in out.stderr and "Traceback" not in out.stderr
 
 
+@pytest.mark.slow
 def test_the_demo_runs_on_nsgyms_lake() -> None:
     """The three nodes on NS-Gym's own FrozenLake: every step a new params version, the detector's drift
     estimates, the agent deciding; no message refused."""

@@ -7,6 +7,8 @@ allowed for); the seeds make the numbers the same at every run.
 
 from __future__ import annotations
 
+import pytest
+
 from agent.experiments.quality import QualityTask, budget_holds, ratio, run_task, suite, summary
 
 SEED = 4099  # never used to choose a default
@@ -24,6 +26,7 @@ def test_the_suite_is_the_same_for_a_seed_and_other_for_another() -> None:
     assert len(a) == 2 * 14 + 4 * 14 + 4 * 5  # 6 maps x 7 p x 2 limits, 4 cliffs x 5 p
 
 
+@pytest.mark.slow
 def test_the_default_holds_on_a_fresh_seeds_cells() -> None:
     random = next(c.label for c in suite(SEED, random_maps=2) if c.label.startswith("random"))
     names = ("8x8, p = 1/3, 200 steps", "4x4, p = 0.6, 100 steps", f"{random}, p = 0.7, 100 steps",
@@ -35,12 +38,14 @@ def test_the_default_holds_on_a_fresh_seeds_cells() -> None:
     assert summary(rows, "default")["cells"] == len(rows)
 
 
+@pytest.mark.slow
 def test_more_iterations_do_not_hurt() -> None:
     (cell,) = _cells(("4x4, p = 0.8, 100 steps",))
     row = run_task(QualityTask(cell, methods=("default",), episodes=60, seed=SEED, budgets=("10x",)))
     assert budget_holds(row, "default 10x"), row["methods"]
 
 
+@pytest.mark.slow
 def test_evaluate_gives_the_same_numbers_on_ray() -> None:
     """``--backend ray`` (evaluate, and the suite through the same backends) plays the same seeded episodes."""
     import pytest

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from test_daemon import Topology, wait_for
 
 from agent.cli import main
 from agent.nodes.daemon import AgentDaemon
+from agent.nodes.harness import Topology, wait_for
 from agent.nodes.recording import Recorder, Replayer, read_recording, rewrite
 from agent.nodes.recording_report import FIGURES, format_summary, summarize
 from agent.nodes.redecide import redecide
@@ -67,6 +67,7 @@ def _decisions(rec) -> list[tuple]:
             for _, m in rec.decoded("decision")]
 
 
+@pytest.mark.slow
 def test_the_recording_holds_every_topic_with_times_and_metadata(recorded: str) -> None:
     rec = read_recording(recorded)
     assert rec.run == RUN and rec.env == "frozenlake" and not rec.truncated
@@ -89,6 +90,7 @@ def test_the_recording_holds_every_topic_with_times_and_metadata(recorded: str) 
     assert summary.statistics.message_count == len(rec.messages)
 
 
+@pytest.mark.slow
 def test_a_recorded_run_replays_to_the_same_decisions(recorded: str, tmp_path: Path) -> None:
     rec = read_recording(recorded)
     again = str(tmp_path / "again.mcap")
@@ -138,6 +140,7 @@ def test_replay_keeps_the_recorded_pace(recorded: str) -> None:
     assert result["replayed"] == len(rec.messages) and result["wall_s"] >= 0.95 * span / 4
 
 
+@pytest.mark.slow
 def test_report_writes_the_figures_and_a_summary(recorded: str, tmp_path: Path, capsys) -> None:
     rec = read_recording(recorded)
     s = summarize(rec)

@@ -71,6 +71,7 @@ def _cli(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess:
                           text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_an_installed_package_is_found_by_the_cli_through_its_entry_point(tmp_path: Path) -> None:
     env = _install_plugin(tmp_path)
     listed = _cli(["envs", "--json"], env)

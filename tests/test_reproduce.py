@@ -39,6 +39,7 @@ def _returns(out: Path) -> dict[tuple[str, str], str]:
         return {(r["cell"], r["episode"]): r["return"] for r in csv.DictReader(f) if r["budget_ms"] == ""}
 
 
+@pytest.mark.slow
 def test_quick_end_to_end(quick_run) -> None:
     out, summary = quick_run
     for name in EXPECTED:
@@ -68,6 +69,7 @@ def test_quick_end_to_end(quick_run) -> None:
     assert (out / "figures/alpha_heatmap_frozenlake.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_resume_skips_finished_cells(quick_run) -> None:
     out, first = quick_run
     before = _returns(out)
@@ -117,6 +119,7 @@ def test_retrained_network_or_new_alpha_does_not_reuse_stale_numbers(tmp_path) -
     assert store.get(auto, 0, 4, {"alpha": 0.5}) is None
 
 
+@pytest.mark.slow
 def test_ray_and_local_give_identical_numbers(tmp_path) -> None:
     pytest.importorskip("ray")
     local = reproduce(tmp_path / "local", quick=True, only=["frozenlake"], workers=2, progress=False)

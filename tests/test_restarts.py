@@ -5,11 +5,16 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 from restarts import measure  # noqa: E402
 
+pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 
+
+@pytest.mark.slow
 def test_each_node_killed_and_restarted_resumes() -> None:
     r = measure("frozenlake", run="restart-test")
     assert r["agent"]["kill_to_liveliness_delete_s"] is not None  # the others notice through liveliness

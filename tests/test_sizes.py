@@ -311,10 +311,12 @@ def test_train_makes_a_stale_q_for_that_map(capsys, tmp_path: Path, env: str, se
     ("frozenlake", {"map": "4x4"}, {"p": "0.8"}, False),
     ("cliffwalking", {"rows": "5", "cols": "20"}, {"p": "0.2"}, True),
 ])
+@pytest.mark.slow
 def test_lockstep_nodes_on_another_map(env: str, sets: dict, change: dict, sweep: bool) -> None:
-    from test_daemon import SMALL_SWEEP, Topology, wait_for
+    from node_helpers import SMALL_SWEEP
 
     from agent.nodes.daemon import AgentDaemon
+    from agent.nodes.harness import Topology, wait_for
     from change_detector.node import DetectorNode
     from schemas import keys
     from schemas.messages import AlphaSelected, ChangeCommand
@@ -358,9 +360,8 @@ def test_lockstep_nodes_on_another_map(env: str, sets: dict, change: dict, sweep
 def test_an_agent_started_without_the_map_takes_it_from_the_first_estimate() -> None:
     """The simulator and the detector run the 4x4 map; the agent was started without ``--set map``. The
     first estimate carries the map: the agent then plans on it, with the stale Q of that map."""
-    from test_daemon import Topology, wait_for
-
     from agent.nodes.daemon import AgentDaemon
+    from agent.nodes.harness import Topology, wait_for
     from change_detector.node import DetectorNode
     from schemas import keys
     from schemas.messages import ChangeCommand

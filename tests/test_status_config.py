@@ -19,7 +19,7 @@ import pytest
 from agent.cli import build_parser
 from agent.cli.config import parse_args
 from agent.cli.schema import registry_schemas
-from agent.nodes.demo import free_port, stop_children, wait_for_port
+from agent.nodes.harness import free_port, spawn_cli, stop_children, wait_for_port
 from schemas import KEY_EXPRS, MESSAGES, write_json_schemas
 from schemas.messages import (
     AlphaSelected,
@@ -42,8 +42,7 @@ def pamcts(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
 
 
 def spawn(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "agent.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=ENV, start_new_session=True)
+    return spawn_cli(list(args), env=ENV)
 
 
 # -- schemas ------------------------------------------------------------------------------------------
@@ -171,6 +170,7 @@ def test_the_example_config_is_valid_for_every_command() -> None:
     ('run = "x"\nzenoh = 3\n', ["zenoh", "table"]),
     ('run = \n', ["not valid TOML"]),
 ])
+@pytest.mark.slow
 def test_a_bad_config_exits_2_naming_key_value_and_what_is_accepted(tmp_path, text, needles) -> None:
     p = pamcts("agent", "--config", _toml(tmp_path, text), timeout=60)
     assert p.returncode == 2, p.stderr
@@ -193,6 +193,7 @@ def _wait_alive(cfg: str, node: str, procs: list[subprocess.Popen], timeout_s: f
     raise AssertionError(f"{node} never came up")
 
 
+@pytest.mark.slow
 def test_status_shows_every_node_and_names_the_missing_one(tmp_path) -> None:
     ep = f"tcp/127.0.0.1:{free_port()}"
     run = f"st{os.getpid()}"

@@ -6,13 +6,14 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from test_daemon import LockstepAgent, topo, wait_for  # noqa: F401 (topo: the fixture)
+from node_helpers import LockstepAgent
 
 import agent
 from agent.envs import get
 from agent.envs.builtin import NAMED_MAPS
 from agent.experiments.evaluate import EvalSpec, build_planner, evaluate
 from agent.models import ParamError
+from agent.nodes.harness import wait_for
 from schemas.messages import State
 
 
@@ -76,7 +77,7 @@ def test_bad_limits_name_the_field() -> None:
               terminated=False, truncated=False, wall_time=0.0)
 
 
-def test_the_daemon_plans_for_the_limit_the_states_carry(topo) -> None:  # noqa: F811 (the fixture)
+def test_the_daemon_plans_for_the_limit_the_states_carry(topo) -> None:
     from agent.nodes.daemon import AgentDaemon
     from simulator_node.node import SimulatorNode
 

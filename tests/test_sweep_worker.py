@@ -12,25 +12,21 @@ import time
 from dataclasses import replace
 
 import pytest
-from test_daemon import SMALL_SWEEP, Topology, wait_for
+from node_helpers import SMALL_SWEEP
 
 from agent.envs import get
 from agent.nodes.daemon import AgentDaemon, sweep_seed
+from agent.nodes.harness import Topology, wait_for
 from schemas import keys
 from schemas.messages import AlphaSelected, ParamEstimate
 from schemas.wire import decode, encode
+
+pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 
 #: about 20 s of sweep uncapped; the time cap makes every sweep last ``time_budget_s``
 # scored by episodes (the tabular preset's exact score takes milliseconds), more than its 6 s cap allows
 LONG_SWEEP = replace(SMALL_SWEEP, grid=tuple(i / 10 for i in range(11)), iterations=100, episodes=20000, horizon=100,
                      time_budget_s=6.0, score="episodes")
-
-
-@pytest.fixture
-def topo():
-    t = Topology()
-    yield t
-    t.close()
 
 
 def params(p: str) -> dict:
@@ -65,6 +61,7 @@ class Run:
         return next(a for a in self.alphas if a.params_version == seq)
 
 
+@pytest.mark.slow
 def test_the_worker_is_warm_at_start_and_reused_across_changes(topo) -> None:
     r = Run(topo, "sw1")
     pid = r.agent._worker.pid
@@ -79,6 +76,7 @@ def test_the_worker_is_warm_at_start_and_reused_across_changes(topo) -> None:
     assert r.agent.alpha == r.alphas[-1].alpha and first.alpha in SMALL_SWEEP.grid
 
 
+@pytest.mark.slow
 def test_a_newer_change_cancels_the_running_sweep_and_the_newest_job_runs(topo) -> None:
     r = Run(topo, "sw2", sweep=LONG_SWEEP)
     r.estimate("0.7", 1)
@@ -96,6 +94,7 @@ def test_a_newer_change_cancels_the_running_sweep_and_the_newest_job_runs(topo) 
     assert r.agent.worker_respawns == 0
 
 
+@pytest.mark.slow
 def test_the_same_change_gives_the_same_alpha_in_two_daemons(topo) -> None:
     a = Run(topo, "sw3a", seed=7)
     b = Run(topo, "sw3b", seed=7)
@@ -109,6 +108,7 @@ def test_the_same_change_gives_the_same_alpha_in_two_daemons(topo) -> None:
     assert sweep_seed(7, params("19/30")) != sweep_seed(7, params("0.5"))
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_respawned_and_the_job_in_flight_finishes(topo) -> None:
     r = Run(topo, "sw4", sweep=replace(LONG_SWEEP, time_budget_s=2.0))
     old = r.agent._worker.pid
@@ -137,12 +137,13 @@ def test_the_cli_starts_without_torch_numba_or_gymnasium(argv: list[str]) -> Non
     assert p.stdout.strip().splitlines()[-1] == "[]"
 
 
+@pytest.mark.slow
 def test_the_worker_does_not_outlive_a_killed_agent() -> None:
     """``pamcts agent`` killed with SIGKILL (it cannot tell its sweep worker to stop): the worker notices
     that its parent is gone and exits within a few seconds."""
     import psutil
 
-    from agent.nodes.demo import free_port
+    from agent.nodes.harness import free_port
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     agent = subprocess.Popen([sys.executable, "-m", "agent.cli", "agent", "--env", "frozenlake", "--run", "orphan",

@@ -8,7 +8,6 @@ gymnasium ``CartPole-v1`` through GymCopyModel (replays, params, noise, hooks, e
 from __future__ import annotations
 
 import contextlib
-import importlib
 import io
 import json
 import logging
@@ -22,7 +21,7 @@ import numpy as np
 import pytest
 
 from agent.cli import main
-from agent.envs import get, register, unregister
+from agent.envs import get
 from agent.envs.gym_copy import gym_spec
 from agent.envs.registry import MODULES_VAR
 from agent.models.gym_copy import GymCopyModel
@@ -44,21 +43,9 @@ STALE_08 = 3 / 1023
 
 
 @pytest.fixture(scope="module", autouse=True)
-def envs():
-    """Register the user's environments for this module only (and forget them, and the module
-    variable that spawned processes read, afterwards: other tests' subprocesses must not look for them)."""
-    before = os.environ.get(MODULES_VAR)
-    mod = importlib.import_module("user_envs")
-    for spec in mod.SPECS:
-        register(spec, replace=True, module="user_envs")
-    assert "user_envs" in os.environ[MODULES_VAR].split(",")
-    yield mod
-    for spec in mod.SPECS:
-        unregister(spec.name)
-    if before is None:
-        os.environ.pop(MODULES_VAR, None)
-    else:
-        os.environ[MODULES_VAR] = before
+def envs(user_envs):
+    """The user's environments, registered for this module only (conftest's ``user_envs``)."""
+    return user_envs
 
 
 def cli(*argv: str) -> dict:
@@ -124,6 +111,7 @@ def test_select_alpha_on_episodes_and_on_the_tables() -> None:
     assert bellman["alpha"] == 0.0
 
 
+@pytest.mark.slow
 def test_evaluate_in_spawned_workers_finds_the_env() -> None:
     """Workers are spawned: they import user_envs from PAMCTS_ENV_MODULES; results do not depend on them."""
     argv = ("evaluate", "--env", "chain", "--set", "p=0.8", "--method", "pamcts", "--alpha", "0.2",
@@ -134,12 +122,12 @@ def test_evaluate_in_spawned_workers_finds_the_env() -> None:
     assert two["returns"] == one["returns"] and two["decisions"] == one["decisions"]
 
 
+@pytest.mark.slow
 def test_daemon_lockstep_with_a_change_of_p_and_the_alpha_sweep() -> None:
-    """The three nodes in-process on real Zenoh sessions (tests/test_daemon.py's topology); the α sweep
+    """The three nodes in-process on real Zenoh sessions (agent.nodes.harness.Topology); the α sweep
     runs in a spawned child, which must find the chain through PAMCTS_ENV_MODULES."""
-    from test_daemon import Topology, wait_for
-
     from agent.nodes.daemon import AgentDaemon, SweepOptions
+    from agent.nodes.harness import Topology, wait_for
     from change_detector.node import DetectorNode
     from schemas import keys
     from schemas.messages import AlphaSelected, ChangeCommand, Decision
@@ -305,6 +293,7 @@ def test_a_trained_stale_q_for_a_gymnasium_env(tmp_path) -> None:
     ("own_tabular_env.py", ("α sweep on the tables: α = ", "in 2 workers (optimal 0.584)")),
     ("gym_copy_env.py", ("-- gravity is now 30.0", "return 10 over 10 steps")),
 ])
+@pytest.mark.slow
 def test_examples_run(example: str, needles: tuple[str, ...]) -> None:
     env = {k: v for k, v in os.environ.items() if k != MODULES_VAR}  # they register their envs themselves
     p = subprocess.run([sys.executable, f"examples/{example}", "--quick"], cwd=ROOT, env=env, capture_output=True,

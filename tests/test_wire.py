@@ -111,6 +111,7 @@ json_values = st.recursive(
 
 @settings(max_examples=300, deadline=None)
 @given(st.dictionaries(st.sampled_from(list(State.model_fields)), json_values, max_size=12))
+@pytest.mark.slow
 def test_arbitrary_maps_are_rejected_or_valid(d: dict) -> None:
     d = {**d, "schema_version": 1, "kind": "state"}
     try:

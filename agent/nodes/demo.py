@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import json
 import re
-import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -26,6 +24,7 @@ import numpy as np
 
 from agent.models import ParamError
 from agent.nodes.episodes import EpisodeTally
+from agent.nodes.harness import free_port, spawn_cli, stop_children, wait_for_port
 from agent.nodes.runtime import open_session, query_status, zenoh_config
 from schemas import keys
 from schemas.messages import AlphaSelected, ChangeCommand, Decision, ParamEstimate, State, TrueParams
@@ -33,47 +32,6 @@ from schemas.wire import WireError, decode, encode
 
 #: How long the demo waits after its duration for the α of the change it injected.
 SWEEP_WAIT_S = 120.0
-
-
-def free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def wait_for_port(ep: str, timeout_s: float = 60.0) -> None:
-    """Block until something accepts TCP connections on ``tcp/HOST:PORT`` (a node still importing
-    its libraries on a busy machine can take seconds to listen)."""
-    host, port = ep.split("/", 1)[1].rsplit(":", 1)
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        try:
-            with socket.create_connection((host, int(port)), timeout=0.5):
-                return
-        except OSError:
-            time.sleep(0.1)
-    raise RuntimeError(f"nothing listens on {ep} after {timeout_s:.0f} s")
-
-
-def _spawn(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "agent.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
-
-
-def stop_children(children: list[subprocess.Popen], timeout_s: float = 3.0) -> None:
-    """SIGTERM every child, wait, SIGKILL what is left: no orphans."""
-    for c in children:
-        if c.poll() is None:
-            c.send_signal(signal.SIGTERM)
-    end = time.monotonic() + timeout_s
-    for c in children:
-        try:
-            c.wait(max(0.05, end - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            c.kill()
-            c.wait()
 
 
 class _Watch:
@@ -168,7 +126,7 @@ def start_dashboard(run: str, net: list[str], port: int) -> tuple[subprocess.Pop
     """A ``pamcts dashboard`` child on ``port`` (0: a free one) and its URL, once it listens."""
     from agent.errors import StartupError
 
-    child = _spawn(["dashboard", "--run", run, *net, "--port", str(port), "-q"])
+    child = spawn_cli(["dashboard", "--run", run, *net, "--port", str(port), "-q"])
     line = child.stdout.readline()  # its first line is the URL; nothing comes when it cannot start
     url = re.search(r"http://\S+", line)
     if url is None:
@@ -246,15 +204,15 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
     summary: dict[str, Any] = {}
     try:
         if topology == "router":
-            children.append(_spawn(["router", "--listen", ep, *extra_listen]))
+            children.append(spawn_cli(["router", "--listen", ep, *extra_listen]))
             wait_for_port(ep)
         rt = ["--rt-priority", str(rt_priority)] if rt_priority else []
-        children.append(_spawn(["simulator", *common, *sim_net, "--period-ms", str(period_ms),
+        children.append(spawn_cli(["simulator", *common, *sim_net, "--period-ms", str(period_ms),
                                 "--agent-budget-ms", str(budget_ms), "--wait-for-agent", "60", *drifting, *rt]))
         if topology == "peer":
             wait_for_port(ep)
-        children.append(_spawn(["detector", *common, *node_net, *starts, *sigma]))
-        children.append(_spawn(["agent", *common, *node_net, *starts, "--budget-ms", str(budget_ms), "--period-ms",
+        children.append(spawn_cli(["detector", *common, *node_net, *starts, *sigma]))
+        children.append(spawn_cli(["agent", *common, *node_net, *starts, "--budget-ms", str(budget_ms), "--period-ms",
                                 str(period_ms), *(["--alpha", str(alpha)] if alpha is not None else []), *resweep,
                                 *rt]))
         if dashboard:
