@@ -32,6 +32,8 @@ import sys
 import tomllib
 from typing import Any
 
+from agent.errors import ConfigError
+
 _NODES = ("simulator", "detector", "agent")
 _ZENOH = (*_NODES, "watch", "inject", "status", "record", "replay", "dashboard")
 _LEVELS = ("debug", "info", "warning")
@@ -80,10 +82,6 @@ _ACCEPTED = {"str": "a string", "int": "an integer", "number": "a number", "bool
              "alpha": "a number in [0, 1] or \"auto\"",
              "strs": "a string or a list of strings", "sets": "a table KEY = VALUE (or a list of \"KEY=VALUE\")",
              "sigma": "a table KEY = σ (numbers ≥ 0)", "level": "one of " + ", ".join(_LEVELS)}
-
-
-class ConfigError(ValueError):
-    """A bad config file: the message names the file, the key, the value and what is accepted."""
 
 
 def _fmt(v: Any) -> str:

@@ -17,18 +17,10 @@ from typing import Any
 import numpy as np
 
 from agent.envs.spec import EnvSpec
+from agent.errors import SpecCheckError
 
 #: Tolerance of a table row's sum to 1.
 SUM_TOLERANCE = 1e-9
-
-
-class SpecCheckError(ValueError):
-    """What :func:`check_spec` found wrong with a spec: ``name`` and one line per ``problems``."""
-
-    def __init__(self, name: str, problems: list[str]) -> None:
-        self.name = name
-        self.problems = list(problems)
-        super().__init__(f"{name}: " + "; ".join(self.problems))
 
 
 def check_spec(spec: EnvSpec, params: Any = None, episodes: int = 3, steps: int = 20, seed: int = 0) -> None:

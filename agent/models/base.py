@@ -16,24 +16,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from agent.errors import ParamError
+
 #: Discount used by the search and by every learned Q (so that Q and Ḡ estimate the same return).
 GAMMA = 0.99
 
 #: Tolerance for "probabilities sum to one".
 PROB_TOL = 1e-9
-
-
-class ParamError(ValueError):
-    """A parameter value is invalid. ``field`` names it, the message gives the accepted range."""
-
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(f"{field}: {message}")
-        self.field = field
-        self.message = message
-
-    def __reduce__(self) -> tuple[type, tuple[str, str]]:
-        """Pickles with both arguments, so an error raised in a worker process reaches the parent intact."""
-        return (type(self), (self.field, self.message))
 
 
 def check_real(field: str, value: Any, lo: float, hi: float, *, lo_open: bool = False) -> float:

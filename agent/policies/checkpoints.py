@@ -28,6 +28,8 @@ from typing import Any
 
 import torch
 
+from agent.errors import CheckpointError
+
 #: Version of the sidecar layout; bumped when fields change meaning.
 FORMAT_VERSION = 1
 
@@ -51,15 +53,6 @@ CHECKPOINT_DIR = _shipped_dir()
 
 #: Fields every sidecar must have (more may be present).
 REQUIRED_FIELDS = ("format_version", "kind", "env", "params", "gamma", "layers", "encoding", "sha256")
-
-
-class CheckpointError(ValueError):
-    """A checkpoint cannot be used. The message names the file and what is wrong with it."""
-
-    def __init__(self, path: Path | str, problem: str) -> None:
-        super().__init__(f"checkpoint {path}: {problem}")
-        self.path = Path(path)
-        self.problem = problem
 
 
 def default_checkpoint(env: str, kind: str = "dqn") -> Path:
