@@ -27,7 +27,7 @@ from agent.models.base import ParamError, check_max_steps, with_limit
 from agent.pamcts import Decision, Planner
 from agent.planner import check_iteration_cap, choose_search
 from agent.search.types import Budget, SearchConfig
-from agent.seeding import seed_words
+from agent.seeding import decision_seed
 
 ESTIMATE = ("auto", "always", "never")
 Q_SOURCES = ("auto", "dqn", "stale-vi", None)
@@ -222,7 +222,7 @@ class NSGymAgent:
         self._new_episode(base)
         self._warm_sweep(base)
         self._warm_unrolled(base)
-        seed_words(options.seed, 0, 0)  # compiles the decision seed's hash outside any timed decision
+        decision_seed(options.seed, 0, 0)  # compiles the decision seed's hash outside any timed decision
 
     # -- setup -------------------------------------------------------------------------------------
 
@@ -339,7 +339,7 @@ class NSGymAgent:
             self._follow_alpha(planned, state, t)
         self._plan_with(q_fn if self.alpha > 0 else None)
         budget = self._budget(start)
-        seed = seed_words(self.options.seed, self.episode, t)
+        seed = decision_seed(self.options.seed, self.episode, t)
         decision = self.planner.decide(state, t, budget, seed)
         self.decisions.append(decision)
         self._prev, self._t = (state, decision.action), t

@@ -9,6 +9,10 @@ Every seed of an episode or a decision comes from numpy's ``SeedSequence`` hash 
 
 from __future__ import annotations
 
+import hashlib
+import json
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -61,3 +65,27 @@ def seed_words(*words: int) -> int:
 
 
 __all__ = ["seed_words"]
+
+
+def params_key(params: Any) -> str:
+    """The canonical text of params (their ``to_dict()`` form, or that mapping itself): equal params give equal
+    keys whatever the order of their fields. What the α chosen per params, the stale Q per problem and the
+    sweep seed are keyed by."""
+    data = params.to_dict() if hasattr(params, "to_dict") else params
+    return json.dumps(data, sort_keys=True, default=str)
+
+
+def decision_seed(seed: int, episode: int, step: int) -> int:
+    """The search seed of the decision at ``step`` of ``episode`` in a run seeded ``seed``, for every entry point
+    (evaluate, bench, the daemon, the NS-Gym agent): the same state of the same run is searched with the same
+    random numbers, so a run can be repeated and a recording re-decided."""
+    return seed_words(seed, episode, step)
+
+
+def sweep_seed(seed: int, params: Any) -> int:
+    """The α sweep's seed for ``params`` in a run seeded ``seed``: from the values themselves
+    (:func:`params_key`), not from when or in which order they arrived, so two runs (or a restarted agent)
+    given the same change sweep the same episodes and choose the same α."""
+    digest = hashlib.sha256(params_key(params).encode()).digest()
+    words = [int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4)]
+    return seed_words(seed & 0xFFFFFFFF, *words)

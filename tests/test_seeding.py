@@ -31,3 +31,17 @@ def test_words_numpy_splits_go_to_numpy() -> None:
     assert seed_words(2**40 + 5, 3) == numpy_seed(2**40 + 5, 3)
     with pytest.raises(ValueError):
         seed_words(-1, 2)
+
+
+def test_one_decision_seed_sweep_seed_and_params_key() -> None:
+    from agent.envs import make_params
+    from agent.seeding import decision_seed, params_key, sweep_seed
+
+    assert decision_seed(3, 4, 5) == numpy_seed(3, 4, 5) and decision_seed(3, 4, 5) != decision_seed(3, 5, 4)
+    lake = make_params("frozenlake", {"p": "0.8"})
+    as_dict = lake.to_dict()
+    shuffled = dict(reversed(list(as_dict.items())))
+    assert params_key(lake) == params_key(as_dict) == params_key(shuffled)  # the order of fields does not matter
+    assert params_key(lake) != params_key(make_params("frozenlake", {"p": "0.5"}))
+    assert sweep_seed(7, lake) == sweep_seed(7, shuffled) != sweep_seed(8, lake)
+    assert 0 <= sweep_seed(2**40, lake) < 2**32

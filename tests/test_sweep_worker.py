@@ -15,8 +15,9 @@ import pytest
 from node_helpers import SMALL_SWEEP
 
 from agent.envs import get
-from agent.nodes.daemon import AgentDaemon, sweep_seed
+from agent.nodes.daemon import AgentDaemon
 from agent.nodes.harness import Topology, wait_for
+from agent.seeding import sweep_seed
 from schemas import keys
 from schemas.messages import AlphaSelected, ParamEstimate
 from schemas.wire import decode, encode

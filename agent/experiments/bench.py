@@ -7,7 +7,8 @@ import time
 
 import numpy as np
 
-from agent.experiments.evaluate import EvalSpec, build_planner, decision_seed
+from agent.experiments.evaluate import EvalSpec, build_planner
+from agent.seeding import decision_seed
 
 
 def bench(spec: EvalSpec, decisions: int) -> dict:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from agent.envs import make_params, make_search, make_world
-from agent.experiments.evaluate import decision_seed
 from agent.pamcts import Planner
 from agent.search.types import Budget
+from agent.seeding import decision_seed
 
 
 def demo(steps: int = 300, change_at: int = 100, gravity: float = 50.0, budget_ms: float = 20.0,

@@ -26,7 +26,7 @@ from agent.pamcts import Planner, check_alpha
 from agent.policies.stale import SOURCES as Q_SOURCES
 from agent.policies.stale import optimal_q, stale_q, stale_rollout_policy
 from agent.search.types import Budget
-from agent.seeding import seed_words
+from agent.seeding import decision_seed, seed_words
 
 
 def tabular_names() -> list[str]:
@@ -209,10 +209,6 @@ def build_planner(spec: EvalSpec) -> Planner:
         q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint, params) if alpha > 0 else None
     search.warm_up()
     return Planner(search, q_fn, alpha, iteration_cap=choice.iteration_cap)
-
-
-def decision_seed(seed: int, episode: int, step: int) -> int:
-    return seed_words(seed, episode, step)
 
 
 def run_episode(spec: EvalSpec, planner: Planner, index: int) -> dict:

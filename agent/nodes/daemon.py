@@ -15,7 +15,7 @@
   that drift (an estimate every step) swap the model every time but sweep again only when the
   :class:`SweepOptions` re-sweep rule allows it (:mod:`agent.nodes.resweep`). A worker
   that dies is respawned (and the job in flight handed to the new one). The sweep's seed comes from
-  the run seed and the params values (:func:`sweep_seed`), so the same change gives the same α.
+  the run seed and the params values (:func:`agent.seeding.sweep_seed`), so the same change gives the same α.
   Where the env's preset fixes α (``Preset.alpha``: 0 on the tabular envs) and none is given, there is
   no sweep and no worker: every change keeps that α and publishes it (``sweep_ms`` 0, no scores);
   ``alpha="auto"`` sweeps anyway.
@@ -25,8 +25,6 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
 import math
 import multiprocessing as mp
@@ -49,6 +47,7 @@ from agent.pamcts import Planner
 from agent.planner import SearchChoice, build_search, choose_search
 from agent.policies.stale import stale_q
 from agent.search.types import Budget
+from agent.seeding import decision_seed, params_key, sweep_seed
 from schemas import keys
 from schemas.messages import AlphaSelected, Decision, ParamEstimate, State
 from schemas.wire import WireError, decode
@@ -107,23 +106,6 @@ def model_state(spec: EnvSpec, model: Any, msg: State) -> Any:
     return spec.decode(model, msg.observation, msg.step, msg.snapshot)
 
 
-def sweep_seed(seed: int, params: dict) -> int:
-    """The α sweep's seed for ``params`` (their ``to_dict()`` form) in a run seeded ``seed``: from the
-    values themselves, not from when or in which order they arrived, so two runs (or a restarted
-    agent) given the same change sweep the same episodes and choose the same α."""
-    from agent.seeding import seed_words
-
-    digest = hashlib.sha256(json.dumps(params, sort_keys=True, default=str).encode()).digest()
-    words = [int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4)]
-    return seed_words(seed & 0xFFFFFFFF, *words)
-
-
-def decision_seed(seed: int, episode: int, step: int) -> int:
-    """The search seed of the decision for ``step`` of ``episode`` in a run seeded ``seed`` (the same
-    state of the same run is searched with the same random numbers, so a recording can be re-decided)."""
-    return hash((seed, episode, step)) & 0xFFFFFFFF
-
-
 def _sweep(spec: EnvSpec, params: dict, options: SweepOptions, seed: int, checkpoint: str | None,
            qs: dict[str, Any], cancelled: Any, max_steps: int | None = None) -> Any:
     """One α sweep on the model of ``params`` for episodes of ``max_steps`` (None: the model's own limit; the
@@ -134,7 +116,7 @@ def _sweep(spec: EnvSpec, params: dict, options: SweepOptions, seed: int, checkp
     search = build_search(spec, values, SearchChoice(backup=options.backup, gamma=options.gamma, leaf=options.leaf),
                           max_steps=max_steps)
     search.warm_up()
-    key = json.dumps(spec.stationary_params(values).to_dict(), sort_keys=True, default=str)
+    key = params_key(spec.stationary_params(values))
     if key not in qs:
         qs[key] = stale_q(spec.name, checkpoint=checkpoint, params=values)
     return select_alpha(search, qs[key], grid=options.grid, iterations=options.iterations,
@@ -265,7 +247,7 @@ class AgentDaemon:
         self.core.watch_peers(self._on_peer)  # a simulator that appears later (or restarts) has its period checked
         if sweep is not None:
             self._await_worker()
-            if alpha is None and self._params_key(self.params) not in self.chosen:
+            if alpha is None and params_key(self.params) not in self.chosen:
                 self._start_sweep()  # α at start: the sweep on the starting params (until then α = 1)
         self.core.ready()
 
@@ -291,17 +273,13 @@ class AgentDaemon:
                 log.warning("agent: simulator period %g ms: budget back to %g ms", sim.period_ms, ms)
             self.budget = Budget(ms=ms)  # one assignment: the next decision uses it
 
-    @staticmethod
-    def _params_key(params: Any) -> str:
-        return json.dumps(params.to_dict(), sort_keys=True, default=str)
-
     def _start_alpha(self, alpha: float | None) -> float:
         """The α to start with: the one given, else 1 (the stale policy alone) on the params its Q was
         learned on — the choice stored for them — and 1 until the start-up sweep ends on others."""
         if alpha is not None:
             return float(alpha)
         if self.params == self.spec.stationary_params(self.params):
-            self.chosen[self._params_key(self.params)] = 1.0
+            self.chosen[params_key(self.params)] = 1.0
         return 1.0
 
     def _planner(self, params: Any, same_problem: bool = False) -> Planner:
@@ -404,7 +382,7 @@ class AgentDaemon:
         # one assignment: the next decision uses the new model
         self.planner = self._planner(params, same_problem)
         log.info("agent: params version %d: %s", e.seq, params.to_dict())
-        known = self.fixed_alpha if self.fixed_alpha is not None else self.chosen.get(self._params_key(params))
+        known = self.fixed_alpha if self.fixed_alpha is not None else self.chosen.get(params_key(params))
         if known is not None:  # these exact params have an α already: no sweep (a running one is cancelled)
             if self.sweep_options is not None:
                 self._latest_job.value += 1
@@ -508,7 +486,7 @@ class AgentDaemon:
             log.warning("agent: no α for params version %d (the sweep failed); α stays %s", version, self.alpha)
             return
         # stored for the params swept (drift: the model may have moved on since, by less than the re-sweep rule's move)
-        self.chosen[json.dumps(job[2], sort_keys=True, default=str)] = float(res["alpha"])
+        self.chosen[params_key(job[2])] = float(res["alpha"])
         self._set_alpha(float(res["alpha"]), version, res, (time.perf_counter() - self._sweep_started) * 1e3)
         log.info("agent: α = %s after the sweep for version %d", self.alpha, version)
 

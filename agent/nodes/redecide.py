@@ -3,7 +3,7 @@
 For each recorded :class:`~schemas.messages.Decision` the state it answered is searched again with the
 model of the params version it names (the recorded estimate of that sequence number; version 0: the
 simulator's recorded start params), its α, the stale Q of that problem, an iteration budget equal to
-the recorded iteration count and the run's decision seed (:func:`agent.nodes.daemon.decision_seed`).
+the recorded iteration count and the run's decision seed (:func:`agent.seeding.decision_seed`).
 A time-budgeted search that stopped after k iterations is the same search as one budgeted k
 iterations, so the actions and the Ḡ per action come out the same when the code, the seed and the
 checkpoint are.
@@ -41,11 +41,12 @@ def redecide(rec: Recording, seed: int = 0, checkpoint: str | None = None, limit
     decision. Returns the counts and the first mismatches ``(episode, step, recorded action, action again)``."""
     from agent.envs import get as get_env
     from agent.models import ParamError
-    from agent.nodes.daemon import decision_seed, model_state
+    from agent.nodes.daemon import model_state
     from agent.pamcts import Planner
     from agent.planner import build_search, choose_search
     from agent.policies.stale import stale_q
     from agent.search.types import Budget
+    from agent.seeding import decision_seed
 
     env = rec.env
     if env is None:
