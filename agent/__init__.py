@@ -19,15 +19,17 @@ from agent.alpha import SweepResult, select_alpha
 from agent.envs import (
     EnvSpec,
     StaleQSpec,
+    check_spec,
     default_params,
-    get,
     make_model,
     make_params,
     make_search,
     make_world,
-    names,
     register,
 )
+from agent.envs import get as get_env
+from agent.envs import names as env_names
+from agent.errors import CheckpointError, SpecCheckError
 from agent.models.base import GAMMA, Model, ParamError, TabularModelProtocol
 from agent.pamcts import Decision, Planner, choose, mix
 from agent.planner import make_planner
@@ -36,9 +38,14 @@ from agent.search.types import Budget, Search, SearchConfig, SearchResult
 
 __version__ = "0.1.0"
 
+#: The names of 0.1.0, kept as aliases for one release: ``get`` is :func:`get_env`, ``names`` is :func:`env_names`.
+get = get_env
+names = env_names
+
 __all__ = [
     "GAMMA",
     "Budget",
+    "CheckpointError",
     "Decision",
     "EnvSpec",
     "Model",
@@ -47,13 +54,17 @@ __all__ = [
     "Search",
     "SearchConfig",
     "SearchResult",
+    "SpecCheckError",
     "StaleQSpec",
     "SweepResult",
     "TabularModelProtocol",
     "__version__",
+    "check_spec",
     "choose",
     "default_params",
+    "env_names",
     "get",
+    "get_env",
     "make_model",
     "make_params",
     "make_planner",

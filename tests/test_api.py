@@ -84,3 +84,12 @@ def test_an_unknown_environment_is_a_clear_error_with_exit_code_2(capsys) -> Non
         main(["evaluate", "--env", "pong", "--iterations", "5", "--episodes", "1"])
     assert e.value.code == 2
     assert "invalid choice: 'pong'" in capsys.readouterr().err
+
+
+def test_the_public_names_and_their_old_aliases() -> None:
+    import agent
+
+    assert agent.get_env("cartpole").name == "cartpole" and "frozenlake" in agent.env_names()
+    assert agent.get is agent.get_env and agent.names is agent.env_names  # 0.1.0's names, one more release
+    assert set(agent.__all__) >= {"get_env", "env_names", "check_spec", "SpecCheckError", "CheckpointError"}
+    assert all(hasattr(agent, n) for n in agent.__all__)

@@ -26,7 +26,7 @@ def test_presets_come_from_the_spec() -> None:
         assert (best.backup, best.reuse, best.gamma) == ("bellman", True, PATIENT_GAMMA)
     assert get("cartpole").preset().sweep_score == "auto" and get("cartpole").preset().backup == "mean"
     assert get("lunarlander").preset().sweep_grid == (0.0, 0.5, 0.9, 1.0)
-    for env in agent.names():
+    for env in agent.env_names():
         assert get(env).preset("paper") == PAPER
     with pytest.raises(ParamError, match="preset"):
         get("cartpole").preset("fastest")
