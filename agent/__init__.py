@@ -15,7 +15,7 @@ Importing this package loads neither Zenoh, pydantic nor matplotlib: the nodes a
 live in their own modules.
 """
 
-from agent.alpha import SweepResult, select_alpha
+from agent.alpha import SweepConfig, SweepResult, select_alpha
 from agent.envs import (
     EnvSpec,
     StaleQSpec,
@@ -56,6 +56,7 @@ __all__ = [
     "SearchResult",
     "SpecCheckError",
     "StaleQSpec",
+    "SweepConfig",
     "SweepResult",
     "TabularModelProtocol",
     "__version__",

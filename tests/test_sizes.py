@@ -234,18 +234,18 @@ def test_other_cliff_sizes_evaluate_and_select_alpha(capsys, rows: int, cols: in
 
 def test_grid_helpers_sweep_and_evaluate_another_cliff_size() -> None:
     from agent.experiments.evaluate import EvalSpec
-    from agent.experiments.grid import Cell, SweepOpts, sweep_spec
+    from agent.experiments.grid import Cell, SweepConfig, sweep_spec
     from agent.experiments.reproduce import run_chunk
 
     spec = EvalSpec(env="cliffwalking", sets=cliff_sets(5, 20, p="0.1"), method="pamcts", alpha=0.5, iterations=30,
                     episodes=2)
-    sweep = run_chunk({"cell": Cell("sweep", sweep_spec(spec), sweep=SweepOpts(grid=(0.0, 1.0), iterations=10,
+    sweep = run_chunk({"cell": Cell("sweep", sweep_spec(spec), sweep=SweepConfig(grid=(0.0, 1.0), iterations=10,
                                                                                  episodes=2, score="tables"))})
     # the default search is seed-free: every one of the 100 cells' policy is evaluated exactly
     got = sweep["sweep"]
     assert got["alpha"] in (0.0, 1.0) and got["score"] == "exact" and got["cells"] == 100
     paper = run_chunk({"cell": Cell("sweep", sweep_spec(replace(spec, preset="paper", backup="mean")),
-                                    sweep=SweepOpts(grid=(0.0, 1.0), iterations=10, episodes=2, score="tables"))})
+                                    sweep=SweepConfig(grid=(0.0, 1.0), iterations=10, episodes=2, score="tables"))})
     assert paper["sweep"]["score"] == "tables" and paper["sweep"]["cells"] == 81  # 100 cells less the 19 ends
     rows = run_chunk({"cell": Cell("eval", spec), "lo": 0, "hi": 2})["rows"]
     assert len(rows) == 2 and all(0.0 <= r["return"] < 1.0 for r in rows)

@@ -150,17 +150,14 @@ class EvalSpec:
 def sweep_alpha(spec: EvalSpec) -> Any:
     """The α sweep of ``spec``'s setting: the up-to-date model searched as the evaluated planner will (its
     backup, leaf, rollout, c, share, γ and step limit), afresh at every decision; the options not in
-    ``spec.sweep`` from the preset (:func:`agent.alpha.select_alpha`). Returns a SweepResult."""
-    from agent.alpha import SWEEP_KEYS, select_alpha
+    ``spec.sweep`` from the preset (:meth:`agent.alpha.SweepConfig.for_preset`). Returns a SweepResult."""
+    from agent.alpha import SweepConfig, select_alpha
 
-    unknown = set(spec.sweep) - set(SWEEP_KEYS)
-    if unknown:
-        raise ParamError(sorted(unknown)[0], f"not an α-sweep option; accepted: {', '.join(SWEEP_KEYS)}")
+    config = SweepConfig.for_preset(get_env(spec.env).preset(spec.preset), **spec.sweep)  # ParamError: a bad option
     probe = replace(spec, method="mcts", alpha=None, iterations=1, budget_ms=None, episodes=1)
     search = build_planner(probe).search  # warmed up
     q = stale_q(spec.env, spec.q_source, spec.checkpoint, search.model.params)
-    given = {k: v for k, v in spec.sweep.items() if v is not None}
-    return select_alpha(search, q, seed=spec.seed, preset=spec.preset, **given)
+    return select_alpha(search, q, config, seed=spec.seed)
 
 
 def with_swept_alpha(spec: EvalSpec) -> tuple[EvalSpec, Any]:

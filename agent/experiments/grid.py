@@ -15,7 +15,7 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from agent.alpha import DEFAULT_MAX_EPISODES, DEFAULT_TOLERANCE, check_score
+from agent.alpha import SweepConfig, check_score
 from agent.envs import get as get_env
 from agent.experiments.evaluate import EvalSpec
 
@@ -78,21 +78,6 @@ SETTINGS: dict[str, dict[str, dict[str, str]]] = {
 }
 
 
-@dataclass(frozen=True)
-class SweepOpts:
-    """α-selection settings of one environment (see :func:`agent.alpha.select_alpha`)."""
-
-    grid: tuple[float, ...] = tuple(round(0.05 * i, 2) for i in range(21))
-    iterations: int = 25
-    episodes: int = 8
-    horizon: int = 200
-    racing: float | None = None  # prune by paired z-tests instead of halving
-    max_episodes: int = DEFAULT_MAX_EPISODES  # with racing: episodes per α at most
-    score: str = "episodes"  # "tables" scores α exactly on the tabular model's tables
-    searches: int | None = None  # with score "tables": searches per reachable cell (None: adaptive rounds)
-    tolerance: float = DEFAULT_TOLERANCE  # with score "tables" and adaptive rounds: when to stop (agent.alpha)
-
-
 #: UCB1 c of the search with the paper's rollout policies (``--rollout paper``), tuned on held-out
 #: episodes (``--seed 7``) over c ∈ {1, 3, 10, 30}; see docs/reproduction.md.
 PAPER_ROLLOUT_C = {"frozenlake": 3.0, "cliffwalking": 30.0}
@@ -128,7 +113,7 @@ class EnvGrid:
     baseline_episodes: int | None = None
     az_episodes: int | None = None  # AlphaZero's episodes when its Python search is too slow for ``episodes``
     max_depth: int | None = None
-    sweep: SweepOpts = SweepOpts()
+    sweep: SweepConfig = SweepConfig()
     stale_q_rollouts: bool = False  # also PA-MCTS with rollouts ε-greedy on the stale Q
     bellman: bool = False  # also MCTS / PA-MCTS with Bellman backups, γ = 1
     # Also MCTS / PA-MCTS with the hand-written rollout policy of the paper's code (tabular), at this c
@@ -142,39 +127,39 @@ class EnvGrid:
 FULL: dict[str, EnvGrid] = {
     "cartpole": EnvGrid(episodes=30, table_iterations=300, az_iterations=100, az_episodes=10, wall_ms=1.0,
                         fig_iterations=(25, 100, 300), fig_alphas=(0.0, 0.5), fig_episodes=10,
-                        extra_iterations=(25, 100), sweep=SweepOpts(episodes=4, horizon=200), runtime_setting="g=50",
+                        extra_iterations=(25, 100), sweep=SweepConfig(episodes=4, horizon=200), runtime_setting="g=50",
                         finetune_max_s=300.0),
     "frozenlake": EnvGrid(episodes=100, table_iterations=3000, az_iterations=100, wall_ms=10.0,
                           fig_iterations=(25, 100, 500, 3000), fig_episodes=100, extra_iterations=(25, 100, 500),
                           stale_q_rollouts=True, bellman=True, runtime_setting="p=19/30",
-                          sweep=SweepOpts(iterations=100), paper_rollout_c=PAPER_ROLLOUT_C["frozenlake"],
+                          sweep=SweepConfig(iterations=100), paper_rollout_c=PAPER_ROLLOUT_C["frozenlake"],
                           finetune_max_s=300.0),
     "cliffwalking": EnvGrid(episodes=100, table_iterations=1000, az_iterations=100, wall_ms=10.0,
                             fig_iterations=(25, 100, 1000), fig_episodes=100, extra_iterations=(25, 100),
                             stale_q_rollouts=True, bellman=True, runtime_setting="p=0.2",
-                            sweep=SweepOpts(iterations=100), paper_rollout_c=PAPER_ROLLOUT_C["cliffwalking"],
+                            sweep=SweepConfig(iterations=100), paper_rollout_c=PAPER_ROLLOUT_C["cliffwalking"],
                             finetune_max_s=300.0),
     "lunarlander": EnvGrid(episodes=30, table_iterations=20, az_iterations=20, wall_ms=20.0, fig_iterations=(),
                            baseline_episodes=5, max_depth=30,
-                           sweep=SweepOpts(grid=(0.0, 0.5, 0.9, 1.0), iterations=5, episodes=4, horizon=1000)),
+                           sweep=SweepConfig(grid=(0.0, 0.5, 0.9, 1.0), iterations=5, episodes=4, horizon=1000)),
 }
 
 #: ``--quick``: a minutes-long subset with the same code paths (used by the tests).
 QUICK: dict[str, EnvGrid] = {
     "cartpole": EnvGrid(episodes=2, table_iterations=10, az_iterations=5, wall_ms=0.5, fig_iterations=(5, 10),
                         fig_alphas=(0.0, 0.5), extra_iterations=(5,), max_depth=50,
-                        sweep=SweepOpts(grid=(0.0, 0.5, 1.0), iterations=5, episodes=1, horizon=20),
+                        sweep=SweepConfig(grid=(0.0, 0.5, 1.0), iterations=5, episodes=1, horizon=20),
                         runtime_setting="g=50", finetune_max_s=5.0, settings=("g=9.8", "g=50")),
     "frozenlake": EnvGrid(episodes=4, table_iterations=50, az_iterations=10, wall_ms=1.0, fig_iterations=(10, 50),
                           fig_alphas=(0.0, 0.5), extra_iterations=(10,), stale_q_rollouts=True, bellman=True,
                           paper_rollout_c=PAPER_ROLLOUT_C["frozenlake"],
-                          sweep=SweepOpts(grid=(0.0, 0.5, 1.0), iterations=10, episodes=2, horizon=30),
+                          sweep=SweepConfig(grid=(0.0, 0.5, 1.0), iterations=10, episodes=2, horizon=30),
                           runtime_setting="p=1/3", finetune_max_s=5.0, settings=("p=1", "p=1/3")),
     "cliffwalking": EnvGrid(episodes=3, table_iterations=20, az_iterations=10, wall_ms=1.0, fig_iterations=(20,),
-                            fig_alphas=(0.0,), sweep=SweepOpts(grid=(0.0, 1.0), iterations=5, episodes=1, horizon=30),
+                            fig_alphas=(0.0,), sweep=SweepConfig(grid=(0.0, 1.0), iterations=5, episodes=1, horizon=30),
                             settings=("p=0.1",)),
     "lunarlander": EnvGrid(episodes=1, table_iterations=2, az_iterations=2, wall_ms=2.0, fig_iterations=(),
-                           max_depth=5, sweep=SweepOpts(grid=(0.5, 1.0), iterations=2, episodes=1, horizon=5),
+                           max_depth=5, sweep=SweepConfig(grid=(0.5, 1.0), iterations=2, episodes=1, horizon=5),
                            settings=("wind=10",)),
 }
 
@@ -190,18 +175,18 @@ class NoisyGrid:
     iterations: int = 100
     az_iterations: int = 50
     episodes: int = 10
-    sweep: SweepOpts = SweepOpts(grid=tuple(round(0.1 * i, 1) for i in range(11)), episodes=4, horizon=100)
+    sweep: SweepConfig = SweepConfig(grid=tuple(round(0.1 * i, 1) for i in range(11)), episodes=4, horizon=100)
 
 
 NOISY_FULL = NoisyGrid()
 NOISY_QUICK = NoisyGrid(settings=("g=50",), sigmas=(1.0,), iterations=5, az_iterations=5, episodes=2,
-                        sweep=SweepOpts(grid=(0.0, 1.0), iterations=5, episodes=1, horizon=10))
+                        sweep=SweepConfig(grid=(0.0, 1.0), iterations=5, episodes=1, horizon=10))
 
 #: What the grid's cells leave out means the paper's algorithm (the grid reproduces the paper; its cells that
 #: measure other searches say so): a cell's identity is its fields that differ from these.
 PAPER_BASE = {"method": "mcts", "backup": "mean", "reuse": False, "preset": "paper"}
 _SPEC_DEFAULTS = {k: v for k, v in asdict(EvalSpec(env="cartpole", **PAPER_BASE)).items() if k != "env"}
-_SWEEP_DEFAULTS = asdict(SweepOpts())
+_SWEEP_DEFAULTS = asdict(SweepConfig())
 _SWEEP_BASE = ("grid", "iterations", "episodes", "horizon")  # always part of a sweep's identity
 
 
@@ -221,7 +206,7 @@ class Cell:
     kind: str
     spec: EvalSpec
     auto: bool = False
-    sweep: SweepOpts | None = None
+    sweep: SweepConfig | None = None
     sigma: float = 0.0
     cap_s: float = 0.0  # "finetune": wall-clock cap of the run
     label: str = ""
@@ -277,7 +262,7 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
             base = EvalSpec(env=env, sets=sets, episodes=g.episodes, seed=seed, max_depth=g.max_depth, **PAPER_BASE)
             base_eps = g.baseline_episodes or g.episodes
             def ev(method: str, *tags: str, auto: bool = False, _base: EvalSpec = base, _g: EnvGrid = g,
-                   _label: str = label, sweep: SweepOpts | None = None, **kw: Any) -> None:
+                   _label: str = label, sweep: SweepConfig | None = None, **kw: Any) -> None:
                 alpha = kw.pop("alpha", None)
                 spec = replace(_base, method=method, alpha=alpha, **kw)
                 opts = sweep or _g.sweep
@@ -365,4 +350,4 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
 
 
 __all__ = ["FULL", "NOISY_FULL", "NOISY_QUICK", "PAPER", "PAPER_RUNTIME", "QUICK", "RACING_Z", "SETTINGS", "Cell",
-           "EnvGrid", "NoisyGrid", "SweepOpts", "build_cells", "sweep_spec"]
+           "EnvGrid", "NoisyGrid", "build_cells", "sweep_spec"]

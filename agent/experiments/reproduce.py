@@ -35,11 +35,12 @@ from typing import Any
 
 import numpy as np
 
+from agent.alpha import SweepConfig
 from agent.envs import get as get_env
 from agent.envs import make_params
 from agent.experiments.backends import LocalBackend, RayBackend, make_backend
 from agent.experiments.evaluate import EvalSpec, build_planner, run_episode, stale_q
-from agent.experiments.grid import SETTINGS, Cell, SweepOpts, build_cells, sweep_spec
+from agent.experiments.grid import SETTINGS, Cell, build_cells, sweep_spec
 from agent.experiments.reproduce_report import write_outputs
 from agent.experiments.stats import rows_of
 from agent.models import ParamError
@@ -65,16 +66,13 @@ def chunks(cell: Cell) -> list[tuple[int, int]]:
 # Running one chunk (in a worker process or a Ray task)
 
 
-def _sweep(spec: EvalSpec, opts: SweepOpts) -> dict[str, Any]:
+def _sweep(spec: EvalSpec, opts: SweepConfig) -> dict[str, Any]:
     """The α sweep on ``spec``'s model, searching as its planner does."""
     from agent.alpha import select_alpha
 
     search = build_planner(sweep_spec(spec)).search  # warmed up
-    res = select_alpha(search, stale_q(spec.env, spec.q_source, spec.checkpoint, search.model.params),
-                       grid=opts.grid,
-                       iterations=opts.iterations, episodes=opts.episodes, horizon=opts.horizon, seed=spec.seed,
-                       racing=opts.racing, max_episodes=opts.max_episodes, score=opts.score,
-                       searches=opts.searches, tolerance=opts.tolerance, preset=spec.preset)
+    res = select_alpha(search, stale_q(spec.env, spec.q_source, spec.checkpoint, search.model.params), opts,
+                       seed=spec.seed)
     return res.to_dict()
 
 

@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from agent.alpha import SweepConfig
 from agent.envs import get as get_env
 from agent.envs import make_params
 from agent.experiments.evaluate import optimal_q
-from agent.experiments.grid import PAPER, PAPER_RUNTIME, RACING_Z, SETTINGS, Cell, SweepOpts
+from agent.experiments.grid import PAPER, PAPER_RUNTIME, RACING_Z, SETTINGS, Cell
 from agent.experiments.stats import mean_se, overlap, rows_of
 
 METHOD_NAMES = {"dqn": "DDQN", "mcts": "MCTS", "alphazero": "AlphaZero", "pamcts": "PA-MCTS", "optimal": "optimum"}
@@ -253,7 +254,7 @@ def _selection_quality(cells: list[Cell], results: dict, sweep_of: Callable, dat
            "low-iteration sweep, PA-MCTS with α swept at the evaluated budget itself: tabular with the grid's "
            "episodes per halving round and with 32; every env pruned by racing instead of halving (α dropped "
            f"only when clearly worse than the leader: paired differences more than {RACING_Z:g} s.e. below 0; "
-           f"survivors double their episodes each round, up to {SweepOpts().max_episodes}); and tabular scored on "
+           f"survivors double their episodes each round, up to {SweepConfig().max_episodes}); and tabular scored on "
            "the tables: no episodes, the expected return of PA-MCTS's action distribution per cell (sampled "
            "by searches shared by every α) computed exactly on the model.", "",
            "| env | setting | iterations | chosen α | its return | best fixed α | its return | within 1 s.e. | "
