@@ -18,15 +18,17 @@ from __future__ import annotations
 import dataclasses
 from collections import OrderedDict, deque
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
+from agent.alpha import SweepConfig
 from agent.envs import get as get_env
 from agent.envs import names as env_names
 from agent.models.base import ParamError, check_max_steps, with_limit
-from agent.pamcts import Decision, Planner
+from agent.online import OnlineAgent, ResweepRule, SweepRequest, run_sweep
+from agent.pamcts import Decision
 from agent.planner import check_iteration_cap, choose_search
-from agent.search.types import Budget, SearchConfig
+from agent.search.types import Budget
 from agent.seeding import decision_seed
 
 ESTIMATE = ("auto", "always", "never")
@@ -45,10 +47,10 @@ class AlphaRule:
     """When α is re-selected as the parameters drift.
 
     A sweep runs at the first decision, and later only when the planned-on params have moved at least
-    ``distance`` (:meth:`NSGymSpec.distance` units) from those of the last sweep *and* ``every``
-    decisions have passed since it. ``score="tables"`` scores every α exactly on the model's tables
-    (tabular models); other models keep ``fixed``. ``iterations``: per search of the sweep; ``searches``:
-    searches per reachable cell (None: the sweep's adaptive rounds, slower).
+    ``distance`` (:func:`agent.online.distance`, the daemon's rule too) from those of the last sweep *and*
+    ``every`` decisions have passed since it (:meth:`resweep`). The sweep (:meth:`sweep_config`) scores every
+    α on the model's tables (tabular models with a stale Q; other models keep ``fixed``); ``iterations``: per
+    search of the sweep; ``searches``: searches per reachable cell (None: the sweep's adaptive rounds, slower).
     """
 
     distance: float = 0.1
@@ -69,6 +71,18 @@ class AlphaRule:
             raise ParamError("alpha_rule.iterations", f"{self.iterations!r} is outside the accepted range [1, 1e5]")
         if not 0.0 <= self.fixed <= 1.0:
             raise ParamError("alpha_rule.fixed", f"{self.fixed!r} is outside the accepted range [0, 1]")
+        if self.searches is not None and self.searches < 2:
+            raise ParamError("alpha_rule.searches", f"{self.searches!r} is outside the accepted range [2, inf)")
+
+    def sweep_config(self, spec: Any, max_steps: int) -> SweepConfig:
+        """The sweep this rule runs on ``spec``'s model: its grid, iterations and searches, scored on the tables
+        over the episode's ``max_steps`` (the rest the spec's preset fills in)."""
+        return SweepConfig.for_preset(spec.preset(), grid=self.grid, iterations=self.iterations, score="tables",
+                                      searches=self.searches, horizon=max_steps)
+
+    def resweep(self) -> ResweepRule:
+        """When the rule sweeps again: a move of ``distance`` and ``every`` decisions since the last sweep."""
+        return ResweepRule(move=self.distance, steps=self.every)
 
 
 @dataclass(frozen=True)
@@ -185,7 +199,14 @@ class TrendTracker:
 
 
 class NSGymAgent:
-    """PA-MCTS on an NS-Gym env: ``get_action(obs, planning_env) -> int``; ``act`` is the same."""
+    """PA-MCTS on an NS-Gym env: ``get_action(obs, planning_env) -> int``; ``act`` is the same.
+
+    The NS-Gym adapter around :class:`~agent.online.OnlineAgent`: it reads the planning env, believes and
+    anticipates the drift, unrolls it where that applies, and hands the online agent the params (or the
+    unrolled model) to plan on; the online agent builds its searches through
+    :func:`agent.planner.build_search`, keeps the stale Q per problem and α, asks for the α rule's sweeps
+    (run here, in line) and seeds the decisions.
+    """
 
     def __init__(self, spec: Any, options: AgentOptions) -> None:
         self.spec = spec
@@ -199,54 +220,53 @@ class NSGymAgent:
         self.drift = spec.preset().drift
         self.fixed_alpha = self.drift.alpha if options.alpha == "preset" else options.alpha
         self.leaf = options.leaf or self.drift.leaf
-        n_cells = spec.make_model(spec.params_from_dict(self.adapter.defaults)).tables.n_cells if self.tabular else 0
+        self.choice = replace(choice, leaf=self.leaf, gamma=options.gamma or self.drift.gamma)
+        self.unrolled_choice = replace(self.choice, gamma=options.gamma or self.drift.unrolled_gamma)
+        base = spec.params_from_dict(self.adapter.defaults)
+        n_cells = spec.make_model(base).tables.n_cells if self.tabular else 0
         self.unrollable = self.tabular and n_cells * (self.max_steps + 1) ** 2 <= UNROLL_MAX_KEYS
-        self.base_cells = n_cells  # a tabular model with more cells is an unrolled one
         self._models: OrderedDict[Any, Any] = OrderedDict()
         self._rounding: dict[Any, Any] = {}
         self._ahead_tables: OrderedDict[Any, list[Any]] = OrderedDict()
         self._read_cache: tuple[Any, Any] | None = None
-        base = spec.params_from_dict(self.adapter.defaults)
-        self.search = self._new_search(self._model(base))
-        self.search.warm_up()
-        self._sweep_search = self._new_search(self._model(base), reuse=False) if self.tabular else None
-        self._searches: dict[tuple[int, ...], tuple[Any, Any]] = {}
-        if self.tabular:
-            self._searches[self.search.tables[0].shape] = (self.search, self._sweep_search)
-        self.q_fn: Any = None
-        self.planner = Planner(self.search, None, 0.0, iteration_cap=self.iteration_cap)
+        self.online = self._online(base)
         self._iterations_budget = Budget(iterations=options.iterations) if options.iterations is not None else None
         self.episode = -1
         self.decisions: deque[Decision] = deque(maxlen=DECISIONS_KEPT)
         self.sweeps: list[dict[str, Any]] = []
-        self._new_episode(base)
+        self._new_episode()
         self._warm_sweep(base)
         self._warm_unrolled(base)
         decision_seed(options.seed, 0, 0)  # compiles the decision seed's hash outside any timed decision
 
     # -- setup -------------------------------------------------------------------------------------
 
-    def _config(self, unrolled: bool = False) -> SearchConfig:
+    def _online(self, base: Any) -> OnlineAgent:
+        """The online agent on the ids' default problem: the drift's search (its leaf and discount), α fixed
+        or swept by the :class:`AlphaRule` (on tabular models with a stale Q), models re-bound loosely
+        (:class:`~agent.online.SearchCache`: a drift re-binds every step)."""
         o = self.options
-        cfg = self.spec.search_config
-        if self.tabular:
-            from agent.search.dp import DEFAULT_C
+        q_source = None if o.q is None or self.fixed_alpha == 0.0 else o.q
+        if q_source == "auto":
+            q_source = "stale-vi" if self.tabular else "dqn"
+        sweep = (o.alpha_rule.sweep_config(self.spec, self.max_steps)
+                 if self.tabular and q_source is not None and self.fixed_alpha is None else None)
+        config = None if o.max_depth is None else replace(self.spec.search_config, max_depth=o.max_depth)
+        start = self.fixed_alpha if self.fixed_alpha is not None else o.alpha_rule.fixed
+        return OnlineAgent(self.spec, self.choice, params=base, alpha=start, sweep=sweep,
+                           resweep=o.alpha_rule.resweep(), seed=o.seed, q_source=q_source, max_steps=self.max_steps,
+                           search_config=config, c=o.c, exact_rebind=False, remember=False, q_at_alpha_zero=False,
+                           model=self._model(base))
 
-            cfg = dataclasses.replace(cfg, c=DEFAULT_C)
-        gamma = o.gamma if o.gamma is not None else (self.drift.unrolled_gamma if unrolled else self.drift.gamma)
-        over = {k: v for k, v in (("c", o.c), ("gamma", gamma), ("max_depth", o.max_depth)) if v is not None}
-        return dataclasses.replace(cfg, **over)
+    @property
+    def search(self) -> Any:
+        """The search the next decision runs."""
+        return self.online.planner.search
 
-    def _new_search(self, model: Any, reuse: bool | None = None) -> Any:
-        if self.tabular:
-            from agent.search.dp import BellmanSearch
-
-            unrolled = model.tables.n_cells > self.base_cells
-            return BellmanSearch(model, self._config(unrolled), reuse=self.reuse if reuse is None else reuse,
-                                 leaf=self.leaf)
-        from agent.search.uct import UCTSearch
-
-        return UCTSearch(model, self._config())
+    @property
+    def alpha(self) -> float:
+        """The α in force."""
+        return self.online.alpha
 
     def _model(self, params: Any) -> Any:
         """The model at ``params`` with the episode's step limit, cached by params."""
@@ -260,35 +280,14 @@ class NSGymAgent:
             self._models.move_to_end(params)
         return model
 
-    def _stale_q(self, params: Any) -> Any:
-        """The stale Q, where α can be above 0 (None otherwise: nothing is loaded)."""
-        if self.options.q is None or self.fixed_alpha == 0.0:
-            return None
-        from agent.policies.stale import stale_q
-
-        source = self.options.q
-        if source == "auto":
-            source = "stale-vi" if self.tabular else "dqn"
-        return stale_q(self.spec.name, source, None, params)
-
-    def _new_episode(self, params: Any) -> None:
-        """Fresh per-episode state: the trend, the estimator, the α anchor, the Q of this map."""
+    def _new_episode(self) -> None:
+        """Fresh per-episode state: the trend, the estimator, the α rule's reference and α."""
         self.episode += 1
         self.trend = TrendTracker(self.options.trend_window)
         self.estimator = None
         self._prev: tuple[Any, int] | None = None
         self._t = -1
-        self._fit_q(params)
-        self._anchor: Any = None
-        self._anchor_t = -10**9
-        self.alpha = self.fixed_alpha if self.fixed_alpha is not None else self.options.alpha_rule.fixed
-
-    def _fit_q(self, params: Any) -> None:
-        """The stale Q of the problem ``params`` belongs to (learned on its stationary params, e.g. the map)."""
-        base = self.spec.stationary_params(params)
-        if getattr(self, "_q_base", None) != base:
-            self._q_base = base
-            self.q_fn = self._stale_q(params)
+        self.online.new_episode(self.fixed_alpha if self.fixed_alpha is not None else self.options.alpha_rule.fixed)
 
     def _warm_unrolled(self, base: Any) -> None:
         """Build the unrolled search of the ids' default problem, its leaf bound allowing for every outcome
@@ -296,17 +295,16 @@ class NSGymAgent:
         if not self.unrollable or self.options.unroll is False:
             return
         mid = self.adapter.ahead(base, {k: -0.5 * v for k, v in self.adapter.scalars(base).items()}, 1.0)
-        self._bind(self._unrolled(mid, {}, 0))
-        self._bind(self._model(base))
+        self.online.plan_on(self._unrolled(mid, {}, 0), choice=self.unrolled_choice)
+        self.online.plan_on(self._model(base))
 
     def _warm_sweep(self, params: Any) -> None:
         """Compile what the first α sweep runs, outside any timed decision."""
-        if self.tabular and self.q_fn is not None and self.fixed_alpha is None:
-            from agent.alpha import select_alpha
-
-            self._sweep_search.rebind(self._model(params))
-            select_alpha(self._sweep_search, self.q_fn, grid=(0.0, 1.0), iterations=8, score="tables",
-                         searches=2, horizon=2)
+        if self.online.sweep is not None:
+            request = self.online.due_sweep()
+            if request is not None:
+                run_sweep(self.spec, request.warm_up(), self.online.q, self.online.searches)
+            self.online.new_episode()
 
     # -- one decision ------------------------------------------------------------------------------
 
@@ -321,35 +319,26 @@ class NSGymAgent:
         t = env_time(planning_env)
         read = self._read(planning_env)
         if t <= self._t:  # a new episode (NS-Gym resets t)
-            self._new_episode(read)
-        self._fit_q(read)
-        state = self.adapter.state(planning_env, raw)
+            self._new_episode()
+        state = seen = self.adapter.state(planning_env, raw)
         params, trend = self._believed(planning_env, read, state, t)
-        planned = self.adapter.ahead(params, trend, self.options.anticipate) if trend else params
-        q_fn = self.q_fn
         unroll = self.informed(planning_env) if self.options.unroll is None else self.options.unroll
         if unroll and self.unrollable:
             from agent.models.unrolled import folded_q, unrolled_state
 
-            self._bind(self._unrolled(params, trend, t))
-            n_cells = self.search.model.tables.n_cells // (self.max_steps + 1)
-            state, q_fn = unrolled_state(state, n_cells), folded_q(self.q_fn, n_cells)
+            model = self._unrolled(params, trend, t)
+            n_cells = model.tables.n_cells // (self.max_steps + 1)
+            self.online.plan_on(model, q=folded_q(self.online.qs(params), n_cells), choice=self.unrolled_choice)
+            state = unrolled_state(state, n_cells)
         else:
-            self._bind(self._model(planned))
-            self._follow_alpha(planned, state, t)
-        self._plan_with(q_fn if self.alpha > 0 else None)
-        budget = self._budget(start)
-        seed = decision_seed(self.options.seed, self.episode, t)
-        decision = self.planner.decide(state, t, budget, seed)
+            planned = self.adapter.ahead(params, trend, self.options.anticipate) if trend else params
+            request = self.online.set_params(planned, model=self._model(planned), start=(state, t))
+            if request is not None:
+                self._sweep(request)
+        decision = self.online.decide(state, self.episode, t, self._budget(start))
         self.decisions.append(decision)
-        self._prev, self._t = (state, decision.action), t
+        self._prev, self._t = (seen, decision.action), t  # the estimator's transition: the model's own state
         return int(decision.action)
-
-    def _plan_with(self, q_fn: Any) -> None:
-        """The planner of the current search, Q and α (a new one only when one of them changed)."""
-        p = self.planner
-        if p.search is not self.search or p.q_fn is not q_fn or p.alpha != self.alpha:
-            self.planner = Planner(self.search, q_fn, self.alpha, iteration_cap=self.iteration_cap)
 
     def _budget(self, start: float) -> Budget:
         """The search's budget: what is left of 90 % of ``budget_ms`` after reading, estimating and re-binding."""
@@ -422,43 +411,14 @@ class NSGymAgent:
             self._rounding[key] = seen = params
         return seen
 
-    def _bind(self, model: Any) -> None:
-        """Point the search at ``model`` (re-bound in place where the shapes allow: the arrays stay)."""
-        if self.search.model is model:
-            return
-        if not self.tabular:
-            self.search.rebind(model)
-        elif model.tables.probs.shape == self.search.tables[0].shape:
-            self.search.rebind(model)  # another model: values of the old one would mislead the trials
-        else:  # another map, or the unrolled steps: that shape's search (kept: episodes switch between them)
-            shape = model.tables.probs.shape
-            if shape not in self._searches:
-                self._searches[shape] = (self._new_search(model), self._new_search(model, reuse=False))
-            self.search, self._sweep_search = self._searches[shape]
-            self.search.rebind(model)
-
-    def _follow_alpha(self, params: Any, state: Any, t: int) -> None:
-        """Re-select α by the :class:`AlphaRule` when the params have drifted far enough, not too often."""
-        rule = self.options.alpha_rule
-        if self.fixed_alpha is None and self.q_fn is not None and self.tabular:
-            due = self._anchor is None or (self.adapter.distance(params, self._anchor) >= rule.distance
-                                           and t - self._anchor_t >= rule.every)
-            if due:
-                self._sweep(params, state, t)
-
-    def _sweep(self, params: Any, state: Any, t: int) -> None:
-        from agent.alpha import select_alpha
+    def _sweep(self, request: SweepRequest) -> None:
+        """Run the α rule's sweep in line (from the state and step it was asked at) and put its α in force."""
         from agent.search.types import now
 
-        rule = self.options.alpha_rule
         start = now()
-        self._sweep_search.rebind(self._model(params))
-        result = select_alpha(self._sweep_search, self.q_fn, grid=rule.grid, iterations=rule.iterations,
-                              score="tables", searches=rule.searches, start=(state, t), horizon=self.max_steps,
-                              seed=self.options.seed + self.episode)
-        self.alpha = float(result.alpha)
-        self._anchor, self._anchor_t = params, t
-        self.sweeps.append({"episode": self.episode, "t": t, "alpha": self.alpha,
+        result = run_sweep(self.spec, request, self.online.q, self.online.searches)
+        self.online.alpha_selected(request, result)
+        self.sweeps.append({"episode": self.episode, "t": request.start[1], "alpha": self.alpha,
                             "ms": (now() - start) * 1e3})
 
 

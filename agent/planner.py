@@ -53,28 +53,33 @@ def choose_search(spec: EnvSpec, preset: str = "best", *, backup: str | None = N
 
 
 def build_search(spec: EnvSpec, params: Any, choice: SearchChoice = SearchChoice(),
-                 config: SearchConfig | None = None, c: float | None = None, max_steps: int | None = None) -> Any:
-    """The search ``choice`` names on ``spec``'s model at ``params`` (not warmed up).
+                 config: SearchConfig | None = None, c: float | None = None, max_steps: int | None = None,
+                 model: Any = None) -> Any:
+    """The search ``choice`` names on ``spec``'s model at ``params`` (not warmed up): the one way every entry
+    point (evaluate, the daemon, the NS-Gym agent) builds a search.
 
     ``config``: settings over the spec's ``search_config``; ``c``: the UCB1 constant (None: the config's
     for averaged returns, the Bellman search's own ``DEFAULT_C`` for Bellman backups); ``max_steps``: the
-    run's step limit, the horizon the search plans for (None: the model's own).
+    run's step limit, the horizon the search plans for (None: the model's own); ``model``: a model of
+    ``spec`` already built (e.g. tables unrolled over a drift) to search instead of ``params``' own.
     """
     cfg = config or spec.search_config
     if choice.gamma is not None:
         cfg = dataclasses.replace(cfg, gamma=choice.gamma)
+    if model is None:
+        model = spec.make_model(params, max_steps)
     if choice.backup == "mean":
         if choice.reuse:
             raise ParamError("reuse", "applies to the Bellman backup (the graph of (cell, step) nodes)")
-        return spec.make_search(params, cfg if c is None else dataclasses.replace(cfg, c=c), max_steps)
+        return spec.search_on(model, cfg if c is None else dataclasses.replace(cfg, c=c))
     if choice.backup != "bellman":
         raise ParamError("backup", f"{choice.backup!r}; accepted: mean, bellman")
-    if not spec.tabular:
+    if getattr(model, "tables", None) is None:
         raise ParamError("backup", f"bellman backups need a model with transition tables, not {spec.name}")
     from agent.search.dp import DEFAULT_C, BellmanSearch
 
     cfg = dataclasses.replace(cfg, c=DEFAULT_C if c is None else c)
-    return BellmanSearch(spec.make_model(params, max_steps), cfg, reuse=choice.reuse, leaf=choice.leaf)
+    return BellmanSearch(model, cfg, reuse=choice.reuse, leaf=choice.leaf)
 
 
 def make_planner(env: str, params: Any = None, *, alpha: float | None = None, q: str | None = "dqn",

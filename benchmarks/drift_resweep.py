@@ -6,7 +6,7 @@ intended-move probability drifts by ``--rate`` every step across episodes (``--d
 --drift-persist``), the detector in drift mode (``--drift-episodes continue``) and the agent (20 ms
 budget, the default α sweep). Over ``--seconds`` it counts the estimates, the sweeps started (jobs
 handed to the sweep worker), the α selections (sweeps that ended), and for every decision the
-*α staleness*: the distance (:func:`agent.nodes.resweep.distance`) between the params the decision
+*α staleness*: the distance (:func:`agent.online.distance`) between the params the decision
 planned on and the params the α in use was swept for (before the first selection: the start params).
 
 Run from the repository root::
@@ -20,14 +20,13 @@ import argparse
 import statistics
 import threading
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from agent.nodes.daemon import AgentDaemon, SweepOptions
+from agent.nodes.daemon import AgentDaemon
 from agent.nodes.harness import free_port
-from agent.nodes.resweep import distance
 from agent.nodes.runtime import open_session, zenoh_config
+from agent.online import ResweepRule, distance
 from change_detector.node import DetectorNode
 from schemas import keys
 from schemas.messages import AlphaSelected, Decision, ParamEstimate
@@ -46,8 +45,8 @@ def one_run(rule: tuple[float, float], seconds: float, rate: float, run: str) ->
     sim = SimulatorNode("frozenlake", run, sessions[0], period_ms=50.0, sets=sets, drift=[f"p={rate!r}"],
                         drift_persist=True, wait_for_agent_s=60.0)
     det = DetectorNode("frozenlake", run, sessions[1], mode="drift", sets=sets, drift_episodes="continue")
-    agent = AgentDaemon("frozenlake", run, sessions[2], budget_ms=20.0, period_ms=50.0, sets=sets,
-                        sweep=replace(SweepOptions(), resweep_s=rule[0], resweep_move=rule[1]))
+    agent = AgentDaemon("frozenlake", run, sessions[2], budget_ms=20.0, period_ms=50.0, sets=sets, alpha="auto",
+                        resweep=ResweepRule(move=rule[1], seconds=rule[0]))  # "auto": the tabular preset fixes α
     estimates: dict[int, dict] = {}
     alphas: list[tuple[float, AlphaSelected]] = []  # (arrival time, message)
     decisions: list[tuple[float, Decision]] = []
@@ -72,7 +71,7 @@ def one_run(rule: tuple[float, float], seconds: float, rate: float, run: str) ->
     stop.set()
     for t in threads:
         t.join(5)
-    started = agent._latest_job.value
+    started = agent.worker.submitted if agent.worker is not None else 0
     for n in (agent, det, sim):
         n.close()
     for s in sessions:

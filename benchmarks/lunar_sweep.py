@@ -1,7 +1,8 @@
 """The agent daemon's α sweep on LunarLander: how long it takes and what it chooses.
 
-Runs the sweep exactly as the daemon's sweep worker does (``agent.nodes.daemon._sweep`` with the
-daemon's ``SweepOptions`` under the spec's ``best`` preset) for each wind setting and seed, in
+Runs the sweep exactly as the daemon's sweep worker does (``agent.online.run_sweep`` of the request the
+daemon's online agent makes, its ``daemon_sweep`` config under the spec's ``best`` preset) for each wind
+setting and seed, in
 this process at normal priority, and reports wall-clock and CPU seconds (CPU seconds are what the sweep
 costs on an idle core; the worker runs under ``SCHED_IDLE``, so on a busy machine it waits for a free
 core). ``--horizon`` / ``--episodes`` / ``--iterations`` override the spec's values, for comparison.
@@ -20,11 +21,12 @@ import os
 import platform
 import sys
 import time
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 
 from agent.envs import get
-from agent.nodes.daemon import SweepOptions, _sweep
+from agent.nodes.daemon import daemon_sweep
+from agent.online import SearchCache, StaleQCache, SweepRequest, run_sweep
 from agent.planner import choose_search
 
 
@@ -39,16 +41,18 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     overrides = {k: v for k in ("horizon", "episodes", "iterations") if (v := getattr(args, k)) is not None}
     spec = get("lunarlander")
-    options = replace(SweepOptions().for_preset(spec.preset("best"), choose_search(spec, "best")), **overrides)
+    options = daemon_sweep(spec.preset("best"), overrides)
+    choice = replace(choose_search(spec, "best"), reuse=False, iteration_cap=None)  # OnlineAgent.sweep_choice
+    qs, searches = StaleQCache(spec), SearchCache(spec)
     rows = []
-    qs: dict = {}
-    tiny = replace(options, grid=(0.0, 1.0), iterations=2, horizon=5)  # the worker's warm-up: the stale Q loaded
-    _sweep(spec, spec.default_params().to_dict(), tiny, 0, None, qs, None)
+    warm = SweepRequest(0, spec.default_params().to_dict(), 0, None, choice, options).warm_up()
+    run_sweep(spec, warm, qs(spec.default_params()), searches)  # the worker's warm-up: the stale Q loaded
     for wind in args.wind or ["10", "15", "20"]:
         for seed in range(args.seeds):
             wall, cpu = time.perf_counter(), time.process_time()
-            params = spec.make_params({"wind_power": wind}).to_dict()
-            res = _sweep(spec, params, options, seed, None, qs, None)
+            params = spec.make_params({"wind_power": wind})
+            request = SweepRequest(0, params.to_dict(), seed, None, choice, options)
+            res = run_sweep(spec, request, qs(params), searches)
             row = {"wind_power": float(wind), "seed": seed, "alpha": res.alpha,
                    "wall_s": round(time.perf_counter() - wall, 2), "cpu_s": round(time.process_time() - cpu, 2),
                    "scores": {str(a): round(s, 1) for a, s in res.scores.items()},
@@ -59,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     report = {"benchmark": "the daemon's LunarLander α sweep", "command": " ".join(["benchmarks/lunar_sweep.py",
                                                                                       *(argv or sys.argv[1:])]),
               "date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
-              "loadavg_1min_after": round(os.getloadavg()[0], 2), "options": asdict(options), "rows": rows}
+              "loadavg_1min_after": round(os.getloadavg()[0], 2), "options": options.to_dict(), "rows": rows}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=1) + "\n")

@@ -6,14 +6,15 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
+from types import MappingProxyType
 
-from agent.nodes.daemon import SweepOptions
 from schemas import keys
 from schemas.messages import Decision, ParamEstimate, State, TrueParams
 from schemas.wire import decode, encode
 
 #: An α sweep that takes well under a second: three α, a few short episodes.
-SMALL_SWEEP = SweepOptions(grid=(0.0, 0.5, 1.0), iterations=5, episodes=2, horizon=20, time_budget_s=20.0)
+SMALL_SWEEP = MappingProxyType({"grid": (0.0, 0.5, 1.0), "iterations": 5, "episodes": 2, "horizon": 20,
+                                "time_budget_s": 20.0})
 
 
 def cli_run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:

@@ -6,7 +6,6 @@ import socket
 import subprocess
 import sys
 import time
-from dataclasses import replace
 
 import msgpack
 import pytest
@@ -31,7 +30,7 @@ def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo, racing: float | Non
     sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", episodes=None)
     det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.02})
     # the sweep pruned by halving or by racing, or scored on the tables
-    sweep = replace(SMALL_SWEEP, racing=racing, max_episodes=8, score=score, searches=8)
+    sweep = {**SMALL_SWEEP, "racing": racing, "max_episodes": 8, "score": score, "searches": 8}
     agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=sweep, alpha="auto")
     watcher = topo.session()
     alphas: list[AlphaSelected] = []

@@ -12,7 +12,6 @@ import sys
 import tempfile
 import time
 import urllib.request
-from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -187,7 +186,7 @@ def test_the_page_fills_its_charts_while_a_lockstep_run_publishes() -> None:
         det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.02})
         # α < 1 on the whole grid, so every decision searches and the page shows Ḡ
         agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5,
-                            sweep=replace(SMALL_SWEEP, grid=(0.0, 0.25, 0.5)), alpha="auto")
+                            sweep={**SMALL_SWEEP, "grid": (0.0, 0.25, 0.5)}, alpha="auto")
         for n in (sim, det, agent):
             topo.start(n)
         assert wait_for(lambda: _snapshot(url)["counts"].get("decisions", 0) >= 20, 30), "no decisions reach it"

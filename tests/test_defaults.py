@@ -5,7 +5,6 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
-from dataclasses import replace
 from types import SimpleNamespace
 
 import pytest
@@ -171,7 +170,7 @@ def test_agent_sweeps_at_start_off_the_stationary_params_and_reports_returns() -
                 alphas.append(decode(AlphaSelected, sample.payload.to_bytes()))
 
         watcher.declare_subscriber(keys.alpha(run), on_alpha)
-        agent_node = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=replace(SMALL_SWEEP),
+        agent_node = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=SMALL_SWEEP,
                                  sets={"p": "19/30"}, alpha="auto")
         assert agent_node.alpha == 1.0  # until the start-up sweep ends
         for n in (sim, agent_node):
@@ -181,10 +180,10 @@ def test_agent_sweeps_at_start_off_the_stationary_params_and_reports_returns() -
         assert wait_for(lambda: sum(t["episodes"] for t in agent_node.tally.summary().values()) >= 2, 60)
         st = status(watcher, run, "agent")
         assert st.returns_by_version["0"].episodes >= 1
-        stationary = AgentDaemon("frozenlake", run + "b", topo.session(), budget_ms=5, sweep=replace(SMALL_SWEEP),
+        stationary = AgentDaemon("frozenlake", run + "b", topo.session(), budget_ms=5, sweep=SMALL_SWEEP,
                                   alpha="auto")
         topo.nodes.append(stationary)
-        assert stationary.alpha == 1.0 and stationary._job is None  # the stored choice: no sweep
+        assert stationary.alpha == 1.0 and stationary.worker.job is None  # the stored choice: no sweep
     finally:
         topo.close()
 
@@ -235,8 +234,8 @@ def test_the_daemon_keeps_the_presets_alpha_without_a_sweep() -> None:
     try:
         run = "fixed1"
         sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep")
-        node = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=replace(SMALL_SWEEP))
-        assert node.alpha == 0.0 and node.sweep_options is None and node._worker is None
+        node = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=SMALL_SWEEP)
+        assert node.alpha == 0.0 and node.online.sweep is None and node.worker is None
         watcher = topo.session()
         alphas: list[AlphaSelected] = []
         watcher.declare_subscriber(keys.alpha(run), lambda s: alphas.append(decode(AlphaSelected,
@@ -248,7 +247,7 @@ def test_the_daemon_keeps_the_presets_alpha_without_a_sweep() -> None:
         watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.8"}, seq=1)))
         assert wait_for(lambda: bool(alphas), 30), "no AlphaSelected after the change"
         assert alphas[0].alpha == 0.0 and alphas[0].scores == {} and alphas[0].sweep_ms == 0.0
-        assert node.planner.alpha == 0.0 and node._worker is None
+        assert node.planner.alpha == 0.0 and node.worker is None
     finally:
         topo.close()
 

@@ -14,7 +14,7 @@ from agent.models import ParamError
 from agent.models.cartpole import CartPoleParams
 from agent.nodes.daemon import AgentDaemon
 from agent.nodes.harness import wait_for
-from agent.nodes.resweep import distance, resweep_due
+from agent.online import ResweepRule, distance
 from agent.worlds.drift import DriftSchedule, parse_drift
 from change_detector.node import DetectorNode
 from schemas import keys
@@ -67,8 +67,8 @@ def test_agent_sweeps_alpha_only_when_the_params_moved_far_enough(topo) -> None:
     sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", sets=sets, drift=["p=-0.005"],
                         drift_persist=True, lockstep_timeout_s=1.0)
     det = DetectorNode("frozenlake", run, topo.session(), mode="drift", sets=sets, drift_episodes="continue")
-    sweep = replace(SMALL_SWEEP, resweep_move=0.1)
-    agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=3, sweep=sweep, sets=sets, alpha="auto")
+    agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=3, sweep=SMALL_SWEEP,
+                        resweep=ResweepRule(move=0.1), sets=sets, alpha="auto")
     watcher = topo.session()
     alphas: list[AlphaSelected] = []
     estimates: list[ParamEstimate] = []
@@ -78,7 +78,7 @@ def test_agent_sweeps_alpha_only_when_the_params_moved_far_enough(topo) -> None:
     for n in (sim, det, agent):
         topo.start(n)
     assert wait_for(lambda: sim.applied >= 80 and bool(alphas), 20), "no α was selected"
-    started = agent._latest_job.value  # the sweep jobs handed to the worker
+    started = agent.worker.submitted  # the sweep jobs handed to the worker
     assert 1 <= started and len(estimates) > 4 * started  # an estimate (nearly) every step, few sweeps
     assert min(e.params["slip"][0] for e in estimates) < 0.85  # the estimate followed p down (to ~0.6)
     assert alphas[0].alpha in (0.0, 0.5, 1.0)
@@ -108,19 +108,23 @@ def test_drift_rules_parse_and_refuse_with_the_field() -> None:
 
 
 def test_resweep_rule() -> None:
-    opts = replace(SMALL_SWEEP, resweep_s=1.0, resweep_move=0.1)
+    rule = ResweepRule(move=0.1, seconds=1.0)
     a, b = {"map": ["SF", "FG"], "slip": [1.0, 0.0, 0.0]}, {"map": ["SF", "FG"], "slip": [0.95, 0.025, 0.025]}
     assert distance(b, a) == pytest.approx(0.05)
     assert distance({"gravity": 20.0}, {"gravity": 10.0}) == pytest.approx(1.0)
     assert distance({"map": ["SF", "HG"], "slip": [1.0, 0, 0]}, a) == math.inf
-    assert resweep_due(opts, b, None, 0.0) == (True, False)
-    assert resweep_due(opts, b, a, 5.0) == (False, False)  # not far enough
+    assert rule.due(b, None, 0.0) == (True, False)
+    assert rule.due(b, a, 5.0) == (False, False)  # not far enough
     far = {"map": ["SF", "FG"], "slip": [0.8, 0.1, 0.1]}
-    assert resweep_due(opts, far, a, 0.5) == (False, True)  # far, but too soon: waits
-    assert resweep_due(opts, far, a, 1.5) == (True, False)
-    with pytest.raises(ParamError) as info:
-        replace(SMALL_SWEEP, resweep_s=-1.0)
-    assert info.value.field == "resweep_s"
+    assert rule.due(far, a, 0.5) == (False, True)  # far, but too soon: waits
+    assert rule.due(far, a, 1.5) == (True, False)
+    steps = ResweepRule(move=0.1, steps=10)  # the NS-Gym agent's: decisions, not seconds
+    assert steps.due(far, a, 99.0, 9) == (False, True) and steps.due(far, a, 0.0, 10) == (True, False)
+    for field, kw in (("resweep_s", {"seconds": -1.0}), ("resweep_move", {"move": math.nan}),
+                      ("resweep_steps", {"steps": -1})):
+        with pytest.raises(ParamError) as info:
+            ResweepRule(**kw)
+        assert info.value.field == field
 
 
 def test_bad_drift_options_exit_2_naming_the_field() -> None:

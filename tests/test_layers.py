@@ -10,7 +10,7 @@ PACKAGES = ("agent", "schemas", "simulator_node", "change_detector")
 
 #: The library: what it may never import.
 LIBRARY = ("agent.models", "agent.search", "agent.envs", "agent.worlds", "agent.pamcts", "agent.planner",
-           "agent.policies", "agent.alpha", "agent.estimation", "agent.errors")
+           "agent.policies", "agent.alpha", "agent.online", "agent.estimation", "agent.errors", "agent.seeding")
 ABOVE_LIBRARY = ("schemas", "agent.nodes", "simulator_node", "change_detector", "agent.experiments", "agent.cli")
 
 

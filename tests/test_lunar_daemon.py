@@ -11,7 +11,7 @@ import pytest
 from agent.envs import get as get_env
 from agent.models.lunarlander import CHUNKS, LunarLanderState
 from agent.models.lunarlander_snapshot import FIXED, MAX_LENGTH, decode, encode
-from agent.nodes.daemon import AgentDaemon, SweepOptions
+from agent.nodes.daemon import AgentDaemon
 from agent.nodes.harness import node_status as status
 from agent.nodes.harness import wait_for
 from agent.pamcts import Planner
@@ -223,7 +223,7 @@ def test_a_wind_change_in_lockstep_ends_with_an_alpha_selection_and_no_misses(to
     sim = SimulatorNode("lunarlander", run, topo.session(listen=True), mode="lockstep", lockstep_timeout_s=5.0)
     det = DetectorNode("lunarlander", run, topo.session(), sigma=dict(SPEC.example_sigma))
     # a tiny sweep, as given: the paper preset sets none of the sweep's options (the best preset's takes seconds)
-    sweep = SweepOptions(grid=(0.0, 0.5, 0.9, 1.0), iterations=2, episodes=1, horizon=10, time_budget_s=20.0)
+    sweep = {"grid": (0.0, 0.5, 0.9, 1.0), "iterations": 2, "episodes": 1, "horizon": 10, "time_budget_s": 20.0}
     agent = AgentDaemon("lunarlander", run, topo.session(), budget_ms=10, sweep=sweep, preset="paper")
     watcher = topo.session()
     alphas: list[AlphaSelected] = []
@@ -238,7 +238,7 @@ def test_a_wind_change_in_lockstep_ends_with_an_alpha_selection_and_no_misses(to
     true = float(SPEC.example_change["wind_power"])
     assert sim.params.wind_power == true and abs(agent.params.wind_power - true) < 5 * SPEC.example_sigma["wind_power"]
     assert wait_for(lambda: bool(alphas), 40), "no AlphaSelected"
-    assert alphas[0].params_version == agent.version and alphas[0].alpha in sweep.grid
+    assert alphas[0].params_version == agent.version and alphas[0].alpha in sweep["grid"]
     assert wait_for(lambda: sim.applied >= 40)
     assert sim.misses == 0, sim.misses  # the simulator's verdict: every decision came before its timeout
     assert status(watcher, run, "agent").rejected.get("bad-state", 0) == 0

@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
 
 import pytest
 from node_helpers import SMALL_SWEEP
@@ -26,8 +25,8 @@ pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 
 #: about 20 s of sweep uncapped; the time cap makes every sweep last ``time_budget_s``
 # scored by episodes (the tabular preset's exact score takes milliseconds), more than its 6 s cap allows
-LONG_SWEEP = replace(SMALL_SWEEP, grid=tuple(i / 10 for i in range(11)), iterations=100, episodes=20000, horizon=100,
-                     time_budget_s=6.0, score="episodes")
+LONG_SWEEP = dict(SMALL_SWEEP, grid=tuple(i / 10 for i in range(11)), iterations=100, episodes=20000, horizon=100,
+                  time_budget_s=6.0, score="episodes")
 
 
 def params(p: str) -> dict:
@@ -65,16 +64,16 @@ class Run:
 @pytest.mark.slow
 def test_the_worker_is_warm_at_start_and_reused_across_changes(topo) -> None:
     r = Run(topo, "sw1")
-    pid = r.agent._worker.pid
-    assert r.agent._worker_ready.value == 1  # warmed up before the agent declared itself ready
+    pid = r.agent.worker.process.pid
+    assert r.agent.worker.ready.value == 1  # warmed up before the agent declared itself ready
     t = time.monotonic()
     r.estimate("0.7", 1)
     first = r.alpha_for(1)
     assert time.monotonic() - t < 2.0, "the first change waited for imports / compilation"
     r.estimate("0.5", 2)
     r.alpha_for(2)
-    assert r.agent._worker.pid == pid and r.agent.worker_respawns == 0
-    assert r.agent.alpha == r.alphas[-1].alpha and first.alpha in SMALL_SWEEP.grid
+    assert r.agent.worker.process.pid == pid and r.agent.worker_respawns == 0
+    assert r.agent.alpha == r.alphas[-1].alpha and first.alpha in SMALL_SWEEP["grid"]
 
 
 @pytest.mark.slow
@@ -111,17 +110,17 @@ def test_the_same_change_gives_the_same_alpha_in_two_daemons(topo) -> None:
 
 @pytest.mark.slow
 def test_a_killed_worker_is_respawned_and_the_job_in_flight_finishes(topo) -> None:
-    r = Run(topo, "sw4", sweep=replace(LONG_SWEEP, time_budget_s=2.0))
-    old = r.agent._worker.pid
+    r = Run(topo, "sw4", sweep={**LONG_SWEEP, "time_budget_s": 2.0})
+    old = r.agent.worker.process.pid
     r.estimate("0.7", 1)
     time.sleep(0.8)  # mid-sweep
     os.kill(old, signal.SIGKILL)
     assert wait_for(lambda: r.agent.worker_respawns == 1, 10), "the dead worker was not respawned"
-    assert r.agent._worker.pid != old
+    assert r.agent.worker.process.pid != old
     r.alpha_for(1, 60)  # the job in flight went to the new worker
     r.estimate("0.5", 2)
     r.alpha_for(2, 30)
-    assert r.agent._worker.pid != old and r.agent.worker_respawns == 1
+    assert r.agent.worker.process.pid != old and r.agent.worker_respawns == 1
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["inject", "--help"], ["watch", "--help"], ["status", "--help"]])

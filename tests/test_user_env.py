@@ -126,7 +126,7 @@ def test_evaluate_in_spawned_workers_finds_the_env() -> None:
 def test_daemon_lockstep_with_a_change_of_p_and_the_alpha_sweep() -> None:
     """The three nodes in-process on real Zenoh sessions (agent.nodes.harness.Topology); the α sweep
     runs in a spawned child, which must find the chain through PAMCTS_ENV_MODULES."""
-    from agent.nodes.daemon import AgentDaemon, SweepOptions
+    from agent.nodes.daemon import AgentDaemon
     from agent.nodes.harness import Topology, wait_for
     from change_detector.node import DetectorNode
     from schemas import keys
@@ -139,8 +139,8 @@ def test_daemon_lockstep_with_a_change_of_p_and_the_alpha_sweep() -> None:
         sim = SimulatorNode("chain", run, topo.session(listen=True), mode="lockstep")
         det = DetectorNode("chain", run, topo.session(), sigma={"p": 0.0})
         # the sweep's seed is the estimate's seq (wall-clock ms): enough searches that α = 0 wins any of them
-        sweep = SweepOptions(grid=(0.0, 0.5, 1.0), iterations=25, episodes=2, horizon=30, time_budget_s=30.0,
-                             score="tables", searches=16)
+        sweep = {"grid": (0.0, 0.5, 1.0), "iterations": 25, "episodes": 2, "horizon": 30, "time_budget_s": 30.0,
+                 "score": "tables", "searches": 16}
         agent = AgentDaemon("chain", run, topo.session(), budget_ms=5, sweep=sweep, alpha="auto")
         watcher = topo.session()
         alphas: list[AlphaSelected] = []
@@ -284,6 +284,42 @@ def test_a_trained_stale_q_for_a_gymnasium_env(tmp_path) -> None:
     res = cli("evaluate", "--env", "gymcartpole", "--method", "pamcts", "--alpha", "0.5", "--checkpoint",
               str(tmp_path / "q"), "--iterations", "10", "--episodes", "1", "--max-steps", "20", "--workers", "1")
     assert res["alpha"] == 0.5 and res["decisions"] == res["mean_return"] > 0  # +1 a step
+
+
+def test_the_nsgym_agent_plans_a_user_env_with_its_own_search(envs) -> None:
+    """A registered user env with an NS-Gym adapter and the reference search (no compiled kernel): the NS-Gym
+    agent builds its search through the planner's build_search, as the daemon does, and follows the params its
+    planning env carries."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from agent.envs import register, unregister
+    from agent.envs.nsgym import NSGymSpec
+    from agent.nsgym import get_agent
+    from agent.search.reference import ReferenceSearch
+
+    def read(env):
+        return {"gravity": env.unwrapped.gravity, "masspole": env.unwrapped.masspole}
+
+    def state(env, obs):
+        return get("gymcartpole").decode(get("gymcartpole").make_model(), list(obs), int(env.t))
+
+    adapter = NSGymSpec(ids=("GymCartPoleTest-v0",), read=read, state=state, ahead=lambda p, trend, k: p,
+                        scalars=lambda p: {"gravity": p.gravity, "masspole": p.masspole}, max_steps=30)
+    register(replace(get("gymcartpole"), name="nsgymcartpole", nsgym=adapter), replace=True, module="user_envs")
+    try:
+        agent = get_agent("GymCartPoleTest-v0", iterations=10, budget_ms=None, q=None)
+        assert isinstance(agent.search, ReferenceSearch)
+        world = gym.make("CartPole-v1")
+        obs, _ = world.reset(seed=3)
+        world.unwrapped.gravity = 20.0
+        planning = SimpleNamespace(unwrapped=world.unwrapped, t=0, delta_change_notification=True)
+        action = agent.get_action(obs, planning)
+        assert action in (0, 1) and agent.search.model.params.gravity == 20.0
+        again = get_agent("GymCartPoleTest-v0", iterations=10, budget_ms=None, q=None)
+        assert again.get_action(obs, planning) == action  # seeded by the run seed, the episode and the step
+    finally:
+        unregister("nsgymcartpole")
 
 
 # -- the examples ----------------------------------------------------------------------------------------

@@ -281,7 +281,8 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         drift = {} if args.drift_half_life is None else {"half_life": args.drift_half_life}
         return DetectorNode(args.env, args.run, session, mode=args.detect_mode, sigma=sigma, seed=args.seed,
                             sets=sets, drift=drift, drift_episodes=args.drift_episodes)
-    from agent.nodes.daemon import AgentDaemon, SweepOptions
+    from agent.nodes.daemon import AgentDaemon
+    from agent.online import ResweepRule
 
     return AgentDaemon(
         args.env,
@@ -290,8 +291,8 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         budget_ms=args.budget_ms,
         period_ms=args.period_ms,
         alpha=_daemon_alpha(args),
-        sweep=None if args.no_sweep else SweepOptions(racing=args.sweep_racing, score=args.sweep_score,
-                                                      resweep_s=args.resweep_s, resweep_move=args.resweep_move),
+        sweep=None if args.no_sweep else {"racing": args.sweep_racing, "score": args.sweep_score},
+        resweep=ResweepRule(move=args.resweep_move, seconds=args.resweep_s),
         seed=args.seed,
         checkpoint=args.checkpoint,
         sets=sets,

@@ -28,7 +28,6 @@ class NSGymSpec:
     * ``state(planning_env, obs_state)``: the planning state of our model (episode step from ``env.t``).
     * ``ahead(params, trend, steps)``: params moved ``steps`` steps along ``trend`` (change per step of each
       drifting key), kept in the valid range.
-    * ``distance(a, b)``: how far two params lie apart, in units where 1 is a large change (the α rule).
     * ``scalars(params)``: the drifting scalars by the keys a trend uses (``ahead`` and the drift estimator).
     * ``max_steps``: the time limit of the ids' gymnasium registration.
     * ``defaults``: the ids' default problem in ``params_from_dict`` form (what ``get_agent`` warms up on).
@@ -38,7 +37,6 @@ class NSGymSpec:
     read: Callable[[Any], Mapping[str, Any]]
     state: Callable[[Any, Any], Any]
     ahead: Callable[[Any, Mapping[str, float], float], Any]
-    distance: Callable[[Any, Any], float]
     scalars: Callable[[Any], dict[str, float]]
     max_steps: int
     defaults: Mapping[str, Any] = dataclasses.field(default_factory=dict)
@@ -75,11 +73,6 @@ def slip_ahead(params: Any, trend: Mapping[str, float], steps: float) -> Any:
     rest = sum(slip[1:])
     others = [(1.0 - p) * q / rest for q in slip[1:]] if rest > 0 else [(1.0 - p) / (len(slip) - 1)] * (len(slip) - 1)
     return dataclasses.replace(params, slip=(p, *others))
-
-
-def slip_distance(a: Any, b: Any) -> float:
-    """Largest change of a slip probability."""
-    return max(abs(x - y) for x, y in zip(a.slip, b.slip, strict=True))
 
 
 def slip_scalars(params: Any) -> dict[str, float]:
@@ -121,24 +114,19 @@ def cartpole_ahead(params: Any, trend: Mapping[str, float], steps: float) -> Any
     return dataclasses.replace(params, **moved) if moved else params
 
 
-def cartpole_distance(a: Any, b: Any) -> float:
-    """Largest relative change of a physical parameter."""
-    return max(abs(getattr(a, k) - getattr(b, k)) / max(abs(getattr(b, k)), 1e-9) for k in CARTPOLE_KEYS)
-
-
 def cartpole_scalars(params: Any) -> dict[str, float]:
     """The six physical parameters."""
     return {k: float(getattr(params, k)) for k in CARTPOLE_KEYS}
 
 
 LAKE = NSGymSpec(ids=("FrozenLake-v1",), read=lake_read, state=cell_state, ahead=slip_ahead,
-                 distance=slip_distance, scalars=slip_scalars, max_steps=100,
+                 scalars=slip_scalars, max_steps=100,
                  defaults={"map": ["SFFF", "FHFH", "FFFH", "HFFG"]})  # FrozenLake-v1's own 4x4 map
 CARTPOLE = NSGymSpec(ids=("CartPole-v1",), read=cartpole_read, state=cartpole_state, ahead=cartpole_ahead,
-                     distance=cartpole_distance, scalars=cartpole_scalars, max_steps=500)
+                     scalars=cartpole_scalars, max_steps=500)
 
 #: NS-Gym's cliff: its planning env is made with a 1000-step limit (gymnasium registers none).
 CLIFF = NSGymSpec(ids=("CliffWalking-v1",), read=cliff_read, state=cell_state, ahead=slip_ahead,
-                  distance=slip_distance, scalars=slip_scalars, max_steps=1000)
+                  scalars=slip_scalars, max_steps=1000)
 
 __all__ = ["CARTPOLE", "CARTPOLE_KEYS", "CLIFF", "LAKE", "NSGymSpec", "env_time"]

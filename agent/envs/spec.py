@@ -342,7 +342,11 @@ class EnvSpec:
                     max_steps: int | None = None) -> Any:
         """The fastest search for this environment on ``params``, with ``config`` (default: the spec's), for
         episodes of ``max_steps`` moves (None: the model's own limit)."""
-        model = self.make_model(params, max_steps)
+        return self.search_on(self.make_model(params, max_steps), config)
+
+    def search_on(self, model: Any, config: SearchConfig | None = None) -> Any:
+        """The fastest search for this environment on ``model`` (one of this spec's models), with ``config``
+        (default: the spec's)."""
         config = config or self.search_config
         if self.search is not None:
             return self.search(model, config)
