@@ -6,7 +6,7 @@
 #   docker compose up -d --wait
 #   pamcts inject --run compose --env frozenlake --set p=19/30 --mode client --connect tcp/127.0.0.1:7447
 #   docker compose run --rm --no-deps agent watch --run compose --seconds 10
-# tests/test_compose.py runs these exact commands and environments from an installed wheel.
+# tests/e2e/test_compose.py runs these exact commands and environments from an installed wheel.
 
 x-pamcts: &pamcts
   image: pamcts:0.1.0

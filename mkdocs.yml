@@ -1,4 +1,4 @@
-# The docs site: `make docs` builds it into site/; the test run builds it with --strict (tests/test_docs.py).
+# The docs site: `make docs` builds it into site/; the test run builds it with --strict (tests/e2e/test_docs.py).
 site_name: pamcts
 site_description: Policy-Augmented Monte Carlo Tree Search, an online agent that keeps acting well when its environment changes
 docs_dir: docs

@@ -108,7 +108,7 @@ class AgentOptions:
     * ``unroll``: tabular models plan on tables that follow the trend at every future step (the steps
       unrolled into one model, :mod:`agent.models.unrolled`) instead of the params ``anticipate`` steps on;
       None: where the planning env carries the current params (a measured trend; an estimated one
-      extrapolated over the whole episode measured worse, see docs/nsgym.md). Only where the unrolled
+      extrapolated over the whole episode measured no better, see docs/nsgym.md). Only where the unrolled
       model stays small (:data:`UNROLL_MAX_KEYS`); elsewhere ``anticipate`` applies.
     * ``estimate``: ``"auto"`` fits the drift to the agent's own transitions when the planning env does
       not carry the current params (no ``delta_change_notification``); ``"always"``; ``"never"``.

@@ -1,7 +1,7 @@
 """How the NS-Gym agent's α and anticipation options fare under drift (what docs/nsgym.md's rules rest on).
 
 FrozenLake runs in a stand-in of NS-Gym's drifting FrozenLake, built on our model (its transitions equal
-NS-Gym's, ``tests/test_nsgym.py``): the intended-move probability drops by ``k`` at the start of every
+NS-Gym's, ``tests/e2e/test_nsgym.py``): the intended-move probability drops by ``k`` at the start of every
 step, the planning env it hands out carries the current slip (full) or the initial one (none), as
 NS-Gym's does — and it steps in microseconds where NS-Gym's FrozenLake takes ~100 ms (its Wasserstein
 distance), so a variant gets 200 episodes. CartPole runs in NS-Gym's own env (the competition example).

@@ -10,7 +10,7 @@ from typing import Any
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
-def add_dashboard_parser(sub: Any) -> None:
+def add_parser(sub: Any) -> None:
     from agent.cli.nodes import add_zenoh_args
 
     p = sub.add_parser("dashboard", help="a live web page of a run: decisions, α, Ḡ and Q, latencies, misses, "
@@ -33,7 +33,7 @@ def _check(args: argparse.Namespace) -> None:
         raise ParamError("--seconds", f"{args.seconds!r}; accepted: a number of seconds in (0, 31536000]")
 
 
-def run_dashboard(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Entry point of ``pamcts dashboard``; returns the exit code."""
     from agent.cli.nodes import _serve
     from agent.errors import is_user_error

@@ -20,7 +20,8 @@ from typing import Any
 NODES = ("router", "simulator", "detector", "agent")
 
 
-def add_health_parser(sub: Any) -> None:
+def add_parser(sub: Any) -> None:
+    """The ``health`` command."""
     p = sub.add_parser("health", help="exit 0 when a node of a run is up (status answered, liveliness held)")
     p.add_argument("--node", required=True, choices=NODES)
     p.add_argument("--run", help="run name (not needed for --node router)")
@@ -28,7 +29,6 @@ def add_health_parser(sub: Any) -> None:
     p.add_argument("--connect", action="append", default=None, metavar="EP", help="endpoint to connect to (repeat)")
     p.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default peer, or ZENOH_MODE)")
     p.add_argument("--zenoh-config", help="Zenoh JSON5 config file (or ZENOH_CONFIG)")
-    p.set_defaults(func=run_health)
 
 
 def _alive(session: Any, key: str, timeout_s: float) -> bool:
@@ -38,7 +38,7 @@ def _alive(session: Any, key: str, timeout_s: float) -> bool:
         return False
 
 
-def run_health(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     from agent.nodes.runtime import StartupError, open_session, query_status, zenoh_config
     from schemas import keys
 

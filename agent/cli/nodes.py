@@ -73,7 +73,7 @@ def _node_parser(sub: Any, name: str, help: str, set_help: str) -> argparse.Argu
     return p
 
 
-def add_node_parsers(sub: Any) -> None:
+def add_parser(sub: Any) -> None:
     as_given = "the problem the world starts as (e.g. map=4x4), as given to the simulator"
     si = _node_parser(sub, "simulator", "the world node", "the problem the world starts as (e.g. map=4x4)")
     si.add_argument("--sim-mode", choices=("realtime", "lockstep"), default="realtime")
@@ -180,7 +180,7 @@ def _serve(node: Any, loop: Any) -> Any:
             signal.signal(s, h)
 
 
-def run_node(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Entry point of the node sub-commands; returns the exit code."""
 
     logging.basicConfig(
@@ -304,9 +304,9 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
 def _daemon_alpha(args: argparse.Namespace) -> float | str | None:
     """The agent's ``--alpha``: a number, ``"auto"``, or None (the preset's); a sweep option given
     (``--sweep-racing``, ``--sweep-score``) asks for the sweep, as ``evaluate``'s sweep options do."""
-    from agent.cli import _alpha
+    from agent.cli.common import alpha_arg
 
-    alpha = _alpha(None if args.alpha is None else str(args.alpha))
+    alpha = alpha_arg(None if args.alpha is None else str(args.alpha))
     if alpha is None and (args.sweep_racing is not None or args.sweep_score is not None):
         return "auto"
     return alpha

@@ -25,7 +25,7 @@ class _Closing:
             thing.close()
 
 
-def add_record_parsers(sub: Any) -> None:
+def add_parser(sub: Any) -> None:
     """The ``record``, ``replay`` and ``report`` sub-commands."""
     from agent.cli.nodes import add_zenoh_args
 
@@ -150,7 +150,7 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_record(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Entry point of ``record``, ``replay`` and ``report``; returns the exit code."""
     import logging
 

@@ -69,3 +69,18 @@ def registry_schemas() -> dict[str, Any]:
         params[spec.name] = params_schema(spec)
         changes[spec.name] = [k for k in spec.set_keys if k not in spec.fixed_keys]
     return {"params": params, "change_keys": changes}
+
+
+def add_parser(sub: Any) -> None:
+    """The ``schema`` command."""
+    sc = sub.add_parser("schema", help="write the JSON Schema of every wire message")
+    sc.add_argument("--out", default="schemas/json", help="output directory (default: schemas/json)")
+
+
+def run(args: Any) -> int:
+    """Write the schemas; print their paths."""
+    from schemas import write_json_schemas
+
+    for path in write_json_schemas(args.out, **registry_schemas()):
+        print(path)
+    return 0

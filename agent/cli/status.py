@@ -18,7 +18,7 @@ from typing import Any
 NODES = ("simulator", "detector", "agent")
 
 
-def add_status_parser(sub: Any) -> None:
+def add_parser(sub: Any) -> None:
     from agent.cli.nodes import add_zenoh_args
 
     p = sub.add_parser("status", help="every node's status reply and liveliness for a run (table or --json)")
@@ -103,7 +103,7 @@ def format_table(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def run_status(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Entry point of ``pamcts status``; returns the exit code."""
     from agent.errors import is_user_error
     from agent.nodes.runtime import open_session, zenoh_config

@@ -27,7 +27,7 @@ It is slow next to the compiled search: every tree step is a Python copy (rollou
 place, see :meth:`GymCopyModel.rollout_leaf`); docs/extending.md has the measured iterations/s.
 :func:`agent.envs.gym_copy.gym_spec` builds a registrable :class:`~agent.envs.spec.EnvSpec` around
 it whose world is the gymnasium env itself (:class:`GymWorld`). This module imports no other layer
-(the layers: README, tests/test_layers.py).
+(the layers: README, tests/unit/api/test_layers.py).
 """
 
 from __future__ import annotations

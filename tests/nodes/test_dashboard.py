@@ -28,7 +28,7 @@ from schemas.messages import AlphaSelected, ChangeCommand, Decision, NodeStatus,
 from schemas.wire import encode
 from simulator_node.node import SimulatorNode
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 INSTALL = "apt-get update && apt-get install -y chromium"
 CHARTS = ("c-rate", "c-action", "c-iters", "c-latency", "c-misses", "c-returns", "c-sweep", "latest")

@@ -14,7 +14,7 @@ import pytest
 
 from agent.cli import build_parser
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 pytest.importorskip("mkdocs", reason="the docs packages: pip install -e '.[docs]'")
 
 

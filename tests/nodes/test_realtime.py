@@ -6,8 +6,11 @@ import gc
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+
+ROOT = str(Path(__file__).resolve().parents[2])
 
 
 def test_settle_gc_freezes_what_start_up_built() -> None:
@@ -28,7 +31,7 @@ def test_background_priority_in_a_child() -> None:
     code = ("import os; from agent.nodes.realtime import background_priority; how = background_priority(); "
             "pol = os.sched_getscheduler(0); print(how, pol == os.SCHED_IDLE, os.nice(0))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         cwd=os.path.dirname(os.path.dirname(__file__))).stdout.split()
+                         cwd=ROOT).stdout.split()
     assert out[0] in ("SCHED_IDLE", "nice")
     if out[0] == "SCHED_IDLE":
         assert out[1] == "True"
@@ -65,7 +68,7 @@ def test_rt_priority_in_a_child_and_its_children_reset() -> None:
         "                       capture_output=True, text=True).stdout.strip()\n"
         "print('fifo', os.sched_getscheduler(0) & 0xff == os.SCHED_FIFO, int(child) == os.SCHED_OTHER)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         cwd=os.path.dirname(os.path.dirname(__file__)), timeout=60).stdout
+                         cwd=ROOT, timeout=60).stdout
     if out.startswith("refused"):
         assert "CAP_SYS_NICE" in out
     else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -114,7 +115,7 @@ def test_envs_check_on_the_command_line(tmp_path, user_envs) -> None:
         "    m.tables.probs[3, 0] = (0.9, 0.0)\n"
         "    return m\n"
         "register(replace(user_envs.CHAIN, name='leaky', model=leaky, world=None), module='broken_env')\n")
-    tests = os.path.dirname(__file__)
+    tests = str(Path(__file__).resolve().parents[2])  # tests/: user_envs.py
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), tests]), "PAMCTS_ENV_MODULES": "broken_env"}
     run = [sys.executable, "-m", "agent.cli", "envs", "--check"]
     ok = subprocess.run(run + ["chain", "cartpole"], capture_output=True, text=True, env=env, timeout=300)

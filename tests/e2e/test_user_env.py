@@ -27,7 +27,7 @@ from agent.envs.registry import MODULES_VAR
 from agent.models.gym_copy import GymCopyModel
 from agent.search.types import Budget, SearchConfig
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[1]  # tests/: user_envs.py
 ROOT = HERE.parent
 # user_envs must be importable here and in spawned children (which inherit sys.path), whatever
 # pytest's import mode: "prepend" puts tests/ on sys.path for a rootdir without __init__.py, "importlib"

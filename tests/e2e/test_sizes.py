@@ -86,7 +86,7 @@ def test_cliff_model_matches_the_world_transition_by_transition(rows: int, cols:
     world = make_world("cliffwalking", params)
     env = world.env.unwrapped
     assert tables.n_cells == rows * cols == env.observation_space.n and tables.start == params.start
-    for s in range(tables.n_cells):  # every distribution, as tests/test_equivalence.py checks the 4x12 one
+    for s in range(tables.n_cells):  # every distribution, as tests/unit/models/test_equivalence.py checks the 4x12 one
         if params.ends(s):
             continue
         for a in range(4):
@@ -328,7 +328,7 @@ def test_lockstep_nodes_on_another_map(env: str, sets: dict, change: dict, sweep
         run = f"size{env}"
         sim = SimulatorNode(env, run, topo.session(listen=True), mode="lockstep", sets=sets)
         det = DetectorNode(env, run, topo.session(), sigma={"p": 0.0}, sets=sets)
-        options = replace(SMALL_SWEEP, score="tables", searches=4) if sweep else None
+        options = {**SMALL_SWEEP, "score": "tables", "searches": 4} if sweep else None
         agent = AgentDaemon(env, run, topo.session(), budget_ms=5, sweep=options, sets=sets,
                             alpha="auto" if sweep else None)
         watcher = topo.session()
@@ -349,7 +349,7 @@ def test_lockstep_nodes_on_another_map(env: str, sets: dict, change: dict, sweep
         assert wait_for(lambda: sim.applied >= before + 10), "decisions stopped after the change"
         if sweep:
             assert wait_for(lambda: bool(alphas), 60), "no AlphaSelected"
-            assert alphas[0].params_version == agent.version and alphas[0].alpha in SMALL_SWEEP.grid
+            assert alphas[0].params_version == agent.version and alphas[0].alpha in SMALL_SWEEP["grid"]
         for node in (sim, agent, det):
             assert "bad-state" not in node.core.rejected and "validation" not in node.core.rejected, \
                 node.core.rejected

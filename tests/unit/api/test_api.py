@@ -12,7 +12,7 @@ import pytest
 
 import agent
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _quick_start() -> str:

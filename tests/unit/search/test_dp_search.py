@@ -7,7 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from agent.cli import _spec, build_parser
+from agent.cli import build_parser
+from agent.cli.common import eval_spec as _spec
 from agent.envs import make_model, make_params, make_search
 from agent.envs.spec import PATIENT_GAMMA
 from agent.experiments.evaluate import EvalSpec, build_planner, evaluate

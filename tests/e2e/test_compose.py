@@ -35,7 +35,7 @@ from agent.nodes.harness import free_port, stop_children
 
 pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
 SERVICES = {k: v for k, v in COMPOSE["services"].items() if not v.get("profiles")}  # what `up` starts
 ROUTER_EP = re.compile(r"tcp/(router|0\.0\.0\.0|127\.0\.0\.1):7447")

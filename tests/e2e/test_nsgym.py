@@ -258,7 +258,7 @@ def test_a_timed_cartpole_decision_stops_at_the_presets_iteration_cap():
 FIRST_DECISIONS = """
 import sys, warnings
 warnings.simplefilter("ignore")
-sys.path.insert(0, "tests")
+sys.path.insert(0, "tests/e2e")
 import numba
 from test_nsgym import ENVS
 from agent.nsgym import get_agent
@@ -290,7 +290,7 @@ def test_no_decision_compiles_after_get_agent():
     import sys
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     out = subprocess.run([sys.executable, "-c", FIRST_DECISIONS], cwd=root, capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]

@@ -153,7 +153,7 @@ def test_config_gives_defaults_and_flags_override(tmp_path) -> None:
 
 
 def test_the_example_config_is_valid_for_every_command() -> None:
-    example = str(Path(__file__).parents[1] / "examples" / "run.toml")
+    example = str(Path(__file__).parents[2] / "examples" / "run.toml")
     for cmd in ("simulator", "detector", "agent", "status", "watch", "demo"):
         a = parse_args(build_parser(), [cmd, "--config", example])
         assert a.run == "lake"

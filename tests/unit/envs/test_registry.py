@@ -15,7 +15,7 @@ from agent import envs
 from agent.envs import EnvSpec
 from agent.models.base import ParamError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 #: A package of someone else's: one tabular environment (a 1-D chain), found through its entry point.
 PLUGIN = '''
