@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from deadlines import Nodes, wait_for_token
+from loadkit import Nodes, wait_for_token
 
 from agent.envs import get
 from agent.nodes.runtime import open_session, zenoh_config

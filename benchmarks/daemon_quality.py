@@ -24,7 +24,7 @@ import threading
 import time
 from pathlib import Path
 
-from deadlines import Nodes, wait_for_token
+from loadkit import Nodes, wait_for_token
 
 from agent.envs import get
 from agent.nodes.episodes import EpisodeTally

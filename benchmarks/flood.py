@@ -43,18 +43,18 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from deadlines import (
+from loadkit import (
     KEY_NAMES,
     Flooder,
     Hostile,
     Nodes,
     Watcher,
-    _plt,
     await_first_decision,
     brief,
     cpu_s,
     exit_on_sigterm,
     kinds_for,
+    pyplot,
     rss_mb,
     save_figure,
     teardown,
@@ -338,7 +338,7 @@ def _report(env: str, detect: str, rate: float, seed: int, sweep: bool, alpha: f
 
 def flood_figure(report: dict[str, Any], out: Path) -> list[str]:
     """Decisions/s (applied by the simulator) and rejected messages/s over time, the flood window shaded."""
-    plt = _plt()
+    plt = pyplot()
     s = report["series"]
     fig, a1 = plt.subplots(figsize=(9, 4.2))
     t = [r["t"] for r in s]

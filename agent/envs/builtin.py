@@ -372,7 +372,7 @@ LUNARLANDER = EnvSpec(
     search_config=SearchConfig(c=50.0, max_depth=30),
     search=_lunar_search,
     # Box2D steps from Python: the reproduce grid's α and iterations, 2 episodes a round of 100 steps, so that the
-    # daemon's sweep takes ~9 CPU seconds (4 episodes of 200 steps took 4.4 times as long; benchmarks/lunar_sweep.py)
+    # daemon's sweep takes ~9 CPU seconds (4 episodes of 200 steps took 4.4 times as long; studies/lunar_sweep.py)
     best=Preset(sweep_grid=(0.0, 0.5, 0.9, 1.0), sweep_iterations=5, sweep_episodes=2, sweep_horizon=100),
     encode_observation=lambda model, world: [float(v) for v in np.asarray(world.obs, dtype=np.float64)],
     encode_snapshot=_lunar_snapshot,  # the observation does not determine the Box2D state: the agent plans from this

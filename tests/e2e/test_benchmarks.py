@@ -1,26 +1,48 @@
-"""Every benchmark script imports (its imports of the code it measures still resolve) and has a ``--help``."""
+"""Every benchmark and study script imports (its imports of the code it measures still resolve) and has a
+``main``; each is listed in its folder's README with the result files it produced, which exist."""
 
 from __future__ import annotations
 
 import importlib.util
+import re
 import sys
 from pathlib import Path
 
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
-SCRIPTS = sorted(BENCHMARKS.glob("*.py"))
+ROOT = Path(__file__).resolve().parents[2]
+FOLDERS = (ROOT / "benchmarks", ROOT / "studies")
+SCRIPTS = sorted(p for folder in FOLDERS for p in folder.glob("*.py"))
 
 
-def test_there_are_benchmarks() -> None:
-    assert len(SCRIPTS) >= 10
+def test_there_are_benchmarks_and_studies() -> None:
+    assert len(list(FOLDERS[0].glob("*.py"))) >= 10 and len(list(FOLDERS[1].glob("*.py"))) >= 5
 
 
-@pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.stem)
-def test_benchmark_imports(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.syspath_prepend(str(BENCHMARKS))
-    spec = importlib.util.spec_from_file_location(f"benchmark_{path.stem}", path)
+@pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_script_imports(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(path.parent))  # as when it is run: its folder is on sys.path
+    spec = importlib.util.spec_from_file_location(f"{path.parent.name}_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
     monkeypatch.setitem(sys.modules, spec.name, module)
     spec.loader.exec_module(module)
     assert callable(getattr(module, "main", None)), f"{path.name} has no main()"
+
+
+def _listed(folder: Path) -> dict[str, list[str]]:
+    """README rows: script -> the result files (``results/...``) named in its row."""
+    rows = {}
+    for line in (folder / "README.md").read_text().splitlines():
+        cells = line.split("|")
+        if len(cells) > 3 and (m := re.search(r"`([\w.]+\.(?:py|sh))`", cells[1])):
+            rows[m.group(1)] = re.findall(r"`(results/[^`*]+)`", line)
+    return rows
+
+
+@pytest.mark.parametrize("folder", FOLDERS, ids=lambda p: p.name)
+def test_every_script_is_listed_with_its_results(folder: Path) -> None:
+    listed = _listed(folder)
+    scripts = sorted(p.name for p in folder.iterdir() if p.suffix in (".py", ".sh") and not p.name.startswith("_"))
+    assert sorted(listed) == scripts
+    missing = [f for files in listed.values() for f in files if not (ROOT / f).exists()]
+    assert missing == []

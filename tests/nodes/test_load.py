@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 import deadlines  # noqa: E402
 import flood  # noqa: E402
+import loadkit  # noqa: E402
 
 pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 
@@ -71,7 +72,7 @@ def test_flood_of_hostile_messages_crashes_nothing(tmp_path: Path) -> None:
     assert set(r["exit_codes"].values()) == {0}, r["exit_codes"]
     tried = r["messages_tried"]
     assert tried["total"] > 1000 and not tried["errors"]
-    assert set(tried["by_key"]) == set(deadlines.KEY_NAMES)
+    assert set(tried["by_key"]) == set(loadkit.KEY_NAMES)
     assert r["decisions_per_s"]["during"] > 0 and r["decisions_per_s"]["after"] > 0  # still deciding
     during = r["rejected_during_flood"]
     for node, reasons in {"agent": ("decode", "empty", "validation", "oversized", "bad-state", "old-state"),

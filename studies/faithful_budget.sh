@@ -3,7 +3,7 @@
 # to reach 97 % of the exact optimum where 3000 (FrozenLake) / 1000 (Cliff) iterations do not: MCTS,
 # i.e. PA-MCTS at α = 0, at 10k, 30k and 100k iterations per decision (ITERATIONS="..." to choose) on the
 # evaluation episodes (seed 0, 100). Output: one line per run (env setting iterations mean stderr optimum %
-# wall_s), appended to results/faithful_budget.log by `benchmarks/faithful_budget.sh >> results/faithful_budget.log`.
+# wall_s), appended to results/faithful_budget.log by `studies/faithful_budget.sh >> results/faithful_budget.log`.
 # ONLY=frozenlake|cliffwalking runs one environment.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -9,8 +9,8 @@ core). ``--horizon`` / ``--episodes`` / ``--iterations`` override the spec's val
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/lunar_sweep.py                         # wind 10, 15, 20 x seeds 0, 1
-    .venv/bin/python benchmarks/lunar_sweep.py --horizon 1000 --episodes 4 --seeds 1   # the reproduction's
+    .venv/bin/python studies/lunar_sweep.py                         # wind 10, 15, 20 x seeds 0, 1
+    .venv/bin/python studies/lunar_sweep.py --horizon 1000 --episodes 4 --seeds 1   # the reproduction's
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
                    "cancelled": res.cancelled}
             rows.append(row)
             print(json.dumps(row), flush=True)
-    report = {"benchmark": "the daemon's LunarLander α sweep", "command": " ".join(["benchmarks/lunar_sweep.py",
+    report = {"benchmark": "the daemon's LunarLander α sweep", "command": " ".join(["studies/lunar_sweep.py",
                                                                                       *(argv or sys.argv[1:])]),
               "date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
               "loadavg_1min_after": round(os.getloadavg()[0], 2), "options": options.to_dict(), "rows": rows}

@@ -6,7 +6,7 @@ step, the planning env it hands out carries the current slip (full) or the initi
 NS-Gym's does — and it steps in microseconds where NS-Gym's FrozenLake takes ~100 ms (its Wasserstein
 distance), so a variant gets 200 episodes. CartPole runs in NS-Gym's own env (the competition example).
 
-    python benchmarks/nsgym_drift.py --out results      # writes results/nsgym_drift.md and .json
+    python studies/nsgym_drift.py --out results      # writes results/nsgym_drift.md and .json
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
-from nsgym import lake_exact  # benchmarks/nsgym.py
+from nsgym import lake_exact  # studies/nsgym.py
 
 from agent.worlds.nsgym import LAKE_MAP, cart_env
 
@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     costs = rebuild_costs()
     discount = [(k, g, greedy_on_schedule(k, g)) for k in (0.01, 0.025, 0.05) for g in (0.99, 0.995, 0.999)]
     exact = {k: lake_exact(k) for k in (0.025, 0.05)}
-    command = "python benchmarks/nsgym_drift.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python studies/nsgym_drift.py " + " ".join(argv if argv is not None else sys.argv[1:])
     args.out.mkdir(parents=True, exist_ok=True)
     record = {"command": command, "rows": rows, "exact": exact, "costs_us": costs, "discount": discount}
     (args.out / "nsgym_drift.json").write_text(json.dumps(record, indent=1) + "\n")
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
 def greedy_on_schedule(k: float, gamma: float, steps: int = 100) -> float:
     """Exact value, on FrozenLake's true schedule, of the policy greedy on the γ-optimal Q of the unrolled
     schedule: what the agent's unrolled search converges to at discount γ."""
-    from nsgym import slip_ahead_of  # benchmarks/nsgym.py
+    from nsgym import slip_ahead_of  # studies/nsgym.py
 
     from agent.models.frozenlake import FrozenLakeParams, build_tables
     from agent.models.tabular import TabularModel

@@ -4,7 +4,7 @@ Prints, from the exact tables: the undiscounted value at FrozenLake p = 5/6 and 
 DDQN's greedy policy, (2) every policy that is optimal on the stationary lake (p = 1, γ = 0.99), and
 (3) the policy that is optimal at the changed p for the search's discount γ ∈ {0.99, 0.999, 1}; and
 (4) for the slippery Cliffs at γ = 0.99, as a share of the optimum.
-Run (from the repository root): ``.venv/bin/python benchmarks/gamma_ceiling.py > results/gamma_ceiling.log``.
+Run (from the repository root): ``.venv/bin/python studies/gamma_ceiling.py > results/gamma_ceiling.log``.
 """
 
 from __future__ import annotations

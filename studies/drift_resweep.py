@@ -11,7 +11,7 @@ planned on and the params the α in use was swept for (before the first selectio
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/drift_resweep.py --seconds 30 --out results/drift_resweep.md
+    .venv/bin/python studies/drift_resweep.py --seconds 30 --out results/drift_resweep.md
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ def main() -> None:
     parser.add_argument("--out", default="")
     args = parser.parse_args()
     lines = ["# The agent's re-sweep rule on a drifting FrozenLake", "",
-             f"Command: `.venv/bin/python benchmarks/drift_resweep.py --seconds {args.seconds:g} --rate {args.rate:g}"
+             f"Command: `.venv/bin/python studies/drift_resweep.py --seconds {args.seconds:g} --rate {args.rate:g}"
              + (f" --out {args.out}`" if args.out else "`"), "",
              f"FrozenLake 4x4, p {args.rate:+g} every step across episodes from 1, simulator period 50 ms, agent "
              f"budget 20 ms, default α sweep; {args.seconds:g} s per rule, one run each, on a loaded 2-core "

@@ -1,6 +1,6 @@
 """How the tabular default's search was chosen: each candidate's exact value on generated training cells.
 
-    .venv/bin/python benchmarks/leaf_choice.py --seed 11 [--iterations 25,100] [--out results/leaf_choice.json]
+    .venv/bin/python studies/leaf_choice.py --seed 11 [--iterations 25,100] [--out results/leaf_choice.json]
 
 For every cell of the suite (agent.experiments.quality, seed ``--seed``, two random maps) and every candidate
 search, one fresh search is run at every (cell, step) of the problem with a seed of its own, and the policy

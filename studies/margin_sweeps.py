@@ -7,7 +7,7 @@ default) and with the paper's ``episodes`` score, on one core, and records the c
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/margin_sweeps.py --seeds 5
+    .venv/bin/python studies/margin_sweeps.py --seeds 5
 """
 
 from __future__ import annotations

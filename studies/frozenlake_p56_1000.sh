@@ -2,7 +2,7 @@
 # FrozenLake p = 5/6 on 1000 evaluation episodes (seed 0: the table's 100 and 900 more), to tell the
 # methods' expected returns apart (100 Bernoulli episodes have a standard error of ~0.04). Output:
 # results/frozenlake_p56_1000.log, one line per run: label alpha mean stderr.
-# Run: bash benchmarks/frozenlake_p56_1000.sh > results/frozenlake_p56_1000.log
+# Run: bash studies/frozenlake_p56_1000.sh > results/frozenlake_p56_1000.log
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run() {  # label, evaluate arguments...

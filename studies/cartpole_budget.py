@@ -1,6 +1,6 @@
 """More budget on CartPole: the default at its 300 iterations, at 10x, and under a 20 ms budget without the cap.
 
-    .venv/bin/python benchmarks/cartpole_budget.py [--settings gravity=50,gravity=500] [--alpha 0.9,0.7]
+    .venv/bin/python studies/cartpole_budget.py [--settings gravity=50,gravity=500] [--alpha 0.9,0.7]
         [--episodes 6] [--seed 3] [--workers 2] [--out results/cartpole_budget.json]
 
 For each Table 1 setting where the α the sweep picks is below 1 (the search matters only there), PA-MCTS is
@@ -66,7 +66,7 @@ def main() -> int:
         be.close()
     rows.sort(key=lambda r: (json.dumps(r["set"]), list(BUDGETS).index(r["budget"])))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps({"command": "benchmarks/cartpole_budget.py", "args": vars(args),
+    Path(args.out).write_text(json.dumps({"command": "studies/cartpole_budget.py", "args": vars(args),
                                           "rows": rows}, indent=1) + "\n")
     return 0
 

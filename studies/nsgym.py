@@ -16,9 +16,9 @@ budget must not hurt), ``ours-20ms`` (a 20 ms budget),
 ``q_value_fn``). NS-Gym's agents only see the planning env, which under flag-only holds the initial
 params as under none, so their flag cells are their none cells and are not run twice.
 
-    python benchmarks/nsgym.py --cells lake,cart,lake-fast,lake-slow,cart-fast --episodes 6 --workers 2
+    python studies/nsgym.py --cells lake,cart,lake-fast,lake-slow,cart-fast --episodes 6 --workers 2
     # (the committed run: the command is in results/nsgym.md)
-    python benchmarks/nsgym.py --episodes 2 --cells lake --out /tmp/nsgym   # a quick look
+    python studies/nsgym.py --episodes 2 --cells lake --out /tmp/nsgym   # a quick look
 """
 
 from __future__ import annotations
@@ -377,7 +377,7 @@ def main(argv: list[str] | None = None) -> int:
                  lambda s: print(s, flush=True), levels)
     result["machine"] = (f"{platform.machine()}, {os.cpu_count()} CPUs shared with other jobs (loaded), "
                          f"Python {platform.python_version()}")
-    command = "python benchmarks/nsgym.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python studies/nsgym.py " + " ".join(argv if argv is not None else sys.argv[1:])
     result["command"] = command
     if args.merge and (args.out / "nsgym.json").exists():
         result = merged(json.loads((args.out / "nsgym.json").read_text()), result)

@@ -7,7 +7,7 @@ racing (z = 2, at most 256 episodes); the chosen α is then evaluated on the 100
 of the grid (seed 0, as in ``results/table1.md``) and judged as the table judges it: within one
 standard error of the best fixed α (0, 0.25, 0.5, 0.75, 1) of the grid, whose returns are read from
 ``results/episodes.csv``.
-Run (from the repository root): ``.venv/bin/python benchmarks/selection_seeds.py > results/selection_seeds.log``
+Run (from the repository root): ``.venv/bin/python studies/selection_seeds.py > results/selection_seeds.log``
 (one core);
 ``--racing-only --max-episodes 1024 > results/selection_seeds_1024.log``: racing alone, up to 1024 episodes;
 ``--tables-only --seeds 0,1,2,3 --table-budgets > results/selection_seeds_tables.log``: α scored on

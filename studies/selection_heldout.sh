@@ -2,7 +2,7 @@
 # The two (setting, budget) pairs where racing's chosen α missed the best fixed α in
 # results/selection_seeds*.log, judged again on 1000 held-out evaluation episodes (seed 7) instead
 # of the grid's 100: FrozenLake p = 19/30 and Cliff p = 0.3, both at 100 iterations per decision.
-# Run: bash benchmarks/selection_heldout.sh > results/selection_heldout.log   (one core, ~30 s)
+# Run: bash studies/selection_heldout.sh > results/selection_heldout.log   (one core, ~30 s)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 py=.venv/bin/python
