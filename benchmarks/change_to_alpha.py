@@ -95,7 +95,7 @@ def measure_env(env: str, changes: int, log_dir: Path, timeout_s: float = 60.0, 
     try:
         t_start = time.monotonic()
         nodes.start("simulator", "--seed", str(seed))
-        sigma = [f"{k}={v}" for k, v in spec.example_sigma.items()]
+        sigma = [f"{k}={v}" for k, v in spec.estimation.example_sigma.items()]
         nodes.start("detector", *(["--sigma", *sigma] if sigma else []), "--seed", str(seed))
         nodes.start("agent", "--seed", str(seed))
         for node in ("simulator", "detector", "agent"):

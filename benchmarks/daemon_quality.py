@@ -73,7 +73,7 @@ def main() -> None:
     try:
         mode = ["--sim-mode", "lockstep"] if args.lockstep else []
         nodes.start("simulator", *mode, "--seed", str(args.seed), "--wait-for-agent", "120")
-        sigma = [x for k, v in spec.example_sigma.items() for x in ("--sigma", f"{k}={v}")]
+        sigma = [x for k, v in spec.estimation.example_sigma.items() for x in ("--sigma", f"{k}={v}")]
         nodes.start("detector", *sigma, "--seed", str(args.seed))
         nodes.start("agent", "--seed", str(args.seed))
         for node in ("simulator", "detector", "agent"):

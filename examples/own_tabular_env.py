@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.alpha import select_alpha
-from agent.envs import EnvSpec, number_params, register
+from agent.envs import EnvSpec, EstimationSpec, number_params, register
 from agent.experiments.evaluate import EvalSpec, evaluate
 from agent.models.base import check_real
 from agent.models.tabular import Tables, TabularModel, TabularState, new_tables, sample_outcome
@@ -126,7 +126,7 @@ SPEC = register(EnvSpec(
     model=bridge_model,
     world=BridgeWorld,
     search_config=SearchConfig(c=1.0, share="cell"),
-    noise_keys={"p": (0.0, 1.0)},  # what the detector's noise model may perturb (for the daemon)
+    estimation=EstimationSpec(noise_keys={"p": (0.0, 1.0)}),  # what the detector's noise model may perturb
 ), replace=True)
 
 

@@ -169,7 +169,7 @@ class SimulatorNode:
                        late: bool = False) -> None:
         self.core.publish(keys.state(self.run), State(
             run=self.run, episode=self.episode, step=self.world.t, max_steps=self.max_steps, env=self.env,
-            observation=self.spec.encode_observation(self.model, self.world), action=action,
+            observation=self.spec.wire.encode_observation(self.model, self.world), action=action,
             snapshot=self.spec.snapshot(self.model, self.world),
             params_version=self.version, late=late,
             reward=reward, terminated=terminated, truncated=truncated, wall_time=time.time()))

@@ -32,7 +32,7 @@ def list_envs(as_json: bool) -> None:
     for spec in specs():
         row = {"env": spec.name, "summary": spec.summary, "set": list(spec.set_keys), "tabular": spec.tabular,
                "world": spec.world is not None, "daemon": spec.plannable_from_wire,
-               "estimator": spec.estimator is not None, "stale_q_checkpoint": spec.stale_q.checkpoint}
+               "estimator": spec.estimation.estimator is not None, "stale_q_checkpoint": spec.stale_q.checkpoint}
         if as_json:
             print(json.dumps(row))
         else:

@@ -18,7 +18,18 @@ from agent.envs.registry import (
     specs,
     unregister,
 )
-from agent.envs.spec import PAPER, PRESETS, EnvSpec, Preset, StaleQSpec, cell_state, model_vector, number_params
+from agent.envs.spec import (
+    PAPER,
+    PRESETS,
+    EnvSpec,
+    EstimationSpec,
+    Preset,
+    StaleQSpec,
+    WireCodec,
+    cell_state,
+    model_vector,
+    number_params,
+)
 
 __all__ = [
     "GROUP",
@@ -27,6 +38,8 @@ __all__ = [
     "EnvSpec",
     "Preset",
     "StaleQSpec",
+    "WireCodec",
+    "EstimationSpec",
     "cell_state",
     "check_spec",
     "default_config",

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from agent.envs import nsgym
-from agent.envs.spec import AlphaZeroSpec, EnvSpec, Preset, StaleQSpec, number_params
+from agent.envs.spec import AlphaZeroSpec, EnvSpec, EstimationSpec, Preset, StaleQSpec, WireCodec, number_params
 from agent.models.base import GAMMA, ParamError, parse_number
 from agent.models.cartpole import CartPoleModel, CartPoleParams, CartPoleState
 from agent.models.cliffwalking import CliffParams
@@ -71,12 +71,16 @@ CARTPOLE = EnvSpec(
     # defaults column: at gravity 50, α = 0.9 held 2500 steps at 25-3000 iterations and fell at 10000-11000
     # (a 20 ms budget); docs/defaults.md
     best=Preset(sweep_score="auto", iteration_cap=300),
-    decode_observation=_cartpole_decode,
-    noise_keys={"gravity": (1e-3, 1e4), "masspole": (1e-4, 1e4), "masscart": (1e-4, 1e4), "length": (1e-4, 1e3)},
-    estimator=_cartpole_estimator,
-    drift_estimator=_cartpole_drift,
+    wire=WireCodec(
+        decode_observation=_cartpole_decode,
+    ),
+    estimation=EstimationSpec(
+        noise_keys={"gravity": (1e-3, 1e4), "masspole": (1e-4, 1e4), "masscart": (1e-4, 1e4), "length": (1e-4, 1e3)},
+        estimator=_cartpole_estimator,
+        drift_estimator=_cartpole_drift,
+        example_sigma={"gravity": 0.5},
+    ),
     example_change={"gravity": "50"},
-    example_sigma={"gravity": 0.5},
     stale_q=StaleQSpec(
         encoding="cartpole-state4", encoder=_state_encoder, obs_dim=lambda params: 4, checkpoint="cartpole",
         dqn=dict(hidden=(64, 64), steps=100_000, lr=1e-3, batch_size=64, buffer_size=100_000, learning_starts=1_000,
@@ -178,15 +182,17 @@ FROZENLAKE = EnvSpec(
     world=_lake_world,
     from_dict=lake_from_dict,
     search_config=SearchConfig(c=3.0, share="cell"),
-    noise_keys={"p": (0.0, 1.0)},
-    perturb=lambda true, values: FrozenLakeParams.from_p(values["p"], desc=true.desc) if "p" in values else true,
-    estimator=tabular_estimator("LAKE_SLOTS", lake_model),
-    drift_estimator=tabular_drift("LAKE_DRIFT", lake_model),
+    estimation=EstimationSpec(
+        noise_keys={"p": (0.0, 1.0)},
+        perturb=lambda true, values: FrozenLakeParams.from_p(values["p"], desc=true.desc) if "p" in values else true,
+        estimator=tabular_estimator("LAKE_SLOTS", lake_model),
+        drift_estimator=tabular_drift("LAKE_DRIFT", lake_model),
+        example_sigma={"p": 0.02},
+    ),
     exclusive_sets=(frozenset({"p", "slip"}),),
     fixed_keys=("map",),
     stationary=lambda params: FrozenLakeParams(desc=params.desc),
     example_change={"p": "19/30"},
-    example_sigma={"p": 0.02},
     stale_q=StaleQSpec(
         encoding="onehot-cell", checkpoint="frozenlake",
         dqn=dict(hidden=(32,), steps=5_000, lr=1e-3, batch_size=32, buffer_size=5_000, learning_starts=200,
@@ -234,13 +240,15 @@ CLIFFWALKING = EnvSpec(
     model=cliff_model,
     world=_cliff_world,
     search_config=SearchConfig(c=1.0, share="cell"),
-    noise_keys={"p": (0.0, 1.0)},
-    estimator=tabular_estimator("CLIFF_SLOTS", cliff_model),
-    drift_estimator=tabular_drift("CLIFF_DRIFT", cliff_model),
+    estimation=EstimationSpec(
+        noise_keys={"p": (0.0, 1.0)},
+        estimator=tabular_estimator("CLIFF_SLOTS", cliff_model),
+        drift_estimator=tabular_drift("CLIFF_DRIFT", cliff_model),
+        example_sigma={"p": 0.02},
+    ),
     stationary=lambda params: CliffParams(rows=params.rows, cols=params.cols),  # the grid stays, the slip goes
     fixed_keys=("rows", "cols"),
     example_change={"p": "0.2"},
-    example_sigma={"p": 0.02},
     stale_q=StaleQSpec(
         encoding="onehot-cell", checkpoint="cliffwalking",
         dqn=dict(hidden=(64,), steps=40_000, lr=2e-3, lr_final=1e-4, batch_size=64, buffer_size=40_000,
@@ -309,7 +317,9 @@ GYMCLIFF = EnvSpec(
     model=_gymcliff_model,
     from_dict=_gymcliff_from_dict,
     search_config=SearchConfig(c=1.0, share="cell"),
-    drift_estimator=_gymcliff_drift,
+    estimation=EstimationSpec(
+        drift_estimator=_gymcliff_drift,
+    ),
     exclusive_sets=(frozenset({"p", "slip"}),),
     nsgym=nsgym.CLIFF,
 )
@@ -374,12 +384,17 @@ LUNARLANDER = EnvSpec(
     # Box2D steps from Python: the reproduce grid's α and iterations, 2 episodes a round of 100 steps, so that the
     # daemon's sweep takes ~9 CPU seconds (4 episodes of 200 steps took 4.4 times as long; studies/lunar_sweep.py)
     best=Preset(sweep_grid=(0.0, 0.5, 0.9, 1.0), sweep_iterations=5, sweep_episodes=2, sweep_horizon=100),
-    encode_observation=lambda model, world: [float(v) for v in np.asarray(world.obs, dtype=np.float64)],
-    encode_snapshot=_lunar_snapshot,  # the observation does not determine the Box2D state: the agent plans from this
-    decode_snapshot=_lunar_from_snapshot,
-    noise_keys={"wind_power": (0.0, 20.0), "turbulence_power": (0.0, 2.0), "gravity": (-11.999, -1e-3)},
+    wire=WireCodec(
+        encode_observation=lambda model, world: [float(v) for v in np.asarray(world.obs, dtype=np.float64)],
+        # the observation does not determine the Box2D state: the agent plans from this snapshot
+        encode_snapshot=_lunar_snapshot,
+        decode_snapshot=_lunar_from_snapshot,
+    ),
+    estimation=EstimationSpec(
+        noise_keys={"wind_power": (0.0, 20.0), "turbulence_power": (0.0, 2.0), "gravity": (-11.999, -1e-3)},
+        example_sigma={"wind_power": 1.0},
+    ),
     example_change={"wind_power": "15"},
-    example_sigma={"wind_power": 1.0},
     stale_q=StaleQSpec(
         encoding="lunarlander-obs8", encoder=_lunar_encoder, obs_dim=lambda params: 8, checkpoint="lunarlander",
         dqn=dict(hidden=(128, 128), steps=1_000_000, lr=5e-4, lr_final=5e-5, batch_size=64, buffer_size=200_000,

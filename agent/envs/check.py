@@ -143,7 +143,7 @@ def _codec(spec: EnvSpec, model: Any, params: Any, episodes: int, steps: int, se
     for e in range(episodes):
         world.reset(seed + e)
         for _ in range(steps):
-            obs = spec.encode_observation(model, world)
+            obs = spec.wire.encode_observation(model, world)
             snap = spec.snapshot(model, world)
             numbers = list(obs) + list(snap or [])
             if not all(isinstance(x, int | float) and math.isfinite(x) for x in numbers):

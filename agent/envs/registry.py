@@ -183,9 +183,9 @@ def _estimator(env: str, attr: str, what: str, field: str, params: Any, options:
     """Build the spec's estimator factory ``attr`` from ``params`` (default: stationary); a spec without one
     raises naming ``field`` and the envs that have one."""
     spec = get(env)
-    factory = getattr(spec, attr)
+    factory = getattr(spec.estimation, attr)
     if factory is None:
-        with_one = [s.name for s in specs() if getattr(s, attr) is not None]
+        with_one = [s.name for s in specs() if getattr(s.estimation, attr) is not None]
         raise ParamError(field, f"{env} has no {what}; {what}s exist for {', '.join(with_one)}")
     return factory(params if params is not None else spec.default_params(), **options)
 

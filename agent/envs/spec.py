@@ -198,6 +198,47 @@ def cell_state(model: Any, observation: Sequence[float], step: int) -> TabularSt
 
 
 @dataclass(frozen=True)
+class WireCodec:
+    """How an environment's states travel on the wire (the ``State`` message) and back to planning states.
+
+    * ``encode_observation(model, world)`` / ``decode_observation(model, observation, step)``: the
+      observation (defaults: the model's ``state_vector``; a tabular cell). Without a decoder a
+      non-tabular environment cannot be planned by the daemon.
+    * ``encode_snapshot(model, world)`` / ``decode_snapshot(model, snapshot, step)``: for an environment
+      whose observation does not determine the planning state, the world's state as a flat list of
+      numbers (the ``State`` message's ``snapshot``) and back; the agent then plans from it.
+    """
+
+    encode_observation: Callable[[Any, Any], list[float]] = model_vector
+    decode_observation: Callable[[Any, Sequence[float], int], Any] | None = None
+    encode_snapshot: Callable[[Any, Any], list[float]] | None = None
+    decode_snapshot: Callable[[Any, Sequence[float], int], Any] | None = None
+
+
+@dataclass(frozen=True)
+class EstimationSpec:
+    """How the change detector estimates an environment's params.
+
+    * ``noise_keys``: ``{key: (lo, hi)}`` the paper's noise model may perturb (clipped into the
+      range); ``perturb(params, values)`` rebuilds params from noisy values (default: replace).
+    * ``estimator(params, **options)``: a transition estimator (``agent.estimation``), or None.
+    * ``drift_estimator(params, **options)``: an estimator of parameters that drift every step
+      (:mod:`agent.estimation.drift`), or None.
+    * ``example_sigma``: a representative noise-model σ, what ``pamcts demo`` perceives.
+    """
+
+    noise_keys: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    perturb: Callable[[Any, Mapping[str, float]], Any] | None = None
+    estimator: Callable[..., Any] | None = None
+    drift_estimator: Callable[..., Any] | None = None
+    example_sigma: Mapping[str, float] = field(default_factory=dict)
+
+
+WIRE_FIELDS = tuple(f.name for f in dataclasses.fields(WireCodec))
+ESTIMATION_FIELDS = tuple(f.name for f in dataclasses.fields(EstimationSpec))
+
+
+@dataclass(frozen=True, init=False)
 class EnvSpec:
     """One registered environment. Only ``name``, ``set_keys``, ``params`` and ``model`` are required.
 
@@ -210,24 +251,16 @@ class EnvSpec:
       (:class:`~agent.worlds.model_world.ModelWorld`).
     * ``search(model, config)``: the search to use (default: compiled UCT where the model has a
       kernel, else the plain-Python reference UCT); ``search_config``: its defaults.
-    * ``encode_observation(model, world)`` / ``decode_observation(model, observation, step)``: the
-      wire codec (defaults: the model's ``state_vector``; a tabular cell). Without a decoder a
-      non-tabular environment cannot be planned by the daemon.
-    * ``encode_snapshot(model, world)`` / ``decode_snapshot(model, snapshot, step)``: for an environment
-      whose observation does not determine the planning state, the world's state as a flat list of
-      numbers (the ``State`` message's ``snapshot``) and back; the agent then plans from it.
-    * ``noise_keys``: ``{key: (lo, hi)}`` the paper's noise model may perturb (clipped into the
-      range); ``perturb(params, values)`` rebuilds params from noisy values (default: replace).
-    * ``estimator(params, **options)``: a transition estimator (``agent.estimation``), or None.
-    * ``drift_estimator(params, **options)``: an estimator of parameters that drift every step
-      (:mod:`agent.estimation.drift`), or None.
+    * ``wire``: how its states travel on the wire (:class:`WireCodec`).
+    * ``estimation``: how the change detector estimates its params (:class:`EstimationSpec`).
+    * The fields of both groups may also be given flat, as keywords (``decode_observation=...``,
+      ``noise_keys=...``), and read flat (``spec.decode_observation``), as before the groups.
     * ``exclusive_sets``: groups of ``--set`` keys that replace each other when a change is applied.
     * ``stationary(params)``: the params the stale Q is learned on for a problem played at ``params``
       (default: the stationary params; FrozenLake keeps the map and resets the slip).
     * ``fixed_keys``: ``--set`` keys that define the problem for a whole run (a map, a grid size):
       every node is started with them, and a change may not set them.
-    * ``example_change`` / ``example_sigma``: a representative change (``--set`` strings) and noise
-      model σ, what ``pamcts demo`` injects and perceives.
+    * ``example_change``: a representative change (``--set`` strings), what ``pamcts demo`` injects.
     * ``alphazero``: the AlphaZero baseline's settings (:class:`AlphaZeroSpec`); None: not available.
     * ``best``: the :class:`Preset` that options left out mean (None: :data:`TABULAR_BEST` for a model with
       tables, else :data:`MODEL_BEST`); ``"paper"`` is always :data:`PAPER`.
@@ -243,27 +276,55 @@ class EnvSpec:
     from_dict: Callable[[Mapping[str, Any]], Any] | None = None
     search_config: SearchConfig = SearchConfig()
     search: Callable[[Any, SearchConfig], Any] | None = None
-    encode_observation: Callable[[Any, Any], list[float]] = model_vector
-    decode_observation: Callable[[Any, Sequence[float], int], Any] | None = None
-    encode_snapshot: Callable[[Any, Any], list[float]] | None = None
-    decode_snapshot: Callable[[Any, Sequence[float], int], Any] | None = None
-    noise_keys: Mapping[str, tuple[float, float]] = field(default_factory=dict)
-    perturb: Callable[[Any, Mapping[str, float]], Any] | None = None
-    estimator: Callable[..., Any] | None = None
-    drift_estimator: Callable[..., Any] | None = None
+    wire: WireCodec = WireCodec()
+    estimation: EstimationSpec = EstimationSpec()
     exclusive_sets: tuple[frozenset[str], ...] = ()
     stale_q: StaleQSpec = StaleQSpec()
     stationary: Callable[[Any], Any] | None = None
     fixed_keys: tuple[str, ...] = ()
     example_change: Mapping[str, str] = field(default_factory=dict)
-    example_sigma: Mapping[str, float] = field(default_factory=dict)
     alphazero: AlphaZeroSpec | None = None
     best: Preset | None = None
     nsgym: Any = None
 
-    def __post_init__(self) -> None:
+    def __init__(self, name: str, set_keys: tuple[str, ...], params: Callable[[Mapping[str, str]], Any],
+                 model: Callable[[Any], Model], *, summary: str = "", world: Callable[[Any], Any] | None = None,
+                 from_dict: Callable[[Mapping[str, Any]], Any] | None = None,
+                 search_config: SearchConfig | None = None, search: Callable[[Any, SearchConfig], Any] | None = None,
+                 wire: WireCodec | None = None, estimation: EstimationSpec | None = None,
+                 exclusive_sets: tuple[frozenset[str], ...] = (), stale_q: StaleQSpec | None = None,
+                 stationary: Callable[[Any], Any] | None = None, fixed_keys: tuple[str, ...] = (),
+                 example_change: Mapping[str, str] | None = None, alphazero: AlphaZeroSpec | None = None,
+                 best: Preset | None = None, nsgym: Any = None, **flat: Any) -> None:
+        """The fields, the groups' ones also accepted flat (a flat one given changes its group's)."""
+        unknown = sorted(set(flat) - set(WIRE_FIELDS) - set(ESTIMATION_FIELDS))
+        if unknown:
+            raise TypeError(f"EnvSpec() got an unexpected keyword argument {unknown[0]!r}")
+        wire = dataclasses.replace(wire or WireCodec(), **{k: v for k, v in flat.items() if k in WIRE_FIELDS})
+        estimation = dataclasses.replace(estimation or EstimationSpec(),
+                                         **{k: v for k, v in flat.items() if k in ESTIMATION_FIELDS})
+        values = {"name": name, "set_keys": set_keys, "params": params, "model": model, "summary": summary,
+                  "world": world, "from_dict": from_dict, "search_config": search_config or SearchConfig(),
+                  "search": search, "wire": wire, "estimation": estimation, "exclusive_sets": exclusive_sets,
+                  "stale_q": stale_q or StaleQSpec(),
+                  "stationary": stationary, "fixed_keys": fixed_keys, "example_change": dict(example_change or {}),
+                  "alphazero": alphazero, "best": best, "nsgym": nsgym}
+        for key, value in values.items():
+            object.__setattr__(self, key, value)
         if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
             raise ParamError("name", f"{self.name!r}: an environment name is letters, digits, '-' and '_'")
+
+    # -- the groups' fields, read flat ------------------------------------------------------------
+
+    encode_observation = property(lambda self: self.wire.encode_observation)
+    decode_observation = property(lambda self: self.wire.decode_observation)
+    encode_snapshot = property(lambda self: self.wire.encode_snapshot)
+    decode_snapshot = property(lambda self: self.wire.decode_snapshot)
+    noise_keys = property(lambda self: self.estimation.noise_keys)
+    perturb = property(lambda self: self.estimation.perturb)
+    estimator = property(lambda self: self.estimation.estimator)
+    drift_estimator = property(lambda self: self.estimation.drift_estimator)
+    example_sigma = property(lambda self: self.estimation.example_sigma)
 
     # -- params -----------------------------------------------------------------------------------
 
@@ -368,17 +429,18 @@ class EnvSpec:
 
     def snapshot(self, model: Any, world: Any) -> list[float] | None:
         """The world's planning state for the wire, where the observation does not carry it (else None)."""
-        return None if self.encode_snapshot is None else self.encode_snapshot(model, world)
+        return None if self.wire.encode_snapshot is None else self.wire.encode_snapshot(model, world)
 
     def decode(self, model: Any, observation: Sequence[float], step: int,
                snapshot: Sequence[float] | None = None) -> Any:
         """The planning state a wire observation (and snapshot) stands for; ValueError when it cannot be one."""
-        if self.decode_snapshot is not None:
+        wire = self.wire
+        if wire.decode_snapshot is not None:
             if snapshot is None:
                 raise ValueError(f"snapshot: {self.name} is planned from the world's snapshot; this state has none")
-            return self.decode_snapshot(model, snapshot, step)
-        if self.decode_observation is not None:
-            return self.decode_observation(model, observation, step)
+            return wire.decode_snapshot(model, snapshot, step)
+        if wire.decode_observation is not None:
+            return wire.decode_observation(model, observation, step)
         if getattr(model, "tables", None) is not None:
             return cell_state(model, observation, step)
         raise ValueError(f"env: {self.name} has no decoder from the wire observation to a planning state")
@@ -386,14 +448,14 @@ class EnvSpec:
     @property
     def plannable_from_wire(self) -> bool:
         """Whether the agent node can plan from the simulator's observation."""
-        return self.decode_observation is not None or self.decode_snapshot is not None or self.tabular
+        return self.wire.decode_observation is not None or self.wire.decode_snapshot is not None or self.tabular
 
     # -- noise and estimation ---------------------------------------------------------------------
 
     def noisy(self, true: Any, values: Mapping[str, float]) -> Any:
         """``true`` with the noise model's ``values`` (already clipped) put in."""
-        if self.perturb is not None:
-            return self.perturb(true, values)
+        if self.estimation.perturb is not None:
+            return self.estimation.perturb(true, values)
         return dataclasses.replace(true, **values)
 
 
@@ -423,6 +485,7 @@ def default_search(model: Any, config: SearchConfig) -> Any:
     return ReferenceSearch(model, config)
 
 
-__all__ = ["MODEL_BEST", "PAPER", "PATIENT_GAMMA", "PRESETS", "TABULAR_BEST", "WHOLE_EPISODE", "AlphaZeroSpec",
-           "DriftPreset", "EnvSpec", "Preset", "StaleQSpec", "cell_state", "dataclass_from_dict", "default_search",
-           "model_vector", "number_params", "step_limit"]
+__all__ = ["ESTIMATION_FIELDS", "MODEL_BEST", "PAPER", "PATIENT_GAMMA", "PRESETS", "TABULAR_BEST", "WHOLE_EPISODE",
+           "WIRE_FIELDS", "AlphaZeroSpec", "DriftPreset", "EnvSpec", "EstimationSpec", "Preset", "StaleQSpec",
+           "WireCodec", "cell_state", "dataclass_from_dict", "default_search", "model_vector", "number_params",
+           "step_limit"]

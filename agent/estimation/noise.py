@@ -19,7 +19,7 @@ def noisy_estimate(spec: Any, true: Any, sigma: dict[str, float], rng: np.random
     ``spec`` is the environment's :class:`~agent.envs.EnvSpec`: its ``noise_keys`` give the keys and
     their ranges, its ``noisy`` rebuilds the params."""
     env = spec.name
-    keys = spec.noise_keys
+    keys = spec.estimation.noise_keys
     changes: dict[str, float] = {}
     for key, s in sigma.items():
         if key not in keys:

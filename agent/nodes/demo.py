@@ -176,7 +176,7 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
     drifts = bool(drift or nsgym)
     if not change and not drifts:
         raise ParamError("change", f"{env}'s spec gives no example_change; pass the change to inject")
-    sigma = [x for k, v in spec.example_sigma.items() for x in ("--sigma", f"{k}={v}")]
+    sigma = [x for k, v in spec.estimation.example_sigma.items() for x in ("--sigma", f"{k}={v}")]
     drifting = [x for d in drift or [] for x in ("--drift", d)] + (["--drift-persist"] if drift else [])
     if drift:
         sigma = ["--detect", "drift", "--drift-episodes", "continue"]

@@ -93,7 +93,7 @@ class DriftSchedule:
             if t % r.period:
                 continue
             v = self.values[r.key] + (float(self.rng.normal(0.0, r.rate)) if r.walk else r.rate)
-            lo, hi = self.spec.noise_keys.get(r.key, (-math.inf, math.inf))
+            lo, hi = self.spec.estimation.noise_keys.get(r.key, (-math.inf, math.inf))
             v = min(max(v, lo), hi)
             self.values[r.key] = v
             out[r.key] = repr(v)

@@ -202,3 +202,28 @@ def test_threads_that_look_up_at_once_all_see_the_loaded_registry() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("0 "), out.stdout
+
+
+def test_spec_groups_take_their_fields_grouped_or_flat() -> None:
+    """``wire`` and ``estimation`` group a spec's fields; the old flat keywords still build the same spec and
+    read the same, and a flat one given beside its group changes the group's."""
+    from dataclasses import replace
+
+    from agent.envs import EstimationSpec, WireCodec
+
+    base = envs.get("cliffwalking")
+
+    def decode(model, obs, step):
+        return obs
+
+    grouped = EnvSpec(name="g", set_keys=base.set_keys, params=base.params, model=base.model,
+                      wire=WireCodec(decode_observation=decode),
+                      estimation=EstimationSpec(noise_keys={"p": (0.0, 1.0)}))
+    flat = EnvSpec(name="g", set_keys=base.set_keys, params=base.params, model=base.model,
+                   decode_observation=decode, noise_keys={"p": (0.0, 1.0)})
+    assert grouped == flat and flat.wire.decode_observation is decode and flat.decode_observation is decode
+    assert flat.noise_keys == {"p": (0.0, 1.0)} and flat.estimation.estimator is None
+    changed = replace(grouped, name="h", noise_keys={"p": (0.0, 0.5)})
+    assert changed.estimation.noise_keys == {"p": (0.0, 0.5)} and changed.wire == grouped.wire
+    with pytest.raises(TypeError, match="unexpected keyword argument 'decoder'"):
+        EnvSpec(name="x", set_keys=(), params=base.params, model=base.model, decoder=decode)
