@@ -15,7 +15,7 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from agent.alpha import SweepConfig, check_score
+from agent.alpha import SweepConfig
 from agent.envs import get as get_env
 from agent.experiments.evaluate import EvalSpec
 
@@ -289,8 +289,7 @@ def build_cells(envs: Iterable[str], quick: bool, seed: int = 0) -> list[Cell]:
                 ev("pamcts", "paperroll", auto=True, iterations=g.table_iterations,
                    sweep=replace(g.sweep, iterations=g.table_iterations, episodes=PAPER_ROLLOUT_SWEEP_EPISODES), **pr)
             if not tabular:  # the α sweep's score of the env's best preset, where it is not the paper's
-                best = check_score(get_env(env).preset().sweep_score, False,
-                                   has_margin=hasattr(get_env(env).make_model(), "margin"))
+                best = SweepConfig.for_preset(get_env(env).preset()).resolved(get_env(env).make_model()).score
                 if best != g.sweep.score:
                     ev("pamcts", "defaults", auto=True, iterations=g.table_iterations,
                        sweep=replace(g.sweep, score=best))
