@@ -100,6 +100,7 @@ nav:
           - Environment registry: api/envs.md
           - PA-MCTS and the planner: api/pamcts.md
           - α-selection: api/alpha.md
+          - The online agent: api/online.md
           - Search: api/search.md
           - Models: api/models.md
           - Wire messages: api/schemas.md
