@@ -18,8 +18,12 @@ COMMANDS = ("evaluate", "bench", "bounds", "select_alpha", "nodes", "status", "h
             "train", "reproduce", "envs", "schema", "demo")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of every command, each sub-command's ``handler`` its module's ``run``."""
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, each sub-command's ``handler`` its module's ``run`` (``argv``: the command
+    line it will parse, whose ``--env`` the ``--set`` help lists the keys of)."""
+    from agent.cli.common import CHOSEN_ENV, chosen_env
+
+    CHOSEN_ENV[0] = chosen_env(list(argv or []))
     ap = argparse.ArgumentParser(prog="pamcts", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     for name in COMMANDS:
@@ -35,16 +39,26 @@ def main(argv: list[str] | None = None) -> int:
     """Run ``pamcts ARGV``; the exit code."""
     from agent.cli.config import parse_args
 
-    args = parse_args(build_parser(), argv)
+    try:
+        # the registry loads here: a module PAMCTS_ENV_MODULES names may not import
+        parser = build_parser(sys.argv[1:] if argv is None else argv)
+    except ValueError as e:
+        return _user_error(e)
+    args = parse_args(parser, argv)
     try:
         return args.handler(args)
     except (ValueError, RuntimeError) as e:
-        from agent.errors import is_user_error
+        return _user_error(e)
 
-        if not is_user_error(e):
-            raise
-        print(f"pamcts: error: {e}", file=sys.stderr)
-        return 2
+
+def _user_error(e: Exception) -> int:
+    """``pamcts: error: ...`` and exit code 2 for a user's error; anything else is raised again."""
+    from agent.errors import is_user_error
+
+    if not is_user_error(e):
+        raise e
+    print(f"pamcts: error: {e}", file=sys.stderr)
+    return 2
 
 
 __all__ = ["COMMANDS", "build_parser", "main"]

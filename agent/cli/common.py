@@ -23,6 +23,31 @@ from agent.envs import names as env_names
 from agent.models import ParamError
 from agent.models.base import Overrides
 
+#: The ``--env`` of the command line being parsed (set by :func:`agent.cli.build_parser`), so that ``--set``'s
+#: help can list that environment's keys.
+CHOSEN_ENV: list[str | None] = [None]
+
+
+def chosen_env(argv: list[str]) -> str | None:
+    """The value of ``--env`` in ``argv`` (``--env X`` or ``--env=X``), or None."""
+    for i, arg in enumerate(argv):
+        if arg == "--env" and i + 1 < len(argv):
+            return argv[i + 1]
+        if arg.startswith("--env="):
+            return arg.partition("=")[2]
+    return None
+
+
+def set_keys_help(what: str = "a parameter of the environment") -> str:
+    """``--set``'s help: the keys of the chosen ``--env``, else those of every registered environment."""
+    from agent.envs import get, specs
+
+    env = CHOSEN_ENV[0]
+    if env in env_names():
+        return f"{what}; {env}'s keys: {', '.join(get(env).set_keys)} (repeatable)"
+    return f"{what} (repeatable); the keys by env: " + "; ".join(
+        f"{s.name}: {', '.join(s.set_keys)}" for s in specs())
+
 
 def budget_args(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()  # one is required except for --method optimal (checked later)
@@ -33,8 +58,7 @@ def budget_args(p: argparse.ArgumentParser) -> None:
 def env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", required=True, choices=env_names())
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="changed parameter (cartpole gravity/masspole, frozenlake p or slip=P,Q1,Q2, "
-                        "cliffwalking p, lunarlander wind_power)")
+                   help=set_keys_help("the evaluated (changed) parameters"))
     p.add_argument("--method", default="pamcts", choices=("mcts", "pamcts", "dqn", "alphazero", "optimal"),
                    help="pamcts (default); mcts: the search alone (α = 0); dqn: greedy on the stale DDQN (α = 1); "
                         "alphazero: PUCT with the shipped network; optimal: the exact optimum by value iteration on "
@@ -66,6 +90,8 @@ def env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--leaf", choices=("bound", "discounted", "rollout", "zero"),
                    help="with --backup bellman: the leaf estimate (default: discounted, the exact value of the same "
                         "problem at the search's discount; bound: the all-outcomes determinization)")
+    p.add_argument("--max-depth", type=int, metavar="D",
+                   help="the search's depth cap, tree and rollout (default: the env's search config's, 500 on most)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
@@ -154,6 +180,7 @@ def eval_spec(args: argparse.Namespace):
                     alpha=alpha_arg(getattr(args, "alpha", None)), iterations=getattr(args, "iterations", None),
                     budget_ms=getattr(args, "budget_ms", None), episodes=getattr(args, "episodes", 1),
                     seed=args.seed, c=args.c, share=getattr(args, "share", None),
+                    max_depth=getattr(args, "max_depth", None),
                     max_steps=getattr(args, "max_steps", None), q_source=args.q_source, checkpoint=args.checkpoint,
                     rollout=args.rollout, backup=args.backup, gamma=args.gamma, reuse=getattr(args, "reuse", None),
                     leaf=getattr(args, "leaf", None), preset=args.preset, sweep=sweep_given(args))
@@ -177,5 +204,5 @@ def print_result(result: dict, as_json: bool, skip: tuple[str, ...] = ()) -> Non
             print(f"{k:>20}: {v:.4g}" if isinstance(v, float) else f"{k:>20}: {v}")
 
 
-__all__ = ["alpha_arg", "budget_args", "env_args", "eval_spec", "grid", "preset_args", "print_result", "report_sweep",
-           "sweep_args", "sweep_given"]
+__all__ = ["CHOSEN_ENV", "alpha_arg", "chosen_env", "set_keys_help", "budget_args", "env_args", "eval_spec", "grid",
+           "preset_args", "print_result", "report_sweep", "sweep_args", "sweep_given"]

@@ -17,6 +17,7 @@ import time
 from typing import Any
 
 from agent.alpha import SCORES
+from agent.cli.common import set_keys_help
 from agent.envs import PRESETS
 from agent.envs import names as env_names
 from agent.models import ParamError
@@ -66,7 +67,7 @@ def _node_parser(sub: Any, name: str, help: str, set_help: str) -> argparse.Argu
     """A node command's parser with what every node takes: --env, --set, --seed, Zenoh and RT options."""
     p = sub.add_parser(name, help=help)
     p.add_argument("--env", required=True, choices=env_names())
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_help)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_keys_help(set_help))
     p.add_argument("--seed", type=int, default=0)
     add_zenoh_args(p)
     add_rt_arg(p)
@@ -153,7 +154,8 @@ def add_parser(sub: Any) -> None:
 
     inj = sub.add_parser("inject", help="inject a parameter change into a running simulator")
     inj.add_argument("--env", required=True, choices=env_names())
-    inj.add_argument("--set", action="append", required=True, metavar="KEY=VALUE")
+    inj.add_argument("--set", action="append", required=True, metavar="KEY=VALUE",
+                     help=set_keys_help("the changed parameters"))
     inj.add_argument("--seq", type=int, help="sequence number (default: the current time in ms)")
     add_zenoh_args(inj)
 

@@ -7,7 +7,7 @@ import json
 from dataclasses import replace
 from typing import Any
 
-from agent.cli.common import eval_spec, preset_args, sweep_args
+from agent.cli.common import eval_spec, preset_args, set_keys_help, sweep_args
 from agent.envs import names as env_names
 
 
@@ -15,7 +15,8 @@ def add_parser(sub: Any) -> None:
     """The ``select-alpha`` command."""
     sa = sub.add_parser("select-alpha", help="pick α by a quick low-iteration PA-MCTS sweep on the changed model")
     sa.add_argument("--env", required=True, choices=env_names())
-    sa.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sa.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help=set_keys_help("the changed parameters"))
     sweep_args(sa, iterations_flag=True)
     sa.add_argument("--backup", choices=("mean", "bellman"),
                     help="the swept search: averaged rollout returns (the paper's) or Bellman backups (tabular; their "
@@ -26,6 +27,7 @@ def add_parser(sub: Any) -> None:
     sa.add_argument("--rollout", choices=("uniform", "paper", "stale-q"), default="uniform",
                     help="the swept search's rollout policy (see evaluate --rollout)")
     sa.add_argument("--c", type=float, help="the swept search's UCB1 constant (default: per environment)")
+    sa.add_argument("--max-depth", type=int, metavar="D", help="the swept search's depth cap (default: the env's)")
     sa.add_argument("--q", dest="q_source", default="dqn", choices=("dqn", "stale-vi"),
                     help="the stale Q: the DDQN checkpoint, or value iteration on the stationary model (tabular)")
     sa.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one, if it fits the problem)")

@@ -33,6 +33,7 @@ _SPECS: dict[str, EnvSpec] = {}
 _loaded = False
 _loading = False  # the loading thread's own lookups (a plugin that registers) return at once
 _lock = threading.RLock()  # a lookup from another thread waits until the specs are loaded
+_broken: ParamError | None = None  # a module PAMCTS_ENV_MODULES names that cannot be imported
 
 
 def register(spec: EnvSpec, *, replace: bool = False, module: str | None = None) -> EnvSpec:
@@ -109,6 +110,8 @@ def _load() -> None:
     """Read the entry points, the built-ins and ``PAMCTS_ENV_MODULES`` once."""
     global _loaded, _loading
     if _loaded:
+        if _broken is not None:
+            raise _broken
         return
     with _lock:
         if _loaded or _loading:
@@ -119,6 +122,8 @@ def _load() -> None:
         finally:
             _loading = False
             _loaded = True
+    if _broken is not None:
+        raise _broken
 
 
 def _load_all() -> None:
@@ -130,11 +135,14 @@ def _load_all() -> None:
             log.warning("environment plugin %s = %s not loaded: %s: %s", name, value, type(e).__name__, e)
     for target in BUILTIN:
         _add(_load_target(target), target)
+    global _broken
     for module in filter(None, os.environ.get(MODULES_VAR, "").split(",")):
         try:
             importlib.import_module(module)  # the module registers its specs when imported
-        except ImportError as e:
-            log.warning("%s: module %s not imported: %s", MODULES_VAR, module, e)
+        except ImportError as e:  # named by the user: an error, not a warning the next --env would hide
+            _broken = ParamError(MODULES_VAR, f"module {module!r} cannot be imported ({e}); the variable names "
+                                 "the importable modules that register environments, comma-separated")
+            return
 
 
 

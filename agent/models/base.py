@@ -70,8 +70,9 @@ class Model(Protocol):
     n_actions: int
     max_steps: int
 
-    def initial(self, rng: np.random.Generator) -> Any:
-        """Sample a start state."""
+    def initial(self, rng: np.random.Generator | None) -> Any:
+        """Sample a start state (``rng`` None: the seed-0 generator, :func:`start_rng`: the same start every
+        time)."""
 
     def step(self, state: Any, action: int, rng: np.random.Generator) -> tuple[Any, float, bool]:
         """Pure transition: ``(next_state, reward, terminated)``; ``state`` is not modified."""
@@ -85,6 +86,11 @@ class Model(Protocol):
     # Optional: ``margin(state) -> float`` in [0, 1], how far a state is from ending the episode (1: far, 0: at
     # the bound). Where a model has it, the α sweep's "margin" score weights each reward by it, so that α
     # whose episodes all survive the sweep's horizon are still told apart (CartPole).
+
+
+def start_rng(rng: np.random.Generator | None) -> np.random.Generator:
+    """``rng``, or where it is None the seed-0 generator: what ``Model.initial(None)`` samples from."""
+    return np.random.default_rng(0) if rng is None else rng
 
 
 def check_max_steps(max_steps: Any) -> int:

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agent.models.base import check_real
+from agent.models.base import check_real, start_rng
 
 #: Episode length used by the paper's experiments (``max_episode_steps=2500``); +1 reward per step.
 MAX_STEPS = 2500
@@ -137,8 +137,8 @@ class CartPoleModel:
     def __init__(self, params: CartPoleParams) -> None:
         self.params = params
 
-    def initial(self, rng: np.random.Generator) -> CartPoleState:
-        return initial(self.params, rng)
+    def initial(self, rng: np.random.Generator | None) -> CartPoleState:
+        return initial(self.params, start_rng(rng))
 
     def step(self, state: CartPoleState, action: int, rng: np.random.Generator) -> tuple:
         return step(self.params, state, action, rng)

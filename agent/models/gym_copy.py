@@ -42,7 +42,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agent.models.base import ParamError
+from agent.models.base import ParamError, start_rng
 
 NOISES = ("search", "copy")
 #: The attribute :class:`GymWorld` marks its env's params with (immutable: copies share it).
@@ -207,9 +207,9 @@ class GymCopyModel:
 
     # -- the Model protocol ------------------------------------------------------------------------
 
-    def initial(self, rng: np.random.Generator) -> GymState:
+    def initial(self, rng: np.random.Generator | None) -> GymState:
         env = self._env if self._restore is not None else self._copy(self._env)
-        obs, _ = env.reset(seed=int(rng.integers(2**31)))
+        obs, _ = env.reset(seed=int(start_rng(rng).integers(2**31)))
         return self._after(env, obs)
 
     def step(self, state: GymState, action: int, rng: np.random.Generator) -> tuple[GymState, float, bool]:

@@ -92,7 +92,7 @@ class TabularModel:
         self.max_steps = max_steps
         self._cum: list | None = None  # the cumulative outcome probabilities as Python floats, made at first use
 
-    def initial(self, rng: np.random.Generator) -> TabularState:
+    def initial(self, rng: np.random.Generator | None) -> TabularState:
         return TabularState(self.tables.start, 0)
 
     def step(self, state: TabularState, action: int, rng: np.random.Generator) -> tuple:

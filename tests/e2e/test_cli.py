@@ -99,3 +99,37 @@ def test_evaluate_lunarlander_end_to_end() -> None:
     assert p.returncode == 0, p.stderr
     r = last_json(p.stdout)
     assert r["params"]["wind_power"] == 10.0 and r["decisions"] == 8 and r["mean_iterations"] == 4
+
+
+def test_max_depth_reaches_the_search_and_is_checked() -> None:
+    from agent.cli import build_parser
+    from agent.cli.common import eval_spec
+    from agent.experiments.evaluate import build_planner
+
+    args = build_parser().parse_args(["evaluate", "--env", "cartpole", "--method", "mcts", "--iterations", "5",
+                                      "--max-depth", "7"])
+    assert build_planner(eval_spec(args)).search.config.max_depth == 7
+    bad = pamcts("evaluate", "--env", "cartpole", "--method", "mcts", "--iterations", "5", "--max-depth", "0")
+    assert bad.returncode == 2 and "max_depth: 0 is outside the accepted range [1, 100000]" in bad.stderr
+
+
+def test_set_help_lists_the_keys_of_the_chosen_env() -> None:
+    from agent.cli import build_parser
+
+    def set_help(argv: list[str]) -> str:
+        sub = next(a for a in build_parser(argv)._actions if a.dest == "cmd")
+        return next(a.help for a in sub.choices["evaluate"]._actions if a.dest == "set")
+
+    assert "cliffwalking's keys: p, rows, cols" in set_help(["evaluate", "--env", "cliffwalking"])
+    everything = set_help([])
+    assert "cartpole: gravity, masspole" in everything and "frozenlake: p, slip, map" in everything
+
+
+def test_an_env_module_that_does_not_import_is_an_error_naming_it() -> None:
+    import os
+
+    env = {**os.environ, "PAMCTS_ENV_MODULES": "no_such_envs_module"}
+    p = subprocess.run([sys.executable, "-m", "agent.cli", "envs"], capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "PAMCTS_ENV_MODULES: module 'no_such_envs_module' cannot be imported" in p.stderr

@@ -198,6 +198,8 @@ def test_gym_copy_replays_the_real_env(envs) -> None:
 
 def test_gym_copy_plans_with_its_own_params(envs) -> None:
     spec = get("gymcartpole")
+    start = spec.make_model().initial(None)  # the README's idiom: the seed-0 start
+    assert np.array_equal(start.obs, spec.make_model().initial(None).obs)
     heavy = spec.make_params({"gravity": "25", "masspole": "0.5"})
     model = spec.make_model(heavy)
     world = spec.make_world()  # the default physics

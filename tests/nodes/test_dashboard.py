@@ -184,9 +184,10 @@ def test_the_page_fills_its_charts_while_a_lockstep_run_publishes() -> None:
         sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep")
         dash, url = _start_dashboard(run, topo.ep)
         det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.02})
-        # α < 1 on the whole grid, so every decision searches and the page shows Ḡ
+        # α < 1 on the whole grid, so every decision searches and the page shows Ḡ; scored by episodes, whose
+        # counts per α the page shows (the tabular preset's exact score plays none)
         agent = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5,
-                            sweep={**SMALL_SWEEP, "grid": (0.0, 0.25, 0.5)}, alpha="auto")
+                            sweep={**SMALL_SWEEP, "grid": (0.0, 0.25, 0.5), "score": "episodes"}, alpha="auto")
         for n in (sim, det, agent):
             topo.start(n)
         assert wait_for(lambda: _snapshot(url)["counts"].get("decisions", 0) >= 20, 30), "no decisions reach it"

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from agent.models.base import start_rng
 from agent.models.lunarlander.box2d_memory import (
     FixtureIndex,
     _box2d,
@@ -246,8 +247,8 @@ class LunarLanderModel:
         """The state gymnasium's ``reset(seed=seed)`` produces (terrain included)."""
         return self._p.reset(seed)
 
-    def initial(self, rng: np.random.Generator) -> LunarLanderState:
-        return self.initial_from_seed(int(rng.integers(0, 2**31 - 1)))
+    def initial(self, rng: np.random.Generator | None) -> LunarLanderState:
+        return self.initial_from_seed(int(start_rng(rng).integers(0, 2**31 - 1)))
 
     def step(
         self, state: LunarLanderState, action: int, rng: np.random.Generator

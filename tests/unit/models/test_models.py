@@ -99,3 +99,16 @@ def test_model_step_is_pure() -> None:
     a = m.step(s0, 1, None)
     b = m.step(s0, 1, None)
     assert a == b and a[0] != s0
+
+
+def test_initial_none_is_the_seed_0_start_on_every_model() -> None:
+    """``model.initial(None)`` (the README's idiom) works on every registered model, the same start each time."""
+    import numpy as np
+
+    from agent import env_names, get_env
+
+    for name in env_names():
+        model = get_env(name).make_model()
+        first = model.initial(None)
+        assert model.key(model.initial(None)) == model.key(first), name
+        assert model.key(model.initial(np.random.default_rng(0))) == model.key(first), name
