@@ -75,6 +75,10 @@ class EvalSpec:
     preset: str = "best"  # where the options left None come from (agent.envs.PRESETS)
     leaf: str | None = None  # bellman backups: the leaf estimate (agent.search.dp.LEAVES)
     sweep: dict[str, Any] = field(default_factory=dict)  # select_alpha options over the preset's
+    # the world's changes in the middle of each episode: (step, --set strings), the world's params from that
+    # step on; the agent plans on them (and sweeps α for them, as the daemon does) ``tell_after`` steps later
+    changes: tuple[tuple[int, dict[str, str]], ...] = ()
+    tell_after: int = 0
 
     def choice(self) -> Any:
         """The search options in force: those given, the rest from the environment's preset."""
@@ -129,7 +133,31 @@ class EvalSpec:
             check_max_steps(self.max_steps)
         if self.episodes < 1:
             raise ParamError("episodes", f"{self.episodes!r} is outside the accepted range [1, inf)")
+        self._validate_changes()
         self.budget()
+
+    def _validate_changes(self) -> None:
+        """ParamError naming ``change_at`` (steps ≥ 1, increasing), a change's key, or ``tell_after``."""
+        spec, last = get_env(self.env), 0
+        for step, sets in self.changes:
+            if isinstance(step, bool) or not isinstance(step, int) or step <= last:
+                raise ParamError("change_at", f"{step!r}: change steps must be integers ≥ 1, increasing")
+            if not sets:
+                raise ParamError("change", f"the change at step {step} sets nothing (give --change KEY=VALUE)")
+            spec.check_change(sets)  # a fixed key (a map) or an unknown one, named
+            last = step
+        if isinstance(self.tell_after, bool) or not isinstance(self.tell_after, int) or self.tell_after < 0:
+            raise ParamError("tell_after", f"{self.tell_after!r} is outside the accepted range [0, inf)")
+
+    def phases(self) -> list[EvalSpec]:
+        """The spec of each stretch of an episode between changes (its params in force, no changes): the
+        first is the episode's start, then one per change."""
+        first = replace(self, changes=(), tell_after=0)
+        out, sets, world = [first], dict(self.sets), dict(self.world_sets or self.sets)
+        for _, change in self.changes:
+            sets, world = get_env(self.env).merge_sets(sets, change), get_env(self.env).merge_sets(world, change)
+            out.append(replace(first, sets=sets, world_sets=world if self.world_sets is not None else None))
+        return out
 
     def budget(self) -> Budget:
         if self.method in ("optimal", "dqn") and self.iterations is None and self.budget_ms is None:
@@ -208,47 +236,65 @@ def build_planner(spec: EvalSpec) -> Planner:
     return Planner(search, q_fn, alpha, iteration_cap=choice.iteration_cap)
 
 
-def run_episode(spec: EvalSpec, planner: Planner, index: int) -> dict:
-    """Play episode ``index`` of ``spec`` in the world; returns its return and decision timings."""
-
-    world = get_env(spec.env).make_world(make_params(spec.env, spec.world_sets or spec.sets), spec.max_steps)
+def run_episode(spec: EvalSpec, planners: Planner | list[Planner], index: int) -> dict:
+    """Play episode ``index`` of ``spec`` in the world; returns its return and decision timings. With changes,
+    ``planners`` holds one planner per phase (:meth:`EvalSpec.phases`): the world takes phase k's params at
+    its change step, the agent plans with phase k's planner ``tell_after`` steps later, and the return is
+    also split by the world's phase (``phase_returns``)."""
+    planners = planners if isinstance(planners, list) else [planners]
+    phases = spec.phases() if spec.changes else [spec]
+    world_params = [make_params(spec.env, p.world_sets or p.sets) for p in phases]
+    world = get_env(spec.env).make_world(world_params[0], spec.max_steps)
     world.reset(seed_words(spec.seed, index))
+    for p in planners:  # a planner taken up mid-episode must not go on with an earlier episode's graph
+        getattr(p.search, "new_episode", lambda: None)()
     budget = spec.budget()
-    limit = planner.search.model.max_steps if spec.max_steps is None else spec.max_steps
-    total, ms, iters, misses = 0.0, [], 0, 0
+    limit = planners[0].search.model.max_steps if spec.max_steps is None else spec.max_steps
+    steps = [step for step, _ in spec.changes]
+    k_world = k_agent = 0
+    total, by_phase, ms, iters, misses = 0.0, [0.0] * len(phases), [], 0, 0
     while True:
-        d = planner.decide(world.model_state(), world.t, budget, decision_seed(spec.seed, index, world.t))
+        while k_world < len(steps) and world.t >= steps[k_world]:
+            k_world += 1
+            world.set_params(world_params[k_world])
+        while k_agent < len(steps) and world.t >= steps[k_agent] + spec.tell_after:
+            k_agent += 1
+        d = planners[k_agent].decide(world.model_state(), world.t, budget, decision_seed(spec.seed, index, world.t))
         ms.append(d.decision_ms)
         iters += d.iterations
         misses += not d.deadline_met
         _, r, term, trunc = world.step(d.action)
         total += r
+        by_phase[k_world] += r
         if term or trunc or world.t >= limit:
             break
-    return {"episode": index, "return": total, "steps": world.t, "decision_ms": ms, "iterations": iters,
-            "deadline_misses": misses}
+    out = {"episode": index, "return": total, "steps": world.t, "decision_ms": ms, "iterations": iters,
+           "deadline_misses": misses}
+    if spec.changes:
+        out["phase_returns"] = by_phase
+    return out
 
 
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(spec: EvalSpec) -> None:
+def _init_worker(spec: EvalSpec, phases: list[EvalSpec]) -> None:
     import logging
 
     logging.getLogger("pamcts.stale").setLevel(logging.ERROR)  # the parent has said where the stale Q comes from
     _WORKER["spec"] = spec
-    _WORKER["planner"] = build_planner(spec)
+    _WORKER["planners"] = [build_planner(p) for p in phases]
 
 
 def _worker_episode(index: int) -> dict:
-    return run_episode(_WORKER["spec"], _WORKER["planner"], index)
+    return run_episode(_WORKER["spec"], _WORKER["planners"], index)
 
 
-def _episode_range(task: tuple[EvalSpec, int, int]) -> list[dict]:
-    """Episodes ``lo`` to ``hi`` of a spec, with a planner of their own (one task of a Ray backend)."""
-    spec, lo, hi = task
-    planner = build_planner(spec)
-    return [run_episode(spec, planner, i) for i in range(lo, hi)]
+def _episode_range(task: tuple[EvalSpec, list[EvalSpec], int, int]) -> list[dict]:
+    """Episodes ``lo`` to ``hi`` of a spec, with planners of their own (one task of a Ray backend)."""
+    spec, phases, lo, hi = task
+    planners = [build_planner(p) for p in phases]
+    return [run_episode(spec, planners, i) for i in range(lo, hi)]
 
 
 def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, backend: str = "local",
@@ -257,11 +303,14 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, 
     a local cluster or the one at ``address``) and summarise them; a PA-MCTS spec without α has it swept first
     (the result's ``alpha_selection``). Episodes are seeded by their index: every backend gives the same numbers."""
     spec.validate()
-    spec, sweep = with_swept_alpha(spec)
+    swept = [with_swept_alpha(p) for p in spec.phases()]  # α for each phase's params, as the daemon sweeps
+    phases = [p for p, _ in swept]
+    sweep = swept[0][1]
+    spec = replace(phases[0], changes=spec.changes, tell_after=spec.tell_after)
     workers = max(1, min(workers or os.cpu_count() or 1, spec.episodes))
     start = time.perf_counter()
     results: list[dict] = []
-    planner = build_planner(spec)  # here first: a bad checkpoint is one clear error, not one per worker
+    planners = [build_planner(p) for p in phases]  # here first: a bad checkpoint is one clear error, not one per worker
     bar = _progress(progress, spec.episodes)
     if backend != "local":
         from agent.experiments.backends import make_backend
@@ -269,7 +318,7 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, 
         be = make_backend(backend, workers, address)
         cuts = np.linspace(0, spec.episodes, workers + 1).astype(int)
         try:
-            for _, chunk in be.map_unordered(_episode_range, [(spec, int(a), int(b)) for a, b in
+            for _, chunk in be.map_unordered(_episode_range, [(spec, phases, int(a), int(b)) for a, b in
                                                               zip(cuts[:-1], cuts[1:], strict=True) if b > a]):
                 for res in chunk:
                     results.append(res)
@@ -279,11 +328,11 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, 
         results.sort(key=lambda r: r["episode"])
     elif workers == 1:
         for i in range(spec.episodes):
-            results.append(run_episode(spec, planner, i))
+            results.append(run_episode(spec, planners, i))
             bar.advance(results[-1])
     else:
         ctx = mp.get_context("spawn")  # never fork: forking after a Zenoh session deadlocks
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(spec,)) as ex:
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(spec, phases)) as ex:
             for res in ex.map(_worker_episode, range(spec.episodes)):
                 results.append(res)
                 bar.advance(res)
@@ -291,8 +340,8 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, 
     returns = np.array([r["return"] for r in results])
     ms = np.concatenate([np.asarray(r["decision_ms"]) for r in results])
     params = make_params(spec.env, spec.world_sets or spec.sets)
-    extra = {}
-    if get_env(spec.env).tabular:  # the ceiling every method is measured against
+    extra = _by_phase(spec, swept, results) if spec.changes else {}
+    if get_env(spec.env).tabular and not spec.changes:  # the ceiling every method is measured against
         q = optimal_q(spec.env, params, spec.max_steps)
         extra["optimal_value"] = q.value(q.model.initial(None))
         extra["max_steps"] = int(q.model.max_steps)
@@ -319,6 +368,24 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, 
         **extra,
         **({} if sweep is None else {"alpha_selection": sweep.to_dict(), "alpha_selection_s": sweep.wall_s}),
     }
+
+
+def _by_phase(spec: EvalSpec, swept: list[tuple[EvalSpec, Any]], results: list[dict]) -> dict:
+    """The return of each phase (the world's params in force from its step on): mean ± s.e. over the episodes
+    (one that ended before the phase adds 0), the episodes that reached it, and the α the agent used in it."""
+    by = np.array([r["phase_returns"] for r in results])
+    n = len(results)
+    rows = []
+    for k, (p, sw) in enumerate(swept):
+        start = 0 if k == 0 else spec.changes[k - 1][0]
+        row = {"from_step": start, "params": make_params(spec.env, p.sets).to_dict(), "alpha": p.effective_alpha,
+               "mean_return": float(by[:, k].mean()),
+               "stderr": float(by[:, k].std(ddof=1) / math.sqrt(n)) if n > 1 else 0.0,
+               "episodes_reaching": int(sum(r["steps"] > start for r in results))}
+        if sw is not None:
+            row["alpha_selection"] = sw.to_dict()
+        rows.append(row)
+    return {"tell_after": spec.tell_after, "phases": rows}
 
 
 class _progress:

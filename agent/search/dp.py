@@ -384,6 +384,11 @@ class BellmanSearch:
         return BellmanSearch(self.model, self.config, self.leaf, self.policy if self.config.rollout == "table"
                              else None, self.inner_scale, reuse=False, leaf_gamma=self.leaf_gamma)
 
+    def new_episode(self) -> None:
+        """The next search starts a fresh graph even at a later step than the last one (graph reuse continues
+        only within one episode: a planner taken up in the middle of an episode must not reuse another's)."""
+        self._last = (-1, -1)
+
     def seed_free(self, t: int, budget: Budget) -> bool:
         """Whether a search at step ``t`` within ``budget`` returns the same values whatever its seed and
         whatever its iteration budget of at least one trial per action: with the exact leaf
