@@ -28,6 +28,10 @@ def add_parser(sub: Any) -> None:
     ev.add_argument("--change", metavar="KEY=VALUE", action=_Change, dest="changes",
                     help="a key of the change at the last --change-at (repeatable); the agent plans on it (and "
                          "sweeps α for it, as the daemon does) --tell-after steps later")
+    ev.add_argument("--drift", action="append", metavar="KEY=RATE[@N]",
+                    help="instead of changes: the world's params drift, moved at the start of every step (every N-th: "
+                         "@N) by RATE, or by a random walk of step SD (KEY=walk:SD), as pamcts simulator --drift; the "
+                         "agent is told each new value --tell-after steps later (repeatable)")
     ev.add_argument("--tell-after", type=int, default=0, metavar="D",
                     help="steps between a change and the agent planning on it (default 0: told at once, as the "
                          "noise-model detector tells the daemon)")
@@ -67,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
 
     from agent.experiments.evaluate import evaluate
 
-    spec = replace(eval_spec(args), changes=changes_of(args), tell_after=args.tell_after)
+    spec = replace(eval_spec(args), changes=changes_of(args), tell_after=args.tell_after,
+                   drift=tuple(args.drift or ()))
     result = evaluate(spec, workers=args.workers, backend=args.backend, address=args.address)
     report_sweep(result)
     print_result(result, args.json, skip=("returns", "alpha_selection", "phases"))

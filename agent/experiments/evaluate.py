@@ -79,6 +79,8 @@ class EvalSpec:
     # step on; the agent plans on them (and sweeps α for them, as the daemon does) ``tell_after`` steps later
     changes: tuple[tuple[int, dict[str, str]], ...] = ()
     tell_after: int = 0
+    # or params that drift every step: ``KEY=RATE[@N]`` / ``KEY=walk:SD[@N]`` rules, as ``pamcts simulator --drift``
+    drift: tuple[str, ...] = ()
 
     def choice(self) -> Any:
         """The search options in force: those given, the rest from the environment's preset."""
@@ -148,6 +150,15 @@ class EvalSpec:
             last = step
         if isinstance(self.tell_after, bool) or not isinstance(self.tell_after, int) or self.tell_after < 0:
             raise ParamError("tell_after", f"{self.tell_after!r} is outside the accepted range [0, inf)")
+        if self.drift:
+            from agent.worlds.drift import parse_drift
+
+            parse_drift(spec, self.drift)  # ParamError naming drift.KEY
+            if self.changes:
+                raise ParamError("drift", "give either drifting params (--drift) or changes (--change-at), not both")
+            if self.method not in ("pamcts", "mcts", "dqn") or self.rollout != "uniform" or self.world_sets:
+                raise ParamError("drift", "drifting params are played by pamcts, mcts or dqn with uniform rollouts, "
+                                          "the world's params those of --set")
 
     def phases(self) -> list[EvalSpec]:
         """The spec of each stretch of an episode between changes (its params in force, no changes): the
@@ -202,8 +213,39 @@ def with_swept_alpha(spec: EvalSpec) -> tuple[EvalSpec, Any]:
     return replace(spec, alpha=res.alpha), res
 
 
+class DriftPlanner:
+    """The agent of a world whose params drift: the online agent (:class:`agent.online.OnlineAgent`, as the
+    daemon's) told each new params value, its search re-bound to their model; α stays the run's."""
+
+    def __init__(self, spec: EvalSpec) -> None:
+        from agent.online import OnlineAgent
+
+        alpha = spec.effective_alpha
+        overrides = {k: v for k, v in (("share", spec.share), ("max_depth", spec.max_depth)) if v is not None}
+        config = replace(get_env(spec.env).search_config, **overrides) if overrides else None
+        self.start = make_params(spec.env, spec.sets)
+        self.online = OnlineAgent(get_env(spec.env), spec.choice(), params=self.start, fixed_alpha=alpha,
+                                  seed=spec.seed, q_source=spec.q_source if alpha > 0 else None,
+                                  checkpoint=spec.checkpoint, max_steps=spec.max_steps, search_config=config,
+                                  c=spec.c, q_at_alpha_zero=False)
+
+    @property
+    def search(self) -> Any:
+        return self.online.planner.search
+
+    def tell(self, params: Any) -> None:
+        """Plan on ``params`` from the next decision on."""
+        self.online.set_params(params)
+
+    def decide(self, state: Any, t: int, budget: Budget, seed: int) -> Any:
+        return self.online.planner.decide(state, t, budget, seed)
+
+
 def build_planner(spec: EvalSpec) -> Planner:
-    """The planner of ``spec``: the search on the evaluated params, and the stale Q for PA-MCTS."""
+    """The planner of ``spec``: the search on the evaluated params, and the stale Q for PA-MCTS (a
+    :class:`DriftPlanner` where the params drift)."""
+    if spec.drift:
+        return DriftPlanner(spec)
     params = make_params(spec.env, spec.sets)
     choice = spec.choice()
     cfg = get_env(spec.env).search_config
@@ -253,7 +295,10 @@ def run_episode(spec: EvalSpec, planners: Planner | list[Planner], index: int) -
     steps = [step for step, _ in spec.changes]
     k_world = k_agent = 0
     total, by_phase, ms, iters, misses = 0.0, [0.0] * len(phases), [], 0, 0
+    drift = _Drift(spec, world_params[0], index, planners[0]) if spec.drift else None
     while True:
+        if drift is not None:
+            drift.step(world)
         while k_world < len(steps) and world.t >= steps[k_world]:
             k_world += 1
             world.set_params(world_params[k_world])
@@ -273,6 +318,33 @@ def run_episode(spec: EvalSpec, planners: Planner | list[Planner], index: int) -
     if spec.changes:
         out["phase_returns"] = by_phase
     return out
+
+
+class _Drift:
+    """One episode's drifting params: moved at the start of each step (as the simulator's ``--drift``), put into
+    the world, and told to the agent ``tell_after`` steps later."""
+
+    def __init__(self, spec: EvalSpec, start: Any, index: int, planner: DriftPlanner) -> None:
+        from collections import deque
+
+        from agent.worlds.drift import DriftSchedule, parse_drift
+
+        self.env, self.spec, self.planner = get_env(spec.env), spec, planner
+        self.schedule = DriftSchedule(self.env, parse_drift(self.env, spec.drift), seed=spec.seed)
+        self.schedule.start_episode(start, index)
+        self.sets = dict(spec.sets)
+        self.pending: deque[tuple[int, Any]] = deque()
+        planner.tell(start)
+
+    def step(self, world: Any) -> None:
+        moved = self.schedule.step(world.t)
+        if moved:
+            self.sets = self.env.merge_sets(self.sets, moved)
+            params = self.env.make_params(self.sets)
+            world.set_params(params)
+            self.pending.append((world.t, params))
+        while self.pending and world.t >= self.pending[0][0] + self.spec.tell_after:
+            self.planner.tell(self.pending.popleft()[1])
 
 
 _WORKER: dict[str, Any] = {}
@@ -341,7 +413,9 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, 
     ms = np.concatenate([np.asarray(r["decision_ms"]) for r in results])
     params = make_params(spec.env, spec.world_sets or spec.sets)
     extra = _by_phase(spec, swept, results) if spec.changes else {}
-    if get_env(spec.env).tabular and not spec.changes:  # the ceiling every method is measured against
+    if spec.drift:
+        extra = {"drift": list(spec.drift), "tell_after": spec.tell_after}
+    if get_env(spec.env).tabular and not (spec.changes or spec.drift):  # the ceiling every method is measured against
         q = optimal_q(spec.env, params, spec.max_steps)
         extra["optimal_value"] = q.value(q.model.initial(None))
         extra["max_steps"] = int(q.model.max_steps)

@@ -66,3 +66,37 @@ def test_the_cli_takes_changes_and_refuses_a_change_without_a_step() -> None:
     assert res["phases"][1]["params"] == {"p": 0.3}
     bad = subprocess.run([*base, "--change", "p=0.3"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "--change needs a --change-at STEP before it" in bad.stderr
+
+
+DRIFT = EvalSpec(env="frozenlake", sets={"map": "4x4"}, method="pamcts", alpha=0.0, iterations=30, episodes=8,
+                 seed=5, max_steps=100, drift=("p=-0.05",))
+
+
+def test_drift_rules_are_checked_and_exclusive_with_changes() -> None:
+    for spec, field in ((replace(DRIFT, drift=("x=1",)), "drift.x"), (replace(DRIFT, changes=LAKE.changes), "drift"),
+                        (replace(DRIFT, method="optimal"), "drift")):
+        with pytest.raises(ParamError) as err:
+            spec.validate()
+        assert err.value.field == field
+
+
+def test_a_drifting_world_and_an_agent_told_each_value() -> None:
+    from agent.experiments.evaluate import DriftPlanner
+
+    planner = build_planner(DRIFT)
+    assert isinstance(planner, DriftPlanner)
+    told = [run_episode(DRIFT, planner, i) for i in range(8)]
+    plain = [run_episode(replace(DRIFT, drift=()), build_planner(replace(DRIFT, drift=())), i) for i in range(8)]
+    assert [r["steps"] for r in told] != [r["steps"] for r in plain]  # the lake slips more every step
+    assert planner.online.params.slip[0] < 1.0  # the agent planned on a drifted value
+    again = [run_episode(DRIFT, build_planner(DRIFT), i) for i in range(8)]
+    assert [r["return"] for r in again] == [r["return"] for r in told]  # seeded
+    late = build_planner(replace(DRIFT, tell_after=1000))
+    run_episode(replace(DRIFT, tell_after=1000), late, 0)
+    assert late.online.params.slip[0] == 1.0  # never told: still the start
+
+
+def test_drift_in_evaluate_the_same_whatever_the_worker_count() -> None:
+    one = evaluate(DRIFT, workers=1, progress=False)
+    two = evaluate(DRIFT, workers=2, progress=False)
+    assert one["returns"] == two["returns"] and one["drift"] == ["p=-0.05"] and "optimal_value" not in one
