@@ -71,6 +71,7 @@ from numba import njit
 from agent.models.base import ParamError
 from agent.models.tabular import TabularModel
 from agent.search import kernel as K
+from agent.search.leaves import determinization_bound, discounted_values
 from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
 
 LEAF_BOUND = 0
@@ -87,35 +88,6 @@ _ROLL = {"uniform": K.ROLL_UNIFORM, "table": K.ROLL_TABLE}
 DEFAULT_C = 0.1
 #: Below the root the constant is ``c * INNER_SCALE``: deep trials mostly refine the best line.
 INNER_SCALE = 0.2
-
-
-
-def determinization_bound(probs: np.ndarray, nxt: np.ndarray, rbase: np.ndarray, rstep: np.ndarray,
-                          done: np.ndarray, max_steps: int, gamma: float) -> np.ndarray:
-    """``h[t, cell]`` for t in 0..max_steps (``h[max_steps] = 0``): the value when the agent picks outcomes.
-
-    It is ≥ the optimal γ-discounted value of the stochastic model at every (cell, t).
-    """
-    n_cells = probs.shape[0]
-    h = np.zeros((max_steps + 1, n_cells))
-    possible = probs > 0.0
-    cont = ~done
-    for t in range(max_steps - 1, -1, -1):
-        val = rbase + rstep * (t + 1) + gamma * cont * h[t + 1][nxt]
-        h[t] = np.where(possible, val, -np.inf).max(axis=(1, 2))
-    return h
-
-
-def discounted_values(probs: np.ndarray, nxt: np.ndarray, rbase: np.ndarray, rstep: np.ndarray,
-                      done: np.ndarray, max_steps: int, gamma: float) -> np.ndarray:
-    """``d[t, cell]`` for t in 0..max_steps (``d[max_steps] = 0``): the optimal ``gamma``-discounted value of
-    the same finite-horizon problem, by one backward pass over the tables (the cost of the bound)."""
-    n_cells = probs.shape[0]
-    d = np.zeros((max_steps + 1, n_cells))
-    cont = ~done
-    for t in range(max_steps - 1, -1, -1):
-        d[t] = (probs * (rbase + rstep * (t + 1) + gamma * cont * d[t + 1][nxt])).sum(axis=2).max(axis=1)
-    return d
 
 
 @njit(cache=True, inline="always")
