@@ -220,8 +220,10 @@ class NSGymAgent:
         self.drift = spec.preset().drift
         self.fixed_alpha = self.drift.alpha if options.alpha == "preset" else options.alpha
         self.leaf = options.leaf or self.drift.leaf
-        self.choice = replace(choice, leaf=self.leaf, gamma=options.gamma or self.drift.gamma)
-        self.unrolled_choice = replace(self.choice, gamma=options.gamma or self.drift.unrolled_gamma)
+        gamma, unrolled = ((options.gamma, options.gamma) if options.gamma is not None
+                           else (self.drift.gamma, self.drift.unrolled_gamma))
+        self.choice = replace(choice, leaf=self.leaf, gamma=gamma)
+        self.unrolled_choice = replace(self.choice, gamma=unrolled)
         base = spec.params_from_dict(self.adapter.defaults)
         n_cells = spec.make_model(base).tables.n_cells if self.tabular else 0
         self.unrollable = self.tabular and n_cells * (self.max_steps + 1) ** 2 <= UNROLL_MAX_KEYS
