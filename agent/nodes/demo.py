@@ -182,7 +182,7 @@ def demo(env: str = "cartpole", duration_s: float = 30.0, run: str = "demo", lis
         sigma = ["--detect", "drift", "--drift-episodes", "continue"]
     if nsgym:  # NS-Gym's env starts every episode from its initial params
         drifting, sigma = ["--nsgym", nsgym], ["--detect", "drift", "--drift-episodes", "restart"]
-    resweep = ["--resweep-move", "0.1"] if drifts else []  # the rule measured best (docs/drift.md)
+    resweep = ["--resweep-move", "0.1"] if drifts else []  # for sweeps slower than the estimates (docs/drift.md)
     ep = f"tcp/127.0.0.1:{free_port()}"
     w = _Watch(quiet=json_summary)
     children: list[subprocess.Popen] = []
