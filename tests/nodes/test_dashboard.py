@@ -176,7 +176,7 @@ def _snapshot(url: str) -> dict:
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason=f"needs Chromium for the headless-browser test: {INSTALL}")
-def test_the_page_fills_its_charts_while_a_lockstep_run_publishes() -> None:
+def test_the_page_fills_its_charts_while_a_lockstep_run_publishes(tmp_path) -> None:
     run = "dash1"
     topo = Topology()
     dash = None
@@ -209,7 +209,8 @@ def test_the_page_fills_its_charts_while_a_lockstep_run_publishes() -> None:
             assert m and int(m.group(1)) > 0, f"chart {chart} is empty"
         assert re.search(r'id="changes"[^>]*data-rows="([2-9]|\d\d+)"', dom), "no params changes listed"
         assert dom.count("node up") == 3, "not every node is shown alive"
-        shot = ROOT / "results" / "dashboard.png"
+        # the docs' screenshot is redrawn only when asked for: a test run leaves the tracked files as they are
+        shot = ROOT / "results" / "dashboard.png" if os.environ.get("PAMCTS_REDRAW_SCREENSHOT") else tmp_path / "d.png"
         _chromium(url, f"--screenshot={shot}")
         assert shot.stat().st_size > 10_000 and time.time() - shot.stat().st_mtime < 60
     finally:
