@@ -280,7 +280,8 @@ class EpisodeSweep:
         self.returns: dict[float, list[float]] = {a: [] for a in config.grid}
         self.searches = self.shared = 0
         self.memo: dict = {}
-        self.planners = {a: Planner(search, q_fn if a > 0 else None, a) for a in config.grid}
+        # one α after another (share=False, the baseline) needs a planner per α; shared episodes need none
+        self.planners = {} if config.share else {a: Planner(search, q_fn if a > 0 else None, a) for a in config.grid}
         self.t0 = time.perf_counter()
 
     def _stopped(self) -> bool:
