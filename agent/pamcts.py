@@ -82,6 +82,19 @@ def check_alpha(alpha: float) -> float:
     return a
 
 
+def takes_value(search: Any) -> bool:
+    """Whether ``search`` values its leaves or rollouts by the stale Q (a compiled model's
+    ``leaf="bootstrap"``): PA-MCTS then gives it the stale Q at every α, α = 0 included, so that Ḡ means
+    the same whatever the mix."""
+    return bool(getattr(search, "takes_value", False))
+
+
+def bind_value(search: Any, q_fn: Any) -> None:
+    """Give ``q_fn`` to a search that takes the stale Q (:func:`takes_value`); others are left as they are."""
+    if q_fn is not None and takes_value(search):
+        search.bind_value(q_fn)
+
+
 class Planner:
     """Decides with PA-MCTS on one model: a search, an optional Q source and α.
 
@@ -101,6 +114,7 @@ class Planner:
         if self.alpha > 0 and q_fn is None:
             raise ParamError("alpha", "alpha > 0 needs a Q source")
         self.mix_fn = mix_fn
+        bind_value(search, q_fn)
 
     @property
     def model(self) -> Any:

@@ -4,8 +4,10 @@
   tables (so it gets the compiled UCT, the Bellman search and the exact α sweep) and a tiny
   gymnasium env of its own as the world.
 * ``gymcartpole``: gymnasium's own ``CartPole-v1`` planned by copying it (:mod:`agent.models.gym_copy`).
+* ``walk``: a 1-d walk to a goal as a compiled model (``step`` an ``@njit`` function over a params array,
+  :mod:`agent.envs.compiled`), played in the model itself.
 
-Importing this module registers both, as a user's module would; the module is named in
+Importing this module registers them, as a user's module would; the module is named in
 ``PAMCTS_ENV_MODULES`` by :func:`agent.envs.register`, so spawned processes (evaluation workers, the
 daemon's α sweep) import it and find the environments too.
 """
@@ -17,10 +19,13 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 from agent.envs import EnvSpec, StaleQSpec, number_params, register
+from agent.envs.compiled import compiled_spec
 from agent.envs.gym_copy import gym_spec
 from agent.models.base import check_real
+from agent.models.compiled import Dynamics
 from agent.models.tabular import Tables, TabularModel, TabularState, new_tables
 from agent.search.types import SearchConfig
 
@@ -157,6 +162,29 @@ def put_pole(env: gym.Env, obs: np.ndarray) -> None:
 GYM_CARTPOLE = gym_spec("gymcartpole", "CartPole-v1", PoleParams, set_params=set_pole, put_observation=put_pole,
                         search_config=SearchConfig(c=50.0), summary="gymnasium CartPole-v1 through GymCopyModel")
 
-SPECS = (CHAIN, GYM_CARTPOLE)
+@dataclass(frozen=True)
+class WalkParams:
+    stride: float = 1.0
+
+    def to_dict(self) -> dict:
+        return {"stride": self.stride}
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.stride])
+
+
+@njit(cache=True)
+def walk_step(fp, s, a, out):
+    """Action 1 moves right by the stride, 0 left; +1 and the end at position >= 3."""
+    out[0] = s[0] + (fp[0] if a == 1 else -fp[0])
+    done = out[0] >= 3.0
+    return (1.0 if done else 0.0), done
+
+
+WALK = compiled_spec("walk", Dynamics(name="walk", step=walk_step, initial=lambda fp, rng: np.zeros(1), dim=1,
+                                      n_actions=2, max_steps=20),
+                     WalkParams, search_config=SearchConfig(c=0.5, max_depth=10), summary="a compiled 1-d walk")
+
+SPECS = (CHAIN, GYM_CARTPOLE, WALK)
 for _spec in SPECS:
     register(_spec, replace=True)

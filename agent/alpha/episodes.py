@@ -14,7 +14,7 @@ import numpy as np
 
 from agent.alpha.config import SweepConfig, SweepResult
 from agent.models import ParamError
-from agent.pamcts import Planner, QFn, first_max
+from agent.pamcts import Planner, QFn, bind_value, first_max, takes_value
 from agent.search.types import Budget, now
 
 
@@ -281,7 +281,9 @@ class EpisodeSweep:
         self.searches = self.shared = 0
         self.memo: dict = {}
         # one α after another (share=False, the baseline) needs a planner per α; shared episodes need none
-        self.planners = {} if config.share else {a: Planner(search, q_fn if a > 0 else None, a) for a in config.grid}
+        bind_value(search, q_fn)  # a search that values its leaves by the stale Q does so at every α
+        self.planners = ({} if config.share else
+                         {a: Planner(search, q_fn if a > 0 or takes_value(search) else None, a) for a in config.grid})
         self.t0 = time.perf_counter()
 
     def _stopped(self) -> bool:

@@ -1,4 +1,5 @@
-"""The four environments of the paper as registered specs (CartPole, FrozenLake, Cliff, LunarLander).
+"""The built-in environments as registered specs: the paper's four (CartPole, FrozenLake, Cliff, LunarLander),
+gymnasium's Cliff as NS-Gym wraps it, and Acrobot and MountainCar (:mod:`agent.envs.control`).
 
 They are found through the ``pamcts.envs`` entry-point group of this package, exactly as a user's
 package is found; everything these environments need beyond their model is here.
@@ -11,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.envs import nsgym
+from agent.envs import control, nsgym
 from agent.envs.spec import AlphaZeroSpec, EnvSpec, EstimationSpec, Preset, StaleQSpec, WireCodec, number_params
 from agent.models.base import GAMMA, ParamError, parse_number
 from agent.models.cartpole import CartPoleModel, CartPoleParams, CartPoleState
@@ -411,4 +412,4 @@ LUNARLANDER = EnvSpec(
                    grad_steps_per_iter=100, dirichlet_alpha=0.5)),
 )
 
-SPECS = (CARTPOLE, FROZENLAKE, CLIFFWALKING, LUNARLANDER, GYMCLIFF)
+SPECS = (CARTPOLE, FROZENLAKE, CLIFFWALKING, LUNARLANDER, GYMCLIFF, *control.SPECS)

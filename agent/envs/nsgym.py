@@ -129,4 +129,37 @@ CARTPOLE = NSGymSpec(ids=("CartPole-v1",), read=cartpole_read, state=cartpole_st
 CLIFF = NSGymSpec(ids=("CliffWalking-v1",), read=cliff_read, state=cell_state, ahead=slip_ahead,
                   scalars=slip_scalars, max_steps=1000)
 
-__all__ = ["CARTPOLE", "CARTPOLE_KEYS", "CLIFF", "LAKE", "NSGymSpec", "env_time"]
+
+# -- physics envs whose params are attributes of the unwrapped env (Acrobot, MountainCar) ------------
+
+
+def attr_adapter(ids: tuple[str, ...], attrs: Mapping[str, str], max_steps: int, floor: float = 0.01) -> NSGymSpec:
+    """The adapter of an env whose params are attributes of its unwrapped env (``attrs``: our key → NS-Gym's
+    attribute name, e.g. ``link_mass_1`` → ``LINK_MASS_1``) and whose planning state is its ``state``. A
+    drifting parameter moved ahead is kept at least ``floor`` times its value now."""
+
+    def read(planning_env: Any) -> dict[str, float]:
+        u = planning_env.unwrapped
+        return {k: float(getattr(u, a)) for k, a in attrs.items()}
+
+    def state(planning_env: Any, obs_state: Any) -> tuple[float, ...]:
+        return tuple(np.asarray(planning_env.unwrapped.state, dtype=np.float64).tolist())
+
+    def ahead(params: Any, trend: Mapping[str, float], steps: float) -> Any:
+        moved = {k: max(floor * getattr(params, k), getattr(params, k) + d * steps)
+                 for k, d in trend.items() if k in attrs and d != 0.0 and steps != 0}
+        return dataclasses.replace(params, **moved) if moved else params
+
+    def scalars(params: Any) -> dict[str, float]:
+        return {k: float(getattr(params, k)) for k in attrs}
+
+    return NSGymSpec(ids=ids, read=read, state=state, ahead=ahead, scalars=scalars, max_steps=max_steps)
+
+
+_ACROBOT_KEYS = ("link_length_1", "link_length_2", "link_mass_1", "link_mass_2", "link_com_pos_1", "link_com_pos_2",
+                 "link_moi", "dt")
+ACROBOT = attr_adapter(("Acrobot-v1",), {k: k.upper() for k in _ACROBOT_KEYS}, max_steps=500)
+MOUNTAINCAR = attr_adapter(("MountainCar-v0",), {"force": "force", "gravity": "gravity"}, max_steps=200)
+
+__all__ = ["ACROBOT", "CARTPOLE", "CARTPOLE_KEYS", "CLIFF", "LAKE", "MOUNTAINCAR", "NSGymSpec", "attr_adapter",
+           "env_time"]

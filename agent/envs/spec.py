@@ -475,8 +475,15 @@ def step_limit(world: Any, default: int) -> int:
 
 
 def default_search(model: Any, config: SearchConfig) -> Any:
-    """Compiled UCT where a kernel exists for ``model`` (tables, CartPole), else the reference UCT."""
+    """Compiled UCT where a kernel exists for ``model`` (tables, CartPole, a compiled model), else the
+    reference UCT."""
+    from agent.models.compiled import CompiledModel
     from agent.search.uct import UCTSearch, has_kernel
+
+    if isinstance(model, CompiledModel):
+        from agent.search.compiled import CompiledUCT
+
+        return CompiledUCT(model, config)
 
     if has_kernel(model):
         return UCTSearch(model, config)

@@ -22,7 +22,7 @@ from agent.envs import get as get_env
 from agent.envs import make_params
 from agent.models import ParamError
 from agent.models.base import check_max_steps
-from agent.pamcts import Planner, check_alpha
+from agent.pamcts import Planner, check_alpha, takes_value
 from agent.policies.stale import SOURCES as Q_SOURCES
 from agent.policies.stale import optimal_q, stale_q, stale_rollout_policy
 from agent.search.types import Budget
@@ -225,7 +225,8 @@ class DriftPlanner:
         config = replace(get_env(spec.env).search_config, **overrides) if overrides else None
         self.start = make_params(spec.env, spec.sets)
         self.online = OnlineAgent(get_env(spec.env), spec.choice(), params=self.start, fixed_alpha=alpha,
-                                  seed=spec.seed, q_source=spec.q_source if alpha > 0 else None,
+                                  seed=spec.seed,
+                                  q_source=spec.q_source if alpha > 0 or spec.method == "pamcts" else None,
                                   checkpoint=spec.checkpoint, max_steps=spec.max_steps, search_config=config,
                                   c=spec.c, q_at_alpha_zero=False)
 
@@ -273,7 +274,8 @@ def build_planner(spec: EvalSpec) -> Planner:
 
         return load_planner(spec.env, params, spec.checkpoint)
     else:
-        q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint, params) if alpha > 0 else None
+        wants = alpha > 0 or (spec.method == "pamcts" and takes_value(search))
+        q_fn = stale_q(spec.env, spec.q_source, spec.checkpoint, params) if wants else None
     search.warm_up()
     return Planner(search, q_fn, alpha, iteration_cap=choice.iteration_cap)
 

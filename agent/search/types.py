@@ -20,9 +20,11 @@ class SearchConfig:
     gamma: float = GAMMA
     max_depth: int = 500
     selection: str = "ucb1"
-    leaf: str = "rollout"  # "rollout" (default rollout policy) or "zero"
-    rollout: str = "uniform"  # "uniform", or "table" (tabular: a per-cell action distribution)
+    leaf: str = "rollout"  # "rollout" (default rollout policy), "zero", or "bootstrap" (compiled models)
+    rollout: str = "uniform"  # "uniform", "table" (tabular: a per-cell action distribution), "greedy" (stale Q)
     share: str = "none"  # "none" (closed-loop tree), "cell-step" or "cell" (tabular transpositions)
+    rollout_depth: int = 20  # leaf="bootstrap": rollout steps before the stale Q values the state reached
+    epsilon: float = 0.1  # rollout="greedy": probability of a uniform action instead of the stale Q's argmax
 
     def __post_init__(self) -> None:
         if not (self.c >= 0.0 and np.isfinite(self.c)):
@@ -33,12 +35,16 @@ class SearchConfig:
             raise ParamError("max_depth", f"{self.max_depth!r} is outside the accepted range [1, 100000]")
         if self.selection not in ("ucb1",):
             raise ParamError("selection", f"{self.selection!r}; accepted: ucb1")
-        if self.leaf not in ("rollout", "zero"):
-            raise ParamError("leaf", f"{self.leaf!r}; accepted: rollout, zero")
+        if self.leaf not in ("rollout", "zero", "bootstrap"):
+            raise ParamError("leaf", f"{self.leaf!r}; accepted: rollout, zero, bootstrap")
+        if not 0 <= self.rollout_depth <= 100_000:
+            raise ParamError("rollout_depth", f"{self.rollout_depth!r} is outside the accepted range [0, 100000]")
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise ParamError("epsilon", f"{self.epsilon!r} is outside the accepted range [0, 1]")
         if self.share not in ("none", "cell-step", "cell"):
             raise ParamError("share", f"{self.share!r}; accepted: none, cell-step, cell")
-        if self.rollout not in ("uniform", "table"):
-            raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, table")
+        if self.rollout not in ("uniform", "table", "greedy"):
+            raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, table, greedy")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from agent.models.cartpole import CartPoleModel
+from agent.models.compiled import CompiledModel
 from agent.models.tabular import Tables, TabularModel
 from agent.search import kernel as K
 from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
@@ -24,8 +25,10 @@ _SHARE = {"none": K.SHARE_NONE, "cell-step": K.SHARE_CELL_T, "cell": K.SHARE_CEL
 
 
 def has_kernel(model: Any) -> bool:
-    """Whether the compiled kernel can search ``model``: CartPole, or any model with transition tables."""
-    return isinstance(model, CartPoleModel) or isinstance(getattr(model, "tables", None), Tables)
+    """Whether a compiled kernel can search ``model``: CartPole, a model with transition tables, or a
+    :class:`~agent.models.compiled.CompiledModel` (searched by :class:`agent.search.compiled.CompiledUCT`)."""
+    return (isinstance(model, CartPoleModel | CompiledModel)
+            or isinstance(getattr(model, "tables", None), Tables))
 
 
 class UCTSearch:

@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from numba import njit
 
 from agent.models import ParamError
 from agent.policies.dqn.encoding import ONEHOT, _spec, encoding, make_encoder, n_cells, obs_dim
+from agent.search.mlp import mlp_single
 
 # ---------------------------------------------------------------------------------------------
 # Numpy inference
@@ -27,40 +27,6 @@ def pack_weights(weights: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarr
     flat = np.concatenate([np.concatenate([w.T.ravel(), b]) for w, b in weights]).astype(np.float64)
     sizes = np.array([weights[0][0].shape[1], *(b.shape[0] for _, b in weights)], dtype=np.int64)
     return flat, sizes
-
-
-@njit(cache=True)
-def mlp_single(x: np.ndarray, flat: np.ndarray, sizes: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
-    """One input through the ReLU MLP packed by :func:`pack_weights` (compiled; no BLAS, no threads).
-
-    numpy's ``W @ x`` on a 64x64 layer goes through OpenBLAS, which may wake its thread pool for a
-    single matrix-vector product; on a busy machine that costs tens of µs. Here the inner loop runs
-    over the outputs (independent sums, so it vectorises) and each output still adds its inputs in
-    order 0..n_in-1.
-    """
-    n_layers = sizes.size - 1
-    width = sizes.max()
-    cur = np.empty(width)
-    nxt = np.empty(width)
-    cur[: sizes[0]] = x
-    off = 0
-    for layer in range(n_layers):
-        n_in, n_out = sizes[layer], sizes[layer + 1]
-        bias = off + n_in * n_out
-        for j in range(n_out):
-            nxt[j] = flat[bias + j]
-        for i in range(n_in):
-            xi = cur[i]
-            row = off + i * n_out
-            for j in range(n_out):
-                nxt[j] += flat[row + j] * xi
-        if layer < n_layers - 1:
-            for j in range(n_out):
-                if nxt[j] < 0.0:
-                    nxt[j] = 0.0
-        off = bias + n_out
-        cur, nxt = nxt, cur
-    return cur[: sizes[n_layers]].copy()
 
 
 def forward(weights: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
@@ -94,6 +60,7 @@ class StaleQ:
         self.n_actions = int(self.weights[-1][1].shape[0])
         self.input_dim = int(self.weights[0][0].shape[1])
         self.table: np.ndarray | None = None
+        self.packed: tuple[np.ndarray, np.ndarray] | None = None  # (flat, sizes) for a compiled search's leaves
         if self.encoding == "onehot-cell":
             self.table = forward(self.weights, np.eye(n_cells(env, params)))
             self.table.flags.writeable = False
@@ -102,6 +69,7 @@ class StaleQ:
             self._flat, self._sizes = pack_weights(self.weights)
             self._encode = make_encoder(env, params)
             self._call = self._generic
+            self.packed = (self._flat, self._sizes)
             mlp_single(np.zeros(self._sizes[0]), self._flat, self._sizes)  # compile / load from cache now
 
     @classmethod

@@ -1,0 +1,85 @@
+"""A model given as numba functions as a registrable environment: :func:`compiled_spec`.
+
+The fast path for a continuous-state model of your own (:mod:`agent.models.compiled`): write ``step``
+(and optionally ``features``) as ``@njit`` functions over a params array, and the compiled UCT searches
+it (:class:`agent.search.compiled.CompiledUCT`), its leaves valued by the stale Q network. The built-in
+Acrobot and MountainCar are made with it (:mod:`agent.envs.control`); docs/extending.md shows a user's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from agent.envs.spec import EnvSpec, StaleQSpec, WireCodec, number_params
+from agent.models.base import ParamError
+from agent.models.compiled import CompiledModel, Dynamics
+from agent.search.types import SearchConfig
+
+#: The search of a compiled model: leaves valued by the stale Q after a 10-step uniform rollout, at the
+#: stale Q's discount (docs/defaults.md, "Compiled models").
+COMPILED_SEARCH = SearchConfig(c=0.02, max_depth=200, leaf="bootstrap", rollout_depth=10)
+
+
+def features_encoder(dynamics: Dynamics) -> Callable[[Any], Callable[[Any], np.ndarray]]:
+    """The stale Q's encoder (``StaleQSpec.encoder``) of a compiled model: its ``features``."""
+
+    def make(params: Any) -> Callable[[Any], np.ndarray]:
+        def encode(state: Any) -> np.ndarray:
+            out = np.zeros(dynamics.n_features)
+            dynamics.features(np.asarray(state, dtype=np.float64), out)
+            return out
+
+        return encode
+
+    return make
+
+
+def compiled_spec(name: str, dynamics: Dynamics, params: type, *, pack: Callable[[Any], np.ndarray] | None = None,
+                  gym_id: str | None = None, attrs: Mapping[str, str] | None = None,
+                  search_config: SearchConfig | None = None, dqn: Mapping[str, Any] | None = None,
+                  checkpoint: str | None = None, module: str | None = None, **fields: Any) -> EnvSpec:
+    """An :class:`~agent.envs.spec.EnvSpec` for ``dynamics`` with the params dataclass ``params``.
+
+    ``pack(params) -> float64 array`` is the ``fp`` the compiled functions read (default
+    ``params.as_array()``). ``gym_id``: a gymnasium env whose unwrapped attributes are the params (renamed
+    by ``attrs``) and whose ``state`` is the model state: the world (:class:`agent.worlds.control.AttrWorld`);
+    without one the world is the model itself. ``dqn`` / ``checkpoint``: the stale Q's training settings
+    and shipped checkpoint stem. Other ``fields`` go to the EnvSpec.
+    """
+    if not (dataclasses.is_dataclass(params) and hasattr(params, "to_dict")):
+        raise ParamError("params", f"{getattr(params, '__name__', params)!r}: expected a dataclass with to_dict()")
+    packer = pack or (lambda p: p.as_array())
+
+    def model(values: Any, max_steps: int | None = None) -> CompiledModel:
+        return CompiledModel(dynamics, values, packer(values), max_steps)
+
+    def world(values: Any) -> Any:
+        if gym_id is None:
+            from agent.worlds.model_world import ModelWorld
+
+            return ModelWorld(model, values)
+        from agent.worlds.control import AttrWorld
+
+        return AttrWorld(gym_id, values, dynamics.state_type, attrs, max_steps=dynamics.max_steps)
+
+    def decode(m: Any, observation: Any, step: int) -> Any:
+        if len(observation) != dynamics.dim:
+            raise ValueError(f"observation: {name} needs {dynamics.dim} values, got {len(observation)}")
+        return m.make_state(observation)
+
+    model.__module__ = module or sys._getframe(1).f_globals.get("__name__", __name__)
+    fields.setdefault("stale_q", StaleQSpec(encoding=f"features:{name}", encoder=features_encoder(dynamics),
+                                            obs_dim=lambda values: int(dynamics.n_features), dqn=dict(dqn or {}),
+                                            checkpoint=checkpoint))
+    fields.setdefault("wire", WireCodec(decode_observation=decode))
+    return EnvSpec(name=name, set_keys=tuple(f.name for f in dataclasses.fields(params)),
+                   params=lambda sets: number_params(params, sets), model=model, world=world,
+                   search_config=search_config or COMPILED_SEARCH, **fields)
+
+
+__all__ = ["COMPILED_SEARCH", "compiled_spec", "features_encoder"]

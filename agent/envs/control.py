@@ -1,0 +1,40 @@
+"""Acrobot-v1 and MountainCar-v0 as registered specs: compiled models (:mod:`agent.envs.compiled`) whose
+world is gymnasium's own env with its attributes set."""
+
+from __future__ import annotations
+
+from agent.envs import nsgym
+from agent.envs.compiled import compiled_spec
+from agent.envs.spec import EstimationSpec
+from agent.models import acrobot, mountaincar
+
+ACROBOT = compiled_spec(
+    "acrobot", acrobot.DYNAMICS, acrobot.AcrobotParams, gym_id="Acrobot-v1",
+    attrs={f: f.upper() for f in acrobot.AcrobotParams.__dataclass_fields__},
+    summary="Acrobot-v1 (gymnasium's physics, compiled); link masses, lengths, centres of mass, inertia and dt change",
+    estimation=EstimationSpec(noise_keys={"link_mass_1": (1e-3, 1e3), "link_mass_2": (1e-3, 1e3)},
+                              example_sigma={"link_mass_2": 0.1}),
+    example_change={"link_mass_1": "2", "link_mass_2": "2"},
+    checkpoint="acrobot",
+    dqn=dict(hidden=(64, 64), steps=100_000, lr=1e-3, batch_size=64, buffer_size=50_000, learning_starts=1_000,
+             train_every=4, gradient_steps=1, target_every=1_000, eps_end=0.05, eps_fraction=0.2,
+             eval_every=5_000, eval_episodes=10, target_return=-75.0),
+    nsgym=nsgym.ACROBOT,
+    module=__name__,
+)
+
+MOUNTAINCAR = compiled_spec(
+    "mountaincar", mountaincar.DYNAMICS, mountaincar.MountainCarParams, gym_id="MountainCar-v0",
+    summary="MountainCar-v0 (gymnasium's physics, compiled); force and gravity change",
+    estimation=EstimationSpec(noise_keys={"force": (1e-6, 1.0), "gravity": (1e-6, 1.0)},
+                              example_sigma={"force": 0.0001}),
+    example_change={"force": "0.0006"},
+    checkpoint="mountaincar",
+    dqn=dict(hidden=(128, 128), steps=150_000, lr=2e-3, lr_final=2e-4, batch_size=128, buffer_size=20_000,
+             learning_starts=1_000, train_every=16, gradient_steps=8, target_every=600, eps_end=0.07,
+             eps_fraction=0.2, eval_every=5_000, eval_episodes=10, target_return=-100.0),
+    nsgym=nsgym.MOUNTAINCAR,
+    module=__name__,
+)
+
+SPECS = (ACROBOT, MOUNTAINCAR)

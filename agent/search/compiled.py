@@ -1,0 +1,139 @@
+"""UCT over a :class:`~agent.models.compiled.CompiledModel`, in compiled code: :class:`CompiledUCT`.
+
+It owns the tree arrays (reused across decisions, grown on demand) and runs
+:func:`agent.search.vector_kernel.run_iterations` in chunks, so a wall-clock budget is honoured. With
+``leaf="bootstrap"`` it values its leaves by the stale Q network that :meth:`CompiledUCT.bind_value` gives
+it (PA-MCTS's :class:`~agent.pamcts.Planner` binds its stale Q where the search takes one).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agent.models.compiled import CompiledModel
+from agent.search import vector_kernel as V
+from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
+
+_LEAF = {"rollout": V.LEAF_ROLLOUT, "zero": V.LEAF_ZERO, "bootstrap": V.LEAF_BOOTSTRAP}
+_ROLL = {"uniform": V.ROLL_UNIFORM, "greedy": V.ROLL_GREEDY}
+
+
+class CompiledUCT:
+    """Compiled UCT bound to one compiled model (and so to one params value)."""
+
+    def __init__(self, model: CompiledModel, config: SearchConfig | None = None, capacity: int = 1 << 14) -> None:
+        self.model = model
+        self.config = config or SearchConfig()
+        if self.config.rollout not in _ROLL:
+            raise ValueError(f"rollout={self.config.rollout!r} needs a tabular model; accepted here: uniform, greedy")
+        if self.config.share != "none":
+            raise ValueError(f"share={self.config.share!r} needs a tabular model")
+        dyn = model.dynamics
+        self.dim = int(dyn.dim)
+        self.n_actions = model.n_actions
+        self.q_flat = np.zeros(1)
+        self.q_sizes = np.array([dyn.n_features, model.n_actions], np.int64)
+        self.has_q = False
+        depth = self.config.max_depth + 1
+        self.path_nodes = np.zeros(depth, np.int64)
+        self.path_actions = np.zeros(depth, np.int64)
+        self.path_rewards = np.zeros(depth)
+        self.bufs = tuple(np.zeros(self.dim) for _ in range(4))
+        self.feat = np.zeros(dyn.n_features)
+        self.counts = np.zeros(4, np.int64)
+        self._alloc(capacity)
+        self._rate = 20_000.0
+
+    @property
+    def takes_value(self) -> bool:
+        """Whether the leaves (``leaf="bootstrap"``) or rollouts (``rollout="greedy"``) use the stale Q."""
+        return self.config.leaf == "bootstrap" or self.config.rollout == "greedy"
+
+    def bind_value(self, q_fn: Any) -> bool:
+        """Value leaves by ``q_fn``'s network from now on (a :class:`~agent.policies.dqn.StaleQ` on the
+        model's ``features``); returns whether it could (a Q source without exported weights cannot)."""
+        packed = getattr(q_fn, "packed", None)
+        if packed is None or not self.takes_value:
+            return False
+        flat, sizes = packed
+        if int(sizes[0]) != self.feat.shape[0] or int(sizes[-1]) != self.n_actions:
+            return False
+        self.q_flat, self.q_sizes, self.has_q = flat, sizes, True
+        return True
+
+    def _alloc(self, capacity: int) -> None:
+        self.node_state = np.zeros((capacity, self.dim))
+        self.node_t = np.zeros(capacity, np.int64)
+        self.node_term = np.zeros(capacity, np.bool_)
+        self.node_reward = np.zeros(capacity)
+        self.node_n = np.zeros(capacity, np.int64)
+        self.edge_n = np.zeros((capacity, self.n_actions), np.int64)
+        self.edge_w = np.zeros((capacity, self.n_actions))
+        self.child = np.full((capacity, self.n_actions), -1, np.int32)
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        return (self.node_state, self.node_t, self.node_term, self.node_reward, self.node_n, self.edge_n,
+                self.edge_w, self.child)
+
+    def _grow(self) -> None:
+        old = self._arrays()
+        n = old[0].shape[0]
+        self._alloc(2 * n)
+        for new, src in zip(self._arrays(), old, strict=True):
+            new[:n] = src
+
+    def _grow_if_full(self) -> None:
+        if self.counts[0] >= self.node_state.shape[0]:
+            self._grow()
+
+    @property
+    def tree_bytes(self) -> int:
+        """Bytes held by the tree arrays (the search's memory footprint)."""
+        return sum(x.nbytes for x in self._arrays())
+
+    def _run(self, n: int) -> None:
+        cfg, dyn = self.config, self.model.dynamics
+        roll = _ROLL[cfg.rollout] if self.has_q else V.ROLL_UNIFORM
+        V.run_iterations(dyn.step, dyn.features, self.model.fp, dyn.deterministic, *self._arrays(), self.counts,
+                         n, cfg.c, cfg.gamma, cfg.max_depth, self.model.max_steps, _LEAF[cfg.leaf], cfg.rollout_depth,
+                         roll, cfg.epsilon, self.has_q, self.q_flat, self.q_sizes, self.path_nodes,
+                         self.path_actions, self.path_rewards, *self.bufs, self.feat)
+
+    def search(self, state: Any, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
+        """Search from model state ``state`` at episode step ``t`` (``deadline``: a ``perf_counter`` time
+        that overrides the one of ``budget.ms``)."""
+        start = now()
+        if deadline is None:
+            deadline = budget.deadline(start)
+        while budget.iterations is not None and budget.iterations + 1 > self.node_state.shape[0]:
+            self._grow()
+        V.start_search(int(seed) % (2**32), self.model.state_vector(state), t, *self._arrays(), self.counts)
+        limit = budget.iterations if budget.iterations is not None else 1 << 62
+        if deadline == float("inf") and budget.iterations is not None:
+            self._run(limit)
+        if self.counts[1] < limit:
+            self._rate = run_anytime(self._run, lambda: int(self.counts[1]), limit, deadline, self._rate,
+                                     self._grow_if_full)
+        visits = self.edge_n[0].copy()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            values = np.where(visits > 0, self.edge_w[0] / np.maximum(visits, 1), np.nan)
+        return SearchResult(visits=visits, values=values, iterations=int(self.counts[1]),
+                            elapsed_ms=(now() - start) * 1000.0, model_steps=int(self.counts[2]),
+                            nodes=int(self.counts[0]), max_depth=int(self.counts[3]))
+
+    def warm_up(self) -> None:
+        """Compile the kernel for this model (numba keeps it for the process) so a decision is not timed on it."""
+        state = self.model.initial(np.random.default_rng(0))
+        self.search(state, 0, Budget(iterations=64), seed=0)
+
+    def rebind(self, model: CompiledModel, exact: bool = True) -> None:
+        """Search ``model`` (the same dynamics at other parameters) from now on, keeping the tree arrays and
+        the bound stale Q; it decides as a fresh search on ``model`` would."""
+        if not isinstance(model, CompiledModel) or model.dynamics is not self.model.dynamics:
+            raise TypeError("rebind re-parameterises a compiled model of the same dynamics")
+        self.model = model
+
+
+__all__ = ["CompiledUCT"]

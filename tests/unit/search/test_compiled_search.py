@@ -1,0 +1,98 @@
+"""The compiled UCT over models given as numba functions (agent.search.compiled)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from numba import njit
+
+from agent.envs import get
+from agent.models.compiled import CompiledModel, Dynamics
+from agent.pamcts import Planner
+from agent.policies.stale import stale_q
+from agent.search.compiled import CompiledUCT
+from agent.search.types import Budget, SearchConfig
+
+
+@njit(cache=True)
+def _walk_step(fp, s, a, out):
+    """A 1-d walk: action 1 moves right by fp[0], 0 left; +1 at position >= 3 (and the episode ends)."""
+    out[0] = s[0] + (fp[0] if a == 1 else -fp[0])
+    done = out[0] >= 3.0
+    return (1.0 if done else 0.0), done
+
+
+@njit(cache=True)
+def _noisy_step(fp, s, a, out):
+    """The walk, with the move replaced by its opposite with probability fp[1]."""
+    move = fp[0] if a == 1 else -fp[0]
+    if np.random.random() < fp[1]:
+        move = -move
+    out[0] = s[0] + move
+    done = out[0] >= 3.0
+    return (1.0 if done else 0.0), done
+
+
+def _walk(step=_walk_step, deterministic=True, fp=(1.0, 0.0)) -> CompiledModel:
+    dyn = Dynamics(name="walk", step=step, initial=lambda fp, rng: np.zeros(1), dim=1, n_actions=2, max_steps=20,
+                   deterministic=deterministic)
+    return CompiledModel(dyn, None, np.array(fp))
+
+
+def test_the_search_finds_the_rewarding_direction() -> None:
+    res = CompiledUCT(_walk(), SearchConfig(c=0.5, max_depth=10)).search((0.0,), 0, Budget(iterations=300), seed=1)
+    assert res.values[1] > res.values[0] and res.visits[1] > res.visits[0]
+    assert res.model_steps > 0 and res.nodes > 1
+
+
+def test_a_stochastic_model_is_searched_open_loop_and_seeded() -> None:
+    model = _walk(_noisy_step, deterministic=False, fp=(1.0, 0.2))
+    a = CompiledUCT(model, SearchConfig(c=0.5, max_depth=10)).search((0.0,), 0, Budget(iterations=400), seed=3)
+    b = CompiledUCT(model, SearchConfig(c=0.5, max_depth=10)).search((0.0,), 0, Budget(iterations=400), seed=3)
+    assert np.array_equal(a.values, b.values, equal_nan=True) and a.values[1] > a.values[0]
+    nxt, _, _ = model.step((0.0,), 1, np.random.default_rng(0))
+    assert nxt[0] in (1.0, -1.0)
+
+
+def test_a_python_function_is_refused_naming_the_field() -> None:
+    from agent.models.base import ParamError
+
+    with pytest.raises(ParamError, match="step"):
+        Dynamics(name="x", step=lambda fp, s, a, out: (0.0, False), initial=lambda fp, rng: [0.0], dim=1,
+                 n_actions=2, max_steps=5)
+
+
+def test_a_bootstrapped_leaf_is_the_reward_plus_the_discounted_stale_value() -> None:
+    """Depth 1, no rollout: Ḡ(s, a) = r + γ max_a' Q_stale(s'_a, a') exactly."""
+    spec = get("acrobot")
+    params = spec.make_params({"link_mass_2": "2"})
+    model = spec.make_model(params)
+    q = stale_q("acrobot", "dqn", None, params)
+    search = spec.search_on(model, dataclasses.replace(spec.search_config, max_depth=1, rollout_depth=0))
+    planner = Planner(search, q, 0.0)  # the planner binds the stale Q at every α
+    assert search.has_q
+    state = model.initial(np.random.default_rng(3))
+    d = planner.decide(state, 0, Budget(iterations=30), seed=1)
+    want = []
+    for a in range(3):
+        nxt, r, _ = model.step(state, a, None)
+        want.append(r + spec.search_config.gamma * q(nxt).max())
+    np.testing.assert_allclose(d.g, want, rtol=0, atol=1e-9)
+
+
+def test_without_a_stale_q_the_leaf_is_a_full_rollout() -> None:
+    spec = get("mountaincar")
+    search = spec.make_search()
+    assert search.takes_value and not search.has_q
+    res = search.search(search.model.initial(None), 0, Budget(iterations=20), seed=0)
+    assert res.model_steps > 20 * 50  # rollouts to the search depth, not rollout_depth
+
+
+def test_a_users_compiled_spec_plays_through_evaluate_in_spawned_workers(user_envs) -> None:
+    from agent.experiments.evaluate import EvalSpec, evaluate
+
+    out = evaluate(EvalSpec(env="walk", method="mcts", sets={"stride": "1.5"}, iterations=50, episodes=4, seed=0),
+                   workers=2, progress=False)
+    assert out["mean_return"] == 1.0  # two strides of 1.5 reach the goal in every episode
