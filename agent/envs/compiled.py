@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.envs.spec import EnvSpec, StaleQSpec, WireCodec, number_params
+from agent.envs.spec import EnvSpec, EstimationSpec, Preset, StaleQSpec, WireCodec, number_params
 from agent.models.base import ParamError
 from agent.models.compiled import CompiledModel, Dynamics
 from agent.search.types import SearchConfig
@@ -23,6 +23,11 @@ from agent.search.types import SearchConfig
 #: The search of a compiled model: leaves valued by the stale Q after a 10-step uniform rollout, at the
 #: stale Q's discount (docs/defaults.md, "Compiled models").
 COMPILED_SEARCH = SearchConfig(c=0.02, max_depth=200, leaf="bootstrap", rollout_depth=10)
+
+#: The α sweep of a compiled model: five α, each scored by 3 simulated episodes of at most 200 steps searched
+#: at 50 iterations a decision (a sweep of some seconds; docs/defaults.md).
+COMPILED_PRESET = Preset(sweep_score="episodes", sweep_grid=(0.0, 0.25, 0.5, 0.75, 1.0), sweep_iterations=50,
+                         sweep_episodes=3, sweep_horizon=200)
 
 
 def features_encoder(dynamics: Dynamics) -> Callable[[Any], Callable[[Any], np.ndarray]]:
@@ -42,14 +47,18 @@ def features_encoder(dynamics: Dynamics) -> Callable[[Any], Callable[[Any], np.n
 def compiled_spec(name: str, dynamics: Dynamics, params: type, *, pack: Callable[[Any], np.ndarray] | None = None,
                   gym_id: str | None = None, attrs: Mapping[str, str] | None = None,
                   search_config: SearchConfig | None = None, dqn: Mapping[str, Any] | None = None,
-                  checkpoint: str | None = None, module: str | None = None, **fields: Any) -> EnvSpec:
+                  checkpoint: str | None = None, drift_keys: tuple[str, ...] = (), module: str | None = None,
+                  **fields: Any) -> EnvSpec:
     """An :class:`~agent.envs.spec.EnvSpec` for ``dynamics`` with the params dataclass ``params``.
 
     ``pack(params) -> float64 array`` is the ``fp`` the compiled functions read (default
     ``params.as_array()``). ``gym_id``: a gymnasium env whose unwrapped attributes are the params (renamed
     by ``attrs``) and whose ``state`` is the model state: the world (:class:`agent.worlds.control.AttrWorld`);
     without one the world is the model itself. ``dqn`` / ``checkpoint``: the stale Q's training settings
-    and shipped checkpoint stem. Other ``fields`` go to the EnvSpec.
+    and shipped checkpoint stem. ``drift_keys``: the params the drift estimator tracks from observed
+    transitions (:class:`agent.estimation.drift.compiled.CompiledDrift`, through the compiled ``step``;
+    clipped into the ``estimation``'s ``noise_keys`` ranges): NS-Gym without notification, the detector's
+    drift mode. Other ``fields`` go to the EnvSpec.
     """
     if not (dataclasses.is_dataclass(params) and hasattr(params, "to_dict")):
         raise ParamError("params", f"{getattr(params, '__name__', params)!r}: expected a dataclass with to_dict()")
@@ -77,9 +86,17 @@ def compiled_spec(name: str, dynamics: Dynamics, params: type, *, pack: Callable
                                             obs_dim=lambda values: int(dynamics.n_features), dqn=dict(dqn or {}),
                                             checkpoint=checkpoint))
     fields.setdefault("wire", WireCodec(decode_observation=decode))
+    fields.setdefault("best", COMPILED_PRESET)
+    if drift_keys:
+        from agent.estimation.drift.compiled import compiled_drift
+
+        estimation = fields.get("estimation") or EstimationSpec()
+        ranges = {k: v for k, v in estimation.noise_keys.items() if k in drift_keys}
+        fields["estimation"] = dataclasses.replace(estimation, drift_estimator=compiled_drift(model, tuple(drift_keys),
+                                                                                            ranges))
     return EnvSpec(name=name, set_keys=tuple(f.name for f in dataclasses.fields(params)),
                    params=lambda sets: number_params(params, sets), model=model, world=world,
                    search_config=search_config or COMPILED_SEARCH, **fields)
 
 
-__all__ = ["COMPILED_SEARCH", "compiled_spec", "features_encoder"]
+__all__ = ["COMPILED_PRESET", "COMPILED_SEARCH", "compiled_spec", "features_encoder"]

@@ -10,12 +10,13 @@ from agent.models import acrobot, mountaincar
 
 ACROBOT = compiled_spec(
     "acrobot", acrobot.DYNAMICS, acrobot.AcrobotParams, gym_id="Acrobot-v1",
-    attrs={f: f.upper() for f in acrobot.AcrobotParams.__dataclass_fields__},
+    attrs=acrobot.GYM_ATTRS,
     summary="Acrobot-v1 (gymnasium's physics, compiled); link masses, lengths, centres of mass, inertia and dt change",
     estimation=EstimationSpec(noise_keys={"link_mass_1": (1e-3, 1e3), "link_mass_2": (1e-3, 1e3)},
                               example_sigma={"link_mass_2": 0.1}),
     example_change={"link_mass_1": "2", "link_mass_2": "2"},
     checkpoint="acrobot",
+    drift_keys=("link_mass_1", "link_mass_2"),
     dqn=dict(hidden=(64, 64), steps=100_000, lr=1e-3, batch_size=64, buffer_size=50_000, learning_starts=1_000,
              train_every=4, gradient_steps=1, target_every=1_000, eps_end=0.05, eps_fraction=0.2,
              eval_every=5_000, eval_episodes=10, target_return=-75.0),
@@ -30,6 +31,7 @@ MOUNTAINCAR = compiled_spec(
                               example_sigma={"force": 0.0001}),
     example_change={"force": "0.0006"},
     checkpoint="mountaincar",
+    drift_keys=("force", "gravity"),
     dqn=dict(hidden=(128, 128), steps=150_000, lr=2e-3, lr_final=2e-4, batch_size=128, buffer_size=20_000,
              learning_starts=1_000, train_every=16, gradient_steps=8, target_every=600, eps_end=0.07,
              eps_fraction=0.2, eval_every=5_000, eval_episodes=10, target_return=-100.0),

@@ -158,7 +158,7 @@ def attr_adapter(ids: tuple[str, ...], attrs: Mapping[str, str], max_steps: int,
 
 _ACROBOT_KEYS = ("link_length_1", "link_length_2", "link_mass_1", "link_mass_2", "link_com_pos_1", "link_com_pos_2",
                  "link_moi", "dt")
-ACROBOT = attr_adapter(("Acrobot-v1",), {k: k.upper() for k in _ACROBOT_KEYS}, max_steps=500)
+ACROBOT = attr_adapter(("Acrobot-v1",), {k: "dt" if k == "dt" else k.upper() for k in _ACROBOT_KEYS}, max_steps=500)
 MOUNTAINCAR = attr_adapter(("MountainCar-v0",), {"force": "force", "gravity": "gravity"}, max_steps=200)
 
 __all__ = ["ACROBOT", "CARTPOLE", "CARTPOLE_KEYS", "CLIFF", "LAKE", "MOUNTAINCAR", "NSGymSpec", "attr_adapter",

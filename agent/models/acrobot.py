@@ -66,6 +66,10 @@ class AcrobotParams:
                          self.link_com_pos_2, self.link_moi, self.dt, self.max_vel_1, self.max_vel_2])
 
 
+#: gymnasium's attribute of each params field (``dt`` is in lower case there, the constants in upper case).
+GYM_ATTRS = {name: "dt" if name == "dt" else name.upper() for name, _, _ in _BOUNDS}
+
+
 class AcrobotState(NamedTuple):
     theta1: float
     theta2: float

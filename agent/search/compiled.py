@@ -97,7 +97,8 @@ class CompiledUCT:
         cfg, dyn = self.config, self.model.dynamics
         roll = _ROLL[cfg.rollout] if self.has_q else V.ROLL_UNIFORM
         V.run_iterations(dyn.step, dyn.features, self.model.fp, dyn.deterministic, *self._arrays(), self.counts,
-                         n, cfg.c, cfg.gamma, cfg.max_depth, self.model.max_steps, _LEAF[cfg.leaf], cfg.rollout_depth,
+                         n, cfg.c, cfg.gamma, cfg.max_depth, cfg.tree_depth or cfg.max_depth + 1, self.model.max_steps,
+                         _LEAF[cfg.leaf], cfg.rollout_depth,
                          roll, cfg.epsilon, self.has_q, self.q_flat, self.q_sizes, self.path_nodes,
                          self.path_actions, self.path_rewards, *self.bufs, self.feat)
 

@@ -25,6 +25,7 @@ class SearchConfig:
     share: str = "none"  # "none" (closed-loop tree), "cell-step" or "cell" (tabular transpositions)
     rollout_depth: int = 20  # leaf="bootstrap": rollout steps before the stale Q values the state reached
     epsilon: float = 0.1  # rollout="greedy": probability of a uniform action instead of the stale Q's argmax
+    tree_depth: int | None = None  # compiled models: the tree grows no deeper (a leaf there is evaluated again)
 
     def __post_init__(self) -> None:
         if not (self.c >= 0.0 and np.isfinite(self.c)):
@@ -39,6 +40,8 @@ class SearchConfig:
             raise ParamError("leaf", f"{self.leaf!r}; accepted: rollout, zero, bootstrap")
         if not 0 <= self.rollout_depth <= 100_000:
             raise ParamError("rollout_depth", f"{self.rollout_depth!r} is outside the accepted range [0, 100000]")
+        if self.tree_depth is not None and not 1 <= self.tree_depth <= 100_000:
+            raise ParamError("tree_depth", f"{self.tree_depth!r} is outside the accepted range [1, 100000], or None")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ParamError("epsilon", f"{self.epsilon!r} is outside the accepted range [0, 1]")
         if self.share not in ("none", "cell-step", "cell"):

@@ -79,9 +79,9 @@ def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, r
 
 @njit(nogil=True)  # nogil: Zenoh callback threads keep running during a search
 def run_iterations(step, features, fp, deterministic, node_state, node_t, node_term, node_reward, node_n, edge_n,
-                   edge_w, child, counts, n_iter, c, gamma, max_depth, max_steps, leaf_mode, roll_depth, roll_mode,
-                   eps, has_q, q_flat, q_sizes, path_nodes, path_actions, path_rewards, cur, buf_s, buf_a, buf_b,
-                   feat):  # pragma: no cover (compiled)
+                   edge_w, child, counts, n_iter, c, gamma, max_depth, tree_depth, max_steps, leaf_mode, roll_depth,
+                   roll_mode, eps, has_q, q_flat, q_sizes, path_nodes, path_actions, path_rewards, cur, buf_s, buf_a,
+                   buf_b, feat):  # pragma: no cover (compiled)
     """Run up to ``n_iter`` iterations; stops early when the node arrays are full.
 
     ``counts``: [0] nodes in use, [1] iterations done, [2] model steps taken, [3] max depth reached.
@@ -105,6 +105,15 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
             if depth >= max_depth or t >= max_steps:
                 if boot:
                     leaf = _value(features, cur, feat, q_flat, q_sizes)
+                break
+            if depth >= tree_depth:  # the tree stops growing here: the leaf is evaluated again
+                if leaf_mode != LEAF_ZERO:
+                    span = max_depth - depth
+                    if boot and roll_depth < span:
+                        span = roll_depth
+                    leaf, steps = rollout(step, features, fp, cur, t, span, max_steps, gamma, n_actions, roll_mode,
+                                          eps, boot, q_flat, q_sizes, buf_a, buf_b, feat)
+                    counts[2] += steps
                 break
             a = select_ucb1(node, node_n, edge_n, edge_w, c, n_actions)
             cid = child[node, a]

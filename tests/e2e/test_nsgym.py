@@ -295,3 +295,40 @@ def test_no_decision_compiles_after_get_agent():
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.count("compiled during decisions: 0") == 4, out.stdout
+
+
+def _control(env_id: str, params: dict, level: str = "full"):
+    change, delta = LEVELS[level]
+    return NSClassicControlWrapper(gym.make(env_id), params, change_notification=change,
+                                   delta_change_notification=delta)
+
+
+@pytest.mark.parametrize("env_id,attr,key", [("Acrobot-v1", "LINK_MASS_2", "link_mass_2"),
+                                             ("MountainCar-v0", "force", "force")])
+def test_acrobot_and_mountaincar_read_nsgyms_drifting_attribute_and_state(env_id, attr, key):
+    """NS-Gym's attribute names (``LINK_MASS_2``, ``force``) read into our params; the planning state is the
+    env's own ``state``; a model step from it is the env's step."""
+    env = _control(env_id, {attr: IncrementUpdate(ContinuousScheduler(), k=0.0001 if key == "force" else 0.1)})
+    env.reset(seed=2)
+    for _ in range(3):
+        env.step(1)
+    planning = env.get_planning_env()
+    params = read(env_id, planning)
+    assert getattr(params, key) == pytest.approx(getattr(env.unwrapped, attr))
+    spec = spec_for(env_id)
+    state = spec.nsgym.state(planning, None)
+    model = spec.make_model(params)
+    nxt, _, _ = model.step(state, 2, None)
+    planning.step(2)
+    np.testing.assert_allclose(nxt, planning.unwrapped.state, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("level", ["full", "none"])
+def test_the_agent_plays_drifting_acrobot(level):
+    env = _control("Acrobot-v1", {"LINK_MASS_2": IncrementUpdate(ContinuousScheduler(), k=0.01)}, level)
+    agent = get_agent("Acrobot-v1", iterations=30, budget_ms=None)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        action = agent.get_action(obs, env.get_planning_env())
+        assert action in (0, 1, 2)
+        obs, *_ = env.step(int(action))

@@ -228,3 +228,45 @@ def test_cartpole_running_fit_equals_the_direct_fit(options: dict) -> None:
     assert est._running
     est.observe(np.float32(state).astype(float), 0, np.float32(step(params, state, 0)[0]).astype(float), t=3)
     assert not est._running and est._solve() == est.direct_solve()  # pooled by step: the direct fit
+
+
+# -- compiled models: every transition solved through the model's own step ---------------------------
+
+
+@pytest.mark.parametrize("env,key,rate", [("acrobot", "link_mass_2", 0.01), ("mountaincar", "force", -2e-6)])
+def test_the_compiled_drift_estimator_tracks_a_drifting_key_and_its_trend(env, key, rate):
+    from agent.envs import get, make_drift_estimator
+
+    spec = get(env)
+    p0 = spec.make_params({})
+    est = make_drift_estimator(env, p0)
+    rng = np.random.default_rng(0)
+    state = spec.make_model(p0).initial(rng)
+    for t in range(120):
+        model = spec.make_model(spec.make_params({key: str(getattr(p0, key) + rate * t)}))
+        a = int(rng.integers(3))
+        nxt, _, term = model.step(state, a, None)
+        est.observe(state, a, nxt)
+        state = model.initial(rng) if term else nxt
+    truth = getattr(p0, key) + rate * 119
+    assert getattr(est.params(), key) == pytest.approx(truth, rel=1e-4)
+    assert est.trend()[key] == pytest.approx(rate, rel=1e-3)
+    other = [k for k in est.keys if k != key][0]
+    assert getattr(est.params(), other) == pytest.approx(getattr(p0, other), rel=1e-4)
+
+
+def test_a_key_a_transition_says_nothing_about_gets_no_weight():
+    """MountainCar's force is unidentified when the action is "no push" (a = 1): only gravity is read."""
+    from agent.envs import get, make_drift_estimator
+
+    spec = get("mountaincar")
+    p0 = spec.make_params({})
+    est = make_drift_estimator("mountaincar", p0)
+    model = spec.make_model(spec.make_params({"force": "0.002", "gravity": "0.003"}))
+    state = (-0.5, 0.01)
+    for _ in range(20):
+        nxt, _, _ = model.step(state, 1, None)
+        est.observe(state, 1, nxt)
+        state = nxt
+    assert est.params().gravity == pytest.approx(0.003, rel=1e-6)
+    assert est.params().force == pytest.approx(0.001, rel=1e-3)  # the prior: nothing contradicts it

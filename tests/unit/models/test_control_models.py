@@ -12,6 +12,7 @@ from agent.models.base import ParamError
 CASES = [
     ("acrobot", "Acrobot-v1", {}),
     ("acrobot", "Acrobot-v1", {"link_mass_1": "2", "link_mass_2": "2", "link_length_1": "1.3", "link_moi": "0.7"}),
+    ("acrobot", "Acrobot-v1", {"dt": "0.1", "link_com_pos_2": "0.7", "max_vel_2": "20"}),
     ("mountaincar", "MountainCar-v0", {}),
     ("mountaincar", "MountainCar-v0", {"force": "0.0006", "gravity": "0.003"}),
 ]
@@ -46,6 +47,8 @@ def test_the_world_is_gymnasiums_env_with_its_attributes_set() -> None:
     world = get("acrobot").make_world(get("acrobot").make_params({"link_mass_2": "3"}))
     assert isinstance(world.env.unwrapped, gym.envs.classic_control.AcrobotEnv)
     assert world.env.unwrapped.LINK_MASS_2 == 3.0
+    world.set_params(get("acrobot").make_params({"dt": "0.1"}))
+    assert world.env.unwrapped.dt == 0.1 and not hasattr(world.env.unwrapped, "DT")
     car = get("mountaincar").make_world(get("mountaincar").make_params({"force": "0.002"}))
     assert car.env.unwrapped.force == 0.002
 

@@ -1,0 +1,137 @@
+"""Drifting parameters of a compiled model (:class:`CompiledDrift`): each transition solved for them through
+the model's own compiled ``step``, then the local-linear fit with forgetting of :class:`DriftEstimator`.
+
+Any :class:`~agent.models.compiled.CompiledModel` whose params pack into its ``fp`` array: a transition
+``(s, a, s')`` gives the residual ``step(θ, s, a) - s'``; a few Gauss-Newton steps on it, with the Jacobian
+by finite differences in relative units (``θ_k = θ_k,ref · (1 + u_k)``) and a ridge that leaves an
+unidentified direction at its reference, give that transition's value of every drifting key and its
+variance (``noise_floor``² times the diagonal of the inverse normal matrix). A key a transition says
+nothing about (MountainCar's ``force`` when the action is "no push") gets an infinite variance and no
+weight. The reference is the current estimate, so the linearisation stays local while the params drift.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from agent.estimation.drift.base import DriftEstimator
+from agent.models import ParamError
+
+#: Relative finite-difference step of the Jacobian.
+_FD = 1e-6
+#: Ridge of the normal equations, relative to their scale.
+_RIDGE = 1e-10
+
+
+class CompiledDrift(DriftEstimator):
+    """Drifting ``keys`` of a compiled model, given the model factory ``model_of(params)``.
+
+    Defaults: every key a line (``trend``) with ``half_life`` 8 steps; ``noise_floor`` 1e-9 (NS-Gym's
+    planning env carries the float64 state). ``ranges``: ``{key: (lo, hi)}`` the estimates are clipped into.
+    """
+
+    def __init__(self, params0: Any, model_of: Callable[[Any], Any], keys: tuple[str, ...], *,
+                 ranges: dict[str, tuple[float, float]] | None = None, half_life: Any = None, trend: Any = None,
+                 window: int = 64, prior: float = 1.0, prior_sd: float = 0.5, noise_floor: float = 1e-9,
+                 newton_steps: int = 3) -> None:
+        if not (isinstance(noise_floor, int | float) and noise_floor > 0):
+            raise ParamError("noise_floor", f"{noise_floor!r}: expected a number > 0")
+        if not (isinstance(prior_sd, int | float) and prior_sd > 0):
+            raise ParamError("prior_sd", f"{prior_sd!r}: expected a number > 0")
+        self.keys = tuple(keys)
+        self.default_half_life = {k: 8.0 for k in self.keys}
+        self.default_trend = {k: True for k in self.keys}
+        self.model_of = model_of
+        self.ranges = dict(ranges or {})
+        self.noise_floor, self.prior_sd, self.newton_steps = float(noise_floor), float(prior_sd), int(newton_steps)
+        self.env = model_of(params0).name
+        super().__init__(params0, half_life=half_life, trend=trend, window=window, prior=prior)
+
+    def _predict(self, values: dict[str, float], s: np.ndarray, action: int) -> np.ndarray:
+        model = self.model_of(dataclasses.replace(self.params0, **values))
+        out = np.empty_like(s)
+        model.dynamics.step(model.fp, s, action, out)
+        return out
+
+    def _row(self, state: Any, action: int, next_state: Any) -> tuple | None:
+        s = np.asarray(state, dtype=np.float64)
+        target = np.asarray(next_state, dtype=np.float64)
+        ref = self._values(0.0) if self.used else {k: float(getattr(self.params0, k)) for k in self.keys}
+        ref = {k: v if v != 0.0 else 1e-9 for k, v in ref.items()}
+        u = np.zeros(len(self.keys))
+        normal = np.zeros((len(self.keys), len(self.keys)))
+        for _ in range(self.newton_steps):
+            at = {k: ref[k] * (1.0 + u[i]) for i, k in enumerate(self.keys)}
+            base = self._predict(at, s, action)
+            jac = np.empty((s.shape[0], len(self.keys)))
+            for i, k in enumerate(self.keys):
+                bumped = dict(at, **{k: at[k] * (1.0 + _FD)})
+                jac[:, i] = (self._predict(bumped, s, action) - base) / (_FD * (1.0 + u[i]))
+            normal = jac.T @ jac
+            scale = max(float(np.trace(normal)), 1e-300)
+            step = np.linalg.solve(normal + _RIDGE * scale * np.eye(len(self.keys)), jac.T @ (target - base))
+            u = u + step
+            if not np.all(np.isfinite(u)):
+                return None
+        if not np.any(normal.diagonal() > 0):
+            return None
+        scale = max(float(np.trace(normal)), 1e-300)
+        cov = np.linalg.inv(normal + _RIDGE * scale * np.eye(len(self.keys))) * self.noise_floor**2
+        row: list[float] = []
+        for i, k in enumerate(self.keys):
+            identified = normal[i, i] > _RIDGE * scale * 1e3
+            row += [ref[k] * (1.0 + u[i]), float(cov[i, i]) * ref[k] ** 2 if identified else math.inf]
+        return tuple(row)
+
+    def _solve(self) -> dict[str, tuple[float, float, float]]:
+        out = {}
+        rows = np.array(self._rows, dtype=float).reshape(-1, 1 + 2 * len(self.keys))
+        d = rows[:, 0] - (self.t - 1)
+        for j, key in enumerate(self.keys):
+            v0 = float(getattr(self.params0, key))
+            y, var = rows[:, 1 + 2 * j], rows[:, 2 + 2 * j]
+            ok = np.isfinite(var) & np.isfinite(y) & (var > 0)
+            w = np.where(ok, self._weights(rows[:, 0], key) / np.where(ok, var, 1.0), 0.0)
+            w0 = self._prior_weight(key) / (self.prior_sd * max(abs(v0), 1e-9)) ** 2
+            out[key] = _line(np.append(d[ok], -float(self.t)), np.append(y[ok], v0), np.append(w[ok], w0), v0,
+                             self.fit_trend[key], self.prior_sd)
+        return out
+
+    def params(self, ahead: float = 0.0) -> Any:
+        values = self._values(ahead)
+        clipped = {k: min(max(v, self.ranges[k][0]), self.ranges[k][1]) if k in self.ranges else v
+                   for k, v in values.items()}
+        return dataclasses.replace(self.params0, **clipped)
+
+
+def _line(d: np.ndarray, y: np.ndarray, w: np.ndarray, v0: float, trend: bool,
+          prior_sd: float) -> tuple[float, float, float]:
+    """Weighted least squares of ``y = level + slope d`` (slope 0 without ``trend``): (level, slope, s.e.)."""
+    sw = float(w.sum())
+    if not sw > 0:
+        return v0, 0.0, abs(v0) * prior_sd
+    if not trend:
+        return float(w @ y) / sw, 0.0, 1.0 / math.sqrt(sw)
+    dm, ym = float(w @ d) / sw, float(w @ y) / sw
+    sdd = float(w @ ((d - dm) ** 2))
+    flat = not sdd > 1e-12 * sw
+    slope = 0.0 if flat else float(w @ ((d - dm) * (y - ym))) / sdd
+    return ym - slope * dm, slope, math.sqrt(1.0 / sw + (0.0 if flat else dm * dm / sdd))
+
+
+def compiled_drift(model_of: Callable[[Any], Any], keys: tuple[str, ...],
+                   ranges: dict[str, tuple[float, float]] | None = None) -> Callable[..., CompiledDrift]:
+    """The ``EstimationSpec.drift_estimator`` factory of a compiled model: :class:`CompiledDrift` over ``keys``."""
+
+    def make(params: Any, **options: Any) -> CompiledDrift:
+        return CompiledDrift(params, model_of, keys, ranges=ranges, **options)
+
+    return make
+
+
+__all__ = ["CompiledDrift", "compiled_drift"]
