@@ -47,7 +47,7 @@ def run_cell(env: str, sets: dict, method: str, episodes: int, iterations: int, 
 
 
 def table(rows: list[dict], seed: int, episodes: int, iterations: int) -> str:
-    lines = [f"# Acrobot and MountainCar: the defaults against the stale DQN and plain MCTS\n",
+    lines = ["# Acrobot and MountainCar: the defaults against the stale DQN and plain MCTS\n",
              f"`.venv/bin/python benchmarks/control.py --seed {seed} --episodes {episodes} --iterations {iterations}"
              " --out results`; return mean ± s.e. over the episodes (seeds from --seed); α: the one played "
              "(default: chosen by the preset's sweep); decision time mean ms.\n",

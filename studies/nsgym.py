@@ -76,6 +76,8 @@ CELLS = {
     "lake-fast": _cell("lake-fast", LAKE_MCTS, lake_k=0.05),
     "cliff": _cell("cliff", LAKE_MCTS),
     "cart-fast": _cell("cart-fast", CART_MCTS),
+    "acrobot": _cell("acrobot", CART_MCTS),
+    "mountaincar": _cell("mountaincar", CART_MCTS),
 }
 
 
@@ -201,17 +203,19 @@ def play(cell: Cell, agent: str, level: str, episodes: int, seed0: int = 42) -> 
             "decisions": len(ms), "ms_mean": float(np.mean(ms)), "ms_p99": float(np.percentile(ms, 99))}
 
 
-def _task(args: tuple[str, str, str, int]) -> dict[str, Any]:
-    name, agent, level, n = args
+def _task(args: tuple[str, str, str, int, dict[str, Any], int]) -> dict[str, Any]:
+    name, agent, level, n, ours, seed0 = args
     warnings.filterwarnings("ignore")
+    OURS_OPTIONS.clear()
+    OURS_OPTIONS.update(ours)  # a spawned worker starts with the module's empty options
     t0 = time.perf_counter()
-    row = play(CELLS[name], agent, level, n)
+    row = play(CELLS[name], agent, level, n, seed0)
     row["wall_s"] = time.perf_counter() - t0
     return row
 
 
 def run(cells: list[str], agents: list[str], episodes: int, lake_episodes: int, workers: int,
-        log: Callable[[str], None], levels: tuple[str, ...] = LEVELS) -> dict:
+        log: Callable[[str], None], levels: tuple[str, ...] = LEVELS, seed0: int = 42) -> dict:
     """Every agent of every cell at every level of ``levels``; NS-Gym's agents' flag cells are their none cells."""
     tasks, exact = [], {}
     for name in cells:
@@ -221,7 +225,7 @@ def run(cells: list[str], agents: list[str], episodes: int, lake_episodes: int, 
             log(f"{name}: exact {exact[name]}")
         for agent in (a for a in cell.agents if a in agents):
             n = lake_episodes if (cell.lake_k is not None and agent.startswith("ours")) else episodes
-            tasks += [(name, agent, level, n) for level in levels
+            tasks += [(name, agent, level, n, dict(OURS_OPTIONS), seed0) for level in levels
                       if not (agent in ("mcts", "pamcts") and level == "flag")]
     rows = []
     if workers > 1:
@@ -297,6 +301,8 @@ def figure(result: dict[str, Any], path: Path) -> None:
 
     rows = result["rows"]
     names = [n for n in ("lake", "cart") if any(r["cell"] == n for r in rows)]
+    if not names:
+        return
     fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 4), squeeze=False)
     colors = {"ours-iter": "tab:blue", "ours-10x": "tab:purple", "ours-20ms": "tab:cyan", "mcts": "tab:red",
               "pamcts": "tab:orange"}
@@ -337,7 +343,8 @@ def merged(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cells", default="lake,cart", help=f"comma-separated, from {', '.join(CELLS)}")
-    ap.add_argument("--episodes", type=int, default=10, help="episodes per cell (seeds 42, 43, ...)")
+    ap.add_argument("--episodes", type=int, default=10, help="episodes per cell (seeds --seed, --seed + 1, ...)")
+    ap.add_argument("--seed", type=int, default=42, help="the first episode seed (default 42)")
     ap.add_argument("--lake-episodes", type=int, default=30, help="episodes of our agents on FrozenLake cells")
     ap.add_argument("--agents", default=",".join(AGENTS), help="comma-separated agents to run")
     ap.add_argument("--levels", default=",".join(LEVELS), help=f"comma-separated, from {', '.join(LEVELS)}")
@@ -374,7 +381,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --levels: accepted: {', '.join(LEVELS)}", file=sys.stderr)
         return 2
     result = run(cells, agents, args.episodes, args.lake_episodes, max(1, args.workers),
-                 lambda s: print(s, flush=True), levels)
+                 lambda s: print(s, flush=True), levels, args.seed)
     result["machine"] = (f"{platform.machine()}, {os.cpu_count()} CPUs shared with other jobs (loaded), "
                          f"Python {platform.python_version()}")
     command = "python studies/nsgym.py " + " ".join(argv if argv is not None else sys.argv[1:])

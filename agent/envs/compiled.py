@@ -15,19 +15,21 @@ from typing import Any
 
 import numpy as np
 
-from agent.envs.spec import EnvSpec, EstimationSpec, Preset, StaleQSpec, WireCodec, number_params
+from agent.envs.spec import DriftPreset, EnvSpec, EstimationSpec, Preset, StaleQSpec, WireCodec, number_params
 from agent.models.base import ParamError
 from agent.models.compiled import CompiledModel, Dynamics
 from agent.search.types import SearchConfig
 
-#: The search of a compiled model: leaves valued by the stale Q after a 10-step uniform rollout, at the
-#: stale Q's discount (docs/defaults.md, "Compiled models").
-COMPILED_SEARCH = SearchConfig(c=0.02, max_depth=200, leaf="bootstrap", rollout_depth=10)
+#: The search of a compiled model: UCB1 on the tree's values scaled to [0, 1] (so c does not depend on the
+#: reward scale), leaves valued by the stale Q after a 10-step uniform rollout, at the stale Q's discount
+#: (docs/defaults.md, "Compiled models").
+COMPILED_SEARCH = SearchConfig(c=1.0, selection="ucb1-normalized", max_depth=200, leaf="bootstrap", rollout_depth=10)
 
 #: The α sweep of a compiled model: five α, each scored by 3 simulated episodes of at most 200 steps searched
-#: at 50 iterations a decision (a sweep of some seconds; docs/defaults.md).
+#: at 50 iterations a decision (a sweep of some seconds); where the params drift every step (NS-Gym) α = 0.5:
+#: at NS-Gym's 20 iterations the search alone did not reach Acrobot's goal (docs/defaults.md).
 COMPILED_PRESET = Preset(sweep_score="episodes", sweep_grid=(0.0, 0.25, 0.5, 0.75, 1.0), sweep_iterations=50,
-                         sweep_episodes=3, sweep_horizon=200)
+                         sweep_episodes=3, sweep_horizon=200, drift=DriftPreset(alpha=0.5))
 
 
 def features_encoder(dynamics: Dynamics) -> Callable[[Any], Callable[[Any], np.ndarray]]:

@@ -3,10 +3,16 @@ world is gymnasium's own env with its attributes set."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from agent.envs import nsgym
-from agent.envs.compiled import compiled_spec
+from agent.envs.compiled import COMPILED_SEARCH, compiled_spec
 from agent.envs.spec import EstimationSpec
 from agent.models import acrobot, mountaincar
+
+#: Both are sparse (−1 a step until the goal) and slow next to their step: an action held for 4 steps in the
+#: tree and the rollouts sees 4 times as far for the same iterations (docs/defaults.md, "Compiled models").
+CONTROL_SEARCH = dataclasses.replace(COMPILED_SEARCH, repeat=4)
 
 ACROBOT = compiled_spec(
     "acrobot", acrobot.DYNAMICS, acrobot.AcrobotParams, gym_id="Acrobot-v1",
@@ -17,10 +23,11 @@ ACROBOT = compiled_spec(
     example_change={"link_mass_1": "2", "link_mass_2": "2"},
     checkpoint="acrobot",
     drift_keys=("link_mass_1", "link_mass_2"),
-    dqn=dict(hidden=(64, 64), steps=100_000, lr=1e-3, batch_size=64, buffer_size=50_000, learning_starts=1_000,
+    dqn=dict(hidden=(64, 64), steps=200_000, lr=1e-3, batch_size=64, buffer_size=50_000, learning_starts=1_000,
              train_every=4, gradient_steps=1, target_every=1_000, eps_end=0.05, eps_fraction=0.2,
-             eval_every=5_000, eval_episodes=10, target_return=-75.0),
+             eval_every=5_000, eval_episodes=10, target_return=-75.0, reselect_top=5),
     nsgym=nsgym.ACROBOT,
+    search_config=CONTROL_SEARCH,
     module=__name__,
 )
 
@@ -32,10 +39,11 @@ MOUNTAINCAR = compiled_spec(
     example_change={"force": "0.0006"},
     checkpoint="mountaincar",
     drift_keys=("force", "gravity"),
-    dqn=dict(hidden=(128, 128), steps=150_000, lr=2e-3, lr_final=2e-4, batch_size=128, buffer_size=20_000,
+    dqn=dict(hidden=(128, 128), steps=200_000, lr=2e-3, lr_final=2e-4, batch_size=128, buffer_size=20_000,
              learning_starts=1_000, train_every=16, gradient_steps=8, target_every=600, eps_end=0.07,
-             eps_fraction=0.2, eval_every=5_000, eval_episodes=10, target_return=-100.0),
+             eps_fraction=0.2, eval_every=5_000, eval_episodes=10, target_return=-100.0, reselect_top=5),
     nsgym=nsgym.MOUNTAINCAR,
+    search_config=CONTROL_SEARCH,
     module=__name__,
 )
 

@@ -40,9 +40,11 @@ class CompiledUCT:
         self.path_nodes = np.zeros(depth, np.int64)
         self.path_actions = np.zeros(depth, np.int64)
         self.path_rewards = np.zeros(depth)
-        self.bufs = tuple(np.zeros(self.dim) for _ in range(4))
+        self.path_disc = np.zeros(depth)
+        self.bufs = tuple(np.zeros(self.dim) for _ in range(5))
         self.feat = np.zeros(dyn.n_features)
         self.counts = np.zeros(4, np.int64)
+        self.bounds = np.zeros(2)
         self._alloc(capacity)
         self._rate = 20_000.0
 
@@ -100,7 +102,8 @@ class CompiledUCT:
                          n, cfg.c, cfg.gamma, cfg.max_depth, cfg.tree_depth or cfg.max_depth + 1, self.model.max_steps,
                          _LEAF[cfg.leaf], cfg.rollout_depth,
                          roll, cfg.epsilon, self.has_q, self.q_flat, self.q_sizes, self.path_nodes,
-                         self.path_actions, self.path_rewards, *self.bufs, self.feat)
+                         self.path_actions, self.path_rewards, self.path_disc, *self.bufs, self.feat, cfg.repeat,
+                         cfg.selection == "ucb1-normalized", self.bounds)
 
     def search(self, state: Any, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
         """Search from model state ``state`` at episode step ``t`` (``deadline``: a ``perf_counter`` time
@@ -110,7 +113,8 @@ class CompiledUCT:
             deadline = budget.deadline(start)
         while budget.iterations is not None and budget.iterations + 1 > self.node_state.shape[0]:
             self._grow()
-        V.start_search(int(seed) % (2**32), self.model.state_vector(state), t, *self._arrays(), self.counts)
+        V.start_search(int(seed) % (2**32), self.model.state_vector(state), t, *self._arrays(), self.counts,
+                       self.bounds)
         limit = budget.iterations if budget.iterations is not None else 1 << 62
         if deadline == float("inf") and budget.iterations is not None:
             self._run(limit)

@@ -19,13 +19,14 @@ class SearchConfig:
     c: float = 1.0
     gamma: float = GAMMA
     max_depth: int = 500
-    selection: str = "ucb1"
+    selection: str = "ucb1"  # or "ucb1-normalized" (compiled models): values scaled by the tree's min and max
     leaf: str = "rollout"  # "rollout" (default rollout policy), "zero", or "bootstrap" (compiled models)
     rollout: str = "uniform"  # "uniform", "table" (tabular: a per-cell action distribution), "greedy" (stale Q)
     share: str = "none"  # "none" (closed-loop tree), "cell-step" or "cell" (tabular transpositions)
     rollout_depth: int = 20  # leaf="bootstrap": rollout steps before the stale Q values the state reached
     epsilon: float = 0.1  # rollout="greedy": probability of a uniform action instead of the stale Q's argmax
     tree_depth: int | None = None  # compiled models: the tree grows no deeper (a leaf there is evaluated again)
+    repeat: int = 1  # compiled models: every edge and rollout action is held for this many steps
 
     def __post_init__(self) -> None:
         if not (self.c >= 0.0 and np.isfinite(self.c)):
@@ -34,14 +35,16 @@ class SearchConfig:
             raise ParamError("gamma", f"{self.gamma!r} is outside the accepted range [0, 1]")
         if not 1 <= self.max_depth <= 100_000:
             raise ParamError("max_depth", f"{self.max_depth!r} is outside the accepted range [1, 100000]")
-        if self.selection not in ("ucb1",):
-            raise ParamError("selection", f"{self.selection!r}; accepted: ucb1")
+        if self.selection not in ("ucb1", "ucb1-normalized"):
+            raise ParamError("selection", f"{self.selection!r}; accepted: ucb1, ucb1-normalized")
         if self.leaf not in ("rollout", "zero", "bootstrap"):
             raise ParamError("leaf", f"{self.leaf!r}; accepted: rollout, zero, bootstrap")
         if not 0 <= self.rollout_depth <= 100_000:
             raise ParamError("rollout_depth", f"{self.rollout_depth!r} is outside the accepted range [0, 100000]")
         if self.tree_depth is not None and not 1 <= self.tree_depth <= 100_000:
             raise ParamError("tree_depth", f"{self.tree_depth!r} is outside the accepted range [1, 100000], or None")
+        if not 1 <= self.repeat <= 1000:
+            raise ParamError("repeat", f"{self.repeat!r} is outside the accepted range [1, 1000]")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ParamError("epsilon", f"{self.epsilon!r} is outside the accepted range [0, 1]")
         if self.share not in ("none", "cell-step", "cell"):

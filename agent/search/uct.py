@@ -53,6 +53,8 @@ class UCTSearch:
         else:
             raise TypeError(f"no compiled kernel for {type(model).__name__}; use ReferenceSearch")
         self.n_actions = model.n_actions
+        if self.config.selection not in _SEL:
+            raise ValueError(f"selection={self.config.selection!r} is for compiled models; accepted here: ucb1")
         if self.config.rollout == "table":
             if self.kind != K.KIND_TABULAR or rollout_policy is None:
                 raise ValueError("rollout='table' needs a tabular model and rollout_policy[cell, action]")

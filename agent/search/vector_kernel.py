@@ -4,7 +4,9 @@ The model's ``step`` (and the stale Q's ``features``) are numba functions passed
 one kernel serves every such model at compiled speed (numba compiles it once per model per process:
 functions passed as arguments are not in numba's on-disk cache).
 
-Same tree layout and UCB1 selection as :mod:`agent.search.kernel`. A deterministic model reuses the
+Same tree layout as :mod:`agent.search.kernel`; selection is UCB1, on the means as they are or scaled to
+[0, 1] by the tree's lowest and highest edge mean (``normalized``, so ``c`` does not depend on the scale of
+the rewards). A deterministic model reuses the
 transition stored in the child (closed loop); a stochastic one re-simulates every step of the path
 from the root (open loop: a node is an action sequence). Leaves:
 
@@ -24,7 +26,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from agent.search.kernel import select_ucb1
 from agent.search.mlp import best_value, greedy_action
 
 LEAF_ROLLOUT = 0
@@ -36,16 +37,63 @@ ROLL_GREEDY = 1
 
 
 @njit(cache=True, inline="always")
+def select(node, node_n, edge_n, edge_w, c, n_actions, lo, hi):  # pragma: no cover (compiled)
+    """UCB1 with untried actions first (a uniformly random one among them); the means are scaled to [0, 1]
+    by the lowest and highest edge mean of the tree so far (``lo`` < ``hi``; otherwise as they are)."""
+    untried = 0
+    for a in range(n_actions):
+        if edge_n[node, a] == 0:
+            untried += 1
+    if untried > 0:
+        pick = np.random.randint(untried)
+        for a in range(n_actions):
+            if edge_n[node, a] == 0:
+                if pick == 0:
+                    return a
+                pick -= 1
+    scale = 1.0 / (hi - lo) if hi > lo else 1.0
+    base = lo if hi > lo else 0.0
+    log_n = np.log(node_n[node])
+    best = 0
+    best_u = -np.inf
+    for a in range(n_actions):
+        n = edge_n[node, a]
+        u = (edge_w[node, a] / n - base) * scale + c * np.sqrt(log_n / n)
+        if u > best_u:
+            best_u = u
+            best = a
+    return best
+
+
+@njit(cache=True, inline="always")
 def _value(features, s, feat, q_flat, q_sizes):  # pragma: no cover (compiled)
     features(s, feat)
     return best_value(feat, q_flat, q_sizes)
 
 
+@njit(inline="always")
+def macro(step, fp, s, a, out, tmp, repeat, gamma, t, max_steps):  # pragma: no cover (compiled)
+    """Action ``a`` from ``s`` for ``repeat`` steps (fewer at termination or the step limit) into ``out``:
+    ``(discounted reward, terminated, steps)``."""
+    r, term = step(fp, s, a, out)
+    g = r
+    disc = gamma
+    n = 1
+    while n < repeat and not term and t + n < max_steps:
+        for i in range(s.shape[0]):
+            tmp[i] = out[i]
+        r, term = step(fp, tmp, a, out)
+        g += disc * r
+        disc *= gamma
+        n += 1
+    return g, term, n
+
+
 @njit
 def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, roll_mode, eps, boot,
-            q_flat, q_sizes, buf_a, buf_b, feat):  # pragma: no cover (compiled)
-    """Discounted return of a rollout from ``s`` at step ``t`` (bootstrapped by the stale Q where ``boot``):
-    ``(value, model_steps)``."""
+            q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat):  # pragma: no cover (compiled)
+    """Discounted return of a rollout of at most ``depth_left`` steps from ``s`` at step ``t``, an action
+    held for ``repeat`` steps at a time (bootstrapped by the stale Q where ``boot``): ``(value, steps)``."""
     for i in range(s.shape[0]):
         buf_a[i] = s[i]
     g = 0.0
@@ -54,22 +102,20 @@ def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, r
     cur = buf_a
     nxt = buf_b
     term = False
-    for _ in range(depth_left):
-        if t >= max_steps:
-            break
+    while steps < depth_left and t < max_steps:
         if roll_mode == ROLL_GREEDY and np.random.random() >= eps:
             features(cur, feat)
             a = greedy_action(feat, q_flat, q_sizes)
         else:
             a = np.random.randint(n_actions)
-        r, term = step(fp, cur, a, nxt)
-        steps += 1
+        r, term, n = macro(step, fp, cur, a, nxt, tmp, min(repeat, depth_left - steps), gamma, t, max_steps)
+        steps += n
         g += disc * r
-        disc *= gamma
-        t += 1
-        tmp = cur
+        disc *= gamma**n
+        t += n
+        swap = cur
         cur = nxt
-        nxt = tmp
+        nxt = swap
         if term:
             break
     if boot and not term:
@@ -80,12 +126,15 @@ def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, r
 @njit(nogil=True)  # nogil: Zenoh callback threads keep running during a search
 def run_iterations(step, features, fp, deterministic, node_state, node_t, node_term, node_reward, node_n, edge_n,
                    edge_w, child, counts, n_iter, c, gamma, max_depth, tree_depth, max_steps, leaf_mode, roll_depth,
-                   roll_mode, eps, has_q, q_flat, q_sizes, path_nodes, path_actions, path_rewards, cur, buf_s, buf_a,
-                   buf_b, feat):  # pragma: no cover (compiled)
+                   roll_mode, eps, has_q, q_flat, q_sizes, path_nodes, path_actions, path_rewards, path_disc, cur,
+                   buf_s, buf_a, buf_b, tmp, feat, repeat, normalized, bounds):  # pragma: no cover (compiled)
     """Run up to ``n_iter`` iterations; stops early when the node arrays are full.
 
-    ``counts``: [0] nodes in use, [1] iterations done, [2] model steps taken, [3] max depth reached.
-    ``child[node, action]``: the child node (-1: not expanded).
+    An edge holds its action for ``repeat`` steps. ``max_depth`` counts steps (tree and rollout),
+    ``tree_depth`` edges. ``normalized``: UCB1 on means scaled by the tree's lowest and highest edge mean,
+    kept in ``bounds`` ([lo, hi], reset by :func:`start_search`). ``counts``: [0] nodes in use, [1] iterations
+    done, [2] model steps taken, [3] max tree depth reached (edges). ``child[node, action]``: the child node
+    (-1: not expanded).
     """
     n_actions = edge_n.shape[1]
     capacity = node_state.shape[0]
@@ -96,39 +145,47 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
             break
         node = 0
         depth = 0
+        t = t_root
         leaf = 0.0
         cur[:] = node_state[0]
         while True:
-            t = t_root + depth
             if node_term[node]:
                 break
-            if depth >= max_depth or t >= max_steps:
+            if t - t_root >= max_depth or t >= max_steps:
                 if boot:
                     leaf = _value(features, cur, feat, q_flat, q_sizes)
                 break
+            span = max_depth - (t - t_root)
+            if boot and roll_depth < span:
+                span = roll_depth
             if depth >= tree_depth:  # the tree stops growing here: the leaf is evaluated again
                 if leaf_mode != LEAF_ZERO:
-                    span = max_depth - depth
-                    if boot and roll_depth < span:
-                        span = roll_depth
                     leaf, steps = rollout(step, features, fp, cur, t, span, max_steps, gamma, n_actions, roll_mode,
-                                          eps, boot, q_flat, q_sizes, buf_a, buf_b, feat)
+                                          eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat)
                     counts[2] += steps
                 break
-            a = select_ucb1(node, node_n, edge_n, edge_w, c, n_actions)
+            if normalized:
+                a = select(node, node_n, edge_n, edge_w, c, n_actions, bounds[0], bounds[1])
+            else:
+                a = select(node, node_n, edge_n, edge_w, c, n_actions, 0.0, 0.0)
             cid = child[node, a]
             path_nodes[depth] = node
             path_actions[depth] = a
             if deterministic and cid >= 0:  # reuse the stored transition
+                n = node_t[cid] - t
                 path_rewards[depth] = node_reward[cid]
+                path_disc[depth] = gamma**n
                 cur[:] = node_state[cid]
                 depth += 1
+                t += n
                 node = cid
                 continue
-            r, term = step(fp, cur, a, buf_s)
-            counts[2] += 1
+            r, term, n = macro(step, fp, cur, a, buf_s, tmp, repeat, gamma, t, max_steps)
+            counts[2] += n
             path_rewards[depth] = r
+            path_disc[depth] = gamma**n
             depth += 1
+            t += n
             cur[:] = buf_s
             if cid >= 0:  # open loop: the action sequence's node, this draw's state
                 node = cid
@@ -138,7 +195,7 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
             cid = counts[0]
             counts[0] += 1
             node_state[cid, :] = buf_s
-            node_t[cid] = t + 1
+            node_t[cid] = t
             node_term[cid] = term and deterministic  # open loop: termination is this draw's
             node_reward[cid] = r
             node_n[cid] = 0
@@ -146,12 +203,11 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
             edge_w[cid, :] = 0.0
             child[cid, :] = -1
             child[node, a] = cid
-            if not term and leaf_mode != LEAF_ZERO and depth < max_depth:
-                span = max_depth - depth
-                if boot and roll_depth < span:
-                    span = roll_depth
-                leaf, steps = rollout(step, features, fp, buf_s, t + 1, span, max_steps, gamma, n_actions,
-                                      roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b, feat)
+            left = max_depth - (t - t_root)
+            if not term and leaf_mode != LEAF_ZERO and left > 0 and t < max_steps:
+                span = left if not boot or roll_depth >= left else roll_depth
+                leaf, steps = rollout(step, features, fp, buf_s, t, span, max_steps, gamma, n_actions,
+                                      roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat)
                 counts[2] += steps
             elif not term and boot:
                 leaf = _value(features, buf_s, feat, q_flat, q_sizes)
@@ -160,18 +216,23 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
             counts[3] = depth
         g = leaf
         for i in range(depth - 1, -1, -1):
-            g = path_rewards[i] + gamma * g
+            g = path_rewards[i] + path_disc[i] * g
             n = path_nodes[i]
             a = path_actions[i]
             node_n[n] += 1
             edge_n[n, a] += 1
             edge_w[n, a] += g
+            mean = edge_w[n, a] / edge_n[n, a]
+            if mean < bounds[0]:
+                bounds[0] = mean
+            if mean > bounds[1]:
+                bounds[1] = mean
         counts[1] += 1
 
 
 @njit(cache=True)
 def start_search(value, root, t, node_state, node_t, node_term, node_reward, node_n, edge_n, edge_w, child,
-                 counts):  # pragma: no cover (compiled)
+                 counts, bounds):  # pragma: no cover (compiled)
     """Seed the stream and make ``root`` at step ``t`` the tree's only node."""
     np.random.seed(value)
     node_state[0, :] = root
@@ -184,3 +245,5 @@ def start_search(value, root, t, node_state, node_t, node_term, node_reward, nod
     child[0, :] = -1
     counts[0] = 1
     counts[1:] = 0
+    bounds[0] = np.inf
+    bounds[1] = -np.inf

@@ -101,6 +101,22 @@ def cliff_env(k: float) -> Callable[[str], Any]:
     return build
 
 
+def control_env(env_id: str, increments: Mapping[str, float]) -> Callable[[str], Any]:
+    """A classic-control env (``env_id``) whose attributes move by ``increments[attr]`` every step."""
+
+    def build(level: str) -> Any:
+        _ns_gym()
+        import gymnasium as gym
+        from ns_gym.schedulers import ContinuousScheduler
+        from ns_gym.update_functions import IncrementUpdate
+        from ns_gym.wrappers import NSClassicControlWrapper
+
+        params = {a: IncrementUpdate(ContinuousScheduler(), k=k) for a, k in increments.items()}
+        return NSClassicControlWrapper(gym.make(env_id), params, **notify(level))
+
+    return build
+
+
 _LAKE_SETS = {"map": "/".join(LAKE_MAP), "p": "1"}
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("lake", "frozenlake", "FrozenLake-v1", "FrozenLake 4x4, p -0.025 every step", lake_env(0.025),
@@ -115,6 +131,10 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              "CartPole, masspole +0.3 every step, gravity random walk every 3", cart_env(0.3)),
     Scenario("cliff", "gymcliff", "CliffWalking-v1", "CliffWalking-v1 (200 steps), p -0.01 every step",
              cliff_env(0.01), {"p": "1"}),
+    Scenario("acrobot", "acrobot", "Acrobot-v1", "Acrobot-v1, both link masses +0.004 every step (x3 at step 500)",
+             control_env("Acrobot-v1", {"LINK_MASS_1": 0.004, "LINK_MASS_2": 0.004})),
+    Scenario("mountaincar", "mountaincar", "MountainCar-v0", "MountainCar-v0, force +5e-6 every step (x2 at step 200)",
+             control_env("MountainCar-v0", {"force": 5e-6})),
 )}
 
 

@@ -70,7 +70,7 @@ def test_a_bootstrapped_leaf_is_the_reward_plus_the_discounted_stale_value() -> 
     params = spec.make_params({"link_mass_2": "2"})
     model = spec.make_model(params)
     q = stale_q("acrobot", "dqn", None, params)
-    search = spec.search_on(model, dataclasses.replace(spec.search_config, max_depth=1, rollout_depth=0))
+    search = spec.search_on(model, dataclasses.replace(spec.search_config, max_depth=1, rollout_depth=0, repeat=1))
     planner = Planner(search, q, 0.0)  # the planner binds the stale Q at every α
     assert search.has_q
     state = model.initial(np.random.default_rng(3))
@@ -80,6 +80,28 @@ def test_a_bootstrapped_leaf_is_the_reward_plus_the_discounted_stale_value() -> 
         nxt, r, _ = model.step(state, a, None)
         want.append(r + spec.search_config.gamma * q(nxt).max())
     np.testing.assert_allclose(d.g, want, rtol=0, atol=1e-9)
+
+
+def test_a_held_action_is_one_edge_of_repeat_steps() -> None:
+    """repeat=3, depth 3, no rollout: Ḡ(s, a) is the reward of a held for 3 steps (the walk's goal at 3)."""
+    cfg = SearchConfig(c=0.5, max_depth=3, repeat=3, leaf="zero", gamma=0.9)
+    res = CompiledUCT(_walk(), cfg).search((0.0,), 0, Budget(iterations=10), seed=0)
+    assert res.values[1] == pytest.approx(0.9**2) and res.values[0] == 0.0
+    assert res.max_depth == 1 and res.model_steps == 6
+
+
+@njit(cache=True)
+def _walk_step_x1000(fp, s, a, out):
+    r, done = _walk_step(fp, s, a, out)
+    return 1000.0 * r, done
+
+
+@pytest.mark.parametrize("selection,same", [("ucb1-normalized", True), ("ucb1", False)])
+def test_normalized_selection_does_not_depend_on_the_reward_scale(selection, same) -> None:
+    cfg = SearchConfig(c=0.5, max_depth=10, selection=selection)
+    a = CompiledUCT(_walk(), cfg).search((0.0,), 0, Budget(iterations=200), seed=4)
+    b = CompiledUCT(_walk(_walk_step_x1000), cfg).search((0.0,), 0, Budget(iterations=200), seed=4)
+    assert np.array_equal(a.visits, b.visits) == same
 
 
 def test_without_a_stale_q_the_leaf_is_a_full_rollout() -> None:
