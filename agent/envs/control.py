@@ -11,8 +11,9 @@ from agent.envs.spec import EstimationSpec
 from agent.models import acrobot, mountaincar
 
 #: Both are sparse (−1 a step until the goal) and slow next to their step: an action held for 4 steps in the
-#: tree and the rollouts sees 4 times as far for the same iterations (docs/defaults.md, "Compiled models").
-CONTROL_SEARCH = dataclasses.replace(COMPILED_SEARCH, repeat=4)
+#: tree and the rollouts sees 4 times as far for the same iterations; the tree stops at 3 edges (12 steps), past
+#: which more iterations only searched for the stale value's errors (docs/defaults.md, "Compiled models").
+CONTROL_SEARCH = dataclasses.replace(COMPILED_SEARCH, repeat=4, tree_depth=3)
 
 ACROBOT = compiled_spec(
     "acrobot", acrobot.DYNAMICS, acrobot.AcrobotParams, gym_id="Acrobot-v1",

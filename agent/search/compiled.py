@@ -18,6 +18,7 @@ from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anyt
 
 _LEAF = {"rollout": V.LEAF_ROLLOUT, "zero": V.LEAF_ZERO, "bootstrap": V.LEAF_BOOTSTRAP}
 _ROLL = {"uniform": V.ROLL_UNIFORM, "greedy": V.ROLL_GREEDY}
+_SEL = {"ucb1": 0, "ucb1-normalized": 1, "ucb1-siblings": 2}
 
 
 class CompiledUCT:
@@ -103,7 +104,7 @@ class CompiledUCT:
                          _LEAF[cfg.leaf], cfg.rollout_depth,
                          roll, cfg.epsilon, self.has_q, self.q_flat, self.q_sizes, self.path_nodes,
                          self.path_actions, self.path_rewards, self.path_disc, *self.bufs, self.feat, cfg.repeat,
-                         cfg.selection == "ucb1-normalized", self.bounds)
+                         _SEL[cfg.selection], self.bounds)
 
     def search(self, state: Any, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
         """Search from model state ``state`` at episode step ``t`` (``deadline``: a ``perf_counter`` time

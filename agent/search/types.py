@@ -35,8 +35,8 @@ class SearchConfig:
             raise ParamError("gamma", f"{self.gamma!r} is outside the accepted range [0, 1]")
         if not 1 <= self.max_depth <= 100_000:
             raise ParamError("max_depth", f"{self.max_depth!r} is outside the accepted range [1, 100000]")
-        if self.selection not in ("ucb1", "ucb1-normalized"):
-            raise ParamError("selection", f"{self.selection!r}; accepted: ucb1, ucb1-normalized")
+        if self.selection not in ("ucb1", "ucb1-normalized", "ucb1-siblings"):
+            raise ParamError("selection", f"{self.selection!r}; accepted: ucb1, ucb1-normalized, ucb1-siblings")
         if self.leaf not in ("rollout", "zero", "bootstrap"):
             raise ParamError("leaf", f"{self.leaf!r}; accepted: rollout, zero, bootstrap")
         if not 0 <= self.rollout_depth <= 100_000:

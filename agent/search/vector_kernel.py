@@ -51,6 +51,13 @@ def select(node, node_n, edge_n, edge_w, c, n_actions, lo, hi):  # pragma: no co
                 if pick == 0:
                     return a
                 pick -= 1
+    if lo == np.inf:  # scaled by the node's own children: their lowest and highest mean
+        lo = np.inf
+        hi = -np.inf
+        for a in range(n_actions):
+            m = edge_w[node, a] / edge_n[node, a]
+            lo = min(lo, m)
+            hi = max(hi, m)
     scale = 1.0 / (hi - lo) if hi > lo else 1.0
     base = lo if hi > lo else 0.0
     log_n = np.log(node_n[node])
@@ -164,7 +171,9 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
                                           eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat)
                     counts[2] += steps
                 break
-            if normalized:
+            if normalized == 2:
+                a = select(node, node_n, edge_n, edge_w, c, n_actions, np.inf, -np.inf)
+            elif normalized == 1:
                 a = select(node, node_n, edge_n, edge_w, c, n_actions, bounds[0], bounds[1])
             else:
                 a = select(node, node_n, edge_n, edge_w, c, n_actions, 0.0, 0.0)

@@ -96,7 +96,7 @@ def _walk_step_x1000(fp, s, a, out):
     return 1000.0 * r, done
 
 
-@pytest.mark.parametrize("selection,same", [("ucb1-normalized", True), ("ucb1", False)])
+@pytest.mark.parametrize("selection,same", [("ucb1-normalized", True), ("ucb1-siblings", True), ("ucb1", False)])
 def test_normalized_selection_does_not_depend_on_the_reward_scale(selection, same) -> None:
     cfg = SearchConfig(c=0.5, max_depth=10, selection=selection)
     a = CompiledUCT(_walk(), cfg).search((0.0,), 0, Budget(iterations=200), seed=4)
