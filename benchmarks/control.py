@@ -8,6 +8,11 @@ but the budget: the α sweep of the preset, then PA-MCTS with the stale Q at the
 
     .venv/bin/python benchmarks/control.py --out results            # results/control.md + control.json
     .venv/bin/python benchmarks/control.py --episodes 5 --quick     # a smoke run (one cell per env)
+    .venv/bin/python benchmarks/control.py --speed --out results    # results/control_speed.json only
+
+``--speed``: model steps per second inside the compiled search (plain MCTS: uniform rollouts to the search
+depth) and the default decision's time at 100 iterations (the preset's search with the stale Q), the best of
+5 timings of 200 searches each, and the first ``warm_up`` (numba's compile) of each env in this process.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from agent.envs import get as get_env
 from agent.experiments.evaluate import EvalSpec, evaluate, with_swept_alpha
 
 CELLS = (
@@ -46,6 +52,39 @@ def run_cell(env: str, sets: dict, method: str, episodes: int, iterations: int, 
             "se": out["stderr"], "episodes": out["episodes"], "decision_ms": out.get("mean_decision_ms")}
 
 
+def speed(repeats: int = 5, searches: int = 200) -> dict:
+    """Model steps/s of the compiled search without the stale Q, and the default decision's ms at 100 iterations."""
+    import numpy as np
+
+    from agent.pamcts import Planner
+    from agent.policies.stale import stale_q
+    from agent.search.types import Budget
+
+    out = {}
+    for env in ("acrobot", "mountaincar"):
+        spec = get_env(env)
+        plain = spec.make_search()
+        t0 = time.perf_counter()
+        plain.warm_up()
+        compile_s = time.perf_counter() - t0
+        states = [plain.model.initial(np.random.default_rng(i)) for i in range(searches)]
+        rates, ms = [], []
+        planner = Planner(spec.make_search(), stale_q(env, "dqn"), 0.75)
+        for _ in range(repeats):
+            t0, steps = time.perf_counter(), 0
+            for i, s in enumerate(states):
+                steps += plain.search(s, 0, Budget(iterations=100), seed=i).model_steps
+            rates.append(steps / (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            for i, s in enumerate(states):
+                planner.decide(s, 0, Budget(iterations=100), seed=i)
+            ms.append((time.perf_counter() - t0) / searches * 1e3)
+        out[env] = {"model_steps_per_s": round(max(rates)), "decision_ms_100_iterations": round(min(ms), 3),
+                    "first_warm_up_s": round(compile_s, 2), "repeats": repeats, "searches": searches}
+        print(env, out[env], flush=True)
+    return out
+
+
 def table(rows: list[dict], seed: int, episodes: int, iterations: int) -> str:
     lines = ["# Acrobot and MountainCar: the defaults against the stale DQN and plain MCTS\n",
              f"`.venv/bin/python benchmarks/control.py --seed {seed} --episodes {episodes} --iterations {iterations}"
@@ -68,7 +107,14 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="the first cell of each env only")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--out", type=Path, default=None, help="folder for control.md and control.json")
+    ap.add_argument("--speed", action="store_true", help="measure steps/s and decision ms only")
     args = ap.parse_args()
+    if args.speed:
+        result = speed()
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+            (args.out / "control_speed.json").write_text(json.dumps(result, indent=1) + "\n")
+        return
     cells = [c for i, c in enumerate(CELLS) if not args.quick or i in (0, 3)]
     rows = []
     for env, cell, sets in cells:

@@ -330,6 +330,7 @@ def test_the_nsgym_agent_plans_a_user_env_with_its_own_search(envs) -> None:
 @pytest.mark.parametrize("example,needles", [
     ("own_tabular_env.py", ("α sweep on the tables: α = ", "in 2 workers (optimal 0.584)")),
     ("gym_copy_env.py", ("-- gravity is now 30.0", "return 10 over 10 steps")),
+    ("compiled_model.py", ("slopecart (compiled_spec):", "built-in cartpole kernel:", "ratio ")),
 ])
 @pytest.mark.slow
 def test_examples_run(example: str, needles: tuple[str, ...]) -> None:
