@@ -15,11 +15,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agent.envs.spec import EnvSpec, StaleQSpec, number_params
+from agent.envs.spec import EnvSpec, Preset, StaleQSpec, number_params
 from agent.models.base import ParamError
 from agent.models.gym_copy import GymCopyModel, GymState, GymWorld, NoParams, apply_params
 from agent.search.reference import ReferenceSearch
 from agent.search.types import SearchConfig
+
+#: The α sweep of a copied env: 3 α, 2 episodes of 50 steps a round at 5 iterations a decision, so a sweep
+#: takes seconds at the copied path's ~1,000 iterations/s (the default 21 α x 8 episodes x 200 steps took hours).
+GYM_COPY_PRESET = Preset(sweep_score="auto", sweep_grid=(0.0, 0.5, 1.0), sweep_iterations=5, sweep_episodes=2,
+                         sweep_horizon=50)
 
 
 def gym_spec(name: str, env: str | Callable[[Any], gym.Env], params: type | None = None, *,
@@ -70,6 +75,7 @@ def gym_spec(name: str, env: str | Callable[[Any], gym.Env], params: type | None
     model.__module__ = module or sys._getframe(1).f_globals.get("__name__", __name__)
     if put_observation is not None:
         fields.setdefault("decode_observation", lambda m, obs, step: m.from_observation(obs, put_observation))
+    fields.setdefault("best", GYM_COPY_PRESET)
     fields.setdefault("stale_q", StaleQSpec(encoding=f"gym-observation:{name}",
                                             obs_dim=lambda values: model(values).obs_dim))
     return EnvSpec(name=name, set_keys=tuple(f.name for f in dataclasses.fields(cls)),
@@ -77,4 +83,4 @@ def gym_spec(name: str, env: str | Callable[[Any], gym.Env], params: type | None
                    search_config=search_config or SearchConfig(), search=search, **fields)
 
 
-__all__ = ["gym_spec"]
+__all__ = ["GYM_COPY_PRESET", "gym_spec"]

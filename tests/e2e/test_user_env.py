@@ -286,6 +286,9 @@ def test_a_trained_stale_q_for_a_gymnasium_env(tmp_path) -> None:
     res = cli("evaluate", "--env", "gymcartpole", "--method", "pamcts", "--alpha", "0.5", "--checkpoint",
               str(tmp_path / "q"), "--iterations", "10", "--episodes", "1", "--max-steps", "20", "--workers", "1")
     assert res["alpha"] == 0.5 and res["decisions"] == res["mean_return"] > 0  # +1 a step
+    # the copied path's sweep defaults (GYM_COPY_PRESET): 3 α, a sweep of seconds
+    sweep = cli("select-alpha", "--env", "gymcartpole", "--set", "gravity=20", "--checkpoint", str(tmp_path / "q"))
+    assert sorted(sweep["scores"]) == ["0.0", "0.5", "1.0"] and sweep["iterations"] == 5 and sweep["wall_s"] < 30
 
 
 def test_the_nsgym_agent_plans_a_user_env_with_its_own_search(envs) -> None:
