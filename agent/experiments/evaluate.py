@@ -224,9 +224,9 @@ class DriftPlanner:
         overrides = {k: v for k, v in (("share", spec.share), ("max_depth", spec.max_depth)) if v is not None}
         config = replace(get_env(spec.env).search_config, **overrides) if overrides else None
         self.start = make_params(spec.env, spec.sets)
+        leaf_q = spec.method == "pamcts" and (config or get_env(spec.env).search_config).leaf == "bootstrap"
         self.online = OnlineAgent(get_env(spec.env), spec.choice(), params=self.start, fixed_alpha=alpha,
-                                  seed=spec.seed,
-                                  q_source=spec.q_source if alpha > 0 or spec.method == "pamcts" else None,
+                                  seed=spec.seed, q_source=spec.q_source if alpha > 0 or leaf_q else None,
                                   checkpoint=spec.checkpoint, max_steps=spec.max_steps, search_config=config,
                                   c=spec.c, q_at_alpha_zero=False)
 
