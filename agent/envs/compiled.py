@@ -9,16 +9,19 @@ Acrobot and MountainCar are made with it (:mod:`agent.envs.control`); docs/exten
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from agent.envs.spec import DriftPreset, EnvSpec, EstimationSpec, Preset, StaleQSpec, WireCodec, number_params
 from agent.models.base import ParamError
-from agent.models.compiled import CompiledModel, Dynamics
 from agent.search.types import SearchConfig
+
+if TYPE_CHECKING:
+    from agent.models.compiled import CompiledModel, Dynamics
 
 #: The search of a compiled model: UCB1 on the tree's values scaled to [0, 1] (so c does not depend on the
 #: reward scale), leaves valued by the stale Q after a 10-step uniform rollout, at the stale Q's discount
@@ -32,13 +35,15 @@ COMPILED_PRESET = Preset(sweep_score="episodes", sweep_grid=(0.0, 0.25, 0.5, 0.7
                          sweep_episodes=3, sweep_horizon=200, drift=DriftPreset(alpha=0.5))
 
 
-def features_encoder(dynamics: Dynamics) -> Callable[[Any], Callable[[Any], np.ndarray]]:
-    """The stale Q's encoder (``StaleQSpec.encoder``) of a compiled model: its ``features``."""
+def features_encoder(dynamics: Callable[[], Dynamics]) -> Callable[[Any], Callable[[Any], np.ndarray]]:
+    """The stale Q's encoder (``StaleQSpec.encoder``) of a compiled model (``dynamics()``): its ``features``."""
 
     def make(params: Any) -> Callable[[Any], np.ndarray]:
+        dyn = dynamics()
+
         def encode(state: Any) -> np.ndarray:
-            out = np.zeros(dynamics.n_features)
-            dynamics.features(np.asarray(state, dtype=np.float64), out)
+            out = np.zeros(dyn.n_features)
+            dyn.features(np.asarray(state, dtype=np.float64), out)
             return out
 
         return encode
@@ -46,12 +51,16 @@ def features_encoder(dynamics: Dynamics) -> Callable[[Any], Callable[[Any], np.n
     return make
 
 
-def compiled_spec(name: str, dynamics: Dynamics, params: type, *, pack: Callable[[Any], np.ndarray] | None = None,
-                  gym_id: str | None = None, attrs: Mapping[str, str] | None = None,
+def compiled_spec(name: str, dynamics: Dynamics | Callable[[], Dynamics], params: type, *,
+                  pack: Callable[[Any], np.ndarray] | None = None, gym_id: str | None = None,
+                  attrs: Mapping[str, str] | None = None,
                   search_config: SearchConfig | None = None, dqn: Mapping[str, Any] | None = None,
                   checkpoint: str | None = None, drift_keys: tuple[str, ...] = (), module: str | None = None,
                   **fields: Any) -> EnvSpec:
     """An :class:`~agent.envs.spec.EnvSpec` for ``dynamics`` with the params dataclass ``params``.
+
+    ``dynamics``: a :class:`~agent.models.compiled.Dynamics`, or a function returning one, called when the
+    model is first built (so that registering, listing and validating import no numba: the built-ins do so).
 
     ``pack(params) -> float64 array`` is the ``fp`` the compiled functions read (default
     ``params.as_array()``). ``gym_id``: a gymnasium env whose unwrapped attributes are the params (renamed
@@ -65,9 +74,12 @@ def compiled_spec(name: str, dynamics: Dynamics, params: type, *, pack: Callable
     if not (dataclasses.is_dataclass(params) and hasattr(params, "to_dict")):
         raise ParamError("params", f"{getattr(params, '__name__', params)!r}: expected a dataclass with to_dict()")
     packer = pack or (lambda p: p.as_array())
+    dyn = functools.cache(dynamics if not hasattr(dynamics, "step") else lambda: dynamics)
 
     def model(values: Any, max_steps: int | None = None) -> CompiledModel:
-        return CompiledModel(dynamics, values, packer(values), max_steps)
+        from agent.models.compiled import CompiledModel
+
+        return CompiledModel(dyn(), values, packer(values), max_steps)
 
     def world(values: Any) -> Any:
         if gym_id is None:
@@ -76,16 +88,16 @@ def compiled_spec(name: str, dynamics: Dynamics, params: type, *, pack: Callable
             return ModelWorld(model, values)
         from agent.worlds.control import AttrWorld
 
-        return AttrWorld(gym_id, values, dynamics.state_type, attrs, max_steps=dynamics.max_steps)
+        return AttrWorld(gym_id, values, dyn().state_type, attrs, max_steps=dyn().max_steps)
 
     def decode(m: Any, observation: Any, step: int) -> Any:
-        if len(observation) != dynamics.dim:
-            raise ValueError(f"observation: {name} needs {dynamics.dim} values, got {len(observation)}")
+        if len(observation) != dyn().dim:
+            raise ValueError(f"observation: {name} needs {dyn().dim} values, got {len(observation)}")
         return m.make_state(observation)
 
     model.__module__ = module or sys._getframe(1).f_globals.get("__name__", __name__)
-    fields.setdefault("stale_q", StaleQSpec(encoding=f"features:{name}", encoder=features_encoder(dynamics),
-                                            obs_dim=lambda values: int(dynamics.n_features), dqn=dict(dqn or {}),
+    fields.setdefault("stale_q", StaleQSpec(encoding=f"features:{name}", encoder=features_encoder(dyn),
+                                            obs_dim=lambda values: int(dyn().n_features), dqn=dict(dqn or {}),
                                             checkpoint=checkpoint))
     fields.setdefault("wire", WireCodec(decode_observation=decode))
     fields.setdefault("best", COMPILED_PRESET)

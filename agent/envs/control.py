@@ -4,11 +4,25 @@ world is gymnasium's own env with its attributes set."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 from agent.envs import nsgym
 from agent.envs.compiled import COMPILED_SEARCH, compiled_spec
 from agent.envs.spec import EstimationSpec
-from agent.models import acrobot, mountaincar
+from agent.models.control_params import GYM_ATTRS, AcrobotParams, MountainCarParams
+
+
+def _acrobot() -> Any:
+    from agent.models.acrobot import DYNAMICS
+
+    return DYNAMICS
+
+
+def _mountaincar() -> Any:
+    from agent.models.mountaincar import DYNAMICS
+
+    return DYNAMICS
+
 
 #: Both are sparse (−1 a step until the goal) and slow next to their step: an action held for 4 steps in the
 #: tree and the rollouts sees 4 times as far for the same iterations; the tree stops at 3 edges (12 steps), past
@@ -16,8 +30,8 @@ from agent.models import acrobot, mountaincar
 CONTROL_SEARCH = dataclasses.replace(COMPILED_SEARCH, repeat=4, tree_depth=3)
 
 ACROBOT = compiled_spec(
-    "acrobot", acrobot.DYNAMICS, acrobot.AcrobotParams, gym_id="Acrobot-v1",
-    attrs=acrobot.GYM_ATTRS,
+    "acrobot", _acrobot, AcrobotParams, gym_id="Acrobot-v1",
+    attrs=GYM_ATTRS,
     summary="Acrobot-v1 (gymnasium's physics, compiled); link masses, lengths, centres of mass, inertia and dt change",
     estimation=EstimationSpec(noise_keys={"link_mass_1": (1e-3, 1e3), "link_mass_2": (1e-3, 1e3)},
                               example_sigma={"link_mass_2": 0.1}),
@@ -33,7 +47,7 @@ ACROBOT = compiled_spec(
 )
 
 MOUNTAINCAR = compiled_spec(
-    "mountaincar", mountaincar.DYNAMICS, mountaincar.MountainCarParams, gym_id="MountainCar-v0",
+    "mountaincar", _mountaincar, MountainCarParams, gym_id="MountainCar-v0",
     summary="MountainCar-v0 (gymnasium's physics, compiled); force and gravity change",
     estimation=EstimationSpec(noise_keys={"force": (1e-6, 1.0), "gravity": (1e-6, 1.0)},
                               example_sigma={"force": 0.0001}),

@@ -10,71 +10,16 @@ the goal (the free end above the bar by one link length); 500 steps.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from agent.models.base import check_real
 from agent.models.compiled import CompiledModel, Dynamics
+from agent.models.control_params import ACROBOT_STEPS as MAX_STEPS
+from agent.models.control_params import GRAVITY, GYM_ATTRS, TORQUES, AcrobotParams, AcrobotState
 
-MAX_STEPS = 500
-GRAVITY = 9.8
-#: gymnasium's AVAIL_TORQUE: action 0, 1, 2 apply −1, 0, +1.
-TORQUES = (-1.0, 0.0, 1.0)
-
-_BOUNDS = (
-    ("link_length_1", 0.0, 100.0),
-    ("link_length_2", 0.0, 100.0),
-    ("link_mass_1", 0.0, 1e3),
-    ("link_mass_2", 0.0, 1e3),
-    ("link_com_pos_1", 0.0, 100.0),
-    ("link_com_pos_2", 0.0, 100.0),
-    ("link_moi", 0.0, 1e3),
-    ("dt", 0.0, 1.0),
-    ("max_vel_1", 0.0, 1e3),
-    ("max_vel_2", 0.0, 1e3),
-)
-
-
-@dataclass(frozen=True)
-class AcrobotParams:
-    """gymnasium's constants (its attribute names in lower case). Validated on construction."""
-
-    link_length_1: float = 1.0
-    link_length_2: float = 1.0
-    link_mass_1: float = 1.0
-    link_mass_2: float = 1.0
-    link_com_pos_1: float = 0.5
-    link_com_pos_2: float = 0.5
-    link_moi: float = 1.0
-    dt: float = 0.2
-    max_vel_1: float = 4 * math.pi
-    max_vel_2: float = 9 * math.pi
-
-    def __post_init__(self) -> None:
-        for name, lo, hi in _BOUNDS:
-            object.__setattr__(self, name, check_real(name, getattr(self, name), lo, hi, lo_open=True))
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
-
-    def as_array(self) -> np.ndarray:
-        """The kernel's params array: m1, m2, l1, lc1, lc2, I, dt, max_vel_1, max_vel_2."""
-        return np.array([self.link_mass_1, self.link_mass_2, self.link_length_1, self.link_com_pos_1,
-                         self.link_com_pos_2, self.link_moi, self.dt, self.max_vel_1, self.max_vel_2])
-
-
-#: gymnasium's attribute of each params field (``dt`` is in lower case there, the constants in upper case).
-GYM_ATTRS = {name: "dt" if name == "dt" else name.upper() for name, _, _ in _BOUNDS}
-
-
-class AcrobotState(NamedTuple):
-    theta1: float
-    theta2: float
-    dtheta1: float
-    dtheta2: float
+__all__ = ["DYNAMICS", "GRAVITY", "GYM_ATTRS", "MAX_STEPS", "TORQUES", "AcrobotParams", "AcrobotState", "features",
+           "initial", "make_model", "step"]
 
 
 @njit(cache=True, inline="always")

@@ -7,43 +7,16 @@ step; the episode ends on reaching ``goal_position`` (200 steps in gymnasium's r
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from agent.models.base import check_real
 from agent.models.compiled import CompiledModel, Dynamics
+from agent.models.control_params import MOUNTAINCAR_STEPS as MAX_STEPS
+from agent.models.control_params import MountainCarParams, MountainCarState
 
-MAX_STEPS = 200
-
-
-@dataclass(frozen=True)
-class MountainCarParams:
-    """gymnasium's attributes. ``force`` and ``gravity`` are what changes; the track is fixed by default."""
-
-    force: float = 0.001
-    gravity: float = 0.0025
-    max_speed: float = 0.07
-    goal_position: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name, lo, hi in (("force", 0.0, 1.0), ("gravity", 0.0, 1.0), ("max_speed", 0.0, 10.0),
-                             ("goal_position", -1.2, 0.6)):
-            object.__setattr__(self, name, check_real(name, getattr(self, name), lo, hi, lo_open=True))
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
-
-    def as_array(self) -> np.ndarray:
-        """The kernel's params array: force, gravity, min and max position, max speed, goal, goal velocity."""
-        return np.array([self.force, self.gravity, -1.2, 0.6, self.max_speed, self.goal_position, 0.0])
-
-
-class MountainCarState(NamedTuple):
-    position: float
-    velocity: float
+__all__ = ["DYNAMICS", "MAX_STEPS", "MountainCarParams", "MountainCarState", "features", "initial", "make_model",
+           "step"]
 
 
 @njit(cache=True)

@@ -323,6 +323,7 @@ def test_acrobot_and_mountaincar_read_nsgyms_drifting_attribute_and_state(env_id
     np.testing.assert_allclose(nxt, planning.unwrapped.state, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # compiles Acrobot's search (seconds)
 @pytest.mark.parametrize("level", ["full", "none"])
 def test_the_agent_plays_drifting_acrobot(level):
     env = _control("Acrobot-v1", {"LINK_MASS_2": IncrementUpdate(ContinuousScheduler(), k=0.01)}, level)

@@ -47,6 +47,7 @@ def test_the_search_finds_the_rewarding_direction() -> None:
     assert res.model_steps > 0 and res.nodes > 1
 
 
+@pytest.mark.slow  # compiles the search for another model (seconds)
 def test_a_stochastic_model_is_searched_open_loop_and_seeded() -> None:
     model = _walk(_noisy_step, deterministic=False, fp=(1.0, 0.2))
     a = CompiledUCT(model, SearchConfig(c=0.5, max_depth=10)).search((0.0,), 0, Budget(iterations=400), seed=3)
@@ -64,6 +65,7 @@ def test_a_python_function_is_refused_naming_the_field() -> None:
                  n_actions=2, max_steps=5)
 
 
+@pytest.mark.slow  # compiles the search for another model (seconds)
 def test_a_bootstrapped_leaf_is_the_reward_plus_the_discounted_stale_value() -> None:
     """Depth 1, no rollout: Ḡ(s, a) = r + γ max_a' Q_stale(s'_a, a') exactly."""
     spec = get("acrobot")
@@ -96,6 +98,7 @@ def _walk_step_x1000(fp, s, a, out):
     return 1000.0 * r, done
 
 
+@pytest.mark.slow  # compiles the search for another model (seconds)
 @pytest.mark.parametrize("selection,same", [("ucb1-normalized", True), ("ucb1-siblings", True), ("ucb1", False)])
 def test_normalized_selection_does_not_depend_on_the_reward_scale(selection, same) -> None:
     cfg = SearchConfig(c=0.5, max_depth=10, selection=selection)
@@ -104,6 +107,7 @@ def test_normalized_selection_does_not_depend_on_the_reward_scale(selection, sam
     assert np.array_equal(a.visits, b.visits) == same
 
 
+@pytest.mark.slow  # compiles the search for another model (seconds)
 def test_without_a_stale_q_the_leaf_is_a_full_rollout() -> None:
     spec = get("mountaincar")
     search = spec.make_search()
@@ -112,6 +116,7 @@ def test_without_a_stale_q_the_leaf_is_a_full_rollout() -> None:
     assert res.model_steps > 20 * 50  # rollouts to the search depth, not rollout_depth
 
 
+@pytest.mark.slow  # compiles the search for another model (seconds)
 def test_a_users_compiled_spec_plays_through_evaluate_in_spawned_workers(user_envs) -> None:
     from agent.experiments.evaluate import EvalSpec, evaluate
 
