@@ -5,7 +5,7 @@ registry needs to list their ``--set`` keys, kept apart from the compiled functi
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -51,7 +51,7 @@ class AcrobotParams:
             object.__setattr__(self, name, check_real(name, getattr(self, name), lo, hi, lo_open=True))
 
     def to_dict(self) -> dict[str, float]:
-        return asdict(self)
+        return {name: getattr(self, name) for name in self.__dataclass_fields__}  # asdict deep-copies: slower
 
     def as_array(self) -> np.ndarray:
         """The kernel's params array: m1, m2, l1, lc1, lc2, I, dt, max_vel_1, max_vel_2."""
@@ -88,7 +88,7 @@ class MountainCarParams:
             object.__setattr__(self, name, check_real(name, getattr(self, name), lo, hi, lo_open=True))
 
     def to_dict(self) -> dict[str, float]:
-        return asdict(self)
+        return {name: getattr(self, name) for name in self.__dataclass_fields__}  # asdict deep-copies: slower
 
     def as_array(self) -> np.ndarray:
         """The kernel's params array: force, gravity, min and max position, max speed, goal, goal velocity."""

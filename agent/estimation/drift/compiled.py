@@ -59,6 +59,13 @@ class CompiledDrift(DriftEstimator):
         return out
 
     def _row(self, state: Any, action: int, next_state: Any) -> tuple | None:
+        try:
+            return self._solve_transition(state, action, next_state)
+        except ParamError:  # an iterate the params refuse (a transition the model cannot explain): no row
+            return None
+
+    def _solve_transition(self, state: Any, action: int, next_state: Any) -> tuple | None:
+        """The drifting keys' values and variances that explain one transition (Gauss-Newton); None: none do."""
         s = np.asarray(state, dtype=np.float64)
         target = np.asarray(next_state, dtype=np.float64)
         ref = self._values(0.0) if self.used else {k: float(getattr(self.params0, k)) for k in self.keys}
@@ -76,7 +83,7 @@ class CompiledDrift(DriftEstimator):
             scale = max(float(np.trace(normal)), 1e-300)
             step = np.linalg.solve(normal + _RIDGE * scale * np.eye(len(self.keys)), jac.T @ (target - base))
             u = u + step
-            if not np.all(np.isfinite(u)):
+            if not np.all(np.isfinite(u)) or np.any(u <= -1.0):  # no value of a key's sign explains it
                 return None
         if not np.any(normal.diagonal() > 0):
             return None

@@ -270,3 +270,13 @@ def test_a_key_a_transition_says_nothing_about_gets_no_weight():
         state = nxt
     assert est.params().gravity == pytest.approx(0.003, rel=1e-6)
     assert est.params().force == pytest.approx(0.001, rel=1e-3)  # the prior: nothing contradicts it
+
+
+def test_a_transition_the_model_cannot_explain_is_skipped_not_raised():
+    """A state pair that is no transition (an episode boundary, a glitch) gives no row: the estimate stays."""
+    from agent.envs import get, make_drift_estimator
+
+    spec = get("acrobot")
+    est = make_drift_estimator("acrobot", spec.make_params({}))
+    est.observe((0.0, 0.0, 0.0, 0.0), 0, (3.0, -2.0, 9.0, -20.0))
+    assert est.skipped == 1 and est.params() == spec.make_params({})
