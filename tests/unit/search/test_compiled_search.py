@@ -41,6 +41,7 @@ def _walk(step=_walk_step, deterministic=True, fp=(1.0, 0.0)) -> CompiledModel:
     return CompiledModel(dyn, None, np.array(fp))
 
 
+@pytest.mark.slow  # compiles the search for another model (seconds)
 def test_the_search_finds_the_rewarding_direction() -> None:
     res = CompiledUCT(_walk(), SearchConfig(c=0.5, max_depth=10)).search((0.0,), 0, Budget(iterations=300), seed=1)
     assert res.values[1] > res.values[0] and res.visits[1] > res.visits[0]
@@ -84,6 +85,7 @@ def test_a_bootstrapped_leaf_is_the_reward_plus_the_discounted_stale_value() -> 
     np.testing.assert_allclose(d.g, want, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow  # compiles the search for another model (seconds)
 def test_a_held_action_is_one_edge_of_repeat_steps() -> None:
     """repeat=3, depth 3, no rollout: Ḡ(s, a) is the reward of a held for 3 steps (the walk's goal at 3)."""
     cfg = SearchConfig(c=0.5, max_depth=3, repeat=3, leaf="zero", gamma=0.9)
