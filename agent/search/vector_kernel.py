@@ -5,10 +5,10 @@ one kernel serves every such model at compiled speed (numba compiles it once per
 functions passed as arguments are not in numba's on-disk cache).
 
 Same tree layout as :mod:`agent.search.kernel`; selection is UCB1, on the means as they are or scaled to
-[0, 1] by the tree's lowest and highest edge mean (``normalized``, so ``c`` does not depend on the scale of
-the rewards). A deterministic model reuses the
-transition stored in the child (closed loop); a stochastic one re-simulates every step of the path
-from the root (open loop: a node is an action sequence). Leaves:
+[0, 1] by the tree's lowest and highest edge mean (or the node's own children's), so that ``c`` does not
+depend on the scale of the rewards. A deterministic model reuses the transition stored in the child (closed
+loop); a stochastic one re-simulates every step of the path from the root (open loop: a node is an action
+sequence). An edge holds its action for ``repeat`` steps. Leaves:
 
 * ``LEAF_ROLLOUT``: a rollout to the search depth (or the step limit, or termination);
 * ``LEAF_ZERO``: no rollout;
@@ -39,7 +39,8 @@ ROLL_GREEDY = 1
 @njit(cache=True, inline="always")
 def select(node, node_n, edge_n, edge_w, c, n_actions, lo, hi):  # pragma: no cover (compiled)
     """UCB1 with untried actions first (a uniformly random one among them); the means are scaled to [0, 1]
-    by the lowest and highest edge mean of the tree so far (``lo`` < ``hi``; otherwise as they are)."""
+    by ``lo`` and ``hi`` (the tree's lowest and highest edge mean so far; ``lo`` = +inf: the node's own
+    children's), and used as they are where ``lo`` >= ``hi``."""
     untried = 0
     for a in range(n_actions):
         if edge_n[node, a] == 0:
@@ -52,7 +53,6 @@ def select(node, node_n, edge_n, edge_w, c, n_actions, lo, hi):  # pragma: no co
                     return a
                 pick -= 1
     if lo == np.inf:  # scaled by the node's own children: their lowest and highest mean
-        lo = np.inf
         hi = -np.inf
         for a in range(n_actions):
             m = edge_w[node, a] / edge_n[node, a]
@@ -138,10 +138,10 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
     """Run up to ``n_iter`` iterations; stops early when the node arrays are full.
 
     An edge holds its action for ``repeat`` steps. ``max_depth`` counts steps (tree and rollout),
-    ``tree_depth`` edges. ``normalized``: UCB1 on means scaled by the tree's lowest and highest edge mean,
-    kept in ``bounds`` ([lo, hi], reset by :func:`start_search`). ``counts``: [0] nodes in use, [1] iterations
-    done, [2] model steps taken, [3] max tree depth reached (edges). ``child[node, action]``: the child node
-    (-1: not expanded).
+    ``tree_depth`` edges. ``normalized``: 0 UCB1 on the means as they are, 1 scaled by the tree's lowest
+    and highest edge mean (kept in ``bounds``, [lo, hi], reset by :func:`start_search`), 2 by each node's
+    children's. ``counts``: [0] nodes in use, [1] iterations done, [2] model steps taken, [3] max tree depth
+    reached (edges). ``child[node, action]``: the child node (-1: not expanded).
     """
     n_actions = edge_n.shape[1]
     capacity = node_state.shape[0]
