@@ -85,10 +85,11 @@ def speed(repeats: int = 5, searches: int = 200) -> dict:
     return out
 
 
-def table(rows: list[dict], seed: int, episodes: int, iterations: int) -> str:
+def table(rows: list[dict], seed: int, episodes: int, iterations: int, name: str = "control") -> str:
     lines = ["# Acrobot and MountainCar: the defaults against the stale DQN and plain MCTS\n",
              f"`.venv/bin/python benchmarks/control.py --seed {seed} --episodes {episodes} --iterations {iterations}"
-             " --out results`; return mean ± s.e. over the episodes (seeds from --seed); α: the one played "
+             f" --out results{'' if name == 'control' else ' --name ' + name}`; return mean ± s.e. over the episodes"
+             " (seeds from --seed); α: the one played "
              "(default: chosen by the preset's sweep); decision time mean ms.\n",
              "| env | cell | method | iterations | α | return | decision ms |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -106,7 +107,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--quick", action="store_true", help="the first cell of each env only")
     ap.add_argument("--methods", default=",".join(METHODS))
-    ap.add_argument("--out", type=Path, default=None, help="folder for control.md and control.json")
+    ap.add_argument("--out", type=Path, default=None, help="folder for NAME.md and NAME.json")
+    ap.add_argument("--name", default="control", help="the result files' stem (default control)")
     ap.add_argument("--speed", action="store_true", help="measure steps/s and decision ms only")
     args = ap.parse_args()
     if args.speed:
@@ -126,8 +128,8 @@ def main() -> None:
                   flush=True)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "control.json").write_text(json.dumps(rows, indent=1) + "\n")
-        (args.out / "control.md").write_text(table(rows, args.seed, args.episodes, args.iterations))
+        (args.out / f"{args.name}.json").write_text(json.dumps(rows, indent=1) + "\n")
+        (args.out / f"{args.name}.md").write_text(table(rows, args.seed, args.episodes, args.iterations, args.name))
 
 
 if __name__ == "__main__":
