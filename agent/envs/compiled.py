@@ -35,22 +35,6 @@ COMPILED_PRESET = Preset(sweep_score="episodes", sweep_grid=(0.0, 0.25, 0.5, 0.7
                          sweep_episodes=3, sweep_horizon=200, drift=DriftPreset(alpha=0.5))
 
 
-def features_encoder(dynamics: Callable[[], Dynamics]) -> Callable[[Any], Callable[[Any], np.ndarray]]:
-    """The stale Q's encoder (``StaleQSpec.encoder``) of a compiled model (``dynamics()``): its ``features``."""
-
-    def make(params: Any) -> Callable[[Any], np.ndarray]:
-        dyn = dynamics()
-
-        def encode(state: Any) -> np.ndarray:
-            out = np.zeros(dyn.n_features)
-            dyn.features(np.asarray(state, dtype=np.float64), out)
-            return out
-
-        return encode
-
-    return make
-
-
 def compiled_spec(name: str, dynamics: Dynamics | Callable[[], Dynamics], params: type, *,
                   pack: Callable[[Any], np.ndarray] | None = None, gym_id: str | None = None,
                   attrs: Mapping[str, str] | None = None,
@@ -96,7 +80,7 @@ def compiled_spec(name: str, dynamics: Dynamics | Callable[[], Dynamics], params
         return m.make_state(observation)
 
     model.__module__ = module or sys._getframe(1).f_globals.get("__name__", __name__)
-    fields.setdefault("stale_q", StaleQSpec(encoding=f"features:{name}", encoder=features_encoder(dyn),
+    fields.setdefault("stale_q", StaleQSpec(encoding=f"features:{name}", encoder=lambda values: model(values).features,
                                             obs_dim=lambda values: int(dyn().n_features), dqn=dict(dqn or {}),
                                             checkpoint=checkpoint))
     fields.setdefault("wire", WireCodec(decode_observation=decode))
@@ -113,4 +97,4 @@ def compiled_spec(name: str, dynamics: Dynamics | Callable[[], Dynamics], params
                    search_config=search_config or COMPILED_SEARCH, **fields)
 
 
-__all__ = ["COMPILED_PRESET", "COMPILED_SEARCH", "compiled_spec", "features_encoder"]
+__all__ = ["COMPILED_PRESET", "COMPILED_SEARCH", "compiled_spec"]

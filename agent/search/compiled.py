@@ -1,6 +1,6 @@
 """UCT over a :class:`~agent.models.compiled.CompiledModel`, in compiled code: :class:`CompiledUCT`.
 
-It owns the tree arrays (reused across decisions, grown on demand) and runs
+Its tree arrays and anytime search are :class:`agent.search.uct.TreeSearch`'s; it runs
 :func:`agent.search.vector_kernel.run_iterations` in chunks, so a wall-clock budget is honoured. With
 ``leaf="bootstrap"`` it values its leaves by the stale Q network that :meth:`CompiledUCT.bind_value` gives
 it (PA-MCTS's :class:`~agent.pamcts.Planner` binds its stale Q where the search takes one).
@@ -14,14 +14,15 @@ import numpy as np
 
 from agent.models.compiled import CompiledModel
 from agent.search import vector_kernel as V
-from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
+from agent.search.types import SearchConfig
+from agent.search.uct import TreeSearch
 
 _LEAF = {"rollout": V.LEAF_ROLLOUT, "zero": V.LEAF_ZERO, "bootstrap": V.LEAF_BOOTSTRAP}
 _ROLL = {"uniform": V.ROLL_UNIFORM, "greedy": V.ROLL_GREEDY}
 _SEL = {"ucb1": 0, "ucb1-normalized": 1, "ucb1-siblings": 2}
 
 
-class CompiledUCT:
+class CompiledUCT(TreeSearch):
     """Compiled UCT bound to one compiled model (and so to one params value)."""
 
     def __init__(self, model: CompiledModel, config: SearchConfig | None = None, capacity: int = 1 << 14) -> None:
@@ -76,26 +77,6 @@ class CompiledUCT:
         self.edge_w = np.zeros((capacity, self.n_actions))
         self.child = np.full((capacity, self.n_actions), -1, np.int32)
 
-    def _arrays(self) -> tuple[np.ndarray, ...]:
-        return (self.node_state, self.node_t, self.node_term, self.node_reward, self.node_n, self.edge_n,
-                self.edge_w, self.child)
-
-    def _grow(self) -> None:
-        old = self._arrays()
-        n = old[0].shape[0]
-        self._alloc(2 * n)
-        for new, src in zip(self._arrays(), old, strict=True):
-            new[:n] = src
-
-    def _grow_if_full(self) -> None:
-        if self.counts[0] >= self.node_state.shape[0]:
-            self._grow()
-
-    @property
-    def tree_bytes(self) -> int:
-        """Bytes held by the tree arrays (the search's memory footprint)."""
-        return sum(x.nbytes for x in self._arrays())
-
     def _run(self, n: int) -> None:
         cfg, dyn = self.config, self.model.dynamics
         roll = _ROLL[cfg.rollout] if self.has_q else V.ROLL_UNIFORM
@@ -106,33 +87,9 @@ class CompiledUCT:
                          self.path_actions, self.path_rewards, self.path_disc, *self.bufs, self.feat, cfg.repeat,
                          _SEL[cfg.selection], self.bounds)
 
-    def search(self, state: Any, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
-        """Search from model state ``state`` at episode step ``t`` (``deadline``: a ``perf_counter`` time
-        that overrides the one of ``budget.ms``)."""
-        start = now()
-        if deadline is None:
-            deadline = budget.deadline(start)
-        while budget.iterations is not None and budget.iterations + 1 > self.node_state.shape[0]:
-            self._grow()
+    def _start(self, state: Any, t: int, seed: int) -> None:
         V.start_search(int(seed) % (2**32), self.model.state_vector(state), t, *self._arrays(), self.counts,
                        self.bounds)
-        limit = budget.iterations if budget.iterations is not None else 1 << 62
-        if deadline == float("inf") and budget.iterations is not None:
-            self._run(limit)
-        if self.counts[1] < limit:
-            self._rate = run_anytime(self._run, lambda: int(self.counts[1]), limit, deadline, self._rate,
-                                     self._grow_if_full)
-        visits = self.edge_n[0].copy()
-        with np.errstate(invalid="ignore", divide="ignore"):
-            values = np.where(visits > 0, self.edge_w[0] / np.maximum(visits, 1), np.nan)
-        return SearchResult(visits=visits, values=values, iterations=int(self.counts[1]),
-                            elapsed_ms=(now() - start) * 1000.0, model_steps=int(self.counts[2]),
-                            nodes=int(self.counts[0]), max_depth=int(self.counts[3]))
-
-    def warm_up(self) -> None:
-        """Compile the kernel for this model (numba keeps it for the process) so a decision is not timed on it."""
-        state = self.model.initial(np.random.default_rng(0))
-        self.search(state, 0, Budget(iterations=64), seed=0)
 
     def rebind(self, model: CompiledModel, exact: bool = True) -> None:
         """Search ``model`` (the same dynamics at other parameters) from now on, keeping the tree arrays and

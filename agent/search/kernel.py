@@ -165,8 +165,8 @@ def rollout(kind, fp, probs, nxt, rbase, rstep, done, s, t, depth_left, max_step
 
 
 @njit(cache=True, inline="always")
-def select_ucb1(node, node_n, edge_n, edge_w, c, n_actions):
-    """UCB1 with untried actions first (a uniformly random one among them)."""
+def untried_action(node, edge_n, n_actions):
+    """A uniformly random action of ``node`` not tried yet, or -1 when every action has been."""
     untried = 0
     for a in range(n_actions):
         if edge_n[node, a] == 0:
@@ -178,6 +178,15 @@ def select_ucb1(node, node_n, edge_n, edge_w, c, n_actions):
                 if pick == 0:
                     return a
                 pick -= 1
+    return -1
+
+
+@njit(cache=True, inline="always")
+def select_ucb1(node, node_n, edge_n, edge_w, c, n_actions):
+    """UCB1 with untried actions first (a uniformly random one among them)."""
+    first = untried_action(node, edge_n, n_actions)
+    if first >= 0:
+        return first
     log_n = math.log(node_n[node])
     best = 0
     best_u = -np.inf

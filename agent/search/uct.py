@@ -31,7 +31,64 @@ def has_kernel(model: Any) -> bool:
             or isinstance(getattr(model, "tables", None), Tables))
 
 
-class UCTSearch:
+class TreeSearch:
+    """What the compiled searches share: tree arrays in preallocated numpy arrays (reused across decisions,
+    doubled when full) and an anytime search that runs the kernel in chunks until the budget is spent.
+
+    A subclass allocates the arrays (``_alloc(capacity)``), starts a search (``_start(state, t, seed)``) and
+    runs ``n`` more iterations (``_run(n)``); ``counts`` is [nodes, iterations, model steps, max depth].
+    """
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        return (self.node_state, self.node_t, self.node_term, self.node_reward, self.node_n, self.edge_n,
+                self.edge_w, self.child)
+
+    def _grow(self) -> None:
+        old = self._arrays()
+        n = old[0].shape[0]
+        self._alloc(2 * n)
+        for new, src in zip(self._arrays(), old, strict=True):
+            new[:n] = src
+
+    def _grow_if_full(self) -> None:
+        if self.counts[0] >= self.node_state.shape[0]:
+            self._grow()
+
+    @property
+    def tree_bytes(self) -> int:
+        """Bytes held by the tree arrays (the search's memory footprint)."""
+        return sum(x.nbytes for x in self._arrays())
+
+    def search(self, state, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
+        """Search from model state ``state`` at episode step ``t``.
+
+        ``deadline`` (a ``perf_counter`` time) overrides the one derived from ``budget.ms``, so a
+        caller can reserve part of its budget for its own work.
+        """
+        start = now()
+        if deadline is None:
+            deadline = budget.deadline(start)
+        while budget.iterations is not None and budget.iterations + 1 > self.node_state.shape[0]:
+            self._grow()
+        self._start(state, t, seed)
+        limit = budget.iterations if budget.iterations is not None else 1 << 62
+        if deadline == float("inf") and budget.iterations is not None:
+            self._run(limit)  # the arrays were grown to hold every iteration's node: one kernel call
+        if self.counts[1] < limit:
+            self._rate = run_anytime(self._run, lambda: int(self.counts[1]), limit, deadline, self._rate,
+                                     self._grow_if_full)
+        visits, values = K.root_stats(self.edge_n, self.edge_w)
+        return SearchResult(visits=visits, values=values, iterations=int(self.counts[1]),
+                            elapsed_ms=(now() - start) * 1000.0, model_steps=int(self.counts[2]),
+                            nodes=int(self.counts[0]), max_depth=int(self.counts[3]))
+
+    def warm_up(self) -> None:
+        """Compile (or load from cache) and exercise the kernel so the first real decision is fast."""
+        state = self.model.initial(np.random.default_rng(0))
+        self.search(state, 0, Budget(iterations=64), seed=0)
+
+
+class UCTSearch(TreeSearch):
     """Compiled closed-loop UCT bound to one model (and so to one params value)."""
 
     def __init__(self, model: CartPoleModel | TabularModel, config: SearchConfig | None = None,
@@ -90,25 +147,6 @@ class UCTSearch:
         self.edge_w = np.zeros((capacity, a))
         self.child = np.full((capacity, a, k), -1, np.int32)
 
-    def _grow(self) -> None:
-        old = (self.node_state, self.node_t, self.node_term, self.node_reward, self.node_n, self.edge_n,
-               self.edge_w, self.child)
-        n = old[0].shape[0]
-        self._alloc(2 * n)
-        for new, src in zip((self.node_state, self.node_t, self.node_term, self.node_reward, self.node_n,
-                             self.edge_n, self.edge_w, self.child), old, strict=True):
-            new[:n] = src
-
-    def _grow_if_full(self) -> None:
-        if self.counts[0] >= self.node_state.shape[0]:
-            self._grow()
-
-    @property
-    def tree_bytes(self) -> int:
-        """Bytes held by the tree arrays (the search's memory footprint)."""
-        return sum(x.nbytes for x in (self.node_state, self.node_t, self.node_term, self.node_reward,
-                                      self.node_n, self.edge_n, self.edge_w, self.child))
-
     def _run(self, n: int) -> None:
         cfg = self.config
         K.run_iterations(self.kind, self.fp, *self.tables, self.node_state, self.node_t, self.node_term,
@@ -117,18 +155,7 @@ class UCTSearch:
                          _LEAF[cfg.leaf], _ROLL[cfg.rollout], self.policy, self.path_nodes,
                          self.path_actions, self.path_rewards, *self.bufs, self.share, self.tt)
 
-    def search(self, state, t: int, budget: Budget, seed: int, deadline: float | None = None) -> SearchResult:
-        """Search from model state ``state`` at episode step ``t``.
-
-        ``deadline`` (a ``perf_counter`` time) overrides the one derived from ``budget.ms``, so a
-        caller can reserve part of its budget for its own work.
-        """
-        start = now()
-        if deadline is None:
-            deadline = budget.deadline(start)
-        if budget.iterations is not None and budget.iterations + 1 > self.node_state.shape[0]:
-            while budget.iterations + 1 > self.node_state.shape[0]:
-                self._grow()
+    def _start(self, state: Any, t: int, seed: int) -> None:
         K.start_search(int(seed) % (2**32), self.model.state_vector(state), t, self.node_state, self.node_t,
                        self.node_term, self.node_reward, self.node_n, self.edge_n, self.edge_w, self.child,
                        self.counts)
@@ -136,21 +163,6 @@ class UCTSearch:
             self.tt[:] = -1
             cell = int(self.node_state[0, 0])
             self.tt[cell if self.share == K.SHARE_CELL else cell * (self.model.max_steps + 1) + t] = 0
-        limit = budget.iterations if budget.iterations is not None else 1 << 62
-        if deadline == float("inf") and budget.iterations is not None:
-            self._run(limit)  # the arrays were grown to hold every iteration's node: one kernel call
-        if self.counts[1] < limit:
-            self._rate = run_anytime(self._run, lambda: int(self.counts[1]), limit, deadline, self._rate,
-                                     self._grow_if_full)
-        visits, values = K.root_stats(self.edge_n, self.edge_w)
-        return SearchResult(visits=visits, values=values, iterations=int(self.counts[1]),
-                            elapsed_ms=(now() - start) * 1000.0, model_steps=int(self.counts[2]),
-                            nodes=int(self.counts[0]), max_depth=int(self.counts[3]))
-
-    def warm_up(self) -> None:
-        """Compile (or load from cache) and exercise the kernel so the first real decision is fast."""
-        state = self.model.initial(np.random.default_rng(0))
-        self.search(state, 0, Budget(iterations=64), seed=0)
 
     def rebind(self, model: CartPoleModel, exact: bool = True) -> None:
         """Search ``model`` (CartPole at other parameters) from now on, keeping the tree arrays; it decides

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from agent.search.kernel import untried_action
 from agent.search.mlp import best_value, greedy_action
 
 LEAF_ROLLOUT = 0
@@ -41,17 +42,9 @@ def select(node, node_n, edge_n, edge_w, c, n_actions, lo, hi):  # pragma: no co
     """UCB1 with untried actions first (a uniformly random one among them); the means are scaled to [0, 1]
     by ``lo`` and ``hi`` (the tree's lowest and highest edge mean so far; ``lo`` = +inf: the node's own
     children's), and used as they are where ``lo`` >= ``hi``."""
-    untried = 0
-    for a in range(n_actions):
-        if edge_n[node, a] == 0:
-            untried += 1
-    if untried > 0:
-        pick = np.random.randint(untried)
-        for a in range(n_actions):
-            if edge_n[node, a] == 0:
-                if pick == 0:
-                    return a
-                pick -= 1
+    first = untried_action(node, edge_n, n_actions)
+    if first >= 0:
+        return first
     if lo == np.inf:  # scaled by the node's own children: their lowest and highest mean
         hi = -np.inf
         for a in range(n_actions):

@@ -128,4 +128,22 @@ class DriftEstimator:
         return {k: se for k, (_, _, se) in self._fitted().items()}
 
 
-__all__ = ["DriftEstimator"]
+def line_fit(d: np.ndarray, y: np.ndarray, w: np.ndarray, v0: float, trend: bool,
+             prior_sd: float) -> tuple[float, float, float]:
+    """Weighted least squares of ``y = level + slope d`` (slope 0 without ``trend``): (level, slope, s.e. of
+    level in units of the per-transition s.d.); with no weight, ``v0`` and ``prior_sd`` of it."""
+    sw = float(w.sum())
+    if not sw > 0:
+        return v0, 0.0, abs(v0) * prior_sd
+    if not trend:
+        return float(w @ y) / sw, 0.0, 1.0 / math.sqrt(sw)
+    dm = float(w @ d) / sw
+    ym = float(w @ y) / sw
+    sdd = float(w @ ((d - dm) ** 2))
+    slope = float(w @ ((d - dm) * (y - ym))) / sdd if sdd > 1e-12 * sw else 0.0
+    level = ym - slope * dm
+    var_level = 1.0 / sw + (dm * dm / sdd if sdd > 1e-12 * sw else 0.0)
+    return level, slope, math.sqrt(var_level)
+
+
+__all__ = ["DriftEstimator", "line_fit"]

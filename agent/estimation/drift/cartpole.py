@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.estimation.drift.base import DriftEstimator
+from agent.estimation.drift.base import DriftEstimator, line_fit
 from agent.models import ParamError
 from agent.models.cartpole import CartPoleParams
 
@@ -177,20 +177,7 @@ class CartPoleDrift(DriftEstimator):
 
     def _line(self, d: np.ndarray, y: np.ndarray, w: np.ndarray, v0: float,
               trend: bool) -> tuple[float, float, float]:
-        """Weighted least squares of ``y = level + slope d`` (slope 0 without ``trend``): (level, slope,
-        s.e. of level in units of the per-transition s.d.)."""
-        sw = float(w.sum())
-        if not sw > 0:
-            return v0, 0.0, abs(v0) * self.prior_sd
-        if not trend:
-            return float(w @ y) / sw, 0.0, 1.0 / math.sqrt(sw)
-        dm = float(w @ d) / sw
-        ym = float(w @ y) / sw
-        sdd = float(w @ ((d - dm) ** 2))
-        slope = float(w @ ((d - dm) * (y - ym))) / sdd if sdd > 1e-12 * sw else 0.0
-        level = ym - slope * dm
-        var_level = 1.0 / sw + (dm * dm / sdd if sdd > 1e-12 * sw else 0.0)
-        return level, slope, math.sqrt(var_level)
+        return line_fit(d, y, w, v0, trend, self.prior_sd)
 
     def params(self, ahead: float = 0.0) -> CartPoleParams:
         values = self._values(ahead)

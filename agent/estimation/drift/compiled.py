@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.estimation.drift.base import DriftEstimator
+from agent.estimation.drift.base import DriftEstimator, line_fit
 from agent.models import ParamError
 
 #: Relative finite-difference step of the Jacobian.
@@ -105,8 +105,8 @@ class CompiledDrift(DriftEstimator):
             ok = np.isfinite(var) & np.isfinite(y) & (var > 0)
             w = np.where(ok, self._weights(rows[:, 0], key) / np.where(ok, var, 1.0), 0.0)
             w0 = self._prior_weight(key) / (self.prior_sd * max(abs(v0), 1e-9)) ** 2
-            out[key] = _line(np.append(d[ok], -float(self.t)), np.append(y[ok], v0), np.append(w[ok], w0), v0,
-                             self.fit_trend[key], self.prior_sd)
+            out[key] = line_fit(np.append(d[ok], -float(self.t)), np.append(y[ok], v0), np.append(w[ok], w0), v0,
+                                self.fit_trend[key], self.prior_sd)
         return out
 
     def params(self, ahead: float = 0.0) -> Any:
@@ -114,21 +114,6 @@ class CompiledDrift(DriftEstimator):
         clipped = {k: min(max(v, self.ranges[k][0]), self.ranges[k][1]) if k in self.ranges else v
                    for k, v in values.items()}
         return dataclasses.replace(self.params0, **clipped)
-
-
-def _line(d: np.ndarray, y: np.ndarray, w: np.ndarray, v0: float, trend: bool,
-          prior_sd: float) -> tuple[float, float, float]:
-    """Weighted least squares of ``y = level + slope d`` (slope 0 without ``trend``): (level, slope, s.e.)."""
-    sw = float(w.sum())
-    if not sw > 0:
-        return v0, 0.0, abs(v0) * prior_sd
-    if not trend:
-        return float(w @ y) / sw, 0.0, 1.0 / math.sqrt(sw)
-    dm, ym = float(w @ d) / sw, float(w @ y) / sw
-    sdd = float(w @ ((d - dm) ** 2))
-    flat = not sdd > 1e-12 * sw
-    slope = 0.0 if flat else float(w @ ((d - dm) * (y - ym))) / sdd
-    return ym - slope * dm, slope, math.sqrt(1.0 / sw + (0.0 if flat else dm * dm / sdd))
 
 
 def compiled_drift(model_of: Callable[[Any], Any], keys: tuple[str, ...],
