@@ -1,5 +1,5 @@
 """What the node tests share beyond :mod:`agent.nodes.harness`: a small α sweep, the test as a lockstep agent,
-and the CLI run as a subprocess."""
+the α selections and decisions of a run collected, and the CLI run as a subprocess."""
 
 from __future__ import annotations
 
@@ -9,12 +9,21 @@ import threading
 from types import MappingProxyType
 
 from schemas import keys
-from schemas.messages import Decision, ParamEstimate, State, TrueParams
+from schemas.messages import AlphaSelected, Decision, ParamEstimate, State, TrueParams
 from schemas.wire import decode, encode
 
 #: An α sweep that takes well under a second: three α, a few short episodes.
 SMALL_SWEEP = MappingProxyType({"grid": (0.0, 0.5, 1.0), "iterations": 5, "episodes": 2, "horizon": 20,
                                 "time_budget_s": 20.0})
+
+
+def collect_alphas_and_decisions(session, run: str) -> tuple[list, list]:
+    """Lists that ``session``'s subscribers fill with every ``AlphaSelected`` and ``Decision`` of ``run``."""
+    alphas: list = []
+    decisions: list = []
+    for key, kind, into in ((keys.alpha(run), AlphaSelected, alphas), (keys.decision(run), Decision, decisions)):
+        session.declare_subscriber(key, lambda s, k=kind, out=into: out.append(decode(k, s.payload.to_bytes())))
+    return alphas, decisions
 
 
 def cli_run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:

@@ -126,12 +126,14 @@ def test_evaluate_in_spawned_workers_finds_the_env() -> None:
 def test_daemon_lockstep_with_a_change_of_p_and_the_alpha_sweep() -> None:
     """The three nodes in-process on real Zenoh sessions (agent.nodes.harness.Topology); the α sweep
     runs in a spawned child, which must find the chain through PAMCTS_ENV_MODULES."""
+    from node_helpers import collect_alphas_and_decisions
+
     from agent.nodes.daemon import AgentDaemon
     from agent.nodes.harness import Topology, wait_for
     from change_detector.node import DetectorNode
     from schemas import keys
-    from schemas.messages import AlphaSelected, ChangeCommand, Decision
-    from schemas.wire import decode, encode
+    from schemas.messages import ChangeCommand
+    from schemas.wire import encode
     from simulator_node.node import SimulatorNode
 
     run, topo = "userchain", Topology()
@@ -143,10 +145,7 @@ def test_daemon_lockstep_with_a_change_of_p_and_the_alpha_sweep() -> None:
                  "score": "tables", "searches": 16}
         agent = AgentDaemon("chain", run, topo.session(), budget_ms=5, sweep=sweep, alpha="auto")
         watcher = topo.session()
-        alphas: list[AlphaSelected] = []
-        decisions: list[Decision] = []
-        for key, kind, into in ((keys.alpha(run), AlphaSelected, alphas), (keys.decision(run), Decision, decisions)):
-            watcher.declare_subscriber(key, lambda s, k=kind, out=into: out.append(decode(k, s.payload.to_bytes())))
+        alphas, decisions = collect_alphas_and_decisions(watcher, run)
         for node in (sim, det, agent):
             topo.start(node)
         assert wait_for(lambda: sim.applied >= 10), "decisions do not flow"

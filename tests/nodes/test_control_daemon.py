@@ -4,6 +4,7 @@ the link masses, the α sweep in its spawned child, decisions on the new params.
 from __future__ import annotations
 
 import pytest
+from node_helpers import collect_alphas_and_decisions
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
 
@@ -13,8 +14,8 @@ def test_acrobot_daemon_takes_a_change_and_sweeps_alpha() -> None:
     from agent.nodes.harness import Topology, wait_for
     from change_detector.node import DetectorNode
     from schemas import keys
-    from schemas.messages import AlphaSelected, ChangeCommand, Decision
-    from schemas.wire import decode, encode
+    from schemas.messages import ChangeCommand
+    from schemas.wire import encode
     from simulator_node.node import SimulatorNode
 
     run, topo = "acro", Topology()
@@ -24,10 +25,7 @@ def test_acrobot_daemon_takes_a_change_and_sweeps_alpha() -> None:
         sweep = {"grid": (0.0, 0.75, 1.0), "iterations": 10, "episodes": 1, "horizon": 20, "time_budget_s": 60.0}
         agent = AgentDaemon("acrobot", run, topo.session(), budget_ms=5, sweep=sweep, alpha="auto")
         watcher = topo.session()
-        alphas: list[AlphaSelected] = []
-        decisions: list[Decision] = []
-        for key, kind, into in ((keys.alpha(run), AlphaSelected, alphas), (keys.decision(run), Decision, decisions)):
-            watcher.declare_subscriber(key, lambda s, k=kind, out=into: out.append(decode(k, s.payload.to_bytes())))
+        alphas, decisions = collect_alphas_and_decisions(watcher, run)
         for node in (sim, det, agent):
             topo.start(node)
         assert wait_for(lambda: sim.applied >= 10, 60), "decisions do not flow"
