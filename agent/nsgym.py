@@ -10,16 +10,20 @@ no-notification levels give the initial ones) the agent plans on a drift estimat
 transitions (``agent.estimation.drift``). NS-Gym applies an update at the start of ``step``, before the
 move, so even a fully notified planning env holds the parameters of the *previous* move: the agent
 plans ``anticipate`` steps ahead along the trend (the parameters' change per step). α follows the drift
-by :class:`AlphaRule`. Nothing here imports ``ns_gym`` except to register the agent as a ``base.Agent``.
+by :class:`AlphaRule`. Nothing here imports ``ns_gym`` except to register the agent as a ``base.Agent``, nor the
+competition template's ``AAMAS_Comp`` except to make the agent its ``ModelBasedAgent`` (:func:`agent_class`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections import OrderedDict, deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
+
+import numpy as np
 
 from agent.alpha import SweepConfig
 from agent.envs import get as get_env
@@ -170,14 +174,16 @@ class AgentOptions:
 
 def spec_for(env_id: str) -> Any:
     """The registered spec whose NS-Gym ids include ``env_id`` (``"FrozenLake-v1"``, ``"CartPole-v1"``)."""
-    known = []
     for name in env_names():
         spec = get_env(name)
-        if spec.nsgym is not None:
-            if env_id in spec.nsgym.ids or env_id == name:
-                return spec
-            known.extend(spec.nsgym.ids)
-    raise ParamError("env_id", f"{env_id!r} is not an NS-Gym env we plan on; accepted: {', '.join(known)}")
+        if spec.nsgym is not None and (env_id in spec.nsgym.ids or env_id == name):
+            return spec
+    raise ParamError("env_id", f"{env_id!r} is not an NS-Gym env we plan on; accepted: {', '.join(env_ids())}")
+
+
+def env_ids() -> tuple[str, ...]:
+    """The NS-Gym env ids :func:`get_agent` plans on: those of every registered spec with an NS-Gym adapter."""
+    return tuple(i for name in env_names() if (spec := get_env(name)).nsgym is not None for i in spec.nsgym.ids)
 
 
 class TrendTracker:
@@ -358,6 +364,16 @@ class NSGymAgent:
             raise ParamError("planning_env", "act(obs, planning_env) needs env.get_planning_env()")
         return self.get_action(obs, planning_env)
 
+    def set_seed(self, seed: int) -> None:
+        """Seed the decisions from the next episode on (the competition template's ``set_seed``; call it between
+        episodes): the episodes after ``set_seed(s)`` play as those of a fresh agent with ``seed=s`` do."""
+        if not isinstance(seed, int | np.integer) or isinstance(seed, bool):
+            raise ParamError("seed", f"{seed!r}: expected an integer")
+        self.options = replace(self.options, seed=int(seed))
+        self.online.seed = int(seed)
+        self.episode = -1
+        self._new_episode()
+
     def _read(self, planning_env: Any) -> Any:
         """The planning env's params (validated by the spec), cached while its raw values repeat."""
         raw = {**self.adapter.read(planning_env), **self.options.fixed}
@@ -428,15 +444,29 @@ def get_agent(env_id: str, **options: Any) -> NSGymAgent:
     """A warmed-up PA-MCTS agent for NS-Gym's ``env_id`` (``"FrozenLake-v1"``, ``"CartPole-v1"``).
 
     ``options`` are :class:`AgentOptions` fields; an unknown one raises :class:`ParamError` naming it.
-    The returned agent is registered as an ``ns_gym.base.Agent`` where ns_gym is installed.
+    The returned agent is registered as an ``ns_gym.base.Agent`` where ns_gym is installed, and is an
+    instance of the AAMAS 2026 competition template's ``AAMAS_Comp.base_agent.ModelBasedAgent`` where that
+    package is importable (so the template's evaluator calls its ``validate_and_get_action(obs, planning_env)``).
     """
     fields = {f.name for f in dataclasses.fields(AgentOptions)}
     for key in options:
         if key not in fields:
             raise ParamError(key, f"unknown option; accepted: {', '.join(sorted(fields))}")
-    agent = NSGymAgent(spec_for(env_id), AgentOptions(**options))
     _register_base_agent()
-    return agent
+    return agent_class()(spec_for(env_id), AgentOptions(**options))
+
+
+@functools.cache
+def agent_class() -> type[NSGymAgent]:
+    """:class:`NSGymAgent`, or where the competition template's ``AAMAS_Comp`` is importable, its subclass that is
+    also an ``AAMAS_Comp.base_agent.ModelBasedAgent`` (our ``get_action`` and ``act``, the template's
+    ``validate_and_get_action``): the template's evaluator treats anything else as model-free."""
+    try:
+        from AAMAS_Comp.base_agent import ModelBasedAgent
+    except ImportError:
+        return NSGymAgent
+    return type("PAMCTSModelBasedAgent", (NSGymAgent, ModelBasedAgent), {"__module__": __name__,
+                "__doc__": f"{NSGymAgent.__doc__}\n\n    Also the competition template's ``ModelBasedAgent``."})
 
 
 def _register_base_agent() -> None:
@@ -447,4 +477,5 @@ def _register_base_agent() -> None:
     Agent.register(NSGymAgent)
 
 
-__all__ = ["AgentOptions", "AlphaRule", "NSGymAgent", "TrendTracker", "get_agent", "spec_for", "with_limit"]
+__all__ = ["AgentOptions", "AlphaRule", "NSGymAgent", "TrendTracker", "agent_class", "env_ids", "get_agent", "spec_for",
+           "with_limit"]

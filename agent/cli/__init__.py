@@ -15,7 +15,7 @@ import sys
 #: The command modules; ``nodes`` holds simulator, detector, agent, router, watch and inject, ``record``
 #: holds record, replay and report.
 COMMANDS = ("evaluate", "bench", "bounds", "select_alpha", "nodes", "status", "health", "record", "dashboard",
-            "train", "reproduce", "envs", "schema", "demo")
+            "train", "reproduce", "envs", "schema", "nsgym", "demo")
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
