@@ -1,4 +1,9 @@
-"""A competition submission (``submission.py``): the AAMAS 2026 template calls ``get_agent(env_id)``.
+"""A hand-written competition ``submission.py``: the AAMAS 2026 template calls ``get_agent(env_id)``.
+
+Where the template's ``AAMAS_Comp`` is importable the agent is its ``ModelBasedAgent``, so its evaluator calls
+``validate_and_get_action(obs, planning_env)``. This file covers the ids we plan on (FrozenLake-v1, CartPole-v1,
+…) but not the template's Ant-v5: ``pamcts nsgym submission --template DIR`` writes the complete entry
+(docs/nsgym.md, "In the competition").
 
     python examples/nsgym_submission.py      # plays one episode of the FrozenLake example, fully notified
 """
