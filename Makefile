@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint bench docs clean
+.PHONY: demo test test-fast test-py313 lint bench docs clean
 
 $(BIN)/python:
 	@command -v $(PY) >/dev/null 2>&1 || { echo "need $(PY) on PATH (or make PY=python3)"; exit 2; }
@@ -26,6 +26,25 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
+# Python 3.13: the package and its NS-Gym path in .venv313, without torch (no CPU build of torch for 3.13 is at
+# hand and PyPI's is a multi-GB CUDA build; inference reads the stale Qs' .npz exports): NS-Gym without its
+# torch-based requirements (the nsgym-core extra), then the NS-Gym, competition-entry and weights tests.
+PY313 ?= $(or $(shell ls $$(pyenv root 2>/dev/null || echo $$HOME/.pyenv)/versions/3.13*/bin/python3.13 2>/dev/null | tail -1),$(shell command -v python3.13 2>/dev/null))
+VENV313 := .venv313
+STAMP313 := $(VENV313)/.installed
+
+$(STAMP313): pyproject.toml
+	@test -n "$(PY313)" || { echo "need python3.13 on PATH or under pyenv (or make test-py313 PY313=...)"; exit 2; }
+	$(PY313) -m venv $(VENV313)
+	$(VENV313)/bin/pip install --upgrade pip >/dev/null
+	$(VENV313)/bin/pip install --no-deps ns-gym==1.0.12
+	$(VENV313)/bin/pip install -e '.[nsgym-core]' 'pytest>=8' 'hypothesis>=6'
+	touch $(STAMP313)
+
+test-py313: $(STAMP313)
+	@$(VENV313)/bin/python -c "import importlib.util as u, sys; sys.exit('torch is installed' if u.find_spec('torch') else 0)"
+	$(VENV313)/bin/python -m pytest -q tests/e2e/test_nsgym.py tests/e2e/test_submission.py tests/unit/policies/test_weights.py
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
@@ -37,4 +56,4 @@ docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 clean:
-	rm -rf $(VENV) .pytest_cache build *.egg-info site
+	rm -rf $(VENV) $(VENV313) .pytest_cache build *.egg-info site

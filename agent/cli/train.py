@@ -16,7 +16,14 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Train the kind asked for."""
+    """Train the kind asked for (torch needed: exit code 2 with what to install where it is missing)."""
+    import importlib.util
+
+    from agent.errors import ParamError
+
+    if importlib.util.find_spec("torch") is None:
+        raise ParamError("train", "training needs torch, which is not installed here: pip install 'pamcts[train]' "
+                                  "(inference does not: the shipped stale Qs are read from their .npz exports)")
     if args.kind == "alphazero":
         from agent.experiments.train_alphazero import run_train
     else:

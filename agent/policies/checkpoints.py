@@ -1,10 +1,14 @@
-"""Checkpoints of the stale networks: ``<name>.pt`` (a ``state_dict``) plus a ``<name>.json`` sidecar.
+"""Checkpoints of the stale networks: ``<name>.pt`` (a ``state_dict``), its ``<name>.npz`` export and a
+``<name>.json`` sidecar.
 
 The ``.pt`` file holds only tensors, written with ``torch.save`` and read with
-``torch.load(path, weights_only=True)``, so loading a checkpoint never runs pickled code. The sidecar
+``torch.load(path, weights_only=True)``, so loading a checkpoint never runs pickled code. The ``.npz`` holds
+the same arrays in the same order, for inference without torch (:func:`load_weights`, read with
+``numpy.load(allow_pickle=False)``; the stale Q is numpy and numba code, so where nothing trains — Python
+3.13 without a CPU torch build, the competition's image — torch is not needed). The sidecar
 says what the weights are: environment and parameters trained on, discount, layer sizes, observation
 encoding, training steps, seed, wall time, final evaluation, torch version and the SHA-256 of the
-``.pt`` file. Anything wrong — a missing file, garbage or truncated bytes, a sidecar for another
+``.pt`` and ``.npz`` files. Anything wrong — a missing file, garbage or truncated bytes, a sidecar for another
 environment, tensors whose shapes do not match the sidecar — raises :class:`CheckpointError` naming
 the file and the problem.
 
@@ -24,11 +28,14 @@ import os
 import tempfile
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
+import numpy as np
 
 from agent.errors import CheckpointError
+
+if TYPE_CHECKING:
+    import torch
 
 #: Version of the sidecar layout; bumped when fields change meaning.
 FORMAT_VERSION = 1
@@ -61,9 +68,9 @@ def default_checkpoint(env: str, kind: str = "dqn") -> Path:
 
 
 def checkpoint_paths(path: Path | str) -> tuple[Path, Path]:
-    """``(weights .pt, sidecar .json)`` of ``path``, given as ``name``, ``name.pt`` or ``name.json``."""
+    """``(weights .pt, sidecar .json)`` of ``path``, given as ``name``, ``name.pt``, ``name.npz`` or ``name.json``."""
     p = Path(path)
-    if p.suffix in (".pt", ".json"):
+    if p.suffix in (".pt", ".json", ".npz"):
         p = p.with_suffix("")
     return p.with_name(p.name + ".pt"), p.with_name(p.name + ".json")
 
@@ -92,12 +99,15 @@ def _json_safe(value: Any) -> Any:
 
 
 def save_checkpoint(path: Path | str, state_dict: dict[str, torch.Tensor], meta: dict[str, Any]) -> tuple[Path, Path]:
-    """Write ``state_dict`` to ``<path>.pt`` and ``meta`` (plus ``sha256``, ``format_version``) to ``<path>.json``.
+    """Write ``state_dict`` to ``<path>.pt`` and its ``.npz`` export, and ``meta`` (plus both SHA-256s and
+    ``format_version``) to ``<path>.json``.
 
     ``meta`` must give at least ``kind``, ``env``, ``params``, ``gamma``, ``layers`` and ``encoding``; the
-    tensors are checked against ``layers`` before anything is written. Both files are written to a
+    tensors are checked against ``layers`` before anything is written. Every file is written to a
     temporary name first and then renamed, so a crash never leaves a half-written checkpoint.
     """
+    import torch
+
     pt, side = checkpoint_paths(path)
     sd = {k: v.detach().cpu().clone().contiguous() for k, v in state_dict.items()}
     meta = {**_json_safe(meta), "format_version": FORMAT_VERSION, "torch_version": torch.__version__}
@@ -109,10 +119,35 @@ def save_checkpoint(path: Path | str, state_dict: dict[str, torch.Tensor], meta:
     tmp_pt, tmp_side = pt.with_name(pt.name + ".tmp"), side.with_name(side.name + ".tmp")
     torch.save(sd, tmp_pt)
     meta["sha256"] = sha256_of(tmp_pt)
+    npz, tmp_npz = _write_npz(pt, sd)
+    meta["npz_sha256"] = sha256_of(tmp_npz)
     tmp_side.write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n")
     os.replace(tmp_pt, pt)
+    os.replace(tmp_npz, npz)
     os.replace(tmp_side, side)
     return pt, side
+
+
+def _write_npz(pt: Path, state_dict: dict[str, Any]) -> tuple[Path, Path]:
+    """The arrays of ``state_dict``, in order, to a temporary file beside ``<name>.npz``: ``(npz, temporary)``."""
+    npz = pt.with_suffix(".npz")
+    tmp = npz.with_name(npz.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **{k: v.numpy() for k, v in state_dict.items()})
+    return npz, tmp
+
+
+def export_npz(path: Path | str) -> Path:
+    """Add the ``.npz`` export to a checkpoint written without one (its sidecar gains ``npz_sha256``); needs torch."""
+    pt, side = checkpoint_paths(path)
+    sd, meta = load_checkpoint(pt)
+    npz, tmp_npz = _write_npz(pt, sd)
+    meta["npz_sha256"] = sha256_of(tmp_npz)
+    tmp_side = side.with_name(side.name + ".tmp")
+    tmp_side.write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp_npz, npz)
+    os.replace(tmp_side, side)
+    return npz
 
 
 def read_sidecar(path: Path | str) -> dict[str, Any]:
@@ -138,16 +173,11 @@ def read_sidecar(path: Path | str) -> dict[str, Any]:
 
 
 def check_shapes(path: Path | str, state_dict: Any, layers: list[int]) -> None:
-    """``state_dict`` is an MLP of ``layers``: (weight, bias) pairs in order, finite floating tensors."""
+    """``state_dict`` is an MLP of ``layers``: (weight, bias) pairs in order, finite floating tensors (or arrays)."""
     if not isinstance(state_dict, dict) or not state_dict:
         raise CheckpointError(path, f"expected a non-empty state_dict, got {type(state_dict).__name__}")
     for k, v in state_dict.items():
-        if not isinstance(v, torch.Tensor):
-            raise CheckpointError(path, f"entry {k!r} is a {type(v).__name__}, not a tensor")
-        if not v.is_floating_point():
-            raise CheckpointError(path, f"tensor {k!r} has dtype {v.dtype}, expected floating point")
-        if not bool(torch.isfinite(v).all()):
-            raise CheckpointError(path, f"tensor {k!r} holds non-finite values")
+        _check_values(path, k, v)
     tensors = list(state_dict.items())
     n_lin = len(layers) - 1
     if len(tensors) != 2 * n_lin:
@@ -163,6 +193,47 @@ def check_shapes(path: Path | str, state_dict: Any, layers: list[int]) -> None:
             )
 
 
+def _check_values(path: Path | str, key: str, value: Any) -> None:
+    """``value`` is a finite floating torch tensor or numpy array."""
+    if isinstance(value, np.ndarray):
+        if not np.issubdtype(value.dtype, np.floating):
+            raise CheckpointError(path, f"tensor {key!r} has dtype {value.dtype}, expected floating point")
+        finite = bool(np.isfinite(value).all())
+    elif type(value).__module__.startswith("torch") and hasattr(value, "is_floating_point"):
+        import torch
+
+        if not value.is_floating_point():
+            raise CheckpointError(path, f"tensor {key!r} has dtype {value.dtype}, expected floating point")
+        finite = bool(torch.isfinite(value).all())
+    else:
+        raise CheckpointError(path, f"entry {key!r} is a {type(value).__name__}, not a tensor")
+    if not finite:
+        raise CheckpointError(path, f"tensor {key!r} holds non-finite values")
+
+
+def _checked_sidecar(path: Path | str, env: str | None, kind: str | None) -> tuple[Path, Path, dict[str, Any]]:
+    """``(pt, sidecar path, sidecar)`` of an existing checkpoint whose sidecar matches ``env`` and ``kind``."""
+    pt, side = checkpoint_paths(path)
+    if not pt.is_file():
+        raise CheckpointError(pt, "weights file not found" + (f" (no shipped checkpoint for {env!r}?)" if env else ""))
+    meta = read_sidecar(pt)
+    if env is not None and meta["env"] != env:
+        raise CheckpointError(side, f"trained on env {meta['env']!r}, but {env!r} was requested")
+    if kind is not None and meta["kind"] != kind:
+        raise CheckpointError(side, f"is a {meta['kind']!r} checkpoint, but {kind!r} was requested")
+    return pt, side, meta
+
+
+def _check_digest(path: Path, want: Any) -> None:
+    digest = sha256_of(path)
+    if digest != want:
+        raise CheckpointError(
+            path,
+            f"SHA-256 {digest[:12]}… does not match the sidecar's {str(want)[:12]}… "
+            "(truncated, corrupted or replaced file)",
+        )
+
+
 def load_checkpoint(
     path: Path | str, env: str | None = None, kind: str | None = None
 ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
@@ -173,21 +244,13 @@ def load_checkpoint(
     refuses (such as pickled objects other than tensors and containers), a sidecar for another
     environment or kind, and tensors whose shapes do not match the sidecar's ``layers``.
     """
-    pt, side = checkpoint_paths(path)
-    if not pt.is_file():
-        raise CheckpointError(pt, "weights file not found" + (f" (no shipped checkpoint for {env!r}?)" if env else ""))
-    meta = read_sidecar(pt)
-    if env is not None and meta["env"] != env:
-        raise CheckpointError(side, f"trained on env {meta['env']!r}, but {env!r} was requested")
-    if kind is not None and meta["kind"] != kind:
-        raise CheckpointError(side, f"is a {meta['kind']!r} checkpoint, but {kind!r} was requested")
-    digest = sha256_of(pt)
-    if digest != meta["sha256"]:
-        raise CheckpointError(
-            pt,
-            f"SHA-256 {digest[:12]}… does not match the sidecar's {str(meta['sha256'])[:12]}… "
-            "(truncated, corrupted or replaced file)",
-        )
+    pt, _, meta = _checked_sidecar(path, env, kind)
+    _check_digest(pt, meta["sha256"])
+    try:
+        import torch
+    except ImportError:
+        raise CheckpointError(pt, "reading a .pt needs torch, which is not installed (pip install 'pamcts[train]')") \
+            from None
     try:
         sd = torch.load(pt, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - torch raises many types (UnpicklingError, RuntimeError, EOFError, ...)
@@ -200,13 +263,38 @@ def load_checkpoint(
     return sd, meta
 
 
+def load_weights(
+    path: Path | str, env: str | None = None, kind: str | None = None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """``(arrays, sidecar)`` of checkpoint ``path`` for inference, the weights as numpy arrays in order: from its
+    ``.npz`` export where the sidecar records one (no torch needed), else from the ``.pt`` through torch.
+
+    The same checks as :func:`load_checkpoint`, with ``numpy.load(allow_pickle=False)`` on the ``.npz``.
+    """
+    pt, _, meta = _checked_sidecar(path, env, kind)
+    npz = pt.with_suffix(".npz")
+    if "npz_sha256" not in meta or not npz.is_file():
+        sd, meta = load_checkpoint(pt, env, kind)
+        return {k: v.detach().cpu().numpy() for k, v in sd.items()}, meta
+    _check_digest(npz, meta["npz_sha256"])
+    try:
+        with np.load(npz, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except Exception as e:  # noqa: BLE001 - numpy raises many types (ValueError, BadZipFile, EOFError, ...)
+        raise CheckpointError(npz, f"cannot be loaded by numpy.load(allow_pickle=False): {type(e).__name__}") from None
+    check_shapes(npz, arrays, meta["layers"])
+    return arrays, meta
+
+
 __all__ = [
     "CHECKPOINT_DIR",
     "CheckpointError",
     "check_shapes",
     "checkpoint_paths",
     "default_checkpoint",
+    "export_npz",
     "load_checkpoint",
+    "load_weights",
     "read_sidecar",
     "save_checkpoint",
 ]

@@ -28,7 +28,8 @@ replay buffer), ``inference`` (numpy inference and :class:`StaleQ`, the Q source
   the same seed gives bit-identical weights.
 * **Inference without torch.** :class:`StaleQ` evaluates the exported float64 weights in a small
   numba loop over numpy arrays (tabular encodings: a precomputed per-cell numpy table), a few µs
-  per call instead of torch's tens to hundreds.
+  per call instead of torch's tens to hundreds, on the weights' ``.npz`` export: torch is imported only by
+  ``network`` and ``training``, whose names this package loads when first used.
 """
 
 from __future__ import annotations
@@ -37,8 +38,20 @@ from agent.models import ParamError
 from agent.policies.dqn.encoding import ONEHOT, encode, encoding, make_encoder, obs_dim
 from agent.policies.dqn.evaluation import episode_limit, episode_seed, greedy_returns, summarize
 from agent.policies.dqn.inference import StaleQ, export_weights, forward, load_stale_q, mlp_single, pack_weights
-from agent.policies.dqn.network import DQNConfig, ReplayBuffer, default_config, layer_sizes, mlp
-from agent.policies.dqn.training import RESELECT_STREAM, SELECT_STREAM, TRAIN_STREAM, TrainResult, train
+
+#: The names of the modules that import torch, loaded on first use (``from agent.policies.dqn import train``).
+_TORCH_NAMES = {name: "network" for name in ("DQNConfig", "ReplayBuffer", "default_config", "layer_sizes", "mlp")}
+_TORCH_NAMES.update({name: "training" for name in ("RESELECT_STREAM", "SELECT_STREAM", "TRAIN_STREAM", "TrainResult",
+                                                   "train")})
+
+
+def __getattr__(name: str) -> object:
+    module = _TORCH_NAMES.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
 
 __all__ = [
     "DQNConfig",

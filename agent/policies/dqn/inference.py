@@ -3,22 +3,25 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
 from agent.models import ParamError
 from agent.policies.dqn.encoding import ONEHOT, _spec, encoding, make_encoder, n_cells, obs_dim
 from agent.search.mlp import mlp_single
 
+if TYPE_CHECKING:
+    import torch
+
 # ---------------------------------------------------------------------------------------------
 # Numpy inference
 
 
-def export_weights(state_dict: dict[str, torch.Tensor]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``[(W, b), ...]`` as float64 numpy arrays from an MLP state_dict (in order)."""
-    t = [v.detach().cpu().double().numpy().copy() for v in state_dict.values()]
+def export_weights(state_dict: dict[str, torch.Tensor | np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``[(W, b), ...]`` as float64 numpy arrays from an MLP state_dict of tensors or arrays (in order)."""
+    t = [np.array(v.detach().cpu().double().numpy() if hasattr(v, "detach") else v, dtype=np.float64)
+         for v in state_dict.values()]
     return [(t[i], t[i + 1]) for i in range(0, len(t), 2)]
 
 
@@ -48,7 +51,7 @@ class StaleQ:
     compiled and cached on disk, warmed up here).
     """
 
-    def __init__(self, state_dict: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
+    def __init__(self, state_dict: dict[str, torch.Tensor | np.ndarray], meta: dict[str, Any]) -> None:
         env = meta["env"]
         self.env = env
         self.meta = meta
@@ -75,9 +78,9 @@ class StaleQ:
     @classmethod
     def load(cls, env: str, path: Path | str | None = None) -> StaleQ:
         """Load ``path`` (default: the shipped checkpoint of ``env``); raises ``CheckpointError``."""
-        from agent.policies.checkpoints import default_checkpoint, load_checkpoint
+        from agent.policies.checkpoints import default_checkpoint, load_weights
 
-        sd, meta = load_checkpoint(path if path is not None else default_checkpoint(env), env=env, kind="dqn")
+        sd, meta = load_weights(path if path is not None else default_checkpoint(env), env=env, kind="dqn")
         return cls(sd, meta)
 
     def __call__(self, state: Any) -> np.ndarray:
