@@ -75,6 +75,7 @@ CELLS = {
     "lake-slow": _cell("lake-slow", LAKE_MCTS, lake_k=0.01),
     "lake-fast": _cell("lake-fast", LAKE_MCTS, lake_k=0.05),
     "cliff": _cell("cliff", LAKE_MCTS),
+    "bridge": _cell("bridge", LAKE_MCTS),
     "cart-fast": _cell("cart-fast", CART_MCTS),
     "acrobot": _cell("acrobot", CART_MCTS),
     "mountaincar": _cell("mountaincar", CART_MCTS),

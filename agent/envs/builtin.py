@@ -261,69 +261,75 @@ CLIFFWALKING = EnvSpec(
 )
 
 
-# -- gymnasium's Cliff Walking as NS-Gym wraps it -----------------------------------------------------
+# -- NS-Gym's slip-vector grids: gymnasium's Cliff Walking as NS-Gym wraps it, and the Bridge --------------
 
 
-def gymcliff_params(sets: Mapping[str, str]) -> Any:
-    """Params from ``p`` (the others (1 - p) / 3 each) or ``slip`` (four numbers)."""
-    from agent.models.gymcliff import GymCliffParams
+class SlipGrid:
+    """The params, model and drift estimator of a grid whose one parameter is a slip vector over ``n``
+    directions (``agent.models.<module>``: ``<Params>`` with ``slip`` and ``from_p``, and ``make_model``): the
+    ``--set`` keys ``p`` (the others (1 - p) / (n - 1) each) or ``slip`` (``n`` numbers)."""
 
-    if "p" in sets and "slip" in sets:
-        raise ParamError("slip", "give either p or slip, not both")
-    try:
-        if "slip" in sets:
-            return GymCliffParams(slip=tuple(parse_number(x) for x in sets["slip"].split(",")))
-        if "p" in sets:
-            return GymCliffParams.from_p(parse_number(sets["p"]))
-    except (ValueError, ZeroDivisionError):
-        key = "slip" if "slip" in sets else "p"
-        raise ParamError(key, f"expected numbers, got {sets[key]!r}") from None
-    return GymCliffParams()
+    def __init__(self, name: str, module: str, params: str, n: int) -> None:
+        self.name, self.module, self.class_name, self.n = name, module, params, n
+
+    def _mod(self) -> Any:
+        import importlib
+
+        return importlib.import_module(f"agent.models.{self.module}")
+
+    def _cls(self) -> Any:
+        return getattr(self._mod(), self.class_name)
+
+    def params(self, sets: Mapping[str, str]) -> Any:
+        cls = self._cls()
+        if "p" in sets and "slip" in sets:
+            raise ParamError("slip", "give either p or slip, not both")
+        try:
+            if "slip" in sets:
+                return cls(slip=tuple(parse_number(x) for x in sets["slip"].split(",")))
+            if "p" in sets:
+                return cls.from_p(parse_number(sets["p"]))
+        except (ValueError, ZeroDivisionError):
+            key = "slip" if "slip" in sets else "p"
+            raise ParamError(key, f"expected numbers, got {sets[key]!r}") from None
+        return cls()
+
+    def from_dict(self, data: Mapping[str, Any]) -> Any:
+        unknown = set(data) - {"slip"}
+        if unknown:
+            raise ParamError(sorted(unknown)[0], f"unknown field for {self.name}; accepted: slip")
+        slip = data.get("slip", [1.0] + [0.0] * (self.n - 1))
+        if not isinstance(slip, list | tuple):
+            raise ParamError("slip", f"expected a list of {self.n} probabilities")
+        return self._cls()(slip=tuple(slip))
+
+    def model(self, params: Any) -> Any:
+        return self._mod().make_model(params)
+
+    def drift(self, params: Any, **options: Any) -> Any:
+        from agent.estimation.drift import DriftSlots, TabularDrift
+
+        cls, rest = self._cls(), self.n - 1
+        slots = DriftSlots(key="p", value=lambda prm: prm.slip[0], split=lambda prm: None,
+                           probs=lambda v, r: np.array([v] + [(1.0 - v) / rest] * rest),
+                           params=lambda v, r, start: cls.from_p(min(1.0, max(0.0, v))))
+        return TabularDrift(params, slots, self.model(params).tables, **options)
+
+    def spec(self, summary: str, adapter: Any) -> EnvSpec:
+        """The registered spec: the cell-sharing Bellman search, the drift estimator, NS-Gym's ``adapter``."""
+        return EnvSpec(name=self.name, summary=summary, set_keys=("p", "slip"), params=self.params, model=self.model,
+                       from_dict=self.from_dict, search_config=SearchConfig(c=1.0, share="cell"),
+                       estimation=EstimationSpec(drift_estimator=self.drift),
+                       exclusive_sets=(frozenset({"p", "slip"}),), nsgym=adapter)
 
 
-def _gymcliff_from_dict(data: Mapping[str, Any]) -> Any:
-    from agent.models.gymcliff import GymCliffParams
+GYMCLIFF = SlipGrid("gymcliff", "gymcliff", "GymCliffParams", 4).spec(
+    "gymnasium's CliffWalking-v1 as NS-Gym wraps it: -1 a step, -100 and back to the start on the cliff; the slip "
+    "vector over four directions changes", nsgym.CLIFF)
 
-    unknown = set(data) - {"slip"}
-    if unknown:
-        raise ParamError(sorted(unknown)[0], "unknown field for gymcliff; accepted: slip")
-    slip = data.get("slip", [1.0, 0.0, 0.0, 0.0])
-    if not isinstance(slip, list | tuple):
-        raise ParamError("slip", "expected a list of 4 probabilities")
-    return GymCliffParams(slip=tuple(slip))
-
-
-def _gymcliff_model(params: Any) -> Any:
-    from agent.models.gymcliff import make_model
-
-    return make_model(params)
-
-
-def _gymcliff_drift(params: Any, **options: Any) -> Any:
-    from agent.estimation.drift import DriftSlots, TabularDrift
-    from agent.models.gymcliff import GymCliffParams
-
-    slots = DriftSlots(key="p", value=lambda prm: prm.slip[0], split=lambda prm: None,
-                       probs=lambda v, r: np.array([v] + [(1.0 - v) / 3.0] * 3),
-                       params=lambda v, r, start: GymCliffParams.from_p(min(1.0, max(0.0, v))))
-    return TabularDrift(params, slots, _gymcliff_model(params).tables, **options)
-
-
-GYMCLIFF = EnvSpec(
-    name="gymcliff",
-    summary="gymnasium's CliffWalking-v1 as NS-Gym wraps it: -1 a step, -100 and back to the start on the "
-            "cliff; the slip vector over four directions changes",
-    set_keys=("p", "slip"),
-    params=gymcliff_params,
-    model=_gymcliff_model,
-    from_dict=_gymcliff_from_dict,
-    search_config=SearchConfig(c=1.0, share="cell"),
-    estimation=EstimationSpec(
-        drift_estimator=_gymcliff_drift,
-    ),
-    exclusive_sets=(frozenset({"p", "slip"}),),
-    nsgym=nsgym.CLIFF,
-)
+BRIDGE = SlipGrid("bridge", "bridge", "BridgeParams", 3).spec(
+    "NS-Gym's Bridge (ns_gym/Bridge-v0): a narrow bridge between two goals, holes on both sides (-1 and the end); "
+    "the slip vector over three directions changes", nsgym.BRIDGE)
 
 
 # -- LunarLander -------------------------------------------------------------------------------------
@@ -412,4 +418,4 @@ LUNARLANDER = EnvSpec(
                    grad_steps_per_iter=100, dirichlet_alpha=0.5)),
 )
 
-SPECS = (CARTPOLE, FROZENLAKE, CLIFFWALKING, LUNARLANDER, GYMCLIFF, *control.SPECS)
+SPECS = (CARTPOLE, FROZENLAKE, CLIFFWALKING, LUNARLANDER, GYMCLIFF, BRIDGE, *control.SPECS)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from agent.models.base import ParamError
 from agent.models.tabular import TabularState
 
 
@@ -85,6 +86,14 @@ def cliff_read(planning_env: Any) -> dict[str, Any]:
     return {"slip": [float(v) for v in planning_env.transition_prob]}
 
 
+def bridge_read(planning_env: Any) -> dict[str, Any]:
+    """The slip vector [a, (a+1)%4, (a-1)%4] of an ``NSBridgeWrapper`` in its uniform mode."""
+    u = planning_env.unwrapped
+    if getattr(u, "split_probs", False):
+        raise ParamError("P_left", "NSBridgeWrapper's split mode (P_left / P_right) is not modelled; use uniform P")
+    return {"slip": [float(v) for v in u.P]}
+
+
 # -- CartPole ----------------------------------------------------------------------------------------
 
 CARTPOLE_KEYS = ("gravity", "masscart", "masspole", "length", "force_mag", "tau")
@@ -128,6 +137,8 @@ CARTPOLE = NSGymSpec(ids=("CartPole-v1",), read=cartpole_read, state=cartpole_st
 #: NS-Gym's cliff: its planning env is made with a 1000-step limit (gymnasium registers none).
 CLIFF = NSGymSpec(ids=("CliffWalking-v1",), read=cliff_read, state=cell_state, ahead=slip_ahead,
                   scalars=slip_scalars, max_steps=1000)
+BRIDGE = NSGymSpec(ids=("ns_gym/Bridge-v0",), read=bridge_read, state=cell_state, ahead=slip_ahead,
+                   scalars=slip_scalars, max_steps=100)
 
 
 # -- physics envs whose params are attributes of the unwrapped env (Acrobot, MountainCar) ------------
@@ -161,5 +172,5 @@ _ACROBOT_KEYS = ("link_length_1", "link_length_2", "link_mass_1", "link_mass_2",
 ACROBOT = attr_adapter(("Acrobot-v1",), {k: "dt" if k == "dt" else k.upper() for k in _ACROBOT_KEYS}, max_steps=500)
 MOUNTAINCAR = attr_adapter(("MountainCar-v0",), {"force": "force", "gravity": "gravity"}, max_steps=200)
 
-__all__ = ["ACROBOT", "CARTPOLE", "CARTPOLE_KEYS", "CLIFF", "LAKE", "MOUNTAINCAR", "NSGymSpec", "attr_adapter",
-           "env_time"]
+__all__ = ["ACROBOT", "BRIDGE", "CARTPOLE", "CARTPOLE_KEYS", "CLIFF", "LAKE", "MOUNTAINCAR", "NSGymSpec",
+           "attr_adapter", "env_time"]

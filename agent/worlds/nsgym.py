@@ -101,6 +101,22 @@ def cliff_env(k: float) -> Callable[[str], Any]:
     return build
 
 
+def bridge_env(k: float) -> Callable[[str], Any]:
+    """NS-Gym's Bridge (100-step limit), intended-move probability -k every step from [1, 0, 0]."""
+
+    def build(level: str) -> Any:
+        _ns_gym()
+        import gymnasium as gym
+        from ns_gym.schedulers import ContinuousScheduler
+        from ns_gym.update_functions import DistributionDecrementUpdate
+        from ns_gym.wrappers import NSBridgeWrapper
+
+        fn = DistributionDecrementUpdate(ContinuousScheduler(), k=k)
+        return NSBridgeWrapper(gym.make("ns_gym/Bridge-v0"), {"P": fn}, initial_prob_dist=[1, 0, 0], **notify(level))
+
+    return build
+
+
 def control_env(env_id: str, increments: Mapping[str, float]) -> Callable[[str], Any]:
     """A classic-control env (``env_id``) whose attributes move by ``increments[attr]`` every step."""
 
@@ -131,6 +147,8 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              "CartPole, masspole +0.3 every step, gravity random walk every 3", cart_env(0.3)),
     Scenario("cliff", "gymcliff", "CliffWalking-v1", "CliffWalking-v1 (200 steps), p -0.01 every step",
              cliff_env(0.01), {"p": "1"}),
+    Scenario("bridge", "bridge", "ns_gym/Bridge-v0", "Bridge (100 steps), p -0.1 every step", bridge_env(0.1),
+             {"p": "1"}),
     Scenario("acrobot", "acrobot", "Acrobot-v1", "Acrobot-v1, both link masses +0.004 every step (x3 at step 500)",
              control_env("Acrobot-v1", {"LINK_MASS_1": 0.004, "LINK_MASS_2": 0.004})),
     Scenario("mountaincar", "mountaincar", "MountainCar-v0", "MountainCar-v0, force +5e-6 every step (x2 at step 200)",

@@ -12,10 +12,16 @@ ns_gym = pytest.importorskip("ns_gym", reason="ns-gym is an optional extra: pip 
 import gymnasium as gym  # noqa: E402
 from ns_gym.schedulers import ContinuousScheduler, PeriodicScheduler  # noqa: E402
 from ns_gym.update_functions import DistributionDecrementUpdate, IncrementUpdate, RandomWalk  # noqa: E402
-from ns_gym.wrappers import NSClassicControlWrapper, NSCliffWalkingWrapper, NSFrozenLakeWrapper  # noqa: E402
+from ns_gym.wrappers import (  # noqa: E402
+    NSBridgeWrapper,
+    NSClassicControlWrapper,
+    NSCliffWalkingWrapper,
+    NSFrozenLakeWrapper,
+)
 
 from agent.envs import get  # noqa: E402
 from agent.models.base import ParamError  # noqa: E402
+from agent.models.bridge import MAP as BRIDGE_MAP  # noqa: E402
 from agent.models.cartpole import step as cartpole_step  # noqa: E402
 from agent.nsgym import get_agent, spec_for  # noqa: E402
 from agent.search.types import Budget  # noqa: E402
@@ -54,7 +60,15 @@ def cliff(level: str = "full", k: float = 0.05):
                                  initial_prob_dist=[1, 0, 0, 0])
 
 
-ENVS = {"lake": ("FrozenLake-v1", lake), "cart": ("CartPole-v1", cart), "cliff": ("CliffWalking-v1", cliff)}
+def bridge(level: str = "full", k: float = 0.05):
+    change, delta = LEVELS[level]
+    fn = DistributionDecrementUpdate(ContinuousScheduler(), k=k)
+    return NSBridgeWrapper(gym.make("ns_gym/Bridge-v0"), {"P": fn}, change_notification=change,
+                           delta_change_notification=delta, initial_prob_dist=[1, 0, 0])
+
+
+ENVS = {"lake": ("FrozenLake-v1", lake), "cart": ("CartPole-v1", cart), "cliff": ("CliffWalking-v1", cliff),
+        "bridge": ("ns_gym/Bridge-v0", bridge)}
 
 
 def read(env_id: str, planning_env):
@@ -106,7 +120,7 @@ def test_without_notification_the_planning_env_reads_the_initial_params():
     assert read("CartPole-v1", env.get_planning_env()).masspole == pytest.approx(0.1)
 
 
-@pytest.mark.parametrize("which", ["lake", "cliff"])
+@pytest.mark.parametrize("which", ["lake", "cliff", "bridge"])
 def test_tabular_transition_distribution_equals_the_envs(which):
     env_id, make = ENVS[which]
     env = make("full", k=0.1)
@@ -117,10 +131,14 @@ def test_tabular_transition_distribution_equals_the_envs(which):
     spec = spec_for(env_id)
     params = read(env_id, planning)
     assert params.slip[0] == pytest.approx(0.8)
+    assert params.slip == tuple(planning.unwrapped.P if which == "bridge" else planning.transition_prob)
     model = spec.make_model(params)
-    table = planning.unwrapped.P
-    goal = 47 if which == "cliff" else None  # the episode ends on reaching it: never planned from
-    for s in (c for c in range(model.tables.n_cells) if c != goal):
+    table = planning.unwrapped.transition_matrix if which == "bridge" else planning.unwrapped.P
+    # cells the episode ends on reaching are never planned from: the cliff's goal, the Bridge's holes and goals
+    ends = {47} if which == "cliff" else set()
+    if which == "bridge":
+        ends = {c for c in range(model.tables.n_cells) if BRIDGE_MAP[c // 8][c % 8] in "HG"}
+    for s in (c for c in range(model.tables.n_cells) if c not in ends):
         for a in range(4):
             # the next-cell distribution (with whether it ends the episode) and the expected reward; outcomes
             # into the same cell may pay differently (the cliff's wall bump and fall both land on the start)

@@ -135,6 +135,7 @@ def test_bad_drift_options_exit_2_naming_the_field() -> None:
 @pytest.mark.parametrize(("env", "sets", "moved", "obs"), [
     ("gymcliff", {"p": "1"}, {"slip": [0.9, 0.04, 0.03, 0.03]}, [36.0]),
     ("gymcliff", {"p": "0.9"}, {"slip": [1.0, 0.0, 0.0, 0.0]}, [36.0]),  # outcomes become impossible
+    ("bridge", {"p": "1"}, {"slip": [0.8, 0.1, 0.1]}, [20.0]),
     ("cartpole", {}, {"gravity": 9.8, "masscart": 1.0, "masspole": 0.3, "length": 0.5, "force_mag": 10.0,
                       "tau": 0.02}, [0.01, 0.0, 0.02, 0.0]),
 ])
@@ -152,7 +153,7 @@ def test_a_drifted_estimate_rebinds_the_search_and_decides_as_a_fresh_one(topo, 
     assert drifting.planner.search is search and drifting.planner.search.model.params.to_dict() == params
     fresh = AgentDaemon(env, "rb2" + env, topo.session(), sweep=None, alpha=0.0,
                         sets={k: ",".join(map(str, v)) if isinstance(v, list) else str(v) for k, v in moved.items()}
-                        if env == "gymcliff" else {k: str(v) for k, v in moved.items()})
+                        if env in ("gymcliff", "bridge") else {k: str(v) for k, v in moved.items()})
     topo.nodes.append(fresh)
     s = State(run="x", episode=0, step=0, env=env, observation=obs, reward=0.0, terminated=False, truncated=False,
               wall_time=0.0)
