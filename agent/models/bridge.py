@@ -12,15 +12,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agent.models.base import check_probs, check_real
-from agent.models.tabular import Tables, TabularModel, new_tables
+from agent.models.frozenlake import grid_tables
+from agent.models.tabular import Tables, TabularModel
 
 MAP = ("HHHHHHHH", "FFFFFHHH", "GFHFSFFG", "FFFFFHHH", "HHHHHHHH")
 ROWS, COLS = len(MAP), len(MAP[0])
 START = 2 * COLS + 4
 #: ``ns_gym/Bridge-v0``'s registered time limit.
 MAX_STEPS = 100
-_MOVES = {0: (0, -1), 1: (1, 0), 2: (0, 1), 3: (-1, 0)}
-HOLE_REWARD, GOAL_REWARD = -1.0, 1.0
+HOLE_REWARD = -1.0
 
 
 @dataclass(frozen=True)
@@ -43,27 +43,8 @@ class BridgeParams:
 
 
 def build_tables(params: BridgeParams) -> Tables:
-    """Transition tables in NS-Gym's outcome order; holes and goals are absorbing."""
-    t = new_tables(ROWS * COLS, 4, 3, START)
-    for s in range(ROWS * COLS):
-        row, col = divmod(s, COLS)
-        for a in range(4):
-            if MAP[row][col] in "HG":
-                t.probs[s, a] = (1.0, 0.0, 0.0)
-                t.nxt[s, a] = s
-                t.done[s, a] = True
-                continue
-            for k, b in enumerate((a, (a + 1) % 4, (a - 1) % 4)):
-                dr, dc = _MOVES[b]
-                r2, c2 = row + dr, col + dc
-                if not (0 <= r2 < ROWS and 0 <= c2 < COLS):
-                    r2, c2 = row, col
-                cell = MAP[r2][c2]
-                t.probs[s, a, k] = params.slip[k]
-                t.nxt[s, a, k] = r2 * COLS + c2
-                t.rbase[s, a, k] = HOLE_REWARD if cell == "H" else GOAL_REWARD if cell == "G" else 0.0
-                t.done[s, a, k] = cell in "HG"
-    return t
+    """Transition tables in NS-Gym's outcome order: FrozenLake's grid on :data:`MAP` with holes paying -1."""
+    return grid_tables(MAP, params.slip, HOLE_REWARD)
 
 
 def make_model(params: BridgeParams) -> TabularModel:

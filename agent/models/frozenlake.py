@@ -54,7 +54,12 @@ class FrozenLakeParams:
 
 def build_tables(params: FrozenLakeParams) -> Tables:
     """Transition tables: outcome slots are [intended, (a+1)%4, (a-1)%4] with the slip vector."""
-    desc = params.desc
+    return grid_tables(params.desc, params.slip)
+
+
+def grid_tables(desc: tuple[str, ...], slip: tuple[float, ...], hole_reward: float = 0.0) -> Tables:
+    """The tables of a FrozenLake-style grid ``desc`` (``S`` start, ``H`` holes paying ``hole_reward``, ``G`` goals
+    paying 1, both ending the episode; a move off the map stays put) with ``slip`` over [a, (a+1)%4, (a-1)%4]."""
     nrow, ncol = len(desc), len(desc[0])
     start = "".join(desc).index("S")
     t = new_tables(nrow * ncol, 4, 3, start)
@@ -72,9 +77,9 @@ def build_tables(params: FrozenLakeParams) -> Tables:
                     r2 = min(max(row + dr, 0), nrow - 1)
                     c2 = min(max(col + dc, 0), ncol - 1)
                     letter = desc[r2][c2]
-                    t.probs[s, a, k] = params.slip[k]
+                    t.probs[s, a, k] = slip[k]
                     t.nxt[s, a, k] = r2 * ncol + c2
-                    t.rbase[s, a, k] = 1.0 if letter == "G" else 0.0
+                    t.rbase[s, a, k] = 1.0 if letter == "G" else hole_reward if letter == "H" else 0.0
                     t.done[s, a, k] = letter in "GH"
     return t
 
