@@ -55,7 +55,9 @@ class Cell:
     build: Callable[[str], Any]  # notification level -> NS-Gym env
     mcts: dict[str, float]  # NS-Gym MCTS settings d, m, c, gamma
     agents: tuple[str, ...] = AGENTS
-    lake_k: float | None = None  # FrozenLake: the intended-move decrement per step (exact values)
+    lake_k: float | None = None  # slip grids: the intended-move decrement per step (exact values)
+    spec: str = "frozenlake"  # the registered spec of the scenario (exact values are computed on its tables)
+    sets: dict[str, str] = field(default_factory=dict)  # its initial params
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -66,7 +68,8 @@ CART_MCTS = {"d": 5, "m": 20, "c": 1.4, "gamma": 0.99}
 def _cell(name: str, mcts: dict[str, float], agents: tuple[str, ...] = AGENTS, lake_k: float | None = None) -> Cell:
     """The benchmark cell of NS-Gym scenario ``name`` (agent.worlds.nsgym, the simulator's ``--nsgym`` worlds)."""
     sc = SCENARIOS[name]
-    return Cell(name, sc.env_id, sc.summary, sc.build, mcts, agents=agents, lake_k=lake_k)
+    return Cell(name, sc.env_id, sc.summary, sc.build, mcts, agents=agents, lake_k=lake_k, spec=sc.env,
+                sets=dict(sc.sets))
 
 
 CELLS = {
@@ -75,7 +78,7 @@ CELLS = {
     "lake-slow": _cell("lake-slow", LAKE_MCTS, lake_k=0.01),
     "lake-fast": _cell("lake-fast", LAKE_MCTS, lake_k=0.05),
     "cliff": _cell("cliff", LAKE_MCTS),
-    "bridge": _cell("bridge", LAKE_MCTS),
+    "bridge": _cell("bridge", LAKE_MCTS, lake_k=0.1),
     "cart-fast": _cell("cart-fast", CART_MCTS),
     "acrobot": _cell("acrobot", CART_MCTS),
     "mountaincar": _cell("mountaincar", CART_MCTS),
@@ -92,12 +95,19 @@ def slip_ahead_of(start: Any, k: float, t: int) -> Any:
     return slip_ahead(start, {"p": -k}, t + 1)
 
 
-def lake_exact(k: float, steps: int = 100) -> dict[str, float]:
-    """The schedule-aware optimum and the value of acting as if the current slip stayed (our DP)."""
-    from agent.models.frozenlake import FrozenLakeParams, build_tables
+def lake_exact(k: float, steps: int = 100, spec: str = "frozenlake", sets: dict[str, str] | None = None
+               ) -> dict[str, float]:
+    """The schedule-aware optimum and the value of acting as if the current slip stayed (our DP) of the slip
+    grid ``spec`` from ``sets`` (default: the lake's map at p = 1)."""
+    from agent.envs import get as get_env
     from agent.policies.optimal import q_values
 
-    start = FrozenLakeParams.from_p(1.0, desc=LAKE_MAP)
+    grid = get_env(spec)
+    start = grid.make_params(sets if sets is not None else {"map": "/".join(LAKE_MAP), "p": "1"})
+
+    def build_tables(params: Any) -> Any:
+        return grid.make_model(params).tables
+
     tables = [build_tables(slip_ahead_of(start, k, t)) for t in range(steps)]
     n = tables[0].n_cells
 
@@ -108,13 +118,14 @@ def lake_exact(k: float, steps: int = 100) -> dict[str, float]:
     v = np.zeros(n)
     for t in range(steps - 1, -1, -1):
         v = backup(t, v).max(axis=1)
-    aware = float(v[0])
+    first = tables[0].start
+    aware = float(v[first])
     # at step t, greedy on the γ = 0.99 optimum of the model frozen at p_t for the steps left
     greedy = [np.argmax(q_values(tables[t], steps, 0.99)[t], axis=1) for t in range(steps)]
     v = np.zeros(n)
     for t in range(steps - 1, -1, -1):
         v = backup(t, v)[np.arange(n), greedy[t]]
-    return {"schedule_aware": aware, "slip_stays": float(v[0])}
+    return {"schedule_aware": aware, "slip_stays": float(v[first])}
 
 
 # -- agents ------------------------------------------------------------------------------------------
@@ -222,7 +233,7 @@ def run(cells: list[str], agents: list[str], episodes: int, lake_episodes: int, 
     for name in cells:
         cell = CELLS[name]
         if cell.lake_k is not None:
-            exact[name] = lake_exact(cell.lake_k)
+            exact[name] = lake_exact(cell.lake_k, spec=cell.spec, sets=cell.sets or None)
             log(f"{name}: exact {exact[name]}")
         for agent in (a for a in cell.agents if a in agents):
             n = lake_episodes if (cell.lake_k is not None and agent.startswith("ours")) else episodes

@@ -4,6 +4,8 @@
   tables (so it gets the compiled UCT, the Bellman search and the exact α sweep) and a tiny
   gymnasium env of its own as the world.
 * ``gymcartpole``: gymnasium's own ``CartPole-v1`` planned by copying it (:mod:`agent.models.gym_copy`).
+  It also meets NS-Gym: ``NSChainWrapper`` (:func:`ns_chain`) is an NS-Gym ``NSWrapper`` of the user's own
+  that drifts ``p``, and the spec's ``nsgym`` adapter lets ``agent.nsgym.get_agent("UserChain-v0")`` play it.
 * ``walk``: a 1-d walk to a goal as a compiled model (``step`` an ``@njit`` function over a params array,
   :mod:`agent.envs.compiled`), played in the model itself.
 
@@ -21,9 +23,10 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
-from agent.envs import EnvSpec, StaleQSpec, number_params, register
+from agent.envs import EnvSpec, EstimationSpec, StaleQSpec, number_params, register
 from agent.envs.compiled import compiled_spec
 from agent.envs.gym_copy import gym_spec
+from agent.envs.nsgym import NSGymSpec, cell_state
 from agent.models.base import check_real
 from agent.models.compiled import Dynamics
 from agent.models.tabular import Tables, TabularModel, TabularState, new_tables
@@ -124,6 +127,24 @@ class ChainWorld:
         return TabularState(self.env.s, self.t)
 
 
+def chain_drift(params: ChainParams, **options):
+    """The drift estimator of ``p`` from the agent's own transitions (slots [1 - p, p])."""
+    from agent.estimation.drift import DriftSlots, TabularDrift
+
+    slots = DriftSlots(key="p", value=lambda prm: prm.p, split=lambda prm: None,
+                       probs=lambda v, r: np.array([1.0 - v, v]),
+                       params=lambda v, r, start: ChainParams(min(1.0, max(0.0, v))))
+    return TabularDrift(params, slots, chain_tables(params), **options)
+
+
+def chain_ahead(params: ChainParams, trend: dict, steps: float) -> ChainParams:
+    return ChainParams(min(1.0, max(0.0, params.p + float(trend.get("p", 0.0)) * steps)))
+
+
+#: How NS-Gym's ``UserChain-v0`` (a ``ChainEnv`` in ``NSChainWrapper``) meets the chain spec.
+CHAIN_NSGYM = NSGymSpec(ids=("UserChain-v0",), read=lambda env: {"p": float(env.unwrapped.params.p)}, state=cell_state,
+                        ahead=chain_ahead, scalars=lambda prm: {"p": prm.p}, max_steps=MAX_STEPS)
+
 CHAIN = EnvSpec(
     name="chain",
     summary="a 6-cell corridor: pit left, goal right; a move goes the other way with probability p",
@@ -132,9 +153,55 @@ CHAIN = EnvSpec(
     model=chain_model,
     world=ChainWorld,
     search_config=SearchConfig(c=1.0, share="cell"),
-    noise_keys={"p": (0.0, 1.0)},
+    estimation=EstimationSpec(noise_keys={"p": (0.0, 1.0)}, drift_estimator=chain_drift),
     stale_q=StaleQSpec(encoding="onehot-cell"),  # no shipped checkpoint: the stale Q is value iteration
+    nsgym=CHAIN_NSGYM,
 )
+
+
+def ns_chain(update, change_notification: bool = False, delta_change_notification: bool = False):
+    """``ChainEnv`` (30-step limit) in an NS-Gym wrapper of the user's own whose ``p`` moves by ``update`` (an
+    NS-Gym update function) at every step: NS-Gym's way for an env it does not know (``base.NSWrapper``, the
+    env's class in ``base.TUNABLE_PARAMS``)."""
+    import copy
+
+    from ns_gym import base
+
+    base.TUNABLE_PARAMS.setdefault("ChainEnv", {"p": 0.0})
+
+    class NSChainWrapper(base.NSWrapper):
+        def __init__(self, env, tunable_params, **flags):
+            super().__init__(env, tunable_params, **flags)
+            self.initial_p = env.unwrapped.params.p
+
+        def step(self, action):
+            fn = self.tunable_params["p"]
+            p, fired, delta = fn(self.unwrapped.params.p, self.t)
+            if not (self.is_sim_env and not self.in_sim_change):
+                self.unwrapped.set_params(ChainParams(min(1.0, max(0.0, p))))
+            obs, r, term, trunc, info = super().step(action, env_change={"p": fired}, delta_change={"p": delta})
+            return obs, r, term, trunc or self.t >= MAX_STEPS, info
+
+        def reset(self, *, seed=None, options=None):
+            self.unwrapped.set_params(ChainParams(self.initial_p))
+            return super().reset(seed=seed, options=options)
+
+        def __deepcopy__(self, memo):
+            sim = NSChainWrapper(ChainEnv(self.unwrapped.params.p), copy.deepcopy(self.tunable_params, memo),
+                                 change_notification=self.change_notification,
+                                 delta_change_notification=self.delta_change_notification)
+            sim.initial_p, sim.t, sim.has_reset, sim.unwrapped.s = self.initial_p, self.t, True, self.unwrapped.s
+            return sim
+
+        def get_planning_env(self):
+            sim = copy.deepcopy(self)
+            sim.is_sim_env = True
+            if not self.delta_change_notification:  # as NS-Gym's own wrappers: the initial params
+                sim.unwrapped.set_params(ChainParams(self.initial_p))
+            return sim
+
+    return NSChainWrapper(ChainEnv(0.0), {"p": update}, change_notification=change_notification,
+                          delta_change_notification=delta_change_notification)
 
 
 # -- gymcartpole: gymnasium's CartPole-v1, copied ------------------------------------------------------

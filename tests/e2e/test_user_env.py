@@ -326,6 +326,35 @@ def test_the_nsgym_agent_plans_a_user_env_with_its_own_search(envs) -> None:
         unregister("nsgymcartpole")
 
 
+@pytest.mark.parametrize("level", ["full", "flag", "none"])
+def test_the_nsgym_agent_plays_a_user_env_in_its_own_nsgym_wrapper(envs, level) -> None:
+    """A user's spec with an ``nsgym`` adapter, in an NS-Gym ``NSWrapper`` of the user's: ``get_agent`` plans on
+    the planning env's p (full notification) or on the drift it estimates from its own transitions."""
+    ns_gym = pytest.importorskip("ns_gym", reason="ns-gym is an optional extra")
+    from agent.nsgym import env_ids, get_agent
+
+    assert "UserChain-v0" in env_ids()
+    update = ns_gym.update_functions.IncrementUpdate(ns_gym.schedulers.ContinuousScheduler(), k=0.02)
+    env = envs.ns_chain(update, change_notification=level != "none", delta_change_notification=level == "full")
+    agent = get_agent("UserChain-v0", iterations=50, budget_ms=None)
+    wins = 0
+    for episode in range(6):
+        obs, _ = env.reset(seed=episode)
+        done = False
+        while not done:
+            planning = env.get_planning_env()
+            action = agent.get_action(obs, planning)
+            assert action in (0, 1)
+            obs, reward, term, trunc, _ = env.step(action)
+            done = term or trunc
+        wins += reward == 1.0
+    if level == "full":
+        assert agent.search.model.params.p > 0.0 and agent.estimator is None  # planned on the drifted p it read
+    else:
+        assert agent.estimator is not None and agent.estimator.t > 0
+    assert wins >= 4  # p stays below 0.1 in these episodes: moving right wins nearly always
+
+
 # -- the examples ----------------------------------------------------------------------------------------
 
 
