@@ -102,8 +102,9 @@ class AgentOptions:
     * ``q``: the stale Q's source (:func:`agent.policies.stale.stale_q`: ``"dqn"``, ``"stale-vi"``; ``"auto"``:
       value iteration on the stationary model where the env is tabular — it fits any map — else the DQN).
     * ``gamma``, ``c``, ``max_depth``, ``leaf``: search settings (None: the best preset's
-      (:class:`agent.envs.spec.DriftPreset`): γ 0.99, or 0.995 on the unrolled model, the ``"bound"`` leaf;
-      the spec's depth; the Bellman search's own c on tabular models).
+      (:class:`agent.envs.spec.DriftPreset`): γ 0.99, or 0.995 on the unrolled model, the ``"bound"`` leaf, or
+      the exact ``"discounted"`` one on the unrolled model; the spec's depth; the Bellman search's own c on
+      tabular models). A ``leaf`` given applies to both.
     * ``reuse``: tabular models keep the search graph between the decisions of an episode while the model
       stays the same (a drifted model starts a fresh graph: the old values measured worse as a warm start);
       None: the preset's (on for tabular models).
@@ -229,7 +230,7 @@ class NSGymAgent:
         gamma, unrolled = ((options.gamma, options.gamma) if options.gamma is not None
                            else (self.drift.gamma, self.drift.unrolled_gamma))
         self.choice = replace(choice, leaf=self.leaf, gamma=gamma)
-        self.unrolled_choice = replace(self.choice, gamma=unrolled)
+        self.unrolled_choice = replace(self.choice, gamma=unrolled, leaf=options.leaf or self.drift.unrolled_leaf)
         base = spec.params_from_dict(self.adapter.defaults)
         n_cells = spec.make_model(base).tables.n_cells if self.tabular else 0
         self.unrollable = self.tabular and n_cells * (self.max_steps + 1) ** 2 <= UNROLL_MAX_KEYS
@@ -298,8 +299,9 @@ class NSGymAgent:
         self.online.new_episode(self.fixed_alpha if self.fixed_alpha is not None else self.options.alpha_rule.fixed)
 
     def _warm_unrolled(self, base: Any) -> None:
-        """Build the unrolled search of the ids' default problem, its leaf bound allowing for every outcome
-        a drift can make possible (halfway along each drifting scalar), so no timed decision computes it."""
+        """Build (and compile) the unrolled search of the ids' default problem, on params halfway along each
+        drifting scalar (a bound leaf then allows for every outcome a drift can make possible), so that no
+        timed decision compiles it."""
         if not self.unrollable or self.options.unroll is False:
             return
         mid = self.adapter.ahead(base, {k: -0.5 * v for k, v in self.adapter.scalars(base).items()}, 1.0)

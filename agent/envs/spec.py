@@ -78,19 +78,24 @@ PRESETS = ("best", "paper")
 class DriftPreset:
     """How a preset plans where the params move at every step and the planner is told each move (NS-Gym's
     schedules, :mod:`agent.nsgym`): the search's discount on the params of the coming step (``gamma``) and on
-    tables unrolled along the trend (``unrolled_gamma``), the Bellman search's leaf, and α.
+    tables unrolled along the trend (``unrolled_gamma``), the Bellman search's leaf on each (``leaf``,
+    ``unrolled_leaf``), and α.
 
     Measured on NS-Gym's lakes (docs/nsgym.md): 0.99 breaks the ties with stalling and 0.995 keeps a converged
-    search on the unrolled tables patient; the ``"bound"`` leaf, because the tabular preset's exact leaf is a
-    backward pass over the (unrolled) tables at every re-bind (45 ms on the lake's 1,616 unrolled cells: 29–34 ms
-    decisions, over a 20 ms budget) and measured no better with the tabular preset's γ (0.880 ± 0.033 on the
-    lake's first 100 seeds at 100 and 1,000 iterations, where these settings reach 0.970 ± 0.017 and 0.880 ±
-    0.033); α = 0, the stale Q measured no better than none on NS-Gym's drifts.
+    search on the unrolled tables patient; α = 0, the stale Q measured no better than none on NS-Gym's drifts.
+    Leaves: the ``"bound"`` on the coming step's params, because the exact leaf is a backward pass over the
+    tables at every re-bind (on the 1000-step cliff 14 ms decisions at 100 iterations, over 20 ms at a 20 ms
+    budget, for the same returns). The exact ``"discounted"`` leaf on unrolled tables, where a search reads only
+    each step's own cells, so its pass costs one pass over the steps (:func:`agent.search.leaves.
+    unrolled_discounted_values`): there the optimistic bound was not refuted in NS-Gym's 100 iterations where
+    rewards can be negative (the Bridge, full notification: −0.670 ± 0.074 against 0.160 ± 0.099 with the exact
+    leaf, 100 episodes; the lake 0.900 ± 0.030 and 0.910 ± 0.029).
     """
 
     gamma: float = 0.99
     unrolled_gamma: float = 0.995
     leaf: str = "bound"
+    unrolled_leaf: str = "discounted"
     alpha: float | None = 0.0
 
 

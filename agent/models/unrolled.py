@@ -37,8 +37,11 @@ def unroll(steps: Sequence[Tables]) -> Tables:
 
 
 def unrolled_model(model: TabularModel, steps: Sequence[Tables]) -> TabularModel:
-    """``model`` with ``steps``' tables unrolled (the same name, params and step limit)."""
-    return TabularModel(model.name, model.params, unroll(steps), model.max_steps)
+    """``model`` with ``steps``' tables unrolled (the same name, params and step limit); its ``step_cells`` is the
+    cells of one step (a search reads the leaf values of cell ``c + step_cells·t`` at step ``t`` only)."""
+    out = TabularModel(model.name, model.params, unroll(steps), model.max_steps)
+    out.step_cells = model.tables.n_cells
+    return out
 
 
 def unrolled_state(state: TabularState, n_cells: int) -> TabularState:

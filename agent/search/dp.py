@@ -71,7 +71,7 @@ from numba import njit
 from agent.models.base import ParamError
 from agent.models.tabular import TabularModel
 from agent.search import kernel as K
-from agent.search.leaves import determinization_bound, discounted_values
+from agent.search.leaves import determinization_bound, discounted_values, unrolled_discounted_values
 from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
 
 LEAF_BOUND = 0
@@ -384,6 +384,9 @@ class BellmanSearch:
         if self.leaf == "bound":
             return determinization_bound(*tables, self.max_steps, self.config.gamma)
         if self.leaf == "discounted":
+            step_cells = getattr(self.model, "step_cells", None)  # unrolled tables: only the diagonal is read
+            if step_cells:
+                return unrolled_discounted_values(*tables, self.max_steps, self.leaf_gamma, step_cells)
             return discounted_values(*tables, self.max_steps, self.leaf_gamma)
         return np.zeros((1, 1))
 

@@ -243,3 +243,44 @@ def test_more_iterations_change_no_decision_of_the_default_search() -> None:
             many = fresh.search(TabularState(cell, t), t, Budget(iterations=1000), seed=2).values
             np.testing.assert_allclose(few, many, atol=1e-9)
             assert int(np.argmax(few)) == int(np.argmax(many))
+
+
+# -- the exact leaf on unrolled tables ----------------------------------------------------------------------
+
+
+def _drifting_lake(t_now: int = 3):
+    """FrozenLake 4x4 whose intended-move p falls 0.05 a step, unrolled from step ``t_now`` on (earlier steps
+    repeat step ``t_now``'s tables, as the NS-Gym agent builds them)."""
+    from agent.models.frozenlake import FrozenLakeParams, make_model
+    from agent.models.unrolled import unrolled_model
+
+    base = make_model(FrozenLakeParams.from_p(1.0, desc=("SFFF", "FHFH", "FFFH", "HFFG")))
+    steps = [make_model(FrozenLakeParams.from_p(max(0.0, 0.9 - 0.05 * j), desc=base.params.desc)).tables
+             for j in range(base.max_steps - t_now)]
+    return unrolled_model(base, [steps[0]] * t_now + steps)
+
+
+def test_the_unrolled_exact_leaf_is_the_full_passes_diagonal() -> None:
+    from agent.search.leaves import discounted_values, unrolled_discounted_values
+
+    model = _drifting_lake()
+    tb, n = model.tables, model.step_cells
+    full = discounted_values(tb.probs, tb.nxt, tb.rbase, tb.rstep, tb.done, model.max_steps, 0.995)
+    diag = unrolled_discounted_values(tb.probs, tb.nxt, tb.rbase, tb.rstep, tb.done, model.max_steps, 0.995, n)
+    for t in range(model.max_steps):
+        cells = slice(n * t, n * (t + 1))
+        np.testing.assert_allclose(diag[t, cells], full[t, cells], rtol=0, atol=1e-12)
+    assert diag[:, n * 5:].any() and not diag[4, n * 5:].any()  # only the diagonal is filled
+
+
+def test_a_search_on_unrolled_tables_with_the_exact_leaf_decides_as_the_exact_values() -> None:
+    from agent.models.unrolled import unrolled_state
+    from agent.search.dp import BellmanSearch
+
+    model = _drifting_lake()
+    search = BellmanSearch(model, SearchConfig(gamma=0.995), leaf="discounted")
+    state = unrolled_state(TabularState(4, 3), model.step_cells)
+    exact = search.exact_values(3)[state.cell]
+    for its in (4, 100, 1000):  # the root tries every action once first
+        out = search.search(state, 3, Budget(iterations=its), seed=0)
+        np.testing.assert_allclose(out.values, exact, rtol=0, atol=1e-9)  # every root value exact at once
