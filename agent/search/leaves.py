@@ -4,6 +4,7 @@ exact discounted values of the same finite-horizon problem, each one backward pa
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
 def determinization_bound(probs: np.ndarray, nxt: np.ndarray, rbase: np.ndarray, rstep: np.ndarray,
@@ -40,19 +41,30 @@ def unrolled_discounted_values(probs: np.ndarray, nxt: np.ndarray, rbase: np.nda
     ``c + step_cells·t``) where a search reads them: ``d[t, c + step_cells·t]``, the only entries a node at step
     ``t`` can have, by one backward pass over the steps' own tables (the other entries are 0). The same values
     as :func:`discounted_values` there, at ``1 / blocks`` of its cost."""
-    n = step_cells
-    blocks = probs.shape[0] // n
     d = np.zeros((max_steps + 1, probs.shape[0]))
-    nxt_d = np.zeros(n)  # d[t + 1] on block t + 1
-    for t in range(min(max_steps, blocks) - 1, -1, -1):
-        rows = slice(n * t, n * (t + 1))
-        follow = nxt[rows] - n * (t + 1)
-        inside = (follow >= 0) & (follow < n)
-        v_next = np.where(inside, nxt_d[np.clip(follow, 0, n - 1)], 0.0) if t + 1 < blocks else 0.0
-        cont = ~done[rows]
-        nxt_d = (probs[rows] * (rbase[rows] + rstep[rows] * (t + 1) + gamma * cont * v_next)).sum(axis=2).max(axis=1)
-        d[t, rows] = nxt_d
+    _unrolled_pass(probs, nxt, rbase, rstep, done, int(max_steps), float(gamma), int(step_cells), d)
     return d
+
+
+@njit(cache=True)
+def _unrolled_pass(probs, nxt, rbase, rstep, done, max_steps, gamma, n, d):  # pragma: no cover (compiled)
+    blocks = probs.shape[0] // n
+    for t in range(min(max_steps, blocks) - 1, -1, -1):
+        for c in range(n):
+            cell = n * t + c
+            best = -np.inf
+            for a in range(probs.shape[1]):
+                q = 0.0
+                for k in range(probs.shape[2]):
+                    p = probs[cell, a, k]
+                    if p == 0.0:
+                        continue
+                    v = 0.0
+                    if not done[cell, a, k] and t + 1 < max_steps:
+                        v = d[t + 1, nxt[cell, a, k]]
+                    q += p * (rbase[cell, a, k] + rstep[cell, a, k] * (t + 1) + gamma * v)
+                best = max(best, q)
+            d[t, cell] = best
 
 
 __all__ = ["determinization_bound", "discounted_values", "unrolled_discounted_values"]
