@@ -124,6 +124,8 @@ class AgentOptions:
     * ``trend_window``: decisions over which the trend of notified params is measured.
     * ``max_steps``: the episode's step limit (None: the planning env's time limit, else the spec's).
     * ``seed``: decision seeds derive from it, the episode and the step.
+    * ``freeze_after``: from this step of an episode on, the params the agent plans on stay those it believed
+      then, with no trend (the competition's resilience criterion: a frozen estimate); None: never.
     """
 
     iterations: int | None = None
@@ -145,6 +147,7 @@ class AgentOptions:
     unroll: bool | None = None
     leaf: str | None = None
     seed: int = 0
+    freeze_after: int | None = None
 
     def __post_init__(self) -> None:
         if self.iterations is None and self.budget_ms is None:
@@ -171,6 +174,8 @@ class AgentOptions:
             raise ParamError("trend_window", f"{self.trend_window!r} is outside the accepted range [1, 10000]")
         if self.max_steps is not None:
             check_max_steps(self.max_steps)
+        if self.freeze_after is not None and not (isinstance(self.freeze_after, int) and self.freeze_after >= 0):
+            raise ParamError("freeze_after", f"{self.freeze_after!r} is outside the accepted range [0, inf), or None")
 
 
 def spec_for(env_id: str) -> Any:
@@ -294,6 +299,7 @@ class NSGymAgent:
         self.episode += 1
         self.trend = TrendTracker(self.options.trend_window)
         self.estimator = None
+        self._frozen: tuple[Any, dict[str, float]] | None = None
         self._prev: tuple[Any, int] | None = None
         self._t = -1
         self.online.new_episode(self.fixed_alpha if self.fixed_alpha is not None else self.options.alpha_rule.fixed)
@@ -392,7 +398,17 @@ class NSGymAgent:
         return bool(getattr(planning_env, "delta_change_notification", False))
 
     def _believed(self, planning_env: Any, read: Any, state: Any, t: int) -> tuple[Any, dict[str, float]]:
-        """The params the agent believes the world has now, and their trend per step."""
+        """The params the agent believes the world has now, and their trend per step (frozen, with no trend,
+        from step ``freeze_after`` of the episode on)."""
+        if self._frozen is None:
+            params, trend = self._current_belief(planning_env, read, state, t)
+            if self.options.freeze_after is None or t < self.options.freeze_after:
+                return params, trend
+            self._frozen = (params, {})
+        return self._frozen
+
+    def _current_belief(self, planning_env: Any, read: Any, state: Any, t: int) -> tuple[Any, dict[str, float]]:
+        """The params the planning env or the drift estimate says the world has now, and their trend."""
         if self.informed(planning_env):
             self.trend.add(t, self.adapter.scalars(read))
             return read, self.trend.trend()

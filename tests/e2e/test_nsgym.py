@@ -351,3 +351,25 @@ def test_the_agent_plays_drifting_acrobot(level):
         action = agent.get_action(obs, env.get_planning_env())
         assert action in (0, 1, 2)
         obs, *_ = env.step(int(action))
+
+
+@pytest.mark.parametrize("level", ["full", "none"])
+def test_freeze_after_holds_the_believed_params(level):
+    """The competition's resilience criterion: from step ``freeze_after`` on the agent plans on what it believed
+    then, while the world keeps drifting; a new episode believes afresh."""
+    agent = get_agent("CartPole-v1", iterations=10, budget_ms=None, freeze_after=3, anticipate=0.0)
+    env = cart(level)
+    for episode in range(2):
+        obs, _ = env.reset(seed=episode)
+        planned = []
+        for _ in range(8):
+            obs, _, term, trunc, _ = env.step(agent.get_action(obs, env.get_planning_env()))
+            planned.append(agent.search.model.params)
+            if term or trunc:
+                break
+        assert len(set(planned[3:])) == 1 and len(planned) == 8
+        if level == "full":
+            assert planned[2] != planned[1]  # before the freeze the plan followed the heavier pole
+            assert planned[3].masspole == pytest.approx(0.1 + 0.1 * 3)
+    with pytest.raises(ParamError, match="freeze_after"):
+        get_agent("CartPole-v1", freeze_after=-1)
