@@ -26,6 +26,29 @@ from pathlib import Path
 from agent.experiments.submission import SubmissionOptions, write_submission
 
 RUN = "import evaluator{swap}; evaluator.evaluate_local(num_episodes={episodes}, start_seed=42)"
+#: The exact schedule-aware optimal policy (``policy[t][cell]``, from stdin) played in the template's FrozenLake env
+#: at every level, on the evaluator's seeds: the FrozenLake oracle.
+ORACLE = """
+import json, sys, warnings
+warnings.simplefilter("ignore")
+import gymnasium as gym
+import AAMAS_Comp  # noqa: F401
+policy = json.loads(sys.stdin.read())
+out = {}
+for label, full, delta in (("notify-full", True, True), ("notify-change", True, False), ("notify-none", False, False)):
+    env = gym.make("ExampleNSFrozenLake-v0", change_notification=full, delta_change_notification=delta,
+                   disable_env_checker=True, order_enforce=False)
+    wins = []
+    for seed in range(42, 42 + {episodes}):
+        obs, _ = env.reset(seed=seed)
+        done, t, total = False, 0, 0.0
+        while not done:
+            obs, r, term, trunc, _ = env.step(policy[min(t, len(policy) - 1)][int(obs["state"])])
+            t, total, done = t + 1, total + float(getattr(r, "reward", r)), term or trunc
+        wins.append(total)
+    out[label] = wins
+print(json.dumps(out))
+"""
 SWAP = ", example_submission; evaluator.get_agent = example_submission.get_agent"
 
 
@@ -44,6 +67,33 @@ ORDER = ("FrozenLake", "CartPole", "Ant", "notify-full", "notify-change", "notif
 
 def _rank(key: str) -> tuple[int, ...]:
     return tuple(next((i for i, word in enumerate(ORDER) if word in part), len(ORDER)) for part in key.split("__"))
+
+
+def lake_policy(k: float = 0.025, steps: int = 100) -> list[list[int]]:
+    """The exact schedule-aware optimal policy of the template's FrozenLake (4x4, p 1 − k·(t + 1) at move t):
+    ``policy[t][cell]``, by backward induction on the undiscounted return."""
+    import numpy as np
+
+    from agent.envs import get as get_env
+    from agent.envs.nsgym import slip_ahead
+
+    lake = get_env("frozenlake")
+    start = lake.make_params({"map": "SFFF/FHFH/FFFH/HFFG", "p": "1"})
+    tables = [lake.make_model(slip_ahead(start, {"p": -k}, t + 1)).tables for t in range(steps)]
+    v, policy = np.zeros(tables[0].n_cells), []
+    for tb in reversed(tables):
+        q = (tb.probs * (tb.rbase + np.where(tb.done, 0.0, v[tb.nxt]))).sum(axis=-1)
+        policy.append(q.argmax(axis=1).tolist())
+        v = q.max(axis=1)
+    return policy[::-1]
+
+
+def oracle(root: Path, episodes: int) -> dict[str, list[float]]:
+    """The FrozenLake oracle's returns per level in the template at ``root`` (its env, the evaluator's seeds)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root / "src"), str(root)]), "PYTHONWARNINGS": "ignore"}
+    out = subprocess.run([sys.executable, "-c", ORACLE.replace("{episodes}", str(episodes))], cwd=root, env=env,
+                         input=json.dumps(lake_policy()), capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def table(rows: dict[str, dict[str, dict]], episodes: int) -> str:
@@ -84,12 +134,25 @@ def main() -> None:
             start = time.perf_counter()
             rows[who] = evaluate(root, args.episodes, baseline=who == "baseline")
             seconds[who] = round(time.perf_counter() - start, 1)
+            if who == "baseline":
+                oracle_returns = oracle(root, args.episodes)
     args.out.mkdir(parents=True, exist_ok=True)
     meta = {"command": " ".join(["benchmarks/competition.py", *sys.argv[1:]]), "episodes": args.episodes,
             "seeds": f"42-{41 + args.episodes}", "python": platform.python_version(), "machine": platform.machine(),
             "cpus": os.cpu_count(), "wall_s": seconds, "template_commit": args.commit or commit_of(args.template)}
+    meta["frozenlake_oracle"] = oracle_returns
     (args.out / "competition.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
     write_report(args.out, meta, rows)
+
+
+def oracle_text(meta: dict) -> str:
+    """The FrozenLake oracle's line of the report (where the run measured it)."""
+    returns = meta.get("frozenlake_oracle")
+    if not returns:
+        return ""
+    per = ", ".join(f"{level} {sum(r) / len(r):.3f}" for level, r in returns.items())
+    return (f"\nThe FrozenLake oracle (the exact schedule-aware optimal policy, expected return 0.927, played in the "
+            f"template's env on the same seeds): {per}.\n")
 
 
 def commit_of(root: Path) -> str | None:
@@ -108,7 +171,7 @@ def write_report(out: Path, meta: dict, rows: dict[str, dict[str, dict]]) -> Non
             f"`pamcts nsgym submission` with no option (PA-MCTS at 20 ms a decision; Ant-v5: the template's PPO, "
             f"model-free). Baseline: the template's `example_submission.py` (NS-Gym's MCTS, d=50 m=100 on "
             f"FrozenLake, d=5 m=20 on CartPole; the same PPO on Ant-v5). Python {meta['python']}, "
-            f"{meta['cpus']} CPUs; wall s: {seconds}.\n\n{table(rows, episodes)}\n")
+            f"{meta['cpus']} CPUs; wall s: {seconds}.\n\n{table(rows, episodes)}\n{oracle_text(meta)}")
     (out / "competition.md").write_text(text)
     print(text)
 
