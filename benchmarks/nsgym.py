@@ -6,11 +6,11 @@ the competition's four criteria:
 
 * **performance**: return, mean ± s.e.;
 * **adaptability**: regret against the oracle (its mean return minus the agent's) and recovery time: the first
-  step from which the agent's mean cumulative reward stays within 1 s.e. (the two curves' combined s.e.) of the
-  oracle's to the end of the episodes ("never" where it does not). The oracle: on the slip grids (the lakes,
-  the Bridge) the exact schedule-aware optimal policy (backward induction knowing the schedule, our DP), played
-  in the same env; elsewhere our agent told the true params at every step (NS-Gym's full notification) at 10x
-  NS-Gym's iterations, the same oracle at every level;
+  step from which the agent's mean cumulative reward stays at most 1 s.e. (the two curves' combined s.e.) below
+  the oracle's to the end of the episodes ("never" where it does not; above the oracle counts as recovered).
+  The oracle: on the slip grids (the lakes, the Bridge) the exact schedule-aware optimal policy (backward
+  induction knowing the schedule, our DP), played in the same env; elsewhere our agent told the true params at
+  every step (NS-Gym's full notification) at 10x NS-Gym's iterations, the same oracle at every level;
 * **resilience**: ``ours-frozen``, our agent with its estimate frozen at the first change (``freeze_after=1``:
   from step 1 on it plans on what it believed then);
 * **efficiency**: CPU seconds and wall ms a decision (the agent's call only), and the peak resident memory of
@@ -122,12 +122,12 @@ def cumulative(curves: list[list[float]], horizon: int) -> tuple[np.ndarray, np.
 
 
 def recovery(row: dict, oracle: dict) -> int | None:
-    """The first step from which the row's mean cumulative reward stays within 1 combined s.e. of the oracle's
+    """The first step from which the row's mean cumulative reward stays at most 1 combined s.e. below the oracle's
     (None: it never does)."""
     horizon = max(len(c) for c in row["curves"] + oracle["curves"])
     a, sa = cumulative(row["curves"], horizon)
     b, sb = cumulative(oracle["curves"], horizon)
-    close = np.abs(a - b) <= np.sqrt(sa ** 2 + sb ** 2) + 1e-12
+    close = a >= b - np.sqrt(sa ** 2 + sb ** 2) - 1e-12  # at the oracle's or above it, within 1 s.e.
     if not close[-1]:
         return None
     last_far = np.flatnonzero(~close)
@@ -163,7 +163,7 @@ def report(rows: list[dict], meta: dict) -> str:
     lines = [f"# NS-Gym: the competition's criteria\n\n`{meta['command']}`; {meta['episodes']} episodes a row, seeds "
              f"{meta['seed']} on; Python {meta['python']}, {meta['cpus']} CPUs. Return mean ± s.e.; regret: the "
              "oracle's mean return minus the row's; recovery: the first step from which the row's mean cumulative "
-             "reward stays within 1 s.e. of the oracle's (never: it does not); CPU s and wall ms a decision; peak "
+             "reward stays at most 1 s.e. below the oracle's (never: it does not); CPU s and wall ms a decision; peak "
              "MB: the resident memory of the row's process. The oracle: the exact schedule-aware policy on the "
              "slip grids, our agent at full notification and 10x NS-Gym's iterations elsewhere.\n",
              "| cell | agent | level | return | regret | recovery | CPU s / decision | wall ms | peak MB |",

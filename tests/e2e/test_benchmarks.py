@@ -46,3 +46,28 @@ def test_every_script_is_listed_with_its_results(folder: Path) -> None:
     assert sorted(listed) == scripts
     missing = [f for files in listed.values() for f in files if not (ROOT / f).exists()]
     assert missing == []
+
+
+def _load(path: Path, monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.syspath_prepend(str(path.parent))
+    spec = importlib.util.spec_from_file_location(f"{path.parent.name}_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_nsgym_criteria_regret_and_recovery(monkeypatch: pytest.MonkeyPatch) -> None:
+    """benchmarks/nsgym.py: recovery is the first step from which the mean cumulative reward stays at most 1 s.e.
+    below the oracle's (above it counts); regret the oracle's mean return minus the row's."""
+    bench = _load(ROOT / "benchmarks" / "nsgym.py", monkeypatch)
+    oracle = {"cell": "c", "agent": "oracle", "level": "full", "mean": 3.0,
+              "curves": [[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]]}
+    late = {"cell": "c", "agent": "a", "level": "full", "mean": 3.0, "curves": [[0.0, 2.0, 3.0], [0.0, 2.0, 3.0]]}
+    never = {"cell": "c", "agent": "b", "level": "none", "mean": 1.0, "curves": [[0.0, 1.0], [0.0, 1.0]]}
+    assert bench.recovery(oracle, oracle) == 0
+    assert bench.recovery(late, oracle) == 1
+    assert bench.recovery(never, oracle) is None  # an ended episode keeps its return: 1 against 3 at the end
+    assert bench.recovery(oracle, late) == 0  # above the oracle from the start
+    scored = {r["agent"]: r for r in bench.criteria([oracle, late, never])}
+    assert scored["b"]["regret"] == 2.0 and "regret" not in scored["oracle"] and "curves" not in scored["a"]
