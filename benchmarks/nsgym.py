@@ -12,13 +12,15 @@ the competition's four criteria:
   induction knowing the schedule, our DP), played in the same env; elsewhere our agent told the true params at
   every step (NS-Gym's full notification) at 10x NS-Gym's iterations, the same oracle at every level;
 * **resilience**: ``ours-frozen``, our agent with its estimate frozen at the first change (``freeze_after=1``:
-  from step 1 on it plans on what it believed then);
+  from step 1 on it plans on what it believed then), and ``stale``, a frozen policy: greedy on the stale Q alone
+  (our shipped Double DQN learned on the stationary env, value iteration at p = 1 on the slip grids: the role of
+  NS-Gym's DDQN baseline; it reads nothing of the change, so it plays one row for every level);
 * **efficiency**: CPU seconds and wall ms a decision (the agent's call only), and the peak resident memory of
   the process that played the row (each row in a fresh process).
 
 Agents: ``ours`` (``get_agent`` with no option: 20 ms a decision), ``ours-iter`` (NS-Gym's iterations),
-``ours-frozen``, ``mcts``, ``pamcts`` (as in ``studies/nsgym.py``) and the ``oracle``. NS-Gym's agents see only
-the planning env, so their flag rows are their none rows.
+``ours-frozen``, ``stale``, ``mcts``, ``pamcts`` (as in ``studies/nsgym.py``) and the ``oracle``. NS-Gym's
+agents see only the planning env, so their flag rows are their none rows.
 
     .venv/bin/python benchmarks/nsgym.py --cells lake,cart,bridge,acrobot,mountaincar --out results
     .venv/bin/python benchmarks/nsgym.py --cells bridge --episodes 3 --out /tmp/nsgym   # a quick look
@@ -44,7 +46,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
 import nsgym as study  # noqa: E402  (studies/nsgym.py: the cells and NS-Gym's players)
 
-AGENTS = ("ours", "ours-iter", "ours-frozen", "mcts", "pamcts", "oracle")
+AGENTS = ("ours", "ours-iter", "ours-frozen", "stale", "mcts", "pamcts", "oracle")
 LEVELS = ("full", "flag", "none")
 SLIP_GRIDS = {"frozenlake", "bridge"}
 
@@ -80,6 +82,9 @@ def player(cell: study.Cell, agent: str) -> tuple[Any, bool]:
         return get_agent(cell.env_id, **({"freeze_after": 1} if agent == "ours-frozen" else {})).get_action, False
     if agent == "ours-iter":
         return get_agent(cell.env_id, iterations=int(cell.mcts["m"]), budget_ms=None).get_action, False
+    if agent == "stale":
+        q = study._stale_q_fn(cell)
+        return (lambda obs, env: int(np.argmax(q(obs["state"], env)))), False
     return study.make_player(cell, agent), False
 
 
@@ -139,7 +144,8 @@ def tasks(cells: list[str], agents: list[str], episodes: int, seed0: int) -> lis
     out = []
     for name in cells:
         for agent in agents:
-            levels = ("full",) if agent == "oracle" else ("full", "none") if agent in ("mcts", "pamcts") else LEVELS
+            levels = (("full",) if agent in ("oracle", "stale") else ("full", "none") if agent in ("mcts", "pamcts")
+                      else LEVELS)
             out += [(name, agent, level, episodes, seed0) for level in levels]
     return out
 
@@ -165,7 +171,8 @@ def report(rows: list[dict], meta: dict) -> str:
              "oracle's mean return minus the row's; recovery: the first step from which the row's mean cumulative "
              "reward stays at most 1 s.e. below the oracle's (never: it does not); CPU s and wall ms a decision; peak "
              "MB: the resident memory of the row's process. The oracle: the exact schedule-aware policy on the "
-             "slip grids, our agent at full notification and 10x NS-Gym's iterations elsewhere.\n",
+             "slip grids, our agent at full notification and 10x NS-Gym's iterations elsewhere. stale: greedy on "
+             "the stale Q alone (one row: it reads nothing of the change).\n",
              "| cell | agent | level | return | regret | recovery | CPU s / decision | wall ms | peak MB |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
