@@ -362,6 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--levels", default=",".join(LEVELS), help=f"comma-separated, from {', '.join(LEVELS)}")
     ap.add_argument("--ours", default="{}", metavar="JSON",
                     help='more get_agent options for our agents, e.g. \'{"gamma": 1.0, "leaf": "discounted"}\'')
+    ap.add_argument("--name", default="nsgym", help="the result files' stem (default nsgym: results/nsgym.md)")
     ap.add_argument("--merge", action="store_true",
                     help="replace only the rows run now in --out's nsgym.json (the rest are kept)")
     ap.add_argument("--workers", type=int, default=1, help="processes (timings are then taken side by side)")
@@ -398,14 +399,16 @@ def main(argv: list[str] | None = None) -> int:
                          f"Python {platform.python_version()}")
     command = "python studies/nsgym.py " + " ".join(argv if argv is not None else sys.argv[1:])
     result["command"] = command
-    if args.merge and (args.out / "nsgym.json").exists():
-        result = merged(json.loads((args.out / "nsgym.json").read_text()), result)
+    md, js = args.out / f"{args.name}.md", args.out / f"{args.name}.json"
+    png = args.out / "figures" / f"{args.name}.png"
+    if args.merge and js.exists():
+        result = merged(json.loads(js.read_text()), result)
         command = result["command"]
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "nsgym.json").write_text(json.dumps(result, indent=1) + "\n")
-    (args.out / "nsgym.md").write_text(table(result, command) + "\n")
-    figure(result, args.out / "figures" / "nsgym.png")
-    print(f"wrote {args.out / 'nsgym.md'}, {args.out / 'nsgym.json'}, {args.out / 'figures' / 'nsgym.png'}")
+    js.write_text(json.dumps(result, indent=1) + "\n")
+    md.write_text(table(result, command) + "\n")
+    figure(result, png)
+    print(f"wrote {md}, {js}, {png}")
     return 0
 
 
