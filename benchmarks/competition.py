@@ -72,20 +72,14 @@ def _rank(key: str) -> tuple[int, ...]:
 def lake_policy(k: float = 0.025, steps: int = 100) -> list[list[int]]:
     """The exact schedule-aware optimal policy of the template's FrozenLake (4x4, p 1 − k·(t + 1) at move t):
     ``policy[t][cell]``, by backward induction on the undiscounted return."""
-    import numpy as np
-
     from agent.envs import get as get_env
     from agent.envs.nsgym import slip_ahead
+    from agent.policies.optimal import schedule_q
 
     lake = get_env("frozenlake")
     start = lake.make_params({"map": "SFFF/FHFH/FFFH/HFFG", "p": "1"})
     tables = [lake.make_model(slip_ahead(start, {"p": -k}, t + 1)).tables for t in range(steps)]
-    v, policy = np.zeros(tables[0].n_cells), []
-    for tb in reversed(tables):
-        q = (tb.probs * (tb.rbase + np.where(tb.done, 0.0, v[tb.nxt]))).sum(axis=-1)
-        policy.append(q.argmax(axis=1).tolist())
-        v = q.max(axis=1)
-    return policy[::-1]
+    return [q.argmax(axis=1).tolist() for q in schedule_q(tables)]
 
 
 def oracle(root: Path, episodes: int) -> dict[str, list[float]]:

@@ -54,16 +54,12 @@ SLIP_GRIDS = {"frozenlake", "bridge"}
 def exact_policy(cell: study.Cell, steps: int) -> list[np.ndarray]:
     """The schedule-aware optimal policy ``policy[t][cell]`` of a slip-grid cell (its p falls ``lake_k`` a move)."""
     from agent.envs import get as get_env
+    from agent.policies.optimal import schedule_q
 
     grid = get_env(cell.spec)
     start = grid.make_params(cell.sets or {"map": "/".join(study.LAKE_MAP), "p": "1"})
     tables = [grid.make_model(study.slip_ahead_of(start, cell.lake_k, t)).tables for t in range(steps)]
-    v, policy = np.zeros(tables[0].n_cells), []
-    for tb in reversed(tables):
-        q = (tb.probs * (tb.rbase + np.where(tb.done, 0.0, v[tb.nxt]))).sum(axis=-1)
-        policy.append(q.argmax(axis=1))
-        v = q.max(axis=1)
-    return policy[::-1]
+    return [q.argmax(axis=1) for q in schedule_q(tables)]
 
 
 def player(cell: study.Cell, agent: str) -> tuple[Any, bool]:

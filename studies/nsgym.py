@@ -100,32 +100,18 @@ def lake_exact(k: float, steps: int = 100, spec: str = "frozenlake", sets: dict[
     """The schedule-aware optimum and the value of acting as if the current slip stayed (our DP) of the slip
     grid ``spec`` from ``sets`` (default: the lake's map at p = 1)."""
     from agent.envs import get as get_env
-    from agent.policies.optimal import q_values
+    from agent.policies.optimal import q_values, schedule_q
 
     grid = get_env(spec)
     start = grid.make_params(sets if sets is not None else {"map": "/".join(LAKE_MAP), "p": "1"})
 
-    def build_tables(params: Any) -> Any:
-        return grid.make_model(params).tables
-
-    tables = [build_tables(slip_ahead_of(start, k, t)) for t in range(steps)]
-    n = tables[0].n_cells
-
-    def backup(t: int, v: np.ndarray) -> np.ndarray:
-        tb = tables[t]
-        return (tb.probs * (tb.rbase + np.where(tb.done, 0.0, v[tb.nxt]))).sum(axis=-1)  # Q[s, a], undiscounted
-
-    v = np.zeros(n)
-    for t in range(steps - 1, -1, -1):
-        v = backup(t, v).max(axis=1)
+    tables = [grid.make_model(slip_ahead_of(start, k, t)).tables for t in range(steps)]
     first = tables[0].start
-    aware = float(v[first])
+    aware = float(schedule_q(tables)[0][first].max())
     # at step t, greedy on the γ = 0.99 optimum of the model frozen at p_t for the steps left
     greedy = [np.argmax(q_values(tables[t], steps, 0.99)[t], axis=1) for t in range(steps)]
-    v = np.zeros(n)
-    for t in range(steps - 1, -1, -1):
-        v = backup(t, v)[np.arange(n), greedy[t]]
-    return {"schedule_aware": aware, "slip_stays": float(v[first])}
+    stays = float(schedule_q(tables, policy=greedy)[0][first, greedy[0][first]])
+    return {"schedule_aware": aware, "slip_stays": stays}
 
 
 # -- agents ------------------------------------------------------------------------------------------

@@ -6,6 +6,8 @@ optimal values depend on the step t: ``Q[t, cell, action]``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numba import njit
 
@@ -24,6 +26,21 @@ def q_values(tables: Tables, max_steps: int, gamma: float = GAMMA) -> np.ndarray
         q[t] = np.sum(tables.probs * (r + gamma * cont * v_next[tables.nxt]), axis=2)
         v_next = q[t].max(axis=1)
     return q
+
+
+def schedule_q(steps: Sequence[Tables], gamma: float = 1.0,
+               policy: Sequence[np.ndarray] | None = None) -> list[np.ndarray]:
+    """``Q[t][cell, action]`` of the finite-horizon problem whose move t follows ``steps[t]`` (a drift's schedule;
+    worth 0 after the last), by backward induction on the ``gamma``-discounted (default: undiscounted) return: the
+    optimal values, or with ``policy`` (``policy[t][cell]``) those of following it."""
+    out: list[np.ndarray] = []
+    v = np.zeros(steps[0].n_cells)
+    for t in range(len(steps) - 1, -1, -1):
+        tb = steps[t]
+        q = (tb.probs * (tb.rbase + tb.rstep * (t + 1) + gamma * np.where(tb.done, 0.0, v[tb.nxt]))).sum(axis=-1)
+        out.append(q)
+        v = q.max(axis=1) if policy is None else q[np.arange(q.shape[0]), policy[t]]
+    return out[::-1]
 
 
 @njit(cache=True)

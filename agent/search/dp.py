@@ -71,7 +71,7 @@ from numba import njit
 from agent.models.base import ParamError
 from agent.models.tabular import TabularModel
 from agent.search import kernel as K
-from agent.search.leaves import determinization_bound, discounted_values, unrolled_discounted_values
+from agent.search.leaves import backup, determinization_bound, discounted_values, unrolled_discounted_values
 from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
 
 LEAF_BOUND = 0
@@ -143,17 +143,7 @@ def _root_values(probs, nxt, rbase, rstep, done, leaf, t, horizon, gamma, out):
     :func:`_q_value` sums them (the values a seed-free search returns)."""
     for cell in range(probs.shape[0]):
         for a in range(probs.shape[1]):
-            total = 0.0
-            for j in range(probs.shape[2]):
-                p = probs[cell, a, j]
-                if p == 0.0:
-                    continue
-                r = rbase[cell, a, j] + rstep[cell, a, j] * (t + 1)
-                v = 0.0
-                if not done[cell, a, j] and t + 1 < horizon:
-                    v = leaf[t + 1, nxt[cell, a, j]]
-                total += p * (r + gamma * v)
-            out[cell, a] = total
+            out[cell, a] = backup(probs, nxt, rbase, rstep, done, cell, a, t, horizon, gamma, leaf[t + 1])
 
 
 @njit(cache=True, inline="always")

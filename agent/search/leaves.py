@@ -46,6 +46,22 @@ def unrolled_discounted_values(probs: np.ndarray, nxt: np.ndarray, rbase: np.nda
     return d
 
 
+@njit(cache=True, inline="always")
+def backup(probs, nxt, rbase, rstep, done, cell, a, t, horizon, gamma, v_next):  # pragma: no cover (compiled)
+    """``Σ_k p_k (r_k + γ·v_next[s'_k])`` of (cell, t, a), ``v_next`` the values of step t + 1 (0 past ``horizon``
+    and at terminal outcomes)."""
+    total = 0.0
+    for k in range(probs.shape[2]):
+        p = probs[cell, a, k]
+        if p == 0.0:
+            continue
+        v = 0.0
+        if not done[cell, a, k] and t + 1 < horizon:
+            v = v_next[nxt[cell, a, k]]
+        total += p * (rbase[cell, a, k] + rstep[cell, a, k] * (t + 1) + gamma * v)
+    return total
+
+
 @njit(cache=True)
 def _unrolled_pass(probs, nxt, rbase, rstep, done, max_steps, gamma, n, d):  # pragma: no cover (compiled)
     blocks = probs.shape[0] // n
@@ -54,17 +70,8 @@ def _unrolled_pass(probs, nxt, rbase, rstep, done, max_steps, gamma, n, d):  # p
             cell = n * t + c
             best = -np.inf
             for a in range(probs.shape[1]):
-                q = 0.0
-                for k in range(probs.shape[2]):
-                    p = probs[cell, a, k]
-                    if p == 0.0:
-                        continue
-                    v = 0.0
-                    if not done[cell, a, k] and t + 1 < max_steps:
-                        v = d[t + 1, nxt[cell, a, k]]
-                    q += p * (rbase[cell, a, k] + rstep[cell, a, k] * (t + 1) + gamma * v)
-                best = max(best, q)
+                best = max(best, backup(probs, nxt, rbase, rstep, done, cell, a, t, max_steps, gamma, d[t + 1]))
             d[t, cell] = best
 
 
-__all__ = ["determinization_bound", "discounted_values", "unrolled_discounted_values"]
+__all__ = ["backup", "determinization_bound", "discounted_values", "unrolled_discounted_values"]
