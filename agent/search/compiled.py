@@ -76,6 +76,10 @@ class CompiledUCT(TreeSearch):
         self.edge_n = np.zeros((capacity, self.n_actions), np.int64)
         self.edge_w = np.zeros((capacity, self.n_actions))
         self.child = np.full((capacity, self.n_actions), -1, np.int32)
+        self.node_leaf = np.full(capacity, np.nan)
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        return (*super()._arrays(), self.node_leaf)
 
     def _run(self, n: int) -> None:
         cfg, dyn = self.config, self.model.dynamics
@@ -85,6 +89,7 @@ class CompiledUCT(TreeSearch):
                          _LEAF[cfg.leaf], cfg.rollout_depth,
                          roll, cfg.epsilon, self.has_q, self.q_flat, self.q_sizes, self.path_nodes,
                          self.path_actions, self.path_rewards, self.path_disc, *self.bufs, self.feat, cfg.repeat,
+                         cfg.rollout_repeat or cfg.repeat,
                          _SEL[cfg.selection], self.bounds)
 
     def _start(self, state: Any, t: int, seed: int) -> None:

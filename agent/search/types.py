@@ -27,6 +27,7 @@ class SearchConfig:
     epsilon: float = 0.1  # rollout="greedy": probability of a uniform action instead of the stale Q's argmax
     tree_depth: int | None = None  # compiled models: the tree grows no deeper (a leaf there is evaluated again)
     repeat: int = 1  # compiled models: every edge and rollout action is held for this many steps
+    rollout_repeat: int | None = None  # compiled models: a rollout action is held this long (None: ``repeat``)
 
     def __post_init__(self) -> None:
         if not (self.c >= 0.0 and np.isfinite(self.c)):
@@ -45,6 +46,9 @@ class SearchConfig:
             raise ParamError("tree_depth", f"{self.tree_depth!r} is outside the accepted range [1, 100000], or None")
         if not 1 <= self.repeat <= 1000:
             raise ParamError("repeat", f"{self.repeat!r} is outside the accepted range [1, 1000]")
+        if self.rollout_repeat is not None and not 1 <= self.rollout_repeat <= 1000:
+            raise ParamError("rollout_repeat",
+                             f"{self.rollout_repeat!r} is outside the accepted range [1, 1000], or None")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ParamError("epsilon", f"{self.epsilon!r} is outside the accepted range [0, 1]")
         if self.share not in ("none", "cell-step", "cell"):

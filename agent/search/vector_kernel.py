@@ -123,22 +123,40 @@ def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, r
     return g, steps
 
 
+@njit(cache=True, inline="always")
+def leaf_value(step, features, fp, s, t, span, max_steps, gamma, n_actions, roll_mode, eps, boot, q_flat, q_sizes,
+               buf_a, buf_b, tmp, feat, roll_repeat, node_leaf, node, keep_leaf):  # pragma: no cover (compiled)
+    """The rollout value of ``node`` (state ``s`` at step ``t``), ``(value, model steps)``; kept in
+    ``node_leaf`` where ``keep_leaf`` (a rollout that is a function of its start), and then taken from it."""
+    if keep_leaf and not np.isnan(node_leaf[node]):
+        return node_leaf[node], 0
+    g, steps = rollout(step, features, fp, s, t, span, max_steps, gamma, n_actions, roll_mode, eps, boot, q_flat,
+                       q_sizes, buf_a, buf_b, tmp, feat, roll_repeat)
+    if keep_leaf:
+        node_leaf[node] = g
+    return g, steps
+
+
 @njit(nogil=True)  # nogil: Zenoh callback threads keep running during a search
 def run_iterations(step, features, fp, deterministic, node_state, node_t, node_term, node_reward, node_n, edge_n,
-                   edge_w, child, counts, n_iter, c, gamma, max_depth, tree_depth, max_steps, leaf_mode, roll_depth,
-                   roll_mode, eps, has_q, q_flat, q_sizes, path_nodes, path_actions, path_rewards, path_disc, cur,
-                   buf_s, buf_a, buf_b, tmp, feat, repeat, normalized, bounds):  # pragma: no cover (compiled)
+                   edge_w, child, node_leaf, counts, n_iter, c, gamma, max_depth, tree_depth, max_steps, leaf_mode,
+                   roll_depth, roll_mode, eps, has_q, q_flat, q_sizes, path_nodes, path_actions, path_rewards,
+                   path_disc, cur, buf_s, buf_a, buf_b, tmp, feat, repeat, roll_repeat, normalized,
+                   bounds):  # pragma: no cover (compiled)
     """Run up to ``n_iter`` iterations; stops early when the node arrays are full.
 
-    An edge holds its action for ``repeat`` steps. ``max_depth`` counts steps (tree and rollout),
-    ``tree_depth`` edges. ``normalized``: 0 UCB1 on the means as they are, 1 scaled by the tree's lowest
-    and highest edge mean (kept in ``bounds``, [lo, hi], reset by :func:`start_search`), 2 by each node's
-    children's. ``counts``: [0] nodes in use, [1] iterations done, [2] model steps taken, [3] max tree depth
-    reached (edges). ``child[node, action]``: the child node (-1: not expanded).
+    An edge holds its action for ``repeat`` steps, a rollout's for ``roll_repeat``. ``max_depth`` counts steps (tree
+    and rollout), ``tree_depth`` edges. ``normalized``: 0 UCB1 on the means as they are, 1 scaled by the tree's
+    lowest and highest edge mean (kept in ``bounds``, [lo, hi], reset by :func:`start_search`), 2 by each node's
+    children's. ``counts``: [0] nodes in use, [1] iterations done, [2] model steps taken, [3] max tree depth reached
+    (edges). ``child[node, action]``: the child node (-1: not expanded). ``node_leaf[node]``: the node's rollout
+    value, kept where a rollout is a function of its start (a deterministic model, ε = 0 greedy rollouts), so a leaf
+    below the tree's last level is valued once (NaN: not yet).
     """
     n_actions = edge_n.shape[1]
     capacity = node_state.shape[0]
     boot = has_q and leaf_mode == LEAF_BOOTSTRAP
+    keep_leaf = deterministic and roll_mode == ROLL_GREEDY and eps <= 0.0
     t_root = node_t[0]
     for _ in range(n_iter):
         if counts[0] >= capacity:
@@ -160,8 +178,9 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
                 span = roll_depth
             if depth >= tree_depth:  # the tree stops growing here: the leaf is evaluated again
                 if leaf_mode != LEAF_ZERO:
-                    leaf, steps = rollout(step, features, fp, cur, t, span, max_steps, gamma, n_actions, roll_mode,
-                                          eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat)
+                    leaf, steps = leaf_value(step, features, fp, cur, t, span, max_steps, gamma, n_actions, roll_mode,
+                                             eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, roll_repeat,
+                                             node_leaf, node, keep_leaf)
                     counts[2] += steps
                 break
             if normalized == 2:
@@ -205,11 +224,13 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
             edge_w[cid, :] = 0.0
             child[cid, :] = -1
             child[node, a] = cid
+            node_leaf[cid] = np.nan
             left = max_depth - (t - t_root)
             if not term and leaf_mode != LEAF_ZERO and left > 0 and t < max_steps:
                 span = left if not boot or roll_depth >= left else roll_depth
-                leaf, steps = rollout(step, features, fp, buf_s, t, span, max_steps, gamma, n_actions,
-                                      roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat)
+                leaf, steps = leaf_value(step, features, fp, buf_s, t, span, max_steps, gamma, n_actions,
+                                         roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, roll_repeat,
+                                         node_leaf, cid, keep_leaf)
                 counts[2] += steps
             elif not term and boot:
                 leaf = _value(features, buf_s, feat, q_flat, q_sizes)
@@ -234,7 +255,7 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
 
 @njit(cache=True)
 def start_search(value, root, t, node_state, node_t, node_term, node_reward, node_n, edge_n, edge_w, child,
-                 counts, bounds):  # pragma: no cover (compiled)
+                 node_leaf, counts, bounds):  # pragma: no cover (compiled)
     """Seed the stream and make ``root`` at step ``t`` the tree's only node."""
     np.random.seed(value)
     node_state[0, :] = root
@@ -245,6 +266,7 @@ def start_search(value, root, t, node_state, node_t, node_term, node_reward, nod
     edge_n[0, :] = 0
     edge_w[0, :] = 0.0
     child[0, :] = -1
+    node_leaf[0] = np.nan
     counts[0] = 1
     counts[1:] = 0
     bounds[0] = np.inf

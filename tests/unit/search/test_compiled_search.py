@@ -125,3 +125,42 @@ def test_a_users_compiled_spec_plays_through_evaluate_in_spawned_workers(user_en
     out = evaluate(EvalSpec(env="walk", method="mcts", sets={"stride": "1.5"}, iterations=50, episodes=4, seed=0),
                    workers=2, progress=False)
     assert out["mean_return"] == 1.0  # two strides of 1.5 reach the goal in every episode
+
+
+def _mountaincar_search(**changes):
+    spec = get("mountaincar")
+    params = spec.make_params({"force": "0.0015"})
+    search = spec.search_on(spec.make_model(params), dataclasses.replace(spec.search_config, **changes))
+    Planner(search, stale_q("mountaincar", "dqn", None, params), 0.5)  # binds the stale Q
+    assert search.has_q
+    return search, search.model.initial(np.random.default_rng(5))
+
+
+@pytest.mark.slow  # compiles the search for another model (seconds)
+def test_a_greedy_rollout_of_a_deterministic_model_is_run_once_a_node() -> None:
+    """ε = 0 greedy rollouts on a deterministic model: once the capped tree is whole (1 + 3 + 9 nodes), more
+    iterations take no model step and back up the values kept at the leaves; ε > 0 rolls out again."""
+    search, state = _mountaincar_search(rollout="greedy", epsilon=0.0, tree_depth=2)
+    small = search.search(state, 0, Budget(iterations=200), seed=2)
+    large = search.search(state, 0, Budget(iterations=2000), seed=2)
+    assert small.nodes == large.nodes == 13 and large.model_steps == small.model_steps
+    noisy, _ = _mountaincar_search(rollout="greedy", epsilon=0.1, tree_depth=2)
+    a, b = (noisy.search(state, 0, Budget(iterations=n), seed=2) for n in (200, 2000))
+    assert b.model_steps > a.model_steps
+
+
+@pytest.mark.slow  # compiles the search for another model (seconds)
+def test_a_rollout_holds_its_action_for_rollout_repeat_steps() -> None:
+    held, state = _mountaincar_search(rollout="greedy", epsilon=0.0)
+    same, _ = _mountaincar_search(rollout="greedy", epsilon=0.0, rollout_repeat=held.config.repeat)
+    single, _ = _mountaincar_search(rollout="greedy", epsilon=0.0, rollout_repeat=1)
+    runs = [s.search(state, 0, Budget(iterations=40), seed=2).values for s in (held, same, single)]
+    assert held.config.repeat == 4
+    assert np.array_equal(runs[0], runs[1]) and not np.array_equal(runs[0], runs[2])
+
+
+def test_rollout_repeat_out_of_range_is_refused_naming_the_field() -> None:
+    from agent.models.base import ParamError
+
+    with pytest.raises(ParamError, match="rollout_repeat"):
+        SearchConfig(rollout_repeat=0)
