@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from agent.estimation.drift.base import DriftEstimator, line_fit
 from agent.models import ParamError
@@ -26,6 +27,38 @@ from agent.models import ParamError
 _FD = 1e-6
 #: Ridge of the normal equations, relative to their scale.
 _RIDGE = 1e-10
+
+
+@njit(cache=True)
+def _solve_ridged(normal: np.ndarray, rhs: np.ndarray, ridge: float) -> np.ndarray:  # pragma: no cover (compiled)
+    """``(normal + ridge · trace(normal) · I)⁻¹ rhs`` for the columns of ``rhs`` (Gaussian elimination with
+    partial pivoting: the systems have one row per drifting key)."""
+    k = normal.shape[0]
+    a = normal.copy()
+    x = rhs.copy()
+    shift = ridge * max(np.trace(normal), 1e-300)
+    for i in range(k):
+        a[i, i] += shift
+    for col in range(k):
+        piv = col + np.argmax(np.abs(a[col:, col]))
+        if piv != col:
+            for j in range(k):
+                a[col, j], a[piv, j] = a[piv, j], a[col, j]
+            for j in range(x.shape[1]):
+                x[col, j], x[piv, j] = x[piv, j], x[col, j]
+        for row in range(col + 1, k):
+            f = a[row, col] / a[col, col]
+            for j in range(col, k):
+                a[row, j] -= f * a[col, j]
+            for j in range(x.shape[1]):
+                x[row, j] -= f * x[col, j]
+    for col in range(k - 1, -1, -1):
+        for j in range(x.shape[1]):
+            acc = x[col, j]
+            for m in range(col + 1, k):
+                acc -= a[col, m] * x[m, j]
+            x[col, j] = acc / a[col, col]
+    return x
 
 
 class CompiledDrift(DriftEstimator):
@@ -49,12 +82,38 @@ class CompiledDrift(DriftEstimator):
         self.model_of = model_of
         self.ranges = dict(ranges or {})
         self.noise_floor, self.prior_sd, self.newton_steps = float(noise_floor), float(prior_sd), int(newton_steps)
-        self.env = model_of(params0).name
+        model0 = model_of(params0)
+        self.env = model0.name
+        self._step, self._fp0, self._slots = model0.dynamics.step, model0.fp, self._fp_slots(params0)
+        _solve_ridged(np.eye(len(self.keys)), np.eye(len(self.keys)), _RIDGE)  # compiled before any timed step
         super().__init__(params0, half_life=half_life, trend=trend, window=window, prior=prior)
 
+    def _fp_slots(self, params0: Any) -> np.ndarray | None:
+        """Where each key sits in the model's ``fp`` array as it is, if every key does (then a prediction
+        writes the values there instead of building params and a model); None otherwise."""
+        fp0 = self.model_of(params0).fp
+        slots = []
+        for k in self.keys:
+            v = float(getattr(params0, k)) or 1e-9
+            try:
+                fp = self.model_of(dataclasses.replace(params0, **{k: v * 1.03125})).fp
+            except ParamError:
+                return None
+            moved = np.flatnonzero(fp != fp0)
+            if moved.size != 1 or fp[moved[0]] != v * 1.03125 or fp0[moved[0]] != float(getattr(params0, k)):
+                return None
+            slots.append(int(moved[0]))
+        return np.array(slots, dtype=np.int64)
+
     def _predict(self, values: dict[str, float], s: np.ndarray, action: int) -> np.ndarray:
-        model = self.model_of(dataclasses.replace(self.params0, **values))
         out = np.empty_like(s)
+        if self._slots is not None:
+            fp = self._fp0.copy()
+            for i, k in zip(self._slots, self.keys, strict=True):
+                fp[i] = values[k]
+            self._step(fp, s, action, out)
+            return out
+        model = self.model_of(dataclasses.replace(self.params0, **values))
         model.dynamics.step(model.fp, s, action, out)
         return out
 
@@ -80,19 +139,17 @@ class CompiledDrift(DriftEstimator):
                 bumped = dict(at, **{k: at[k] * (1.0 + _FD)})
                 jac[:, i] = (self._predict(bumped, s, action) - base) / (_FD * (1.0 + u[i]))
             normal = jac.T @ jac
-            scale = max(float(np.trace(normal)), 1e-300)
-            step = np.linalg.solve(normal + _RIDGE * scale * np.eye(len(self.keys)), jac.T @ (target - base))
-            u = u + step
+            u = u + _solve_ridged(normal, (jac.T @ (target - base)).reshape(-1, 1), _RIDGE)[:, 0]
             if not np.all(np.isfinite(u)) or np.any(u <= -1.0):  # no value of a key's sign explains it
                 return None
         if not np.any(normal.diagonal() > 0):
             return None
         scale = max(float(np.trace(normal)), 1e-300)
-        cov = np.linalg.inv(normal + _RIDGE * scale * np.eye(len(self.keys))) * self.noise_floor**2
+        var = np.diag(_solve_ridged(normal, np.eye(len(self.keys)), _RIDGE)) * self.noise_floor**2
         row: list[float] = []
         for i, k in enumerate(self.keys):
             identified = normal[i, i] > _RIDGE * scale * 1e3
-            row += [ref[k] * (1.0 + u[i]), float(cov[i, i]) * ref[k] ** 2 if identified else math.inf]
+            row += [ref[k] * (1.0 + u[i]), float(var[i]) * ref[k] ** 2 if identified else math.inf]
         return tuple(row)
 
     def _solve(self) -> dict[str, tuple[float, float, float]]:
