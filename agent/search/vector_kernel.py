@@ -150,8 +150,8 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
     lowest and highest edge mean (kept in ``bounds``, [lo, hi], reset by :func:`start_search`), 2 by each node's
     children's. ``counts``: [0] nodes in use, [1] iterations done, [2] model steps taken, [3] max tree depth reached
     (edges). ``child[node, action]``: the child node (-1: not expanded). ``node_leaf[node]``: the node's rollout
-    value, kept where a rollout is a function of its start (a deterministic model, ε = 0 greedy rollouts), so a leaf
-    below the tree's last level is valued once (NaN: not yet).
+    value, kept where a rollout is a function of its start (a deterministic model, ε = 0 greedy rollouts), so a node
+    at the tree's last level is rolled out once (NaN: not yet).
     """
     n_actions = edge_n.shape[1]
     capacity = node_state.shape[0]
