@@ -252,6 +252,10 @@ class NSGymAgent:
         self._warm_sweep(base)
         self._warm_unrolled(base)
         decision_seed(options.seed, 0, 0)  # compiles the decision seed's hash outside any timed decision
+        if not self.tabular:  # and a compiled drift estimate's solver (its estimator is built in a decision)
+            from agent.estimation.drift.ridged import solve_ridged
+
+            solve_ridged(np.eye(1), np.eye(1), 0.0)
 
     # -- setup -------------------------------------------------------------------------------------
 

@@ -18,7 +18,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from agent.estimation.drift.base import DriftEstimator, line_fit
 from agent.models import ParamError
@@ -27,38 +26,6 @@ from agent.models import ParamError
 _FD = 1e-6
 #: Ridge of the normal equations, relative to their scale.
 _RIDGE = 1e-10
-
-
-@njit(cache=True)
-def _solve_ridged(normal: np.ndarray, rhs: np.ndarray, ridge: float) -> np.ndarray:  # pragma: no cover (compiled)
-    """``(normal + ridge · trace(normal) · I)⁻¹ rhs`` for the columns of ``rhs`` (Gaussian elimination with
-    partial pivoting: the systems have one row per drifting key)."""
-    k = normal.shape[0]
-    a = normal.copy()
-    x = rhs.copy()
-    shift = ridge * max(np.trace(normal), 1e-300)
-    for i in range(k):
-        a[i, i] += shift
-    for col in range(k):
-        piv = col + np.argmax(np.abs(a[col:, col]))
-        if piv != col:
-            for j in range(k):
-                a[col, j], a[piv, j] = a[piv, j], a[col, j]
-            for j in range(x.shape[1]):
-                x[col, j], x[piv, j] = x[piv, j], x[col, j]
-        for row in range(col + 1, k):
-            f = a[row, col] / a[col, col]
-            for j in range(col, k):
-                a[row, j] -= f * a[col, j]
-            for j in range(x.shape[1]):
-                x[row, j] -= f * x[col, j]
-    for col in range(k - 1, -1, -1):
-        for j in range(x.shape[1]):
-            acc = x[col, j]
-            for m in range(col + 1, k):
-                acc -= a[col, m] * x[m, j]
-            x[col, j] = acc / a[col, col]
-    return x
 
 
 class CompiledDrift(DriftEstimator):
@@ -85,7 +52,10 @@ class CompiledDrift(DriftEstimator):
         model0 = model_of(params0)
         self.env = model0.name
         self._step, self._fp0, self._slots = model0.dynamics.step, model0.fp, self._fp_slots(params0)
-        _solve_ridged(np.eye(len(self.keys)), np.eye(len(self.keys)), _RIDGE)  # compiled before any timed step
+        from agent.estimation.drift.ridged import solve_ridged  # numba: not at the CLI's start
+
+        self._solve_ridged = solve_ridged
+        solve_ridged(np.eye(len(self.keys)), np.eye(len(self.keys)), _RIDGE)  # compiled before any timed step
         super().__init__(params0, half_life=half_life, trend=trend, window=window, prior=prior)
 
     def _fp_slots(self, params0: Any) -> np.ndarray | None:
@@ -139,13 +109,13 @@ class CompiledDrift(DriftEstimator):
                 bumped = dict(at, **{k: at[k] * (1.0 + _FD)})
                 jac[:, i] = (self._predict(bumped, s, action) - base) / (_FD * (1.0 + u[i]))
             normal = jac.T @ jac
-            u = u + _solve_ridged(normal, (jac.T @ (target - base)).reshape(-1, 1), _RIDGE)[:, 0]
+            u = u + self._solve_ridged(normal, (jac.T @ (target - base)).reshape(-1, 1), _RIDGE)[:, 0]
             if not np.all(np.isfinite(u)) or np.any(u <= -1.0):  # no value of a key's sign explains it
                 return None
         if not np.any(normal.diagonal() > 0):
             return None
         scale = max(float(np.trace(normal)), 1e-300)
-        var = np.diag(_solve_ridged(normal, np.eye(len(self.keys)), _RIDGE)) * self.noise_floor**2
+        var = np.diag(self._solve_ridged(normal, np.eye(len(self.keys)), _RIDGE)) * self.noise_floor**2
         row: list[float] = []
         for i, k in enumerate(self.keys):
             identified = normal[i, i] > _RIDGE * scale * 1e3
