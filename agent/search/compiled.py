@@ -18,7 +18,7 @@ from agent.search.types import SearchConfig
 from agent.search.uct import TreeSearch
 
 _LEAF = {"rollout": V.LEAF_ROLLOUT, "zero": V.LEAF_ZERO, "bootstrap": V.LEAF_BOOTSTRAP}
-_ROLL = {"uniform": V.ROLL_UNIFORM, "greedy": V.ROLL_GREEDY}
+_ROLL = {"uniform": V.ROLL_UNIFORM, "greedy": V.ROLL_GREEDY, "reach": V.ROLL_REACH}
 _SEL = {"ucb1": 0, "ucb1-normalized": 1, "ucb1-siblings": 2}
 
 
@@ -29,7 +29,8 @@ class CompiledUCT(TreeSearch):
         self.model = model
         self.config = config or SearchConfig()
         if self.config.rollout not in _ROLL:
-            raise ValueError(f"rollout={self.config.rollout!r} needs a tabular model; accepted here: uniform, greedy")
+            raise ValueError(f"rollout={self.config.rollout!r} needs a tabular model; accepted here: "
+                             "uniform, greedy, reach")
         if self.config.share != "none":
             raise ValueError(f"share={self.config.share!r} needs a tabular model")
         dyn = model.dynamics
@@ -53,7 +54,7 @@ class CompiledUCT(TreeSearch):
     @property
     def takes_value(self) -> bool:
         """Whether the leaves (``leaf="bootstrap"``) or rollouts (``rollout="greedy"``) use the stale Q."""
-        return self.config.leaf == "bootstrap" or self.config.rollout == "greedy"
+        return self.config.leaf == "bootstrap" or self.config.rollout in ("greedy", "reach")
 
     def bind_value(self, q_fn: Any) -> bool:
         """Value leaves by ``q_fn``'s network from now on (a :class:`~agent.policies.dqn.StaleQ` on the

@@ -27,7 +27,7 @@ class SearchConfig:
     epsilon: float = 0.1  # rollout="greedy": probability of a uniform action instead of the stale Q's argmax
     tree_depth: int | None = None  # compiled models: the tree grows no deeper (a leaf there is evaluated again)
     repeat: int = 1  # compiled models: every edge and rollout action is held for this many steps
-    rollout_repeat: int | None = None  # compiled models: a rollout action is held this long (None: ``repeat``)
+    rollout_repeat: int | None = None  # compiled models: a greedy rollout's action is held this long (None: repeat)
 
     def __post_init__(self) -> None:
         if not (self.c >= 0.0 and np.isfinite(self.c)):
@@ -53,8 +53,8 @@ class SearchConfig:
             raise ParamError("epsilon", f"{self.epsilon!r} is outside the accepted range [0, 1]")
         if self.share not in ("none", "cell-step", "cell"):
             raise ParamError("share", f"{self.share!r}; accepted: none, cell-step, cell")
-        if self.rollout not in ("uniform", "table", "greedy"):
-            raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, table, greedy")
+        if self.rollout not in ("uniform", "table", "greedy", "reach"):
+            raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, table, greedy, reach")
 
 
 @dataclass(frozen=True)

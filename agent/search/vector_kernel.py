@@ -35,6 +35,7 @@ LEAF_BOOTSTRAP = 2
 
 ROLL_UNIFORM = 0
 ROLL_GREEDY = 1
+ROLL_REACH = 2
 
 
 @njit(cache=True, inline="always")
@@ -93,7 +94,8 @@ def macro(step, fp, s, a, out, tmp, repeat, gamma, t, max_steps):  # pragma: no 
 def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, roll_mode, eps, boot,
             q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat):  # pragma: no cover (compiled)
     """Discounted return of a rollout of at most ``depth_left`` steps from ``s`` at step ``t``, an action
-    held for ``repeat`` steps at a time (bootstrapped by the stale Q where ``boot``): ``(value, steps)``."""
+    held for ``repeat`` steps at a time (bootstrapped by the stale Q where ``boot``): ``(value, steps, whether
+    it ended in termination)``."""
     for i in range(s.shape[0]):
         buf_a[i] = s[i]
     g = 0.0
@@ -120,18 +122,36 @@ def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, r
             break
     if boot and not term:
         g += disc * _value(features, cur, feat, q_flat, q_sizes)
-    return g, steps
+    return g, steps, term
 
 
 @njit(cache=True, inline="always")
-def leaf_value(step, features, fp, s, t, span, max_steps, gamma, n_actions, roll_mode, eps, boot, q_flat, q_sizes,
-               buf_a, buf_b, tmp, feat, roll_repeat, node_leaf, node, keep_leaf):  # pragma: no cover (compiled)
+def leaf_value(step, features, fp, s, t, span, reach_span, max_steps, gamma, n_actions, roll_mode, eps, boot, q_flat,
+               q_sizes, buf_a, buf_b, tmp, feat, repeat, roll_repeat, node_leaf, node,
+               keep_leaf):  # pragma: no cover (compiled)
     """The rollout value of ``node`` (state ``s`` at step ``t``), ``(value, model steps)``; kept in
-    ``node_leaf`` where ``keep_leaf`` (a rollout that is a function of its start), and then taken from it."""
+    ``node_leaf`` where ``keep_leaf`` (a rollout that is a function of its start), and then taken from it.
+
+    ``ROLL_REACH``: the return of the stale policy's greedy rollout (``roll_repeat`` steps an action, at most
+    ``reach_span`` steps) where it ends in termination, else a uniform rollout of ``span`` steps (``repeat`` an
+    action) bootstrapped by the stale Q; the greedy part is the one kept (-inf: it did not terminate)."""
+    if roll_mode == ROLL_REACH:
+        steps = 0
+        g = node_leaf[node]
+        if np.isnan(g):
+            g, steps, term = rollout(step, features, fp, s, t, reach_span, max_steps, gamma, n_actions, ROLL_GREEDY,
+                                     0.0, False, q_flat, q_sizes, buf_a, buf_b, tmp, feat, roll_repeat)
+            if not term:
+                g = -np.inf
+            if keep_leaf:
+                node_leaf[node] = g
+        u, n, _ = rollout(step, features, fp, s, t, span, max_steps, gamma, n_actions, ROLL_UNIFORM, 1.0, boot,
+                          q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat)
+        return max(g, u), steps + n
     if keep_leaf and not np.isnan(node_leaf[node]):
         return node_leaf[node], 0
-    g, steps = rollout(step, features, fp, s, t, span, max_steps, gamma, n_actions, roll_mode, eps, boot, q_flat,
-                       q_sizes, buf_a, buf_b, tmp, feat, roll_repeat)
+    g, steps, _ = rollout(step, features, fp, s, t, span, max_steps, gamma, n_actions, roll_mode, eps, boot, q_flat,
+                          q_sizes, buf_a, buf_b, tmp, feat, roll_repeat if roll_mode == ROLL_GREEDY else repeat)
     if keep_leaf:
         node_leaf[node] = g
     return g, steps
@@ -156,7 +176,7 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
     n_actions = edge_n.shape[1]
     capacity = node_state.shape[0]
     boot = has_q and leaf_mode == LEAF_BOOTSTRAP
-    keep_leaf = deterministic and roll_mode == ROLL_GREEDY and eps <= 0.0
+    keep_leaf = deterministic and ((roll_mode == ROLL_GREEDY and eps <= 0.0) or roll_mode == ROLL_REACH)
     t_root = node_t[0]
     for _ in range(n_iter):
         if counts[0] >= capacity:
@@ -178,9 +198,9 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
                 span = roll_depth
             if depth >= tree_depth:  # the tree stops growing here: the leaf is evaluated again
                 if leaf_mode != LEAF_ZERO:
-                    leaf, steps = leaf_value(step, features, fp, cur, t, span, max_steps, gamma, n_actions, roll_mode,
-                                             eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, roll_repeat,
-                                             node_leaf, node, keep_leaf)
+                    leaf, steps = leaf_value(step, features, fp, cur, t, span, max_depth - (t - t_root), max_steps,
+                                             gamma, n_actions, roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b,
+                                             tmp, feat, repeat, roll_repeat, node_leaf, node, keep_leaf)
                     counts[2] += steps
                 break
             if normalized == 2:
@@ -228,9 +248,9 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
             left = max_depth - (t - t_root)
             if not term and leaf_mode != LEAF_ZERO and left > 0 and t < max_steps:
                 span = left if not boot or roll_depth >= left else roll_depth
-                leaf, steps = leaf_value(step, features, fp, buf_s, t, span, max_steps, gamma, n_actions,
-                                         roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, roll_repeat,
-                                         node_leaf, cid, keep_leaf)
+                leaf, steps = leaf_value(step, features, fp, buf_s, t, span, left, max_steps, gamma, n_actions,
+                                         roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat,
+                                         roll_repeat, node_leaf, cid, keep_leaf)
                 counts[2] += steps
             elif not term and boot:
                 leaf = _value(features, buf_s, feat, q_flat, q_sizes)

@@ -164,3 +164,38 @@ def test_rollout_repeat_out_of_range_is_refused_naming_the_field() -> None:
 
     with pytest.raises(ParamError, match="rollout_repeat"):
         SearchConfig(rollout_repeat=0)
+
+
+@pytest.mark.slow  # compiles the search for another model (seconds)
+def test_a_reach_leaf_is_at_least_the_stale_policys_return_where_it_reaches_the_goal() -> None:
+    """rollout="reach", depth-1 tree: Ḡ(s, a) ≥ r + γ·(the return of the stale policy's greedy rollout from s'_a),
+    which reaches the goal from near it; the uniform rollout with the stale value at its end stays below that."""
+    spec = get("mountaincar")
+    params = spec.make_params({"force": "0.0015"})
+    model = spec.make_model(params)
+    q = stale_q("mountaincar", "dqn", None, params)
+    gamma = spec.search_config.gamma
+    state = model.make_state((0.2, 0.03))
+
+    def greedy_return(s) -> float:
+        g, disc = 0.0, 1.0
+        for _ in range(150):
+            s, r, term = model.step(s, int(np.argmax(q(s))), None)
+            g, disc = g + disc * r, disc * gamma
+            if term:
+                return g
+        raise AssertionError("the stale policy did not reach the goal from near it")
+
+    def root_values(rollout: str) -> np.ndarray:
+        cfg = dataclasses.replace(spec.search_config, rollout=rollout, rollout_repeat=1, repeat=1, tree_depth=1)
+        search = spec.search_on(model, cfg)
+        Planner(search, q, 0.0)
+        return search.search(state, 0, Budget(iterations=3), seed=0).values
+
+    want = []
+    for a in range(3):
+        nxt, r, _ = model.step(state, a, None)
+        want.append(r + gamma * greedy_return(nxt))
+    reach, uniform = root_values("reach"), root_values("uniform")
+    assert np.all(reach >= np.array(want) - 1e-9)
+    assert np.any(uniform < np.array(want) - 1e-6)
