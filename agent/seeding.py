@@ -9,6 +9,7 @@ Every seed of an episode or a decision comes from numpy's ``SeedSequence`` hash 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from typing import Any
@@ -71,8 +72,23 @@ def params_key(params: Any) -> str:
     """The canonical text of params (their ``to_dict()`` form, or that mapping itself): equal params give equal
     keys whatever the order of their fields. What the α chosen per params, the stale Q per problem and the
     sweep seed are keyed by."""
+    if hasattr(params, "to_dict"):
+        try:
+            return _params_key_of(params)
+        except TypeError:  # params that do not hash
+            pass
+    return _params_text(params)
+
+
+def _params_text(params: Any) -> str:
     data = params.to_dict() if hasattr(params, "to_dict") else params
     return json.dumps(data, sort_keys=True, default=str)
+
+
+@functools.lru_cache(maxsize=1024)
+def _params_key_of(params: Any) -> str:
+    """:func:`params_key` of hashable params, kept: the NS-Gym agent asks for it at every step."""
+    return _params_text(params)
 
 
 def decision_seed(seed: int, episode: int, step: int) -> int:

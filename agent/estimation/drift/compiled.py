@@ -19,13 +19,15 @@ from typing import Any
 
 import numpy as np
 
-from agent.estimation.drift.base import DriftEstimator, line_fit
+from agent.estimation.drift.base import DriftEstimator
 from agent.models import ParamError
 
 #: Relative finite-difference step of the Jacobian.
 _FD = 1e-6
 #: Ridge of the normal equations, relative to their scale.
 _RIDGE = 1e-10
+#: A Gauss-Newton step this small (in relative units) ends the iterations.
+_CONVERGED = 1e-10
 
 
 class CompiledDrift(DriftEstimator):
@@ -52,10 +54,11 @@ class CompiledDrift(DriftEstimator):
         model0 = model_of(params0)
         self.env = model0.name
         self._step, self._fp0, self._slots = model0.dynamics.step, model0.fp, self._fp_slots(params0)
-        from agent.estimation.drift.ridged import solve_ridged  # numba: not at the CLI's start
+        from agent.estimation.drift.ridged import fit_key, solve_ridged  # numba: not at the CLI's start
 
         self._solve_ridged = solve_ridged
         solve_ridged(np.eye(len(self.keys)), np.eye(len(self.keys)), _RIDGE)  # compiled before any timed step
+        fit_key(np.zeros(1), np.zeros(1), np.ones(1), 0.0, 0.5, 1.0, 1.0, True, 0.5)
         super().__init__(params0, half_life=half_life, trend=trend, window=window, prior=prior)
 
     def _fp_slots(self, params0: Any) -> np.ndarray | None:
@@ -75,15 +78,15 @@ class CompiledDrift(DriftEstimator):
             slots.append(int(moved[0]))
         return np.array(slots, dtype=np.int64)
 
-    def _predict(self, values: dict[str, float], s: np.ndarray, action: int) -> np.ndarray:
+    def _predict(self, at: np.ndarray, s: np.ndarray, action: int) -> np.ndarray:
+        """The model's next state from ``s`` under ``action`` with the drifting keys at ``at`` (in key order)."""
         out = np.empty_like(s)
         if self._slots is not None:
             fp = self._fp0.copy()
-            for i, k in zip(self._slots, self.keys, strict=True):
-                fp[i] = values[k]
+            fp[self._slots] = at
             self._step(fp, s, action, out)
             return out
-        model = self.model_of(dataclasses.replace(self.params0, **values))
+        model = self.model_of(dataclasses.replace(self.params0, **dict(zip(self.keys, at.tolist(), strict=True))))
         model.dynamics.step(model.fp, s, action, out)
         return out
 
@@ -99,19 +102,24 @@ class CompiledDrift(DriftEstimator):
         target = np.asarray(next_state, dtype=np.float64)
         ref = self._values(0.0) if self.used else {k: float(getattr(self.params0, k)) for k in self.keys}
         ref = {k: v if v != 0.0 else 1e-9 for k, v in ref.items()}
+        ref_arr = np.array([ref[k] for k in self.keys])
         u = np.zeros(len(self.keys))
         normal = np.zeros((len(self.keys), len(self.keys)))
         for _ in range(self.newton_steps):
-            at = {k: ref[k] * (1.0 + u[i]) for i, k in enumerate(self.keys)}
+            at = ref_arr * (1.0 + u)
             base = self._predict(at, s, action)
             jac = np.empty((s.shape[0], len(self.keys)))
-            for i, k in enumerate(self.keys):
-                bumped = dict(at, **{k: at[k] * (1.0 + _FD)})
+            for i in range(len(self.keys)):
+                bumped = at.copy()
+                bumped[i] = at[i] * (1.0 + _FD)
                 jac[:, i] = (self._predict(bumped, s, action) - base) / (_FD * (1.0 + u[i]))
             normal = jac.T @ jac
-            u = u + self._solve_ridged(normal, (jac.T @ (target - base)).reshape(-1, 1), _RIDGE)[:, 0]
+            step = self._solve_ridged(normal, (jac.T @ (target - base)).reshape(-1, 1), _RIDGE)[:, 0]
+            u = u + step
             if not np.all(np.isfinite(u)) or np.any(u <= -1.0):  # no value of a key's sign explains it
                 return None
+            if np.abs(step).max() < _CONVERGED:
+                break
         if not np.any(normal.diagonal() > 0):
             return None
         scale = max(float(np.trace(normal)), 1e-300)
@@ -123,17 +131,16 @@ class CompiledDrift(DriftEstimator):
         return tuple(row)
 
     def _solve(self) -> dict[str, tuple[float, float, float]]:
+        from agent.estimation.drift.ridged import fit_key
+
         out = {}
         rows = np.array(self._rows, dtype=float).reshape(-1, 1 + 2 * len(self.keys))
-        d = rows[:, 0] - (self.t - 1)
+        now = float(self.t - 1)
         for j, key in enumerate(self.keys):
             v0 = float(getattr(self.params0, key))
-            y, var = rows[:, 1 + 2 * j], rows[:, 2 + 2 * j]
-            ok = np.isfinite(var) & np.isfinite(y) & (var > 0)
-            w = np.where(ok, self._weights(rows[:, 0], key) / np.where(ok, var, 1.0), 0.0)
             w0 = self._prior_weight(key) / (self.prior_sd * max(abs(v0), 1e-9)) ** 2
-            out[key] = line_fit(np.append(d[ok], -float(self.t)), np.append(y[ok], v0), np.append(w[ok], w0), v0,
-                                self.fit_trend[key], self.prior_sd)
+            out[key] = fit_key(rows[:, 0], rows[:, 1 + 2 * j], rows[:, 2 + 2 * j], now, self.decay[key], w0, v0,
+                               self.fit_trend[key], self.prior_sd)
         return out
 
     def params(self, ahead: float = 0.0) -> Any:
