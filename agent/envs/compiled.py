@@ -32,7 +32,7 @@ COMPILED_SEARCH = SearchConfig(c=1.0, selection="ucb1-normalized", max_depth=200
 #: at 50 iterations a decision (a sweep of some seconds); where the params drift every step (NS-Gym) α = 0.5:
 #: at NS-Gym's 20 iterations the search alone did not reach Acrobot's goal (docs/defaults.md).
 COMPILED_PRESET = Preset(sweep_score="episodes", sweep_grid=(0.0, 0.25, 0.5, 0.75, 1.0), sweep_iterations=50,
-                         sweep_episodes=3, sweep_horizon=200, drift=DriftPreset(alpha=0.5))
+                         sweep_episodes=3, sweep_horizon=200, drift=DriftPreset(alpha=0.75))
 
 
 def compiled_spec(name: str, dynamics: Dynamics | Callable[[], Dynamics], params: type, *,
