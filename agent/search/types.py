@@ -21,7 +21,7 @@ class SearchConfig:
     max_depth: int = 500
     selection: str = "ucb1"  # or "ucb1-normalized" (compiled models): values scaled by the tree's min and max
     leaf: str = "rollout"  # "rollout" (default rollout policy), "zero", or "bootstrap" (compiled models)
-    rollout: str = "uniform"  # "uniform", "table" (tabular: a per-cell action distribution), "greedy" (stale Q)
+    rollout: str = "uniform"  # "uniform", "table" (tabular: per-cell), "greedy" / "reach" (compiled: stale Q)
     share: str = "none"  # "none" (closed-loop tree), "cell-step" or "cell" (tabular transpositions)
     rollout_depth: int = 20  # leaf="bootstrap": rollout steps before the stale Q values the state reached
     epsilon: float = 0.1  # rollout="greedy": probability of a uniform action instead of the stale Q's argmax

@@ -18,7 +18,8 @@ sequence). An edge holds its action for ``repeat`` steps. Leaves:
   the same discounted return. Without a network bound it is ``LEAF_ROLLOUT``.
 
 Rollout actions: ``ROLL_UNIFORM``, or ``ROLL_GREEDY`` (ε-greedy on the stale Q: with probability ε a
-uniform action, else its argmax).
+uniform action, else its argmax); ``ROLL_REACH`` values a leaf by the better of a uniform rollout and the stale
+policy's greedy one where that one terminates (:func:`leaf_value`).
 """
 
 from __future__ import annotations
@@ -132,9 +133,10 @@ def leaf_value(step, features, fp, s, t, span, reach_span, max_steps, gamma, n_a
     """The rollout value of ``node`` (state ``s`` at step ``t``), ``(value, model steps)``; kept in
     ``node_leaf`` where ``keep_leaf`` (a rollout that is a function of its start), and then taken from it.
 
-    ``ROLL_REACH``: the return of the stale policy's greedy rollout (``roll_repeat`` steps an action, at most
-    ``reach_span`` steps) where it ends in termination, else a uniform rollout of ``span`` steps (``repeat`` an
-    action) bootstrapped by the stale Q; the greedy part is the one kept (-inf: it did not terminate)."""
+    ``ROLL_REACH``: the better of a uniform rollout of ``span`` steps (``repeat`` an action) bootstrapped by the
+    stale Q and, where the stale policy's greedy rollout (``roll_repeat`` steps an action, at most ``reach_span``
+    steps) ends in termination, that rollout's return; the greedy part is the one kept (-inf: it did not
+    terminate)."""
     if roll_mode == ROLL_REACH:
         steps = 0
         g = node_leaf[node]
