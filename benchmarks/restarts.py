@@ -118,12 +118,14 @@ def measure(env: str = "frozenlake", run: str = "restart") -> dict[str, Any]:
         t_kill = time.monotonic()
         time.sleep(0.5)
         n_before = len(r.decisions)
+        t_start = time.monotonic()
         r.start("simulator")
         wait_for_port(r.ep)
         up = wait(lambda: r.alive.get("simulator", [(0, False)])[-1][1] is True
                   and r.alive["simulator"][-1][0] > t_kill, 60)
         first = wait(lambda: any(t > (up or 0) for t, _ in r.decisions[n_before:]), 30)
-        new_ep = [s for t, s in r.states if t > t_kill]
+        # a state the killed simulator sent can still arrive just after the kill: count from the new one's start
+        new_ep = [s for t, s in r.states if t > t_start]
         out["simulator"] = {"ready_to_first_decision_s": round(first - up, 3) if first and up else None,
                             "new_episode": bool(new_ep) and new_ep[0].episode == 0,
                             "first_state_seen": [new_ep[0].episode, new_ep[0].step] if new_ep else None}
