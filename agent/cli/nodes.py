@@ -149,7 +149,7 @@ def add_parser(sub: Any) -> None:
 
     wa = sub.add_parser("watch", help="print decisions, estimates and α events of a run as a live table")
     wa.add_argument("--every", type=int, default=20, help="print every N-th decision (default 20)")
-    wa.add_argument("--seconds", type=float, help="stop after S seconds (default: until Ctrl-C)")
+    wa.add_argument("--seconds", type=float, help="stop after S seconds, 0 < S <= 31536000 (default: until Ctrl-C)")
     add_zenoh_args(wa)
 
     inj = sub.add_parser("inject", help="inject a parameter change into a running simulator")
@@ -231,6 +231,8 @@ def _check_args(args: argparse.Namespace) -> None:
         check_run(args.run, "--run")
     if args.cmd == "watch" and args.every < 1:
         raise ParamError("--every", f"{args.every}; accepted: an integer >= 1 (print every N-th decision)")
+    if args.cmd == "watch" and args.seconds is not None and not 0 < args.seconds <= 86400 * 365:
+        raise ParamError("--seconds", f"{args.seconds!r}; accepted: a number of seconds in (0, 31536000]")
 
 
 def _one_line(e: Exception) -> ParamError:

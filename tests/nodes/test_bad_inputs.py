@@ -45,6 +45,8 @@ BAD: list[tuple[tuple[str, ...], dict[str, str], tuple[str, ...]]] = [
     (("router", "--listen", "127.0.0.1:7447"), {}, ("--listen", "'127.0.0.1:7447'", "quic/HOST:PORT")),
     (("watch", "--run", "r", "--every", "0", "--connect", NOWHERE), {}, ("--every", "0", ">= 1")),
     (("watch", "--run", "r", "--every", "-5", "--connect", NOWHERE), {}, ("--every", "-5", ">= 1")),
+    (("watch", "--run", "r", "--seconds", "-1", "--connect", NOWHERE), {}, ("--seconds", "-1", "(0, 31536000]")),
+    (("watch", "--run", "r", "--seconds", "nan", "--connect", NOWHERE), {}, ("--seconds", "nan", "(0, 31536000]")),
     (("watch", "--run", "r", "--mode", "client", "--connect", NOWHERE), {}, ("connect", NOWHERE, "router")),
 ]
 
