@@ -252,11 +252,10 @@ class NSGymAgent:
         self._warm_sweep(base)
         self._warm_unrolled(base)
         decision_seed(options.seed, 0, 0)  # compiles the decision seed's hash outside any timed decision
-        if not self.tabular:  # and a compiled drift estimate's solver (its estimator is built in a decision)
-            from agent.estimation.drift.ridged import fit_key, solve_ridged
+        if not self.tabular:  # and a compiled drift estimate's numerics (its estimator is built in a decision)
+            from agent.estimation.drift import ridged
 
-            solve_ridged(np.eye(1), np.eye(1), 0.0)
-            fit_key(np.zeros(1), np.zeros(1), np.ones(1), 0.0, 0.5, 1.0, 1.0, True, 0.5)
+            ridged.warm_up()
 
     # -- setup -------------------------------------------------------------------------------------
 

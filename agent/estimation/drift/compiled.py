@@ -53,18 +53,18 @@ class CompiledDrift(DriftEstimator):
         self.noise_floor, self.prior_sd, self.newton_steps = float(noise_floor), float(prior_sd), int(newton_steps)
         model0 = model_of(params0)
         self.env = model0.name
-        self._step, self._fp0, self._slots = model0.dynamics.step, model0.fp, self._fp_slots(params0)
-        from agent.estimation.drift.ridged import fit_key, solve_ridged  # numba: not at the CLI's start
+        self._step, self._fp0 = model0.dynamics.step, model0.fp
+        self._slots = self._fp_slots(params0)
+        from agent.estimation.drift import ridged  # numba: not at the CLI's start
 
-        self._solve_ridged = solve_ridged
-        solve_ridged(np.eye(len(self.keys)), np.eye(len(self.keys)), _RIDGE)  # compiled before any timed step
-        fit_key(np.zeros(1), np.zeros(1), np.ones(1), 0.0, 0.5, 1.0, 1.0, True, 0.5)
+        self._ridged = ridged
+        ridged.warm_up()
         super().__init__(params0, half_life=half_life, trend=trend, window=window, prior=prior)
 
     def _fp_slots(self, params0: Any) -> np.ndarray | None:
         """Where each key sits in the model's ``fp`` array as it is, if every key does (then a prediction
         writes the values there instead of building params and a model); None otherwise."""
-        fp0 = self.model_of(params0).fp
+        fp0 = self._fp0
         slots = []
         for k in self.keys:
             v = float(getattr(params0, k)) or 1e-9
@@ -114,7 +114,7 @@ class CompiledDrift(DriftEstimator):
                 bumped[i] = at[i] * (1.0 + _FD)
                 jac[:, i] = (self._predict(bumped, s, action) - base) / (_FD * (1.0 + u[i]))
             normal = jac.T @ jac
-            step = self._solve_ridged(normal, (jac.T @ (target - base)).reshape(-1, 1), _RIDGE)[:, 0]
+            step = self._ridged.solve_ridged(normal, (jac.T @ (target - base)).reshape(-1, 1), _RIDGE)[:, 0]
             u = u + step
             if not np.all(np.isfinite(u)) or np.any(u <= -1.0):  # no value of a key's sign explains it
                 return None
@@ -123,7 +123,7 @@ class CompiledDrift(DriftEstimator):
         if not np.any(normal.diagonal() > 0):
             return None
         scale = max(float(np.trace(normal)), 1e-300)
-        var = np.diag(self._solve_ridged(normal, np.eye(len(self.keys)), _RIDGE)) * self.noise_floor**2
+        var = np.diag(self._ridged.solve_ridged(normal, np.eye(len(self.keys)), _RIDGE)) * self.noise_floor**2
         row: list[float] = []
         for i, k in enumerate(self.keys):
             identified = normal[i, i] > _RIDGE * scale * 1e3
@@ -131,16 +131,14 @@ class CompiledDrift(DriftEstimator):
         return tuple(row)
 
     def _solve(self) -> dict[str, tuple[float, float, float]]:
-        from agent.estimation.drift.ridged import fit_key
-
         out = {}
         rows = np.array(self._rows, dtype=float).reshape(-1, 1 + 2 * len(self.keys))
         now = float(self.t - 1)
         for j, key in enumerate(self.keys):
             v0 = float(getattr(self.params0, key))
             w0 = self._prior_weight(key) / (self.prior_sd * max(abs(v0), 1e-9)) ** 2
-            out[key] = fit_key(rows[:, 0], rows[:, 1 + 2 * j], rows[:, 2 + 2 * j], now, self.decay[key], w0, v0,
-                               self.fit_trend[key], self.prior_sd)
+            out[key] = self._ridged.fit_key(rows[:, 0], rows[:, 1 + 2 * j], rows[:, 2 + 2 * j], now, self.decay[key],
+                                            w0, v0, self.fit_trend[key], self.prior_sd)
         return out
 
     def params(self, ahead: float = 0.0) -> Any:

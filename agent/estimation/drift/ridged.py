@@ -76,4 +76,11 @@ def fit_key(times: np.ndarray, y: np.ndarray, var: np.ndarray, now: float, decay
     return level, slope, np.sqrt(var_level)
 
 
-__all__ = ["fit_key", "solve_ridged"]
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) both, before any timed step calls them."""
+    solve_ridged(np.eye(1), np.eye(1), 0.0)
+    fit_key(np.zeros(1), np.zeros(1), np.ones(1), 0.0, 0.5, 1.0, 1.0, True, 0.5)
+
+
+__all__ = ["fit_key", "solve_ridged", "warm_up"]
