@@ -290,8 +290,9 @@ def table(result: dict[str, Any], command: str) -> str:
     return "\n".join(out)
 
 
-def figure(result: dict[str, Any], path: Path) -> None:
-    """Return per notification level, ours beside theirs, with FrozenLake's exact values as lines."""
+def figure(result: dict[str, Any], path: Path) -> bool:
+    """Return per notification level, ours beside theirs, with FrozenLake's exact values as lines; whether there
+    was a lake or CartPole cell to draw (the only ones drawn)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -300,7 +301,7 @@ def figure(result: dict[str, Any], path: Path) -> None:
     rows = result["rows"]
     names = [n for n in ("lake", "cart") if any(r["cell"] == n for r in rows)]
     if not names:
-        return
+        return False
     fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 4), squeeze=False)
     colors = {"ours-iter": "tab:blue", "ours-10x": "tab:purple", "ours-20ms": "tab:cyan", "mcts": "tab:red",
               "pamcts": "tab:orange"}
@@ -326,6 +327,7 @@ def figure(result: dict[str, Any], path: Path) -> None:
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
+    return True
 
 
 def merged(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
@@ -393,8 +395,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     js.write_text(json.dumps(result, indent=1) + "\n")
     md.write_text(table(result, command) + "\n")
-    figure(result, png)
-    print(f"wrote {md}, {js}, {png}")
+    drawn = figure(result, png)
+    print(f"wrote {md}, {js}" + (f", {png}" if drawn else ""))
     return 0
 
 
