@@ -73,6 +73,7 @@ class Decision:
     deadline_met: bool
     fallback: bool  # True when the search had nothing and the greedy-Q (or first) action was taken
     model_steps: int = 0
+    guarded: bool = False  # True when the search's guard replaced the mix's action (SearchConfig.guard)
 
 
 def check_alpha(alpha: float) -> float:
@@ -129,6 +130,9 @@ class Planner:
         """Plan from ``state`` (episode step ``t``) within ``budget``; always returns an action."""
         start = now()
         deadline = budget.deadline(start)
+        guard = self.alpha < 1.0 and self.q_fn is not None and getattr(self.search, "guards", False)
+        if guard:
+            deadline -= self.search.guard_s
         if self.iteration_cap is not None and budget.iterations is None:
             budget = Budget(iterations=self.iteration_cap, ms=budget.ms)
         q = np.asarray(self.q_fn(state), dtype=np.float64) if self.q_fn is not None else None
@@ -139,7 +143,11 @@ class Planner:
             res = self.search.search(state, t, budget, seed, deadline=deadline)
         scores = self.mix_fn(q, res.values, self.alpha)
         action, fallback = choose_one(scores, q)
+        guarded = False
+        if guard and not fallback:
+            chosen = self.search.guard_action(state, t, action)
+            action, guarded = chosen, chosen != action
         elapsed = (now() - start) * 1e3
         met = budget.ms is None or elapsed <= budget.ms
         return Decision(action, self.alpha, q, res.values, res.visits, res.iterations, elapsed, met, fallback,
-                        res.model_steps)
+                        res.model_steps, guarded)

@@ -14,7 +14,7 @@ import numpy as np
 
 from agent.models.compiled import CompiledModel
 from agent.search import vector_kernel as V
-from agent.search.types import SearchConfig
+from agent.search.types import SearchConfig, now
 from agent.search.uct import TreeSearch
 
 _LEAF = {"rollout": V.LEAF_ROLLOUT, "zero": V.LEAF_ZERO, "bootstrap": V.LEAF_BOOTSTRAP}
@@ -50,6 +50,10 @@ class CompiledUCT(TreeSearch):
         self.bounds = np.zeros(2)
         self._alloc(capacity)
         self._rate = 20_000.0
+        self.plan = np.zeros(model.max_steps + 1, np.int64)  # the fortified rollout's plan (config.guard)
+        self.cand = np.zeros_like(self.plan)
+        self.plan_t, self.plan_len = -2, 0  # the step the plan starts at, its length
+        self.guard_s = 0.0  # wall time of the last guard, which a timed decision keeps free for the next
 
     @property
     def takes_value(self) -> bool:
@@ -67,6 +71,47 @@ class CompiledUCT(TreeSearch):
             return False
         self.q_flat, self.q_sizes, self.has_q = flat, sizes, True
         return True
+
+    @property
+    def guards(self) -> bool:
+        """Whether decisions are checked against the stale policy (``config.guard``; a deterministic model and a
+        bound stale Q network)."""
+        return self.config.guard != "none" and self.has_q and self.model.dynamics.deterministic
+
+    def guard_action(self, state: Any, t: int, action: int) -> int:
+        """The action a fortified rollout takes from ``state`` at step ``t``, where the mix chose ``action``
+        (:func:`agent.search.vector_kernel.fortify`): the search's plan if it returns at least what is left of the
+        plan followed so far, both simulated on this model and completed by the stale policy; else that plan's next
+        step. The plan is kept between the decisions of one episode (steps ``t``, ``t + 1``, …) and re-simulated
+        from each state reached, so a model that moved under it is taken at its word."""
+        start = now()
+        dyn = self.model.dynamics
+        kept = 0
+        if t == self.plan_t + 1 and self.plan_len > 1:
+            kept = self.plan_len - 1
+            self.plan[:kept] = self.plan[1:self.plan_len]
+        took, n = V.fortify(dyn.step, dyn.features, self.model.fp, self.model.state_vector(state), t,
+                            self.model.max_steps, self.config.gamma, self.q_flat, self.q_sizes, action,
+                            self.config.repeat, self.edge_n, self.edge_w, self.child, self.plan, kept, self.cand,
+                            self.bufs[0], self.bufs[1], self.feat)
+        if took:
+            self.plan, self.cand = self.cand, self.plan
+        self.plan_t, self.plan_len = t, int(n)
+        self.guard_s = now() - start
+        return int(self.plan[0])
+
+    def warm_up(self) -> None:
+        """Compile (or load from the cache) the search and, where ``config.guard`` asks for one, the guard's
+        simulation of the stale policy (with a zero network of the stale Q's shape), so no decision compiles."""
+        super().warm_up()
+        if self.config.guard != "none":
+            nf, na = self.feat.shape[0], self.n_actions
+            flat, sizes = np.zeros(nf * na + na), np.array([nf, na], np.int64)
+            state = self.model.state_vector(self.model.initial(np.random.default_rng(0)))
+            V.fortify(self.model.dynamics.step, self.model.dynamics.features, self.model.fp, state,
+                      max(0, self.model.max_steps - 2), self.model.max_steps, self.config.gamma, flat, sizes, 0,
+                      self.config.repeat, self.edge_n, self.edge_w, self.child, self.plan, 0, self.cand, self.bufs[0],
+                      self.bufs[1], self.feat)
 
     def _alloc(self, capacity: int) -> None:
         self.node_state = np.zeros((capacity, self.dim))
@@ -103,6 +148,9 @@ class CompiledUCT(TreeSearch):
         if not isinstance(model, CompiledModel) or model.dynamics is not self.model.dynamics:
             raise TypeError("rebind re-parameterises a compiled model of the same dynamics")
         self.model = model
+        if self.plan.shape[0] < model.max_steps + 1:
+            self.plan, self.cand = (np.zeros(model.max_steps + 1, np.int64) for _ in range(2))
+            self.plan_len = 0
 
 
 __all__ = ["CompiledUCT"]

@@ -72,7 +72,7 @@ from agent.models.base import ParamError
 from agent.models.tabular import TabularModel
 from agent.search import kernel as K
 from agent.search.leaves import backup, determinization_bound, discounted_values, unrolled_discounted_values
-from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
+from agent.search.types import Budget, SearchConfig, SearchResult, now, refuse_guard, run_anytime
 
 LEAF_BOUND = 0
 LEAF_ROLLOUT = 1
@@ -299,6 +299,7 @@ class BellmanSearch:
         self.model = model
         self.config = config or SearchConfig(c=DEFAULT_C)
         self.leaf = leaf
+        refuse_guard(self.config)
         if leaf_gamma is None:  # the search's own discount: the leaf is then the exact value the backups compute
             leaf_gamma = self.config.gamma
         if not 0.0 <= leaf_gamma <= 1.0:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.search.types import Budget, SearchConfig, SearchResult, now
+from agent.search.types import Budget, SearchConfig, SearchResult, now, refuse_guard
 
 SelectFn = Callable[[np.ndarray, np.ndarray, int, float, np.random.Generator], int]
 RolloutPolicy = Callable[[Any, Any, np.random.Generator], int]
@@ -83,6 +83,7 @@ class ReferenceSearch:
         self.model = model
         self.config = config or SearchConfig()
         self.select = select
+        refuse_guard(self.config)
         self.leaf = leaf or (zero_leaf if self.config.leaf == "zero" else make_rollout_leaf())
         self.max_outcomes = max_outcomes
 

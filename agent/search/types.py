@@ -11,6 +11,9 @@ import numpy as np
 
 from agent.models.base import GAMMA, ParamError
 
+#: How a decision is checked against the stale policy (:attr:`SearchConfig.guard`).
+GUARDS = ("none", "fortified")
+
 
 @dataclass(frozen=True)
 class SearchConfig:
@@ -28,6 +31,9 @@ class SearchConfig:
     tree_depth: int | None = None  # compiled models: the tree grows no deeper (a leaf there is evaluated again)
     repeat: int = 1  # compiled models: every edge and rollout action is held for this many steps
     rollout_repeat: int | None = None  # compiled models: a greedy rollout's action is held this long (None: repeat)
+    # compiled deterministic models with a stale Q: "fortified" keeps a plan that the stale policy completes and
+    # leaves it only for a search's plan that returns at least as much on the model (a fortified rollout)
+    guard: str = "none"
 
     def __post_init__(self) -> None:
         if not (self.c >= 0.0 and np.isfinite(self.c)):
@@ -55,6 +61,16 @@ class SearchConfig:
             raise ParamError("share", f"{self.share!r}; accepted: none, cell-step, cell")
         if self.rollout not in ("uniform", "table", "greedy", "reach"):
             raise ParamError("rollout", f"{self.rollout!r}; accepted: uniform, table, greedy, reach")
+        if self.guard not in GUARDS:
+            raise ParamError("guard", f"{self.guard!r}; accepted: {', '.join(GUARDS)}")
+
+
+def refuse_guard(config: SearchConfig) -> None:
+    """Refuse a :attr:`SearchConfig.guard` in a search that cannot simulate the stale policy (all but the
+    compiled UCT of a :class:`~agent.models.compiled.CompiledModel`)."""
+    if config.guard != "none":
+        raise ValueError(f"guard={config.guard!r} needs a compiled model (agent.models.compiled) and a stale Q; "
+                         "accepted here: none")
 
 
 @dataclass(frozen=True)

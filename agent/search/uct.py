@@ -15,7 +15,7 @@ from agent.models.cartpole import CartPoleModel
 from agent.models.compiled import CompiledModel
 from agent.models.tabular import Tables, TabularModel
 from agent.search import kernel as K
-from agent.search.types import Budget, SearchConfig, SearchResult, now, run_anytime
+from agent.search.types import Budget, SearchConfig, SearchResult, now, refuse_guard, run_anytime
 
 _SEL = {"ucb1": K.SEL_UCB1}
 _LEAF = {"rollout": K.LEAF_ROLLOUT, "zero": K.LEAF_ZERO}
@@ -110,6 +110,7 @@ class UCTSearch(TreeSearch):
         else:
             raise TypeError(f"no compiled kernel for {type(model).__name__}; use ReferenceSearch")
         self.n_actions = model.n_actions
+        refuse_guard(self.config)
         if self.config.selection not in _SEL:
             raise ValueError(f"selection={self.config.selection!r} is for compiled models; accepted here: ucb1")
         if self.config.rollout == "table":

@@ -159,6 +159,83 @@ def leaf_value(step, features, fp, s, t, span, reach_span, max_steps, gamma, n_a
     return g, steps
 
 
+@njit(nogil=True)
+def plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, plan, n_fixed, buf_a, buf_b,
+                feat):  # pragma: no cover (compiled)
+    """The discounted return of ``plan[:n_fixed]`` played from ``s`` at step ``t`` on a deterministic model, then the
+    stale policy π (greedy on the stale Q), one step an action, to termination or the step limit; π's actions are
+    written into ``plan`` after the fixed ones. Returns ``(return, length of the plan played)``."""
+    for i in range(s.shape[0]):
+        buf_a[i] = s[i]
+    cur = buf_a
+    nxt = buf_b
+    g = 0.0
+    disc = 1.0
+    k = 0
+    while t + k < max_steps:
+        if k < n_fixed:
+            a = plan[k]
+        else:
+            features(cur, feat)
+            a = greedy_action(feat, q_flat, q_sizes)
+            plan[k] = a
+        r, term = step(fp, cur, a, nxt)
+        g += disc * r
+        disc *= gamma
+        k += 1
+        swap = cur
+        cur = nxt
+        nxt = swap
+        if term:
+            break
+    return g, k
+
+
+@njit(inline="always")
+def tree_plan(a_star, repeat, edge_n, edge_w, child, plan, limit):  # pragma: no cover (compiled)
+    """Writes into ``plan`` the steps of ``a_star`` held ``repeat`` steps, then the tree's best edge (highest mean)
+    below it, level by level, each held likewise (at most ``limit`` steps); returns how many it wrote."""
+    k = 0
+    a = a_star
+    node = 0
+    while a >= 0:
+        for _ in range(repeat):
+            if k < limit:
+                plan[k] = a
+                k += 1
+        node = child[node, a]
+        a = -1
+        if node < 0:
+            break
+        best = -np.inf
+        for b in range(edge_n.shape[1]):
+            if edge_n[node, b] > 0 and edge_w[node, b] / edge_n[node, b] > best:
+                best = edge_w[node, b] / edge_n[node, b]
+                a = b
+    return k
+
+
+@njit(nogil=True)
+def fortify(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, a_star, repeat, edge_n, edge_w, child, plan,
+            n_kept, cand, buf_a, buf_b, feat):  # pragma: no cover (compiled)
+    """A fortified rollout's choice at ``s`` (step ``t``) on a deterministic model, after a search.
+
+    The incumbent is ``plan[:n_kept]`` (what is left of the plan followed so far; 0: none), completed by the stale
+    policy π; the candidate is the search's ``a_star`` and the tree's best path below it (:func:`tree_plan`),
+    completed by π into ``cand``. Both are simulated from ``s``; the candidate is taken where it returns at least as
+    much. Returns ``(whether the candidate was taken, that plan's length)``: the plan then followed is ``cand`` or
+    ``plan``. Each step's plan returns at least what the last one had left, so the episode does at least what π
+    alone would (on an exact model)."""
+    inc_g, inc_n = plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, plan, n_kept, buf_a, buf_b,
+                               feat)
+    k = tree_plan(a_star, repeat, edge_n, edge_w, child, cand, max_steps - t)
+    cand_g, cand_n = plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, cand, k, buf_a, buf_b,
+                                 feat)
+    if cand_g >= inc_g - 1e-9 * (1.0 + abs(inc_g)):
+        return True, cand_n
+    return False, inc_n
+
+
 @njit(nogil=True)  # nogil: Zenoh callback threads keep running during a search
 def run_iterations(step, features, fp, deterministic, node_state, node_t, node_term, node_reward, node_n, edge_n,
                    edge_w, child, node_leaf, counts, n_iter, c, gamma, max_depth, tree_depth, max_steps, leaf_mode,

@@ -199,3 +199,53 @@ def test_a_reach_leaf_is_at_least_the_stale_policys_return_where_it_reaches_the_
     reach, uniform = root_values("reach"), root_values("uniform")
     assert np.all(reach >= np.array(want) - 1e-9)
     assert np.any(uniform < np.array(want) - 1e-6)
+
+
+def _discounted_episode(planner: Planner, model, state, gamma: float, steps: int = 200) -> tuple[float, int]:
+    """The discounted return of ``planner`` played on ``model`` from ``state``, and its guarded decisions."""
+    g, disc, guarded = 0.0, 1.0, 0
+    for t in range(steps):
+        d = planner.decide(state, t, Budget(iterations=30), seed=t)
+        guarded += d.guarded
+        state, r, term = model.step(state, d.action, None)
+        g, disc = g + disc * r, disc * gamma
+        if term:
+            break
+    return g, guarded
+
+
+@pytest.mark.slow  # compiles the search for another model (seconds)
+def test_a_fortified_decision_does_at_least_what_the_stale_policy_does() -> None:
+    """guard="fortified" on an exact deterministic model: with a mix that picks the search's worst action, the
+    episode's discounted return is still at least the stale policy's alone (and without the guard it is not)."""
+    spec = get("mountaincar")
+    params = spec.make_params({"force": "0.0015"})
+    model = spec.make_model(params)
+    q = stale_q("mountaincar", "dqn", None, params)
+    gamma = spec.search_config.gamma
+
+    def worst(q_values, g, alpha):
+        return np.where(np.isnan(g), -np.inf, -g)
+
+    def planner(guard: str, alpha: float) -> Planner:
+        search = spec.search_on(model, dataclasses.replace(spec.search_config, guard=guard))
+        search.warm_up()
+        return Planner(search, q, alpha, mix_fn=worst)
+
+    for seed in (0, 1):
+        start = model.initial(np.random.default_rng(seed))
+        alone, _ = _discounted_episode(Planner(spec.search_on(model), q, 1.0), model, start, gamma)
+        fortified, guarded = _discounted_episode(planner("fortified", 0.5), model, start, gamma)
+        unguarded, _ = _discounted_episode(planner("none", 0.5), model, start, gamma)
+        assert fortified >= alone - 1e-9 and guarded > 0
+        assert unguarded < alone
+
+
+def test_a_guard_is_refused_where_the_stale_policy_cannot_be_simulated() -> None:
+    from agent.models.base import ParamError
+    from agent.search.uct import UCTSearch
+
+    with pytest.raises(ParamError, match="guard"):
+        SearchConfig(guard="always")
+    with pytest.raises(ValueError, match="guard='fortified' needs a compiled model"):
+        UCTSearch(get("cartpole").make_model(get("cartpole").make_params({})), SearchConfig(guard="fortified"))
