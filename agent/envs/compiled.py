@@ -24,9 +24,11 @@ if TYPE_CHECKING:
     from agent.models.compiled import CompiledModel, Dynamics
 
 #: The search of a compiled model: UCB1 on the tree's values scaled to [0, 1] (so c does not depend on the
-#: reward scale), leaves valued by the stale Q after a 10-step uniform rollout, at the stale Q's discount
-#: (docs/defaults.md, "Compiled models").
-COMPILED_SEARCH = SearchConfig(c=1.0, selection="ucb1-normalized", max_depth=200, leaf="bootstrap", rollout_depth=10)
+#: reward scale), leaves valued by the stale Q after a 10-step uniform rollout, at the stale Q's discount, and each
+#: decision a fortified rollout over the stale policy (never below it on an exact model; docs/defaults.md,
+#: "Compiled models").
+COMPILED_SEARCH = SearchConfig(c=1.0, selection="ucb1-normalized", max_depth=200, leaf="bootstrap", rollout_depth=10,
+                               guard="fortified")
 
 #: The α sweep of a compiled model: five α, each scored by 3 simulated episodes of at most 200 steps searched
 #: at 50 iterations a decision (a sweep of some seconds); where the params drift every step (NS-Gym) α = 0.5:

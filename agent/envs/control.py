@@ -28,6 +28,9 @@ def _mountaincar() -> Any:
 #: tree and the rollouts sees 4 times as far for the same iterations; the tree stops at 3 edges (12 steps), past
 #: which more iterations only searched for the stale value's errors (docs/defaults.md, "Compiled models").
 CONTROL_SEARCH = dataclasses.replace(COMPILED_SEARCH, repeat=4, tree_depth=3)
+#: MountainCar's stale policy reaches the goal from most states it meets: a leaf is also worth its greedy return
+#: where that rollout reaches the goal (``rollout="reach"``, one step an action; docs/defaults.md).
+MOUNTAINCAR_SEARCH = dataclasses.replace(CONTROL_SEARCH, rollout="reach", rollout_repeat=1)
 
 ACROBOT = compiled_spec(
     "acrobot", _acrobot, AcrobotParams, gym_id="Acrobot-v1",
@@ -58,7 +61,7 @@ MOUNTAINCAR = compiled_spec(
              learning_starts=1_000, train_every=16, gradient_steps=8, target_every=600, eps_end=0.07,
              eps_fraction=0.2, eval_every=5_000, eval_episodes=10, target_return=-100.0, reselect_top=5),
     nsgym=nsgym.MOUNTAINCAR,
-    search_config=CONTROL_SEARCH,
+    search_config=MOUNTAINCAR_SEARCH,
     module=__name__,
 )
 

@@ -151,7 +151,7 @@ def test_a_greedy_rollout_of_a_deterministic_model_is_run_once_a_node() -> None:
 
 @pytest.mark.slow  # compiles the search for another model (seconds)
 def test_a_rollout_holds_its_action_for_rollout_repeat_steps() -> None:
-    held, state = _mountaincar_search(rollout="greedy", epsilon=0.0)
+    held, state = _mountaincar_search(rollout="greedy", epsilon=0.0, rollout_repeat=None)
     same, _ = _mountaincar_search(rollout="greedy", epsilon=0.0, rollout_repeat=held.config.repeat)
     single, _ = _mountaincar_search(rollout="greedy", epsilon=0.0, rollout_repeat=1)
     runs = [s.search(state, 0, Budget(iterations=40), seed=2).values for s in (held, same, single)]
