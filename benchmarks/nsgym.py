@@ -160,6 +160,13 @@ def criteria(rows: list[dict]) -> list[dict]:
     return out
 
 
+def merged(old: dict, rows: list[dict], cells: set[str], meta: dict) -> tuple[list[dict], dict]:
+    """The stored (scored) rows of the cells not run now, before this run's, and the meta naming both commands."""
+    kept = [r for r in old["rows"] if r["cell"] not in cells]
+    meta = {**meta, "command": f"{old['meta']['command']}`, then for {', '.join(sorted(cells))} `{meta['command']}"}
+    return kept + rows, meta
+
+
 def report(rows: list[dict], meta: dict) -> str:
     """The markdown table: one line per cell, agent and level."""
     lines = [f"# NS-Gym: the competition's criteria\n\n`{meta['command']}`; {meta['episodes']} episodes a row, seeds "
@@ -209,6 +216,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=42)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the stored rows of the cells not run now (their command is kept in the report)")
     args = ap.parse_args()
     cells, agents = args.cells.split(","), args.agents.split(",")
     for value, known, what in ((cells, study.CELLS, "--cells"), (agents, AGENTS, "--agents")):
@@ -227,6 +236,9 @@ def main() -> None:
     meta = {"command": " ".join([".venv/bin/python benchmarks/nsgym.py", *sys.argv[1:]]), "episodes": args.episodes,
             "seed": args.seed, "python": platform.python_version(), "cpus": os.cpu_count()}
     scored = criteria(rows)
+    stored = args.out / "nsgym_criteria.json"
+    if args.merge and stored.exists():
+        scored, meta = merged(json.loads(stored.read_text()), scored, set(cells), meta)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "nsgym_criteria.json").write_text(json.dumps({"meta": meta, "rows": scored}, indent=1) + "\n")
     (args.out / "nsgym_criteria.md").write_text(report(scored, meta))
