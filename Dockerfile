@@ -15,7 +15,8 @@ COPY change_detector /src/change_detector
 COPY schemas /src/schemas
 RUN pip install --no-cache-dir /src && rm -rf /src
 
-RUN useradd --create-home --uid 1000 pamcts
+RUN useradd --create-home --uid 1000 pamcts && install -d -o pamcts /var/lib/pamcts
+# The named volume mounted here (docker-compose.yml) takes this directory's owner: the nodes' state_dir.
 USER pamcts
 WORKDIR /home/pamcts
 ENV PYTHONUNBUFFERED=1 NUMBA_CACHE_DIR=/home/pamcts/.cache/numba

@@ -42,6 +42,9 @@ services:
     depends_on:
       router: {condition: service_healthy}
     command: ["simulator"]
+    volumes: &state  # the run's config, and the state a restarted simulator and agent resume from (state_dir)
+      - ./deploy/compose.toml:/etc/pamcts/run.toml:ro
+      - pamcts-state:/var/lib/pamcts
     healthcheck:
       <<: *health
       test: ["CMD", "pamcts", "health", "--node", "simulator", "--run", "compose", "--mode", "client", "--connect",
@@ -61,6 +64,7 @@ services:
       router: {condition: service_healthy}
       simulator: {condition: service_healthy}
     command: ["agent"]
+    volumes: *state
     healthcheck:
       <<: *health
       test: ["CMD", "pamcts", "health", "--node", "agent", "--run", "compose", "--mode", "client", "--connect",
@@ -76,3 +80,6 @@ services:
     command: ["--connect", "tcp/router:7447", "--rest-http-port", "8000", "--no-multicast-scouting"]
     ports:
       - "127.0.0.1:8000:8000"
+
+volumes:
+  pamcts-state: {}  # the simulator's params in force and the agent's α per params (docs/compose.md)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -364,6 +365,21 @@ class OnlineAgent:
             self.chosen[params_key(request.params)] = alpha
         self._put_alpha(alpha)
         return alpha
+
+    def take_up(self, chosen: Mapping[str, float], max_steps: int | None = None) -> float | None:
+        """Take up α chosen before (``params_key`` -> α, for episodes of ``max_steps``; a restarted agent's): the
+        params in force take theirs at once where it is there; returns it (None: they still need a sweep, or this agent
+        does not remember α per params)."""
+        if not self.remember:
+            return None
+        if max_steps is not None and max_steps != self.model.max_steps:
+            self.max_steps = max_steps
+            self.plan_on(self.spec.make_model(self.params, max_steps))
+        self.chosen.update({str(k): float(v) for k, v in chosen.items()})
+        known = self.known_alpha()
+        if known is not None:
+            self._put_alpha(known)
+        return known
 
     def _put_alpha(self, alpha: float) -> None:
         self.alpha = alpha

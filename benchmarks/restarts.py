@@ -4,6 +4,12 @@ Run: ``.venv/bin/python benchmarks/restarts.py [--env frozenlake] [--json]``. Fo
 time from the restarted process's liveliness token to the next decision applied by the world, and
 what it recovered (the agent: the estimate of a change injected while it was down; the detector:
 the true params in force; the simulator: a new episode).
+
+``--cycles N`` instead runs N rounds with ``--state-dir`` (the simulator and the agent keep what they were given
+across a restart): in each round, for each node, an operator change is injected and seen by every node, the node
+is killed with SIGKILL and restarted, and the params every node holds afterwards are checked against the change
+(a node back on other params lost it); the agent runs with ``--alpha auto``, and an α sweep after its restart for
+params it had an α for counts as a re-sweep. ``--out DIR`` writes ``DIR/restart_cycles.json``.
 """
 
 from __future__ import annotations
@@ -24,8 +30,8 @@ from schemas.wire import decode, encode
 
 
 class Run:
-    def __init__(self, env: str, run: str) -> None:
-        self.env, self.run = env, run
+    def __init__(self, env: str, run: str, state_dir: str | None = None, sweep: bool = False) -> None:
+        self.env, self.run, self.state_dir, self.sweep = env, run, state_dir, sweep
         self.ep = f"tcp/127.0.0.1:{free_port()}"
         self.procs: dict[str, subprocess.Popen] = {}
         self.decisions: list[tuple[float, Decision]] = []
@@ -36,6 +42,10 @@ class Run:
         net = ["--listen", self.ep] if node == "simulator" else ["--connect", self.ep]
         extra = {"simulator": ["--sim-mode", "realtime", "--period-ms", "50"], "detector": ["--sigma", "p=0.0"],
                  "agent": ["--budget-ms", "20", "--period-ms", "50"]}[node]
+        if self.state_dir is not None and node != "detector":  # the detector takes the params up from the simulator
+            extra = [*extra, "--state-dir", self.state_dir]
+        if self.sweep and node == "agent":
+            extra = [*extra, "--alpha", "auto"]
         self.procs[node] = subprocess.Popen([sys.executable, "-m", "agent.cli", node, "--env", self.env, "--run",
                                              self.run, *net, *extra], stdout=subprocess.DEVNULL,
                                             stderr=subprocess.DEVNULL)
@@ -135,12 +145,128 @@ def measure(env: str = "frozenlake", run: str = "restart") -> dict[str, Any]:
     return out
 
 
+def _slip(st: NodeStatus | None) -> float | None:
+    """The FrozenLake slip probability p a node's status holds (None: no status or params)."""
+    return None if st is None or not st.params else float(st.params["slip"][0])
+
+
+NODES = ("simulator", "detector", "agent")
+
+
+class Cycles:
+    """A FrozenLake run with ``--state-dir``, its nodes changed, killed and restarted one at a time."""
+
+    def __init__(self, state_dir: str | None, run: str) -> None:
+        from schemas.messages import AlphaSelected
+
+        self.r, self.run = Run("frozenlake", run, state_dir, sweep=True), run
+        self.r.start("simulator")
+        wait_for_port(self.r.ep)
+        self.r.start("detector")
+        self.r.start("agent")
+        self.w = open_session(zenoh_config("peer", [self.r.ep], None))
+        self.alphas: list[tuple[float, Any]] = []
+        self.w.declare_subscriber(keys.decision(run), lambda s: self.r.decisions.append(
+            (time.monotonic(), decode(Decision, s.payload.to_bytes()))))
+        self.w.declare_subscriber(keys.alpha(run), lambda s: self.alphas.append(
+            (time.monotonic(), decode(AlphaSelected, s.payload.to_bytes()))))
+        self.w.liveliness().declare_subscriber(f"pamcts/{run}/alive/*", self._on_alive, history=True)
+
+    def _on_alive(self, s: Any) -> None:
+        self.r.alive.setdefault(str(s.key_expr).rsplit("/", 1)[-1], []).append(
+            (time.monotonic(), str(s.kind).endswith("PUT")))
+
+    def holding(self) -> dict[str, float | None]:
+        """The p each node holds now."""
+        return {k: _slip(query_status(self.w, self.run, k)) for k in NODES}
+
+    def change(self, seq: int, p: float) -> bool:
+        """Inject p (change ``seq``); whether every node holds it and the agent has swept α for it."""
+        t_put = time.monotonic()
+        self.w.put(keys.change(self.run), encode(ChangeCommand(run=self.run, env="frozenlake", set={"p": str(p)},
+                                                               seq=seq)))
+        seen = wait(lambda: all(v == p for v in self.holding().values()), 30)
+        swept = wait(lambda: any(t > t_put for t, _ in self.alphas), 30)
+        return seen is not None and swept is not None
+
+    def restart(self, node: str) -> tuple[float, float | None]:
+        """SIGKILL ``node`` and start it again: (the kill's time, seconds from its liveliness to the next
+        decision the world applied; None: none came)."""
+        t_kill = time.monotonic()
+        self.r.kill9(node)
+        time.sleep(0.3)
+        n_before = len(self.r.decisions)
+        self.r.start(node)
+        if node == "simulator":
+            wait_for_port(self.r.ep)
+        up = wait(lambda: self.r.alive.get(node, [(0, False)])[-1][1] is True and self.r.alive[node][-1][0] > t_kill,
+                  60)
+        if up is None:
+            return t_kill, None
+        first = wait(lambda: any(t > up for t, _ in self.r.decisions[n_before:]), 30)
+        return t_kill, None if first is None else round(first - up, 3)
+
+    def close(self) -> None:
+        self.w.close()
+        self.r.stop_all()
+
+
+def cycles(n: int, run: str = "cycles", keep: bool = True) -> dict[str, Any]:
+    """``n`` rounds of change, SIGKILL and restart for each node of a FrozenLake run with ``--state-dir`` (``keep``;
+    else without, the agent still with ``--alpha auto``): changes lost and α re-sweeps, and the restart-to-decision
+    times."""
+    import tempfile
+
+    out: dict[str, Any] = {"env": "frozenlake", "cycles": n, "state_dir": keep, "lost": dict.fromkeys(NODES, 0),
+                           "resweeps": 0, "ready_to_first_decision_s": {k: [] for k in NODES}, "failures": []}
+    with tempfile.TemporaryDirectory() as state:
+        c = Cycles(state if keep else None, run)
+        try:
+            assert wait(lambda: len(c.r.decisions) > 20, 120), "decisions never started"
+            seq = 0
+            for i in range(n):
+                for node in NODES:
+                    seq += 1
+                    p = round(0.5 + 0.04 * (seq % 10), 2)
+                    if not c.change(seq, p):
+                        out["failures"].append(f"round {i} {node}: change {seq} (p={p}) not taken up: {c.holding()}")
+                        continue
+                    t_kill, ready = c.restart(node)
+                    if ready is not None:
+                        out["ready_to_first_decision_s"][node].append(ready)
+                    if wait(lambda p=p: all(v == p for v in c.holding().values()), 10) is None:
+                        out["lost"][node] += 1
+                        out["failures"].append(f"round {i} {node}: after the restart {c.holding()}, the change p={p}")
+                    if node == "agent":
+                        time.sleep(1.0)
+                        out["resweeps"] += sum(1 for t, a in c.alphas if t > t_kill and a.sweep_ms > 0)
+        finally:
+            c.close()
+    for k, v in out["ready_to_first_decision_s"].items():
+        out["ready_to_first_decision_s"][k] = {"median": sorted(v)[len(v) // 2] if v else None,
+                                               "max": max(v) if v else None, "n": len(v)}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--env", default="frozenlake")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--cycles", type=int, metavar="N", help="N rounds of change, kill -9, restart per node, with "
+                                                            "--state-dir (FrozenLake)")
+    ap.add_argument("--out", metavar="DIR", help="with --cycles: write DIR/restart_cycles.json")
+    ap.add_argument("--no-state-dir", action="store_true", help="with --cycles: the nodes keep nothing (the baseline)")
     args = ap.parse_args()
-    res = measure(args.env)
+    if args.cycles is not None:
+        res = cycles(args.cycles, keep=not args.no_state_dir)
+        res["command"] = " ".join([".venv/bin/python benchmarks/restarts.py", *sys.argv[1:]])
+        if args.out:
+            from pathlib import Path
+
+            name = "restart_cycles_no_state_dir.json" if args.no_state_dir else "restart_cycles.json"
+            Path(args.out, name).write_text(json.dumps(res, indent=1) + "\n")
+    else:
+        res = measure(args.env)
     print(json.dumps(res) if args.json else json.dumps(res, indent=2))
 
 

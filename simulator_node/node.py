@@ -30,7 +30,8 @@ from typing import Any
 from agent.envs import get as get_env
 from agent.envs.spec import step_limit
 from agent.models import ParamError
-from agent.nodes.runtime import NodeCore
+from agent.nodes.persist import StateFile
+from agent.nodes.runtime import NodeCore, StartupError
 from agent.worlds.drift import DriftSchedule, parse_drift
 from agent.worlds.nsgym import NSGymWorld, scenario
 from schemas import keys
@@ -50,7 +51,7 @@ class SimulatorNode:
                  lockstep_timeout_s: float = 10.0, fallback_action: int = 0,
                  wait_for_agent_s: float = 0.0, drift: list[str] | tuple[str, ...] = (),
                  drift_persist: bool = False, nsgym: str | None = None, nsgym_level: str = "full",
-                 max_steps: int | None = None) -> None:
+                 max_steps: int | None = None, state_dir: str | None = None) -> None:
         if mode not in ("realtime", "lockstep"):
             raise ParamError("mode", f"{mode!r}; accepted: realtime, lockstep")
         if not 1.0 <= period_ms <= 60_000:
@@ -67,14 +68,18 @@ class SimulatorNode:
                 raise ParamError("max_steps", f"the NS-Gym scenario {nsgym!r} ends its episodes at its own limit")
             self.world: Any = self._nsgym_world(nsgym, nsgym_level, drift)
             self.params = self.world.params
-        else:
+        self.version, self.last_change_seq, injected = 0, -1, {}
+        self.state = None if state_dir is None else self._state_file(state_dir)
+        if nsgym is None:
+            kept = self.state.load() if self.state is not None else None
+            if kept is not None:
+                self.sets, self.version, self.last_change_seq, injected = self._resume(kept)
             self.params = self.spec.make_params(self.sets)
             self.world = self.spec.make_world(self.params, max_steps)
-        self.version = 0
         rules = parse_drift(self.spec, drift)
         self.drift = DriftSchedule(self.spec, rules, seed) if rules else None
         self.drift_persist = drift_persist
-        self._episode_sets, self._injected = dict(self.sets), {}  # a drifting episode starts from these
+        self._episode_sets, self._injected = dict(self.sets), injected  # a drifting episode starts from these
         self.model = self.spec.make_model(self.params)
         self.max_steps = step_limit(self.world, self.model.max_steps)  # on every state: the agent plans for it
         self.n_actions = self.model.n_actions
@@ -84,7 +89,6 @@ class SimulatorNode:
         self.cv = threading.Condition()
         self.decision: Decision | None = None
         self.pending: list[ChangeCommand] = []
-        self.last_change_seq = -1
         self.last_change: ChangeOutcome | None = None  # reported in the status reply: inject prints the reason
         self.episode = 0
         self.applied = 0
@@ -95,6 +99,39 @@ class SimulatorNode:
         self._update_status()
         self.core.watch_peers()
         self.core.ready()
+
+    def _state_file(self, state_dir: str) -> StateFile:
+        if self.nsgym is not None:
+            raise ParamError("state_dir", f"the NS-Gym world {self.nsgym!r} moves its own parameters: nothing is kept")
+        return StateFile(state_dir, "simulator", self.run)
+
+    def _resume(self, kept: dict[str, Any]) -> tuple[dict[str, str], int, int, dict[str, str]]:
+        """``(sets, version, last change seq, injected sets)`` from the state file (StartupError naming it where it
+        belongs to another env or holds params the spec refuses)."""
+        path = self.state.path
+        if kept.get("env") != self.env:
+            raise StartupError(f"state_dir: {path} holds env {kept.get('env')!r}, this simulator runs {self.env}; "
+                               "give another --state-dir or remove the file")
+        try:
+            sets = {str(k): str(v) for k, v in dict(kept["sets"]).items()}
+            self.spec.make_params(sets)
+            version, seq = int(kept["version"]), int(kept["last_change_seq"])
+            injected = {str(k): str(v) for k, v in dict(kept.get("injected", {})).items()}
+        except (KeyError, TypeError, ValueError, ParamError) as e:
+            raise StartupError(f"state_dir: {path} does not hold a simulator's state ({e}); remove it") from None
+        if sets != self.sets:
+            log.warning("simulator: resumed from %s: params version %d %s (the flags said %s)", path, version, sets,
+                        self.sets)
+        else:
+            log.info("simulator: resumed from %s: params version %d", path, version)
+        return sets, version, seq, injected
+
+    def _keep(self, durable: bool) -> None:
+        """Write the params in force, their version and the last change seq to the state file (if any)."""
+        if self.state is not None:
+            self.state.save({"env": self.env, "run": self.run, "sets": self.sets, "version": self.version,
+                             "last_change_seq": self.last_change_seq, "injected": self._injected,
+                             "params": self.params.to_dict()}, durable)
 
     def _nsgym_world(self, name: str, level: str, drift: Any) -> NSGymWorld:
         """The NS-Gym world of scenario ``name``; ParamError naming the option that does not fit it."""
@@ -178,19 +215,24 @@ class SimulatorNode:
         with self.cv:
             pending, self.pending = self.pending, []
         for c in pending:
-            try:
-                self.spec.check_change(dict(c.set))
-                sets = self.spec.merge_sets(self.sets, dict(c.set))
-                params = self.spec.make_params(sets)
-            except ParamError as e:  # valid alone, invalid combined with the sets in force
-                self.core.reject("validation", f"change {c.seq}: {e}")
-                with self.cv:
-                    self.last_change = ChangeOutcome(seq=c.seq, applied=False, reason=f"set.{e}"[:1024])
-                continue
-            self._injected = self.spec.merge_sets(self._injected, dict(c.set))
-            self._set_params(sets, params)
+            self._apply_change(c)
+        if pending:
+            self._keep(durable=True)
+
+    def _apply_change(self, c: ChangeCommand) -> None:
+        try:
+            self.spec.check_change(dict(c.set))
+            sets = self.spec.merge_sets(self.sets, dict(c.set))
+            params = self.spec.make_params(sets)
+        except ParamError as e:  # valid alone, invalid combined with the sets in force
+            self.core.reject("validation", f"change {c.seq}: {e}")
             with self.cv:
-                self.last_change = ChangeOutcome(seq=c.seq, applied=True)
+                self.last_change = ChangeOutcome(seq=c.seq, applied=False, reason=f"set.{e}"[:1024])
+            return
+        self._injected = self.spec.merge_sets(self._injected, dict(c.set))
+        self._set_params(sets, params)
+        with self.cv:
+            self.last_change = ChangeOutcome(seq=c.seq, applied=True)
 
     def _set_params(self, sets: dict[str, str], params: Any) -> None:
         """Put ``params`` in force (a new version), published at once."""
@@ -199,6 +241,7 @@ class SimulatorNode:
             self.world.set_params(params)
         self.model = self.spec.make_model(params)
         self.version += 1
+        self._keep(durable=False)  # a change's _apply_changes makes it durable; a drift's moves every step
         self._publish_params()
 
     def _apply_drift(self) -> None:

@@ -46,6 +46,7 @@ KEYS: dict[str, tuple[str, dict[str, str]]] = {
     "seed": ("int", {c: "seed" for c in (*_NODES, "demo")}),
     "period_ms": ("number", {"simulator": "period_ms", "agent": "period_ms", "demo": "period_ms"}),
     "budget_ms": ("number", {"agent": "budget_ms", "simulator": "agent_budget_ms", "demo": "budget_ms"}),
+    "state_dir": ("str", {"simulator": "state_dir", "agent": "state_dir"}),
     "log": ("level", {c: "log" for c in _ZENOH}),
     "zenoh.mode": ("str", {c: "mode" for c in _ZENOH}),
     "zenoh.connect": ("strs", {c: "connect" for c in _ZENOH}),

@@ -94,6 +94,9 @@ def add_parser(sub: Any) -> None:
                          "parameters")
     si.add_argument("--nsgym-level", choices=("full", "flag", "none"), default="full",
                     help="the NS-Gym env's notification level (default full)")
+    si.add_argument("--state-dir", metavar="DIR",
+                    help="keep the params in force, their version and the last change taken in DIR, and resume "
+                         "from them on a restart (a change an operator injected is not lost)")
     si.add_argument("--max-steps", type=int, metavar="N",
                     help="the episode's step limit (default: the env's); every state carries it, and the agent "
                          "plans for the steps left")
@@ -137,6 +140,9 @@ def add_parser(sub: Any) -> None:
                          "by the distance from failure: cartpole), tables (frozenlake, cliffwalking: exact evaluation "
                          "on the model's tables) or auto (default: from the preset)")
     ag.add_argument("--checkpoint", help="stale DDQN checkpoint (default: the shipped one for the env)")
+    ag.add_argument("--state-dir", metavar="DIR",
+                    help="keep the α chosen per params in DIR: a restarted agent does not sweep again for params it "
+                         "has an α for")
     ag.add_argument("--resweep-s", type=float, default=0.0, metavar="S",
                     help="drift: sweep α again at most every S seconds (default 0)")
     ag.add_argument("--resweep-move", type=float, default=0.0, metavar="D",
@@ -272,6 +278,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
             nsgym=args.nsgym,
             nsgym_level=args.nsgym_level,
             max_steps=args.max_steps,
+            state_dir=args.state_dir,
         )
     if args.cmd == "detector":
         from change_detector.node import DetectorNode
@@ -302,6 +309,7 @@ def _make_node(args: argparse.Namespace, session: Any) -> Any:
         sets=sets,
         preset=args.preset,
         iteration_cap=args.iteration_cap,
+        state_dir=args.state_dir,
     )
 
 

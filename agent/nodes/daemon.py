@@ -35,6 +35,7 @@ from agent.envs import get as get_env
 from agent.envs.spec import Preset
 from agent.models import ParamError
 from agent.nodes.episodes import EpisodeTally
+from agent.nodes.persist import StateFile
 from agent.nodes.runtime import NodeCore, StartupError, query_status
 from agent.nodes.sweep_worker import SweepWorker
 from agent.online import EVERY_CHANGE, OnlineAgent, ResweepRule, SweepRequest
@@ -88,14 +89,15 @@ class AgentDaemon:
                  alpha: float | str | None = None, sweep: Mapping[str, Any] | None = PRESET_SWEEP,
                  resweep: ResweepRule = EVERY_CHANGE, seed: int = 0, recover_timeout_s: float = 1.0,
                  checkpoint: str | None = None, sets: dict[str, str] | None = None, preset: str = "best",
-                 iteration_cap: int | None = None) -> None:
+                 iteration_cap: int | None = None, state_dir: str | None = None) -> None:
         """``alpha``: None, the preset's α (``Preset.alpha``), kept on every change with no sweep, where the
         preset has one; else (and with ``"auto"``) 1 on the params the stale Q was learned on and the
         sweep's on others; a number: the starting α, swept again on changes. ``sweep``: the α-sweep options
         given (:class:`SweepConfig` fields; :func:`daemon_sweep` fills the rest; None: never sweep);
         ``resweep``: when drifting params are swept again; ``preset``: the search and the sweep's score
         (agent.envs.Preset); ``iteration_cap``: a decision's search stops after this many iterations (None:
-        the preset's; 0: none)."""
+        the preset's; 0: none); ``state_dir``: the α chosen per params is kept there and taken up on a restart
+        (:mod:`agent.nodes.persist`)."""
         self.spec = get_env(env)
         if not self.spec.plannable_from_wire:
             raise StartupError(f"env: the daemon cannot plan {env} from the wire observation (its spec has no "
@@ -119,6 +121,8 @@ class AgentDaemon:
         # CheckpointError for a missing / corrupt / wrong file, or one that does not fit the problem
         self.online = OnlineAgent(self.spec, choice, params=self.spec.make_params(sets), alpha=start,
                                   fixed_alpha=fixed, sweep=config, resweep=resweep, seed=seed, checkpoint=checkpoint)
+        self.state = None if state_dir is None else StateFile(state_dir, "agent", run)
+        self._resume()
         self.tally = EpisodeTally()
         self.core = NodeCore("agent", run, session)
         self.cv = threading.Condition()
@@ -140,6 +144,29 @@ class AgentDaemon:
             if start is None and self.online.known_alpha() is None:
                 self._submit(self.online.due_sweep())  # α at start: the sweep on the starting params (until then α = 1)
         self.core.ready()
+
+    def _resume(self) -> None:
+        """Take up the α the state file keeps per params (StartupError where it belongs to another env)."""
+        kept = self.state.load() if self.state is not None else None
+        if kept is None:
+            return
+        if kept.get("env") != self.env:
+            raise StartupError(f"state_dir: {self.state.path} holds env {kept.get('env')!r}, this agent plans "
+                               f"{self.env}; give another --state-dir or remove the file")
+        try:
+            chosen, max_steps = dict(kept["chosen"]), kept.get("max_steps")
+            known = self.online.take_up(chosen, None if max_steps is None else int(max_steps))
+        except (KeyError, TypeError, ValueError) as e:
+            raise StartupError(f"state_dir: {self.state.path} does not hold an agent's state ({e}); "
+                               "remove it") from None
+        log.info("agent: resumed %d α from %s%s", len(chosen), self.state.path,
+                 "" if known is None else f"; α = {known} for the params in force")
+
+    def _keep(self) -> None:
+        """Write the α chosen per params (and the step limit they were chosen for) to the state file, if any."""
+        if self.state is not None:
+            self.state.save({"env": self.env, "run": self.run, "max_steps": self.online.max_steps,
+                             "chosen": dict(self.online.chosen)})
 
     @staticmethod
     def _check_budget(session: Any, run: str, budget_ms: float, period_ms: float | None) -> None:
@@ -312,6 +339,7 @@ class AgentDaemon:
                             self.alpha)
             return
         self._publish_alpha(alpha, request.version, res, ms)
+        self._keep()
         log.info("agent: α = %s after the sweep for version %d", alpha, request.version)
 
     def _publish_alpha(self, alpha: float, version: int, res: dict | None, sweep_ms: float) -> None:

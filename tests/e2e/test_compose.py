@@ -51,11 +51,22 @@ def _config(svc: dict) -> dict:
 
 
 def _mount(svc: dict, tmp: Path, port: int) -> None:
-    for volume in svc.get("volumes", []):
-        host, container = volume.split(":")[:2]
+    """A service's volumes under ``tmp``: a named volume (the compose file's ``volumes``) a directory, a file its
+    copy with the router's endpoint and the named volumes' container paths rewritten."""
+    volumes = [v.split(":")[:2] for v in svc.get("volumes", [])]
+    named = {container: tmp / "volumes" / host for host, container in volumes if host in COMPOSE.get("volumes", {})}
+    for container, target in named.items():
+        target.mkdir(parents=True, exist_ok=True)
+        MOUNTS[container] = str(target)
+    for host, container in volumes:
+        if container in named:
+            continue
         target = tmp / "mounts" / container.lstrip("/")
         target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(ROUTER_EP.sub(f"tcp/127.0.0.1:{port}", (ROOT / host).read_text()))
+        text = ROUTER_EP.sub(f"tcp/127.0.0.1:{port}", (ROOT / host).read_text())
+        for path, where in named.items():
+            text = text.replace(f'"{path}"', json.dumps(str(where)))
+        target.write_text(text)
         MOUNTS[container] = str(target)
 
 
@@ -89,6 +100,9 @@ def test_compose_file_is_coherent() -> None:
             assert cfg["zenoh"] == {"mode": "client", "connect": ["tcp/router:7447"]}
             assert test[test.index("--run") + 1] == cfg["run"]
     assert len(runs) == 1  # all three nodes on one run and one environment
+    cfg = _config(SERVICES["simulator"])  # the simulator and the agent keep their state on the named volume
+    for name in ("simulator", "agent"):
+        assert f"pamcts-state:{cfg['state_dir']}" in SERVICES[name]["volumes"]
     _, entry = _dockerfile()
     assert entry == ["pamcts"]
     ignored = (ROOT / ".dockerignore").read_text().split()
