@@ -189,22 +189,23 @@ class Cycles:
         swept = wait(lambda: any(t > t_put for t, _ in self.alphas), 30)
         return seen is not None and swept is not None
 
-    def restart(self, node: str) -> tuple[float, float | None]:
-        """SIGKILL ``node`` and start it again: (the kill's time, seconds from its liveliness to the next
-        decision the world applied; None: none came)."""
+    def restart(self, node: str) -> tuple[float, float | None, float | None]:
+        """SIGKILL ``node`` and start it again: (the kill's time, seconds from the new process's start to its
+        liveliness and from there to the next decision the world applied; None: it did not come)."""
         t_kill = time.monotonic()
         self.r.kill9(node)
         time.sleep(0.3)
         n_before = len(self.r.decisions)
+        t_start = time.monotonic()
         self.r.start(node)
         if node == "simulator":
             wait_for_port(self.r.ep)
         up = wait(lambda: self.r.alive.get(node, [(0, False)])[-1][1] is True and self.r.alive[node][-1][0] > t_kill,
                   60)
         if up is None:
-            return t_kill, None
+            return t_kill, None, None
         first = wait(lambda: any(t > up for t, _ in self.r.decisions[n_before:]), 30)
-        return t_kill, None if first is None else round(first - up, 3)
+        return t_kill, round(up - t_start, 3), None if first is None else round(first - up, 3)
 
     def close(self) -> None:
         self.w.close()
@@ -218,7 +219,8 @@ def cycles(n: int, run: str = "cycles", keep: bool = True) -> dict[str, Any]:
     import tempfile
 
     out: dict[str, Any] = {"env": "frozenlake", "cycles": n, "state_dir": keep, "lost": dict.fromkeys(NODES, 0),
-                           "resweeps": 0, "ready_to_first_decision_s": {k: [] for k in NODES}, "failures": []}
+                           "resweeps": 0, "start_to_ready_s": {k: [] for k in NODES},
+                           "ready_to_first_decision_s": {k: [] for k in NODES}, "failures": []}
     with tempfile.TemporaryDirectory() as state:
         c = Cycles(state if keep else None, run)
         try:
@@ -231,9 +233,10 @@ def cycles(n: int, run: str = "cycles", keep: bool = True) -> dict[str, Any]:
                     if not c.change(seq, p):
                         out["failures"].append(f"round {i} {node}: change {seq} (p={p}) not taken up: {c.holding()}")
                         continue
-                    t_kill, ready = c.restart(node)
-                    if ready is not None:
-                        out["ready_to_first_decision_s"][node].append(ready)
+                    t_kill, started, ready = c.restart(node)
+                    for key, v in (("start_to_ready_s", started), ("ready_to_first_decision_s", ready)):
+                        if v is not None:
+                            out[key][node].append(v)
                     if wait(lambda p=p: all(v == p for v in c.holding().values()), 10) is None:
                         out["lost"][node] += 1
                         out["failures"].append(f"round {i} {node}: after the restart {c.holding()}, the change p={p}")
@@ -242,9 +245,9 @@ def cycles(n: int, run: str = "cycles", keep: bool = True) -> dict[str, Any]:
                         out["resweeps"] += sum(1 for t, a in c.alphas if t > t_kill and a.sweep_ms > 0)
         finally:
             c.close()
-    for k, v in out["ready_to_first_decision_s"].items():
-        out["ready_to_first_decision_s"][k] = {"median": sorted(v)[len(v) // 2] if v else None,
-                                               "max": max(v) if v else None, "n": len(v)}
+    for key in ("start_to_ready_s", "ready_to_first_decision_s"):
+        out[key] = {k: {"median": sorted(v)[len(v) // 2] if v else None, "max": max(v) if v else None, "n": len(v)}
+                    for k, v in out[key].items()}
     return out
 
 

@@ -81,8 +81,9 @@ def add_parser(sub: Any) -> None:
     si.add_argument("--period-ms", type=float, default=50.0)
     si.add_argument("--agent-budget-ms", type=float, help="refuse to start when this is not below the period")
     si.add_argument("--episodes", type=int, help="stop after this many episodes")
-    si.add_argument("--wait-for-agent", type=float, default=0.0, metavar="S",
-                    help="wait up to S seconds for an agent's liveliness token before the first tick")
+    si.add_argument("--wait-for-agent", type=float, default=60.0, metavar="S",
+                    help="wait up to S seconds for an agent's liveliness token before the first tick, so no step "
+                         "is missed before an agent exists (default 60; 0: tick at once)")
     si.add_argument("--drift", action="append", default=[], metavar="KEY=RATE[@N]",
                     help="a drifting world: add RATE to KEY every N steps (default 1), or KEY=walk:SD[@N] for a "
                          "random walk; repeatable (e.g. masspole=0.1 --drift gravity=walk:1@3)")
@@ -239,6 +240,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ParamError("--every", f"{args.every}; accepted: an integer >= 1 (print every N-th decision)")
     if args.cmd == "watch" and args.seconds is not None and not 0 < args.seconds <= 86400 * 365:
         raise ParamError("--seconds", f"{args.seconds!r}; accepted: a number of seconds in (0, 31536000]")
+    if args.cmd == "simulator" and not 0 <= args.wait_for_agent <= 86400:
+        raise ParamError("--wait-for-agent", f"{args.wait_for_agent!r}; accepted: a number of seconds in [0, 86400]")
 
 
 def _one_line(e: Exception) -> ParamError:

@@ -47,6 +47,9 @@ BAD: list[tuple[tuple[str, ...], dict[str, str], tuple[str, ...]]] = [
     (("watch", "--run", "r", "--every", "-5", "--connect", NOWHERE), {}, ("--every", "-5", ">= 1")),
     (("watch", "--run", "r", "--seconds", "-1", "--connect", NOWHERE), {}, ("--seconds", "-1", "(0, 31536000]")),
     (("watch", "--run", "r", "--seconds", "nan", "--connect", NOWHERE), {}, ("--seconds", "nan", "(0, 31536000]")),
+    (("simulator", "--env", "frozenlake", "--run", "r", "--wait-for-agent", "-1"), {},
+     ("--wait-for-agent", "-1", "[0, 86400]")),
+    (("simulator", "--env", "frozenlake", "--run", "r", "--state-dir", "/proc/none"), {}, ("state_dir", "/proc/none")),
     (("watch", "--run", "r", "--mode", "client", "--connect", NOWHERE), {}, ("connect", NOWHERE, "router")),
 ]
 
