@@ -54,6 +54,7 @@ class DetectorNode:
         self.true_version = -1
         self.true_wall_time = float("-inf")
         self.true_params: dict | None = None
+        self.published = 0  # estimates published
         self.latest: ParamEstimate | None = None
         self.estimator = None
         self.drift_episodes = drift_episodes
@@ -101,6 +102,7 @@ class DetectorNode:
         est = ParamEstimate(run=self.run, env=self.env, params=params.to_dict(), sigma=sigma, source=source,
                             seq=self.seq, wall_time=time.time())
         self.latest = est
+        self.published += 1
         self.core.publish(keys.estimate(self.run), est)
         log.log(logging.DEBUG if self.mode == "drift" else logging.INFO, "detector: estimate #%d (%s): %s",
                 self.seq, source, est.params)
@@ -155,7 +157,8 @@ class DetectorNode:
         if self.latest is None or self.latest.params != params.to_dict():
             self._publish(params, self.estimator.sigma(), "drift-estimate")
 
-    def serve(self, stop: threading.Event) -> None:
+    def serve(self, stop: threading.Event) -> dict[str, Any]:
+        """Estimate until ``stop``; returns a summary (printed as the node's last stdout line)."""
         while not stop.is_set():
             with self.cv:
                 if not self.inbox:
@@ -166,6 +169,8 @@ class DetectorNode:
                     self._handle(msg)
                 except (ParamError, ValueError) as e:
                     self.core.reject("validation", str(e))
+        return {"estimates": self.published, "last_estimate_seq": self.seq, "true_params_version": self.true_version,
+                "received": self.core.received, "rejected": dict(self.core.rejected)}
 
     def close(self) -> None:
         try:

@@ -306,6 +306,9 @@ def read_recording(path: str, field_name: str = "recording") -> Recording:
     p = Path(path)
     if not p.is_file():
         raise ParamError(field_name, f"{path}: no such file")
+    if p.stat().st_size == 0:
+        raise ParamError(field_name, f"{path} is empty (0 bytes): not a recording (a recorder that never started "
+                                     "writing, or a file cut to nothing)")
     channels: dict[int, Channel] = {}
     schemas: dict[int, Schema] = {}
     metadata: dict[str, dict[str, str]] = {}

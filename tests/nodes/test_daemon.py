@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import socket
 import subprocess
 import sys
@@ -289,12 +290,14 @@ def test_nodes_exit_0_within_a_second_of_a_signal(sig: str) -> None:
             p.kill()
             p.wait()
         pytest.fail("agent never came up")
-    for p in procs:
+    for node, p in zip(("simulator", "detector", "agent"), procs, strict=True):
         t0 = time.monotonic()
         p.send_signal(getattr(signal, sig))
         rc = p.wait(10)
         assert rc == 0, p.stderr.read()[-1000:]
         assert time.monotonic() - t0 < 1.5
+        summary = json.loads(p.stdout.read().strip().splitlines()[-1])  # each node's last line: its summary
+        assert summary["node"] == node and summary.get("decisions", summary.get("estimates")) is not None
     left = subprocess.run(["pgrep", "-f", "agent.cli .*--run sg"], capture_output=True, text=True)
     assert left.stdout.strip() == ""
 

@@ -189,6 +189,8 @@ def test_bad_inputs_exit_2_naming_the_field(tmp_path: Path, capsys) -> None:
 
     text = tmp_path / "notes.mcap"
     text.write_text("not an mcap file\n")
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
     foreign = tmp_path / "foreign.mcap"
     with foreign.open("wb") as f:
         w = Writer(f)
@@ -198,6 +200,7 @@ def test_bad_inputs_exit_2_naming_the_field(tmp_path: Path, capsys) -> None:
         (["report", str(tmp_path / "missing.mcap")], "recording: ", "no such file"),
         (["report", str(text)], "recording: ", "not an MCAP file"),
         (["report", str(foreign)], "recording: ", "not a pamcts recording"),
+        (["report", str(empty)], "recording: ", "is empty (0 bytes)"),
         (["replay", str(foreign), "--run", "x", "--speed", "0"], "--speed", "(0, 10000]"),
         (["replay", str(tmp_path / "missing.mcap"), "--run", "x"], "recording", "no such file"),
         (["replay", str(foreign), "--run", "a/b"], "--run", "not a valid run name"),
