@@ -227,6 +227,10 @@ class NodeStatus(Message):
     mode: Literal["realtime", "lockstep"] | None = Field(None, description="simulator: its stepping mode")
     last_change: ChangeOutcome | None = Field(
         None, description="simulator: the outcome of the latest change command it received")
+    decision_ms_p50: Annotated[float, Field(ge=0.0)] | None = Field(
+        None, description="agent: the median decision time of its last 1,000 decisions, ms")
+    decision_ms_p99: Annotated[float, Field(ge=0.0)] | None = Field(
+        None, description="agent: the 99th percentile decision time of its last 1,000 decisions, ms")
     returns_by_version: Annotated[dict[str, VersionReturns], Field(max_length=64)] | None = Field(
         None, description="agent: str(params version) -> the episode returns and the α and iterations under it")
 

@@ -401,7 +401,7 @@ def _router(args: argparse.Namespace) -> int:
 
 def _watch(args: argparse.Namespace) -> int:
     """Subscribe to a run's decisions, estimates, true params and α events; print them as they come."""
-    from agent.nodes.episodes import EpisodeTally
+    from agent.nodes.episodes import EpisodeTally, LatencyWindow
     from schemas import keys
     from schemas.messages import AlphaSelected, Decision, ParamEstimate, State, TrueParams
     from schemas.wire import WireError, decode
@@ -414,6 +414,7 @@ def _watch(args: argparse.Namespace) -> int:
     rows: dict[tuple[int, int], Any] = {}  # (episode, step) -> a decision to print, waiting for its verdict
     verdicts: dict[tuple[int, int], bool] = {}  # (episode, step) -> late, for a decision not seen yet
     tally = EpisodeTally()  # episode returns per params version, printed as each episode ends
+    latency = LatencyWindow()  # the decisions' own decision_ms
 
     def sub(key: str, cls: Any, show: Any) -> None:
         def cb(sample: Any) -> None:
@@ -432,6 +433,7 @@ def _watch(args: argparse.Namespace) -> int:
     def decision(d: Any) -> None:
         with lock:
             tally.decided(d.alpha, d.iterations)
+            latency.add(d.decision_ms)
             count[0] += 1
             if (count[0] - 1) % args.every:
                 return
@@ -447,8 +449,8 @@ def _watch(args: argparse.Namespace) -> int:
         with lock:
             ended = tally.observe(s)
             if ended is not None:
-                print(f"* episode {s.episode} ended at step {s.step}: return {ended[1]:g}; {tally.line(ended[0])}",
-                      flush=True)
+                print(f"* episode {s.episode} ended at step {s.step}: return {ended[1]:g}; {tally.line(ended[0])}; "
+                      f"{latency.line()}", flush=True)
         if s.action is None or s.step == 0:
             return  # a reset: no decision led here
         key = (s.episode, s.step - 1)
@@ -481,4 +483,5 @@ def _watch(args: argparse.Namespace) -> int:
         if t["episodes"]:
             print(f"returns {tally.line(int(version))}; α {t.get('alpha')}, "
                   f"{t.get('mean_iterations') or 0:.0f} iterations a decision", flush=True)
+    print(f"{count[0]} decisions; {latency.line()}", flush=True)
     return 0

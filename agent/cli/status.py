@@ -88,6 +88,9 @@ def format_table(report: dict[str, Any]) -> str:
         lines.append(f"{n:<10} {'yes' if row['alive'] else 'no':<5} {'ok':<7} {st['received']:>7} "
                      f"{sum(st['rejected'].values()):>8} {st['decisions']:>9} {st['deadline_misses']:>6} "
                      f"{st['params_version']:>5} {alpha:>5}  {json.dumps(st.get('params'))}")
+        if st.get("decision_ms_p50") is not None:
+            lines.append(f"{'':<10} decision ms p50 {st['decision_ms_p50']:.2f}, p99 {st['decision_ms_p99']:.2f} "
+                         "(last 1,000 decisions)")
         if st["rejected"]:
             lines.append(f"{'':<10} rejected: {', '.join(f'{k} {v}' for k, v in sorted(st['rejected'].items()))}")
         for version, r in (st.get("returns_by_version") or {}).items():

@@ -34,7 +34,7 @@ from agent.envs import EnvSpec
 from agent.envs import get as get_env
 from agent.envs.spec import Preset
 from agent.models import ParamError
-from agent.nodes.episodes import EpisodeTally
+from agent.nodes.episodes import EpisodeTally, LatencyWindow
 from agent.nodes.persist import StateFile
 from agent.nodes.runtime import NodeCore, StartupError, query_status
 from agent.nodes.sweep_worker import SweepWorker
@@ -124,6 +124,8 @@ class AgentDaemon:
         self.state = None if state_dir is None else StateFile(state_dir, "agent", run)
         self._resume()
         self.tally = EpisodeTally()
+        self.latency = LatencyWindow()
+        self._latency = self.latency.percentiles()  # as of the last status update that computed them
         self.core = NodeCore("agent", run, session)
         self.cv = threading.Condition()
         self.latest: State | None = None  # the one-slot mailbox
@@ -293,10 +295,13 @@ class AgentDaemon:
 
     # -- loop -----------------------------------------------------------------------------------
     def _status(self) -> None:
+        if self.decided % 10 == 0:  # the percentiles sort the window: not after every decision
+            self._latency = self.latency.percentiles()
         with self.core.lock:
             self.core.status_fields = {"decisions": self.decided, "deadline_misses": self.misses,
                                        "params": self.params.to_dict(), "params_version": self.version,
-                                       "alpha": self.alpha, "returns_by_version": self.tally.summary()}
+                                       "alpha": self.alpha, "returns_by_version": self.tally.summary(),
+                                       **self._latency}
             self.core.rejected["dropped-stale-state"] = self.dropped
 
     def _apply_estimate(self, e: ParamEstimate) -> None:
@@ -389,9 +394,11 @@ class AgentDaemon:
                 self.tally.decided(d.alpha, d.iterations)
             self.decided += 1
             self.misses += not d.deadline_met
+            self.latency.add(d.decision_ms)
             self._status()
         return {"decisions": self.decided, "dropped": self.dropped, "deadline_misses": self.misses,
-                "alpha": self.alpha, "params_version": self.version, "returns_by_version": self.tally.summary()}
+                **self.latency.percentiles(), "alpha": self.alpha, "params_version": self.version,
+                "returns_by_version": self.tally.summary()}
 
     def close(self) -> None:
         if self.worker is not None:

@@ -97,4 +97,33 @@ class EpisodeTally:
                 f"last {min(ROLLING, s['episodes'])}: {s['rolling_mean']:.3f}")
 
 
-__all__ = ["ROLLING", "EpisodeTally", "VersionTally"]
+#: Decisions a :class:`LatencyWindow` keeps.
+LATENCY_WINDOW = 1000
+
+
+class LatencyWindow:
+    """Decision times of the last :data:`LATENCY_WINDOW` decisions: their median and 99th percentile (ms)."""
+
+    def __init__(self, size: int = LATENCY_WINDOW) -> None:
+        self.times: deque[float] = deque(maxlen=size)
+
+    def add(self, ms: float) -> None:
+        self.times.append(float(ms))
+
+    def percentiles(self) -> dict[str, float | None]:
+        """``{"decision_ms_p50": …, "decision_ms_p99": …}`` (None before the first decision; nearest rank)."""
+        if not self.times:
+            return {"decision_ms_p50": None, "decision_ms_p99": None}
+        ordered = sorted(self.times)
+        n = len(ordered)
+        return {"decision_ms_p50": ordered[(n - 1) // 2], "decision_ms_p99": ordered[min(n - 1, -(-99 * n // 100) - 1)]}
+
+    def line(self) -> str:
+        """``decision ms p50 X, p99 Y (last N)`` for a console."""
+        p = self.percentiles()
+        if p["decision_ms_p50"] is None:
+            return "no decisions"
+        return f"decision ms p50 {p['decision_ms_p50']:.2f}, p99 {p['decision_ms_p99']:.2f} (last {len(self.times)})"
+
+
+__all__ = ["LATENCY_WINDOW", "ROLLING", "EpisodeTally", "LatencyWindow", "VersionTally"]

@@ -216,8 +216,13 @@ def test_status_shows_every_node_and_names_the_missing_one(tmp_path) -> None:
         for n in ("simulator", "detector", "agent"):
             assert rep["nodes"][n]["alive"] and rep["nodes"][n]["status"]["node"] == n
         assert rep["nodes"]["agent"]["status"]["alpha"] is not None
+        watch = pamcts("watch", "--run", run, "--connect", ep, "--seconds", "2", timeout=60)
+        assert watch.returncode == 0 and "decisions; decision ms p50 " in watch.stdout, watch.stdout[-500:]
+        agent_st = json.loads(pamcts("status", "--config", cfg, "--json", timeout=60).stdout)["nodes"]["agent"]
+        assert 0 < agent_st["status"]["decision_ms_p50"] <= agent_st["status"]["decision_ms_p99"]
         table = pamcts("status", "--run", run, "--connect", ep, timeout=60)
         assert table.returncode == 0 and "simulator" in table.stdout and "agent" in table.stdout
+        assert "decision ms p50" in table.stdout
         stop_children([agent])
         r = pamcts("status", "--config", cfg, "--timeout", "1", timeout=60)
         assert r.returncode == 1
