@@ -168,9 +168,15 @@ def add_parser(sub: Any) -> None:
 
 
 def _session(args: argparse.Namespace) -> Any:
-    from agent.nodes.runtime import open_session, zenoh_config
+    """The command's Zenoh session; in peer mode, a warning for each endpoint to connect to where nothing listens
+    (Zenoh retries it without a word, so a mistyped port would otherwise look like a quiet run)."""
+    from agent.nodes.runtime import open_session, peer_endpoints, unreachable, zenoh_config
 
-    return open_session(zenoh_config(args.mode, args.connect, args.listen, args.zenoh_config))
+    session = open_session(zenoh_config(args.mode, args.connect, args.listen, args.zenoh_config))
+    for ep in unreachable(peer_endpoints(args.mode, args.connect)):
+        log.warning("%s: nothing listens at %s yet (peer mode: Zenoh keeps trying to connect; is the node or router "
+                    "there up, and is the port right?)", args.cmd, ep)
+    return session
 
 
 def _serve(node: Any, loop: Any) -> Any:

@@ -110,6 +110,33 @@ def zenoh_config(mode: str | None = None, connect: list[str] | None = None, list
     return cfg
 
 
+def peer_endpoints(mode: str | None, connect: list[str] | None, env: dict[str, str] | None = None) -> list[str]:
+    """The endpoints a peer-mode session (``mode``, else ``ZENOH_MODE``, else peer) is told to connect to
+    (``connect``, else ``ZENOH_CONNECT``); none in client or router mode, where Zenoh itself refuses to start
+    without its router."""
+    env = dict(os.environ if env is None else env)
+    if (mode or env.get("ZENOH_MODE") or "peer") != "peer":
+        return []
+    return list(connect or _split(env.get("ZENOH_CONNECT")))
+
+
+def unreachable(endpoints: list[str], timeout_s: float = 0.5) -> list[str]:
+    """The ``tcp/`` and ``tls/`` endpoints of ``endpoints`` where nothing accepts a TCP connection now (a peer's
+    connect to them is retried by Zenoh in silence)."""
+    import socket
+
+    dead = []
+    for ep in endpoints:
+        m = re.fullmatch(r"(?:tcp|tls)/\[?([^\]]+?)\]?:(\d+)(?:[?#].*)?", ep)
+        if m is None:
+            continue
+        try:
+            socket.create_connection((m.group(1), int(m.group(2))), timeout=timeout_s).close()
+        except OSError:
+            dead.append(ep)
+    return dead
+
+
 def open_session(cfg: Any) -> Any:
     """``zenoh.open`` with start-up failures turned into :class:`StartupError`."""
     import zenoh

@@ -213,3 +213,16 @@ def test_watch_shows_the_simulators_verdict_not_the_agents_deadline(topo) -> Non
     after = [s for s in states if s.action is not None]
     assert any(s.late for s in after) and any(not s.late for s in after)
     assert sim.misses > 0
+
+
+def test_a_peer_connect_to_a_dead_port_is_warned_about() -> None:
+    """Peer mode: Zenoh retries an endpoint where nothing listens in silence; the command says so once."""
+    from agent.nodes.harness import free_port
+
+    dead = f"tcp/127.0.0.1:{free_port()}"
+    r = subprocess.run([sys.executable, "-m", "agent.cli", "watch", "--run", "r", "--connect", dead, "--seconds", "1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and f"nothing listens at {dead}" in r.stderr, r.stderr
+    from agent.nodes.runtime import peer_endpoints
+
+    assert peer_endpoints("client", [dead]) == [] and peer_endpoints(None, None, {"ZENOH_CONNECT": dead}) == [dead]
