@@ -36,6 +36,7 @@ from agent.worlds.drift import DriftSchedule, parse_drift
 from agent.worlds.nsgym import NSGymWorld, scenario
 from schemas import keys
 from schemas.messages import ChangeCommand, ChangeOutcome, Decision, State, TrueParams
+from schemas.wire import CONTENT_TYPE, encode
 
 log = logging.getLogger("pamcts.simulator")
 
@@ -96,6 +97,8 @@ class SimulatorNode:
         self.overruns = 0
         self.core.subscribe(keys.decision(run), Decision, self._on_decision)
         self.core.subscribe(keys.change(run), ChangeCommand, self._on_change)
+        # the params in force for whoever joins late (a recorder, a dashboard): a reply on sim/params
+        self._params_q = session.declare_queryable(keys.true_params(run), self._answer_params)
         self._update_status()
         self.core.watch_peers()
         self.core.ready()
@@ -198,9 +201,18 @@ class SimulatorNode:
                                        "params_version": self.version, "period_ms": self.period_s * 1000.0,
                                        "mode": self.mode, "last_change": self.last_change}
 
+    def _true_params(self) -> TrueParams:
+        return TrueParams(run=self.run, env=self.env, params=self.params.to_dict(), version=self.version,
+                          wall_time=time.time())
+
     def _publish_params(self) -> None:
-        self.core.publish(keys.true_params(self.run), TrueParams(
-            run=self.run, env=self.env, params=self.params.to_dict(), version=self.version, wall_time=time.time()))
+        self.core.publish(keys.true_params(self.run), self._true_params())
+
+    def _answer_params(self, query: Any) -> None:
+        try:
+            query.reply(keys.true_params(self.run), encode(self._true_params()), encoding=CONTENT_TYPE)
+        except Exception as e:  # a query that went away: nothing to answer
+            log.debug("simulator: params query not answered: %s", e)
 
     def _publish_state(self, reward: float, terminated: bool, truncated: bool, action: int | None,
                        late: bool = False) -> None:
@@ -347,4 +359,8 @@ class SimulatorNode:
                 "deadline_misses": self.misses, "overruns": self.overruns, "rejected": dict(self.core.rejected)}
 
     def close(self) -> None:
+        try:
+            self._params_q.undeclare()
+        except Exception:  # the session closed first
+            pass
         self.core.close()

@@ -6,7 +6,8 @@ msgpack: the payload bytes exactly as they were received. Each message's log tim
 recorder received it; its publish time is the message's own ``wall_time`` where it has one (the
 log time otherwise). Liveliness tokens are recorded as ``pamcts.Liveliness`` messages on
 ``pamcts/<run>/alive/<node>`` and the nodes' status replies (asked every ``status_every_s``) on
-``pamcts/<run>/<node>/status``. The metadata record ``pamcts`` holds the run name, the pamcts
+``pamcts/<run>/<node>/status``. The params in force and the latest estimate when it starts are asked of the
+simulator and the detector and recorded on their topics. The metadata record ``pamcts`` holds the run name, the pamcts
 version, the environment and the start time; ``pamcts.summary`` the counts at the end.
 """
 
@@ -131,6 +132,7 @@ class Recorder:
         self._writer_thread.start()
         self._subs = [session.declare_subscriber(f"pamcts/{run}/**", self._on_sample),
                       session.liveliness().declare_subscriber(keys.alive(run, "*"), self._on_token, history=True)]
+        self._snapshot()
         self._poller = None
         if status_every_s > 0:
             self._poller = threading.Thread(target=self._poll_status, args=(status_every_s,), daemon=True,
@@ -138,6 +140,19 @@ class Recorder:
             self._poller.start()
 
     # -- Zenoh callbacks: stamp and hand over -----------------------------------------------------
+    def _snapshot(self) -> None:
+        """Record what is in force as the recording starts: the simulator's true params and the detector's latest
+        estimate (their queryables' replies, on their own topics), which were published before it joined."""
+        for key in (keys.true_params(self.run), keys.estimate(self.run)):
+            try:
+                replies = list(self.session.get(key, timeout=1.0))
+            except Exception as e:  # the session is closing
+                log.debug("record: %s not asked: %s", key, e)
+                continue
+            for r in replies:
+                if r.ok is not None:
+                    self._queue.put((time.time_ns(), str(r.ok.key_expr), r.ok.payload.to_bytes()))
+
     def _on_sample(self, sample: Any) -> None:
         self._queue.put((time.time_ns(), str(sample.key_expr), sample.payload.to_bytes()))
 

@@ -41,12 +41,22 @@ class RunData:
         self.t0 = (first or (rec.messages[0] if rec.messages else None)).log_ns if rec.messages else 0
         self.decisions = rec.decoded("decision")
         self.states = rec.decoded("state")
-        self.true = [(self.t(r), m) for r, m in rec.decoded("true_params")]
+        self.true = self._distinct([(self.t(r), m) for r, m in rec.decoded("true_params")])
         self.estimates = [(self.t(r), m) for r, m in rec.decoded("param_estimate")]
         self.alphas = [(self.t(r), m) for r, m in rec.decoded("alpha_selected")]
         self.changes = [(self.t(r), m) for r, m in rec.decoded("change")]
         self.returns = self._episode_returns()
         self.latency_ms = self._latencies()
+
+    @staticmethod
+    def _distinct(true: list[tuple[float, Any]]) -> list[tuple[float, Any]]:
+        """The true params as they changed: one that repeats the version and params before it (the recorder's
+        start-up question and the simulator's own publication of the same params) is dropped."""
+        out: list[tuple[float, Any]] = []
+        for t, m in true:
+            if not out or (m.version, m.params) != (out[-1][1].version, out[-1][1].params):
+                out.append((t, m))
+        return out
 
     def t(self, r: Any) -> float:
         return (r.log_ns - self.t0) / 1e9

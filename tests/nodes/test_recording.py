@@ -260,3 +260,27 @@ def test_record_and_replay_take_the_run_config(tmp_path: Path) -> None:
     assert args.run == "again" and args.connect == ["tcp/127.0.0.1:7447"]
     with pytest.raises(SystemExit):
         parse_args(build_parser(), ["replay", "x.mcap", "--config", str(cfg)])
+
+
+def test_a_recording_started_late_holds_the_params_in_force(topo, tmp_path: Path) -> None:
+    """The simulator's TrueParams and the detector's estimate were published before the recorder joined: it asks
+    their queryables at its start and records the replies on their topics."""
+    from schemas.messages import ParamEstimate, TrueParams
+    from schemas.wire import decode, encode
+    from simulator_node.node import SimulatorNode
+
+    run = "late-rec"
+    sim = SimulatorNode("frozenlake", run, topo.session(listen=True), mode="lockstep", lockstep_timeout_s=0.02)
+    det = DetectorNode("frozenlake", run, topo.session(), sigma={"p": 0.0})
+    topo.start(sim)
+    topo.start(det)
+    topo.session().put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.6"}, seq=1)))
+    assert wait_for(lambda: det.latest is not None and sim.params.p == 0.6)
+    rec = Recorder(topo.session(), run, str(tmp_path / "late.mcap"), status_every_s=0)
+    time.sleep(0.3)
+    rec.close()
+    got = read_recording(str(tmp_path / "late.mcap"))
+    true = [decode(TrueParams, m.data) for m in got.messages if m.topic == keys.true_params(run)]
+    est = [decode(ParamEstimate, m.data) for m in got.messages if m.topic == keys.estimate(run)]
+    assert true and true[0].params["slip"][0] == 0.6 and true[0].version == sim.version
+    assert est and est[0].params["slip"][0] == 0.6
