@@ -100,7 +100,8 @@ class DetectorNode:
         # still numbers above what the agent has seen.
         self.seq = max(self.seq + 1, int(time.time() * 1000))
         est = ParamEstimate(run=self.run, env=self.env, params=params.to_dict(), sigma=sigma, source=source,
-                            seq=self.seq, wall_time=time.time())
+                            seq=self.seq, true_version=self.true_version if self.true_version >= 0 else None,
+                            wall_time=time.time())
         self.latest = est
         self.published += 1
         self.core.publish(keys.estimate(self.run), est)

@@ -109,6 +109,9 @@ class ParamEstimate(Message):
                     "observed transitions"
                     "; drift-estimate: parameters that drift, tracked after every transition")
     seq: Count = Field(description="sequence number, increasing (older or equal ones are ignored)")
+    true_version: Count | None = Field(
+        None, description="the version of the simulator's true params this estimate follows (the TrueParams it was "
+                          "made from in noise mode; the latest one the detector had seen otherwise); null: none seen")
     wall_time: float = Field(description="the publisher's wall clock, seconds since the Unix epoch")
 
     @model_validator(mode="after")

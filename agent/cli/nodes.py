@@ -474,7 +474,9 @@ def _watch(args: argparse.Namespace) -> int:
     sub(keys.state(args.run), State, state)
     sub(keys.true_params(args.run), TrueParams, lambda m: print(f"* true params v{m.version}: {m.params}", flush=True))
     sub(keys.estimate(args.run), ParamEstimate,
-        lambda m: print(f"* estimate #{m.seq} ({m.source}): {m.params}", flush=True))
+        lambda m: print(f"* estimate #{m.seq} ({m.source}"
+                        f"{'' if m.true_version is None else f', for true params v{m.true_version}'}): {m.params}",
+                        flush=True))
     sub(keys.alpha(args.run), AlphaSelected, lambda m: print(
         f"* α = {m.alpha} for v{m.params_version} (sweep {m.sweep_ms:.0f} ms)", flush=True))
 

@@ -150,7 +150,8 @@ class RunView:
     def on_estimate(self, m: ParamEstimate, t: float) -> None:
         if any(e["seq"] == m.seq for e in self.estimates):
             return
-        self.estimates.append({"t": t, "seq": m.seq, "params": m.params, "sigma": m.sigma, "source": m.source})
+        self.estimates.append({"t": t, "seq": m.seq, "params": m.params, "sigma": m.sigma, "source": m.source,
+                               "true_version": m.true_version})
 
     def on_alpha(self, m: AlphaSelected, t: float) -> None:
         self.alphas.append({"t": t, "alpha": m.alpha, "scores": m.scores, "stderr": m.stderr or {},
@@ -167,12 +168,14 @@ class RunView:
             self.true_params.append({"t": t, "version": st.params_version, "params": st.params, "source": "status"})
 
     def changes(self) -> list[dict[str, Any]]:
-        """Every params version: the true params, the first estimate after it, and that estimate's α sweep."""
+        """Every params version: the true params, the first estimate made for it (the estimate's ``true_version``;
+        an estimate that names none: the first to arrive after it, before the next), and that estimate's α sweep."""
         rows = []
         versions = list(self.true_params)
         for i, p in enumerate(versions):
             end = versions[i + 1]["t"] if i + 1 < len(versions) else math.inf
-            est = next((e for e in self.estimates if p["t"] <= e["t"] < end), None)
+            est = next((e for e in self.estimates if e.get("true_version") == p["version"]), None) or next(
+                (e for e in self.estimates if e.get("true_version") is None and p["t"] <= e["t"] < end), None)
             sweep = None if est is None else next((a for a in self.alphas if a["version"] == est["seq"]), None)
             rows.append({**p, "estimate": est, "estimate_delay_s": None if est is None else est["t"] - p["t"],
                          "sweep": sweep, "sweep_delay_s": None if sweep is None else sweep["t"] - p["t"]})

@@ -43,6 +43,7 @@ def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo, racing: float | Non
     assert wait_for(lambda: agent.version > 0), "the agent never got the new estimate"
     assert abs(agent.params.p - 0.8) < 0.2 and sim.params.p == 0.8
     assert agent.version == det.seq  # the model version is the estimate's sequence number
+    assert det.latest.true_version == sim.version == 1  # and the estimate names the true params it follows
     assert wait_for(lambda: bool(alphas), 60), "no AlphaSelected"
     assert alphas[0].params_version == agent.version and alphas[0].alpha in (0.0, 0.5, 1.0)
     assert wait_for(lambda: agent.alpha == alphas[0].alpha)

@@ -70,6 +70,9 @@ def test_run_view_counts_returns_per_version_latency_and_links_each_change() -> 
     v.on_state(_state(3, 5, reward=9.0, version=1, done=True), 103.5)  # joined mid-episode: not counted
     # a status reply first, then the message itself: the message's arrival is what the table shows
     v.on_status(NodeStatus(run="r", node="simulator", params={"p": 0.3}, params_version=2), 108.0)
+    # the estimate made from v2 arrives just before v2 itself (another path): it names v2, so it is v2's
+    v.on_estimate(ParamEstimate(run="r", env="cliffwalking", params={"p": 0.31}, sigma={"p": 0.02},
+                                source="noise-model", seq=9, true_version=2, wall_time=0.0), 108.49)
     v.on_true_params(TrueParams(run="r", env="cliffwalking", params={"p": 0.3}, version=2, wall_time=0.0), 108.5)
     snap = v.snapshot(now=110.0)
     assert snap["counts"] == {"states": 10, "decisions": 2, "over_budget": 1, "late": 2}
@@ -84,7 +87,7 @@ def test_run_view_counts_returns_per_version_latency_and_links_each_change() -> 
     assert by["v1"]["episodes"] == 2 and by["v1"]["mean"] == 0.5 and by["v1"]["se"] == pytest.approx(0.5)
     c0, c1, c2 = snap["changes"]
     assert c2["source"] == "wire" and c2["t"] == 108.5 and snap["nodes"]["simulator"]["status"]["params_version"] == 2
-    assert c0["estimate"] is None and c1["estimate"]["seq"] == 7
+    assert c0["estimate"] is None and c1["estimate"]["seq"] == 7 and c2["estimate"]["seq"] == 9
     assert c1["estimate_delay_s"] == pytest.approx(0.1) and c1["sweep"]["alpha"] == 0.25
     assert c1["sweep_delay_s"] == pytest.approx(0.3) and c1["sweep"]["episodes"] == {"0.0": 1, "0.25": 8}
     assert snap["latest"]["g"] == [0.5, None, 0.7, 0.8] and snap["latest"]["action"] == 2
