@@ -18,7 +18,7 @@ from typing import Any
 
 from schemas import keys
 from schemas.messages import AlphaSelected, Decision, NodeStatus, ParamEstimate, State, TrueParams
-from schemas.wire import WireError, decode
+from schemas.wire import MAX_PAYLOAD, WireError, decode
 
 #: topic -> the message class on its key.
 TOPICS: dict[str, type] = {"state": State, "decision": Decision, "true_params": TrueParams,
@@ -243,6 +243,8 @@ class Feed:
                     self.dropped += 1
             if topic == "alive":
                 inbox.append((topic, (str(sample.key_expr), str(sample.kind)), time.time()))
+            elif len(sample.payload) > MAX_PAYLOAD:  # refused before it is copied: its size stands for it
+                inbox.append((topic, len(sample.payload), time.time()))
             else:
                 inbox.append((topic, sample.payload.to_bytes(), time.time()))
         return callback
@@ -258,6 +260,9 @@ class Feed:
         if topic == "alive":
             key, kind = payload
             self.view.on_alive(key.rsplit("/", 1)[-1], kind.endswith("PUT"), t)
+            return
+        if isinstance(payload, int):  # an oversized payload, not kept
+            self.rejected[f"{topic}: oversized"] += 1
             return
         try:
             msg = decode(CLASSES[topic], payload)

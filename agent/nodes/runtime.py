@@ -27,7 +27,7 @@ from agent.errors import StartupError
 from schemas import keys
 from schemas.messages import Message, NodeStatus
 from schemas.params import install_validator
-from schemas.wire import CONTENT_TYPE, WireError, decode, encode
+from schemas.wire import CONTENT_TYPE, MAX_PAYLOAD, WireError, decode, encode
 
 log = logging.getLogger("pamcts")
 
@@ -265,6 +265,10 @@ class NodeCore:
         def callback(sample: Any) -> None:
             with self.lock:
                 self.received += 1
+            size = len(sample.payload)
+            if size > MAX_PAYLOAD:  # refused before it is copied out of Zenoh's buffer
+                self.reject("oversized", f"{size} bytes > {MAX_PAYLOAD}")
+                return
             try:
                 msg = decode(cls, sample.payload.to_bytes())
             except WireError as e:

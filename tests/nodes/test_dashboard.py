@@ -104,8 +104,9 @@ def test_feed_counts_malformed_messages_and_keeps_reading() -> None:
         pub.put(keys.decision("feed1"), b"\xc1 not msgpack")
         pub.put(keys.decision("feed1"), encode(_decision(0, 0).model_copy(update={"run": "feed1"})))
         pub.put(keys.decision("feed1"), encode(_decision(0, 0).model_copy(update={"run": "other"})))
-        assert wait_for(lambda: feed.snapshot()["received"].get("decision") == 3, 10)
-        rejected = {"decision: decode": 1, "decision: wrong-run": 1}
+        pub.put(keys.decision("feed1"), b"\x00" * (1 << 20))  # oversized: counted by its size, not kept
+        assert wait_for(lambda: feed.snapshot()["received"].get("decision") == 4, 10)
+        rejected = {"decision: decode": 1, "decision: wrong-run": 1, "decision: oversized": 1}
         assert wait_for(lambda: feed.snapshot()["rejected"] == rejected, 10), feed.snapshot()["rejected"]
         snap = feed.snapshot()
         assert snap["counts"]["decisions"] == 1 and snap["dropped"] == 0
