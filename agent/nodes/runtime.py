@@ -207,6 +207,7 @@ class NodeCore:
         self.rlog = RateLimitedLog()
         self._subs: list[Any] = []
         self._pubs: dict[str, Any] = {}
+        self.closed = False
         self.token: Any = None
         self._status_q = session.declare_queryable(keys.status(run, node), self._answer_status)
 
@@ -285,16 +286,24 @@ class NodeCore:
         self._subs.append(self.session.declare_subscriber(key, callback))
 
     def publish(self, key: str, msg: Message) -> None:
+        """Publish ``msg`` on ``key``; nothing once :meth:`close` began (a node loop's last message of a shutdown)."""
         import zenoh
 
+        if self.closed:
+            return
         pub = self._pubs.get(key)
         if pub is None:
             pub = self._pubs[key] = self.session.declare_publisher(
                 key, encoding=CONTENT_TYPE, congestion_control=zenoh.CongestionControl.BLOCK)
-        pub.put(encode(msg))
+        try:
+            pub.put(encode(msg))
+        except zenoh.ZError:
+            if not self.closed:  # the publisher went with a close that raced this put: nothing to send to
+                raise
 
     def close(self) -> None:
         """Undeclare everything and close the session (a session left open hangs the process at exit)."""
+        self.closed = True
         for obj in [*self._subs, *self._pubs.values(), self._status_q, *([self.token] if self.token else [])]:
             try:
                 obj.undeclare()
