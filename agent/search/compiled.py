@@ -8,6 +8,7 @@ it (PA-MCTS's :class:`~agent.pamcts.Planner` binds its stale Q where the search 
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,23 @@ from agent.search.uct import TreeSearch
 _LEAF = {"rollout": V.LEAF_ROLLOUT, "zero": V.LEAF_ZERO, "bootstrap": V.LEAF_BOOTSTRAP}
 _ROLL = {"uniform": V.ROLL_UNIFORM, "greedy": V.ROLL_GREEDY, "reach": V.ROLL_REACH}
 _SEL = {"ucb1": 0, "ucb1-normalized": 1, "ucb1-siblings": 2}
+
+
+class _Kernels:
+    """``run_iterations`` and ``fortify`` of one model's dynamics, without their ``step`` and ``features``
+    arguments: the specialised ones numba keeps on disk (:mod:`agent.search.specialized`) where the model's
+    functions are importable, else the generic ones bound to them (compiled in every process)."""
+
+    def __init__(self, dyn: Any) -> None:
+        from agent.search import specialized
+
+        mod = specialized.kernels(dyn)
+        self.specialised = mod is not None
+        if mod is not None:
+            self.run_iterations, self.fortify = mod.run_iterations, mod.fortify
+        else:
+            self.run_iterations = functools.partial(V.run_iterations, dyn.step, dyn.features)
+            self.fortify = functools.partial(V.fortify, dyn.step, dyn.features)
 
 
 class CompiledUCT(TreeSearch):
@@ -50,6 +68,7 @@ class CompiledUCT(TreeSearch):
         self.bounds = np.zeros(2)
         self._alloc(capacity)
         self._rate = 20_000.0
+        self._kernels = _Kernels(model.dynamics)
         self.plan = np.zeros(model.max_steps + 1, np.int64)  # the fortified rollout's plan (config.guard)
         self.cand = np.zeros_like(self.plan)
         self.plan_t, self.plan_len = -2, 0  # the step the plan starts at, its length
@@ -85,15 +104,14 @@ class CompiledUCT(TreeSearch):
         step. The plan is kept between the decisions of one episode (steps ``t``, ``t + 1``, …) and re-simulated
         from each state reached, so a model that moved under it is taken at its word."""
         start = now()
-        dyn = self.model.dynamics
         kept = 0
         if t == self.plan_t + 1 and self.plan_len > 1:
             kept = self.plan_len - 1
             self.plan[:kept] = self.plan[1:self.plan_len]
-        took, n = V.fortify(dyn.step, dyn.features, self.model.fp, self.model.state_vector(state), t,
-                            self.model.max_steps, self.config.gamma, self.q_flat, self.q_sizes, action,
-                            self.config.repeat, self.edge_n, self.edge_w, self.child, self.plan, kept, self.cand,
-                            self.bufs[0], self.bufs[1], self.feat)
+        took, n = self._kernels.fortify(self.model.fp, self.model.state_vector(state), t, self.model.max_steps,
+                                        self.config.gamma, self.q_flat, self.q_sizes, action, self.config.repeat,
+                                        self.edge_n, self.edge_w, self.child, self.plan, kept, self.cand,
+                                        self.bufs[0], self.bufs[1], self.feat)
         if took:
             self.plan, self.cand = self.cand, self.plan
         self.plan_t, self.plan_len = t, int(n)
@@ -108,10 +126,9 @@ class CompiledUCT(TreeSearch):
             nf, na = self.feat.shape[0], self.n_actions
             flat, sizes = np.zeros(nf * na + na), np.array([nf, na], np.int64)
             state = self.model.state_vector(self.model.initial(np.random.default_rng(0)))
-            V.fortify(self.model.dynamics.step, self.model.dynamics.features, self.model.fp, state,
-                      max(0, self.model.max_steps - 2), self.model.max_steps, self.config.gamma, flat, sizes, 0,
-                      self.config.repeat, self.edge_n, self.edge_w, self.child, self.plan, 0, self.cand, self.bufs[0],
-                      self.bufs[1], self.feat)
+            self._kernels.fortify(self.model.fp, state, max(0, self.model.max_steps - 2), self.model.max_steps,
+                                  self.config.gamma, flat, sizes, 0, self.config.repeat, self.edge_n, self.edge_w,
+                                  self.child, self.plan, 0, self.cand, self.bufs[0], self.bufs[1], self.feat)
 
     def _alloc(self, capacity: int) -> None:
         self.node_state = np.zeros((capacity, self.dim))
@@ -130,7 +147,7 @@ class CompiledUCT(TreeSearch):
     def _run(self, n: int) -> None:
         cfg, dyn = self.config, self.model.dynamics
         roll = _ROLL[cfg.rollout] if self.has_q else V.ROLL_UNIFORM
-        V.run_iterations(dyn.step, dyn.features, self.model.fp, dyn.deterministic, *self._arrays(), self.counts,
+        self._kernels.run_iterations(self.model.fp, dyn.deterministic, *self._arrays(), self.counts,
                          n, cfg.c, cfg.gamma, cfg.max_depth, cfg.tree_depth or cfg.max_depth + 1, self.model.max_steps,
                          _LEAF[cfg.leaf], cfg.rollout_depth,
                          roll, cfg.epsilon, self.has_q, self.q_flat, self.q_sizes, self.path_nodes,

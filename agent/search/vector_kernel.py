@@ -1,8 +1,9 @@
 """Compiled UCT over a :class:`~agent.models.compiled.Dynamics`: a model given as numba functions.
 
 The model's ``step`` (and the stale Q's ``features``) are numba functions passed in as arguments, so
-one kernel serves every such model at compiled speed (numba compiles it once per model per process:
-functions passed as arguments are not in numba's on-disk cache).
+one kernel serves every such model at compiled speed. numba does not keep a function compiled for function
+arguments in its disk cache, so :mod:`agent.search.specialized` writes this module again per model with the two
+as globals, which it does keep; this generic form serves models whose functions are not importable.
 
 Same tree layout as :mod:`agent.search.kernel`; selection is UCB1, on the means as they are or scaled to
 [0, 1] by the tree's lowest and highest edge mean (or the node's own children's), so that ``c`` does not

@@ -249,3 +249,36 @@ def test_a_guard_is_refused_where_the_stale_policy_cannot_be_simulated() -> None
         SearchConfig(guard="always")
     with pytest.raises(ValueError, match="guard='fortified' needs a compiled model"):
         UCTSearch(get("cartpole").make_model(get("cartpole").make_params({})), SearchConfig(guard="fortified"))
+
+
+@pytest.mark.slow  # compiles the generic kernels for Acrobot (seconds)
+def test_the_specialised_kernels_decide_as_the_generic_ones(monkeypatch, tmp_path) -> None:
+    """agent.search.specialized: the generated module numba caches gives the same values, model steps and
+    fortified actions, bit for bit, as the generic kernels that take the model's functions as arguments."""
+    from agent.search import specialized
+
+    monkeypatch.setenv("PAMCTS_KERNEL_DIR", str(tmp_path))
+    specialized._load.cache_clear()
+    spec = get("acrobot")
+    params = spec.make_params({"link_mass_1": "2", "link_mass_2": "2"})
+    model = spec.make_model(params)
+    q = stale_q("acrobot", "dqn", None, params)
+
+    def play(search) -> list:
+        planner = Planner(search, q, 0.5)
+        state, out = model.initial(np.random.default_rng(4)), []
+        for t in range(15):
+            d = planner.decide(state, t, Budget(iterations=60), seed=t)
+            out.append((d.action, d.g.tolist(), d.model_steps, d.guarded))
+            state, _, _ = model.step(state, d.action, None)
+        return out
+
+    fast = spec.search_on(model)
+    assert fast._kernels.specialised and list(tmp_path.glob("pamcts_kernel_*.py"))
+    text = next(tmp_path.glob("pamcts_kernel_*.py")).read_text()
+    assert "(step, features" not in text and "_step(fp, " in text
+    monkeypatch.setattr(specialized, "kernels", lambda dyn: None)
+    generic = spec.search_on(model)
+    assert not generic._kernels.specialised
+    assert play(fast) == play(generic)
+    specialized._load.cache_clear()
