@@ -4,8 +4,7 @@ Starts a FrozenLake run (simulator, detector, agent) and ``pamcts dashboard`` as
 then publishes ``--rounds`` rounds of ``--per-round`` messages of ``--mb`` MB of random bytes, alternately on
 ``sim/state`` and ``detector/estimate``, and reads each process's RSS (psutil) before the flood and after every
 round (after ``--settle-s``). Also reads every node's rejection counts, so that each garbage message is seen
-refused, and checks that decisions go on. Defaults: 6 rounds of 20 messages of 10 MB (120 in all), the flood
-issue 31 reported (agent RSS +56 MB, dashboard +199 MB).
+refused, and checks that decisions go on. Defaults: 6 rounds of 20 messages of 10 MB (120 in all).
 
 Run: ``.venv/bin/python benchmarks/garbage_rss.py [--out results]`` (writes ``OUT/garbage_rss.json``).
 """
@@ -31,6 +30,12 @@ def _rss_mb(p: Any) -> float:
     return psutil.Process(p.pid).memory_info().rss / 2**20
 
 
+def _applied(session: Any, run: str) -> int:
+    """Decisions the simulator has applied (0 while it does not answer)."""
+    st = query_status(session, run, "simulator", 1.0)
+    return 0 if st is None else st.decisions
+
+
 def _rejected(session: Any, run: str) -> dict[str, dict[str, int]]:
     """Every node's rejections by reason."""
     out = {}
@@ -51,9 +56,9 @@ def measure(rounds: int, per_round: int, mb: float, settle_s: float, run: str = 
     w = open_session(zenoh_config("peer", [ep], None))
     out: dict[str, Any] = {"rounds": rounds, "per_round": per_round, "mb": mb, "rss_mb": {"agent": [], "dashboard": []}}
     try:
-        assert wait_for(lambda: (query_status(w, run, "simulator", 1.0) or _Zero).decisions > 20, 120), "no decisions"
+        assert wait_for(lambda: _applied(w, run) > 20, 120), "no decisions"
         time.sleep(settle_s)
-        rej0, dec0 = _rejected(w, run), query_status(w, run, "simulator", 5.0).decisions
+        rej0, dec0 = _rejected(w, run), _applied(w, run)
         for name in out["rss_mb"]:
             out["rss_mb"][name].append(round(_rss_mb(procs[name]), 1))
         junk = os.urandom(int(mb * 2**20))
@@ -63,7 +68,7 @@ def measure(rounds: int, per_round: int, mb: float, settle_s: float, run: str = 
             time.sleep(settle_s)
             for name in out["rss_mb"]:
                 out["rss_mb"][name].append(round(_rss_mb(procs[name]), 1))
-        rej1, dec1 = _rejected(w, run), query_status(w, run, "simulator", 5.0).decisions
+        rej1, dec1 = _rejected(w, run), _applied(w, run)
         out["rejected_during"] = {k: {r: n - rej0[k].get(r, 0) for r, n in rej1[k].items() if n > rej0[k].get(r, 0)}
                                   for k in rej1}
         out["decisions_during"] = dec1 - dec0
@@ -73,10 +78,6 @@ def measure(rounds: int, per_round: int, mb: float, settle_s: float, run: str = 
         w.close()
         stop_children(list(procs.values()))
     return out
-
-
-class _Zero:
-    decisions = 0
 
 
 def main() -> None:

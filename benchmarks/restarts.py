@@ -50,6 +50,24 @@ class Run:
                                              self.run, *net, *extra], stdout=subprocess.DEVNULL,
                                             stderr=subprocess.DEVNULL)
 
+    def launch(self) -> Any:
+        """Start the three nodes and a watching session that records decisions, states and liveliness changes."""
+        self.start("simulator")
+        wait_for_port(self.ep)
+        self.start("detector")
+        self.start("agent")
+        w = open_session(zenoh_config("peer", [self.ep], None))
+        w.declare_subscriber(keys.decision(self.run), lambda s: self.decisions.append(
+            (time.monotonic(), decode(Decision, s.payload.to_bytes()))))
+        w.declare_subscriber(keys.state(self.run), lambda s: self.states.append(
+            (time.monotonic(), decode(State, s.payload.to_bytes()))))
+        w.liveliness().declare_subscriber(f"pamcts/{self.run}/alive/*", self._on_alive, history=True)
+        return w
+
+    def _on_alive(self, s: Any) -> None:
+        self.alive.setdefault(str(s.key_expr).rsplit("/", 1)[-1], []).append(
+            (time.monotonic(), str(s.kind).endswith("PUT")))
+
     def kill9(self, node: str) -> None:
         p = self.procs.pop(node)
         p.send_signal(signal.SIGKILL)
@@ -77,22 +95,8 @@ def wait(pred: Any, timeout: float) -> float | None:
 def measure(env: str = "frozenlake", run: str = "restart") -> dict[str, Any]:
     r = Run(env, run)
     out: dict[str, Any] = {"env": env}
-    r.start("simulator")
-    wait_for_port(r.ep)
-    r.start("detector")
-    r.start("agent")
-    w = open_session(zenoh_config("peer", [r.ep], None))
+    w = r.launch()
     try:
-        w.declare_subscriber(keys.decision(run), lambda s: r.decisions.append(
-            (time.monotonic(), decode(Decision, s.payload.to_bytes()))))
-        w.declare_subscriber(keys.state(run), lambda s: r.states.append(
-            (time.monotonic(), decode(State, s.payload.to_bytes()))))
-
-        def on_alive(s: Any) -> None:
-            node = str(s.key_expr).rsplit("/", 1)[-1]
-            r.alive.setdefault(node, []).append((time.monotonic(), str(s.kind).endswith("PUT")))
-
-        w.liveliness().declare_subscriber(f"pamcts/{run}/alive/*", on_alive, history=True)
         assert wait(lambda: len(r.decisions) > 20, 90), "decisions never started"
 
         def status(node: str) -> NodeStatus | None:
@@ -160,21 +164,10 @@ class Cycles:
         from schemas.messages import AlphaSelected
 
         self.r, self.run = Run("frozenlake", run, state_dir, sweep=True), run
-        self.r.start("simulator")
-        wait_for_port(self.r.ep)
-        self.r.start("detector")
-        self.r.start("agent")
-        self.w = open_session(zenoh_config("peer", [self.r.ep], None))
+        self.w = self.r.launch()
         self.alphas: list[tuple[float, Any]] = []
-        self.w.declare_subscriber(keys.decision(run), lambda s: self.r.decisions.append(
-            (time.monotonic(), decode(Decision, s.payload.to_bytes()))))
         self.w.declare_subscriber(keys.alpha(run), lambda s: self.alphas.append(
             (time.monotonic(), decode(AlphaSelected, s.payload.to_bytes()))))
-        self.w.liveliness().declare_subscriber(f"pamcts/{run}/alive/*", self._on_alive, history=True)
-
-    def _on_alive(self, s: Any) -> None:
-        self.r.alive.setdefault(str(s.key_expr).rsplit("/", 1)[-1], []).append(
-            (time.monotonic(), str(s.kind).endswith("PUT")))
 
     def holding(self) -> dict[str, float | None]:
         """The p each node holds now."""

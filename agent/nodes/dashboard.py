@@ -243,10 +243,9 @@ class Feed:
                     self.dropped += 1
             if topic == "alive":
                 inbox.append((topic, (str(sample.key_expr), str(sample.kind)), time.time()))
-            elif len(sample.payload) > MAX_PAYLOAD:  # refused before it is copied: its size stands for it
-                inbox.append((topic, len(sample.payload), time.time()))
-            else:
-                inbox.append((topic, sample.payload.to_bytes(), time.time()))
+                return
+            size = len(sample.payload)  # an oversized payload is refused before it is copied: its size stands for it
+            inbox.append((topic, size if size > MAX_PAYLOAD else sample.payload.to_bytes(), time.time()))
         return callback
 
     def drain(self) -> None:
