@@ -14,7 +14,7 @@ import sys
 
 #: The command modules; ``nodes`` holds simulator, detector, agent, router, watch and inject, ``record``
 #: holds record, replay and report.
-COMMANDS = ("evaluate", "bench", "bounds", "select_alpha", "nodes", "status", "health", "record", "dashboard",
+COMMANDS = ("evaluate", "bench", "bounds", "select_alpha", "nodes", "status", "health", "certs", "record", "dashboard",
             "train", "reproduce", "envs", "schema", "nsgym", "demo")
 
 

@@ -151,7 +151,10 @@ def add_parser(sub: Any) -> None:
                          "change of a number, relative above 1; default 0)")
 
     ro = sub.add_parser("router", help="a router-mode Zenoh session (there is no zenohd on PyPI)")
-    ro.add_argument("--listen", action="append", required=True, metavar="EP")
+    ro.add_argument("--listen", action="append", default=None, metavar="EP",
+                    help="endpoint to listen on (repeat; overrides the config file's)")
+    ro.add_argument("--zenoh-config", help="Zenoh JSON5 config file, e.g. DIR/router.json5 of pamcts certs "
+                                           "(TLS and access control)")
     add_log_args(ro)
 
     wa = sub.add_parser("watch", help="print decisions, estimates and α events of a run as a live table")
@@ -374,7 +377,9 @@ def _inject(args: argparse.Namespace) -> int:
             reason = "the simulator stopped answering"
         else:
             new = {k: n - before.rejected.get(k, 0) for k, n in after.rejected.items() if n > before.rejected.get(k, 0)}
-            reason = f"no outcome within 5 s (messages it rejected meanwhile: {new or 'none'})"
+            reason = (f"no outcome within 5 s, so it was not applied (messages it rejected meanwhile: "
+                      f"{new or 'none'}; on a wire with access control only the operator's identity may put "
+                      f"{keys.change(args.run)})")
         print(f"pamcts inject: error: the simulator refused change {cmd.seq}: {reason}", file=sys.stderr)
         return 2
     print(
@@ -394,7 +399,11 @@ def _router(args: argparse.Namespace) -> int:
     """Route between client-mode sessions until SIGINT / SIGTERM."""
     from agent.nodes.runtime import open_session, zenoh_config
 
-    session = open_session(zenoh_config("router", None, args.listen, None, env={}))
+    from agent.nodes.runtime import StartupError
+
+    if not args.listen and not args.zenoh_config:
+        raise StartupError("router: give --listen EP or --zenoh-config FILE")
+    session = open_session(zenoh_config("router", None, args.listen, args.zenoh_config, env={}))
 
     class _Node:
         def close(self) -> None:

@@ -85,6 +85,7 @@ def zenoh_config(mode: str | None = None, connect: list[str] | None = None, list
             raise StartupError(f"ZENOH_CONFIG {path}: {e.strerror}") from None
         except Exception as e:  # zenoh raises ZError for a bad file
             raise StartupError(f"ZENOH_CONFIG {path}: not a valid Zenoh JSON5 config ({e})") from None
+        _relative_to(cfg, Path(path).parent)
     else:
         cfg = zenoh.Config.from_json5(json.dumps({"scouting": {"multicast": {"enabled": False}}}))
     mode = mode or env.get("ZENOH_MODE") or (None if path else "peer")
@@ -108,6 +109,21 @@ def zenoh_config(mode: str | None = None, connect: list[str] | None = None, list
     if mode == "client":
         cfg.insert_json5("connect/timeout_ms", json.dumps(3000))
     return cfg
+
+
+#: The file paths of a Zenoh config's TLS section (certificates and keys).
+TLS_FILES = ("root_ca_certificate", "listen_private_key", "listen_certificate", "connect_private_key",
+             "connect_certificate")
+
+
+def _relative_to(cfg: Any, folder: Path) -> None:
+    """Take a config file's relative TLS file paths from the file's own folder (as ``pamcts certs`` writes
+    them), so the folder of a role's config can be moved or mounted anywhere."""
+    for name in TLS_FILES:
+        key = f"transport/link/tls/{name}"
+        value = json.loads(cfg.get_json(key))
+        if isinstance(value, str) and value and not Path(value).is_absolute():
+            cfg.insert_json5(key, json.dumps(str((folder / value).resolve())))
 
 
 def peer_endpoints(mode: str | None, connect: list[str] | None, env: dict[str, str] | None = None) -> list[str]:
