@@ -397,9 +397,7 @@ def _inject(args: argparse.Namespace) -> int:
 
 def _router(args: argparse.Namespace) -> int:
     """Route between client-mode sessions until SIGINT / SIGTERM."""
-    from agent.nodes.runtime import open_session, zenoh_config
-
-    from agent.nodes.runtime import StartupError
+    from agent.nodes.runtime import StartupError, open_session, zenoh_config
 
     if not args.listen and not args.zenoh_config:
         raise StartupError("router: give --listen EP or --zenoh-config FILE")
