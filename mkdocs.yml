@@ -75,6 +75,7 @@ nav:
       - Nodes and wire contract: daemon.md
       - Reliability: reliability.md
       - Docker Compose: compose.md
+      - A secured wire: security.md
       - Live dashboard: dashboard.md
       - Recording and replay: recording.md
       - Parameters that drift: drift.md

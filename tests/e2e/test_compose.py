@@ -38,7 +38,8 @@ pytestmark = pytest.mark.zenoh  # every test here opens sessions or starts nodes
 ROOT = Path(__file__).resolve().parents[2]
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
 SERVICES = {k: v for k, v in COMPOSE["services"].items() if not v.get("profiles")}  # what `up` starts
-ROUTER_EP = re.compile(r"tcp/(router|0\.0\.0\.0|127\.0\.0\.1):7447")
+NODE_SERVICES = {k: v for k, v in SERVICES.items() if k != "certs"}  # the long-running ones, with healthchecks
+ROUTER_EP = re.compile(r"(tcp|tls)/(router|0\.0\.0\.0|127\.0\.0\.1):7447")
 #: container path -> the file this test puts there (the compose file's volumes, router endpoint rewritten)
 MOUNTS: dict[str, str] = {}
 
@@ -63,11 +64,24 @@ def _mount(svc: dict, tmp: Path, port: int) -> None:
             continue
         target = tmp / "mounts" / container.lstrip("/")
         target.parent.mkdir(parents=True, exist_ok=True)
-        text = ROUTER_EP.sub(f"tcp/127.0.0.1:{port}", (ROOT / host).read_text())
+        text = _endpoints((ROOT / host).read_text(), port)
         for path, where in named.items():
             text = text.replace(f'"{path}"', json.dumps(str(where)))
         target.write_text(text)
         MOUNTS[container] = str(target)
+
+
+def _endpoints(text: str, port: int) -> str:
+    """The router's endpoints of the compose file in ``text`` made ``127.0.0.1`` and the test's port."""
+    return ROUTER_EP.sub(lambda m: f"{m.group(1)}/127.0.0.1:{port}", text)
+
+
+def _host_path(value: str) -> str:
+    """A container path under a mount (a file, or a named volume's folder) made the test's path for it."""
+    for container, target in MOUNTS.items():
+        if value == container or value.startswith(container + "/"):
+            return target + value[len(container):]
+    return value
 
 
 def _dockerfile() -> tuple[list[tuple[list[str], str]], list[str]]:
@@ -83,21 +97,25 @@ def _dockerfile() -> tuple[list[tuple[list[str], str]], list[str]]:
 
 
 def test_compose_file_is_coherent() -> None:
-    assert set(SERVICES) == {"router", "simulator", "detector", "agent"}
+    assert set(SERVICES) == {"certs", "router", "simulator", "detector", "agent"}
     images = {svc["image"] for svc in SERVICES.values()}
     assert len(images) == 1, images  # one image for all
+    assert SERVICES["certs"]["restart"] == "no" and "--keep" in SERVICES["certs"]["command"]  # once, then kept
     runs = set()
-    for name, svc in SERVICES.items():
+    for name, svc in NODE_SERVICES.items():
         assert svc["init"] is True and svc["restart"] == "on-failure"
         test = svc["healthcheck"]["test"]
         assert test[:3] == ["CMD", "pamcts", "health"] and test[test.index("--node") + 1] == name
+        assert "pamcts-certs:/etc/pamcts/certs:ro" in svc["volumes"]
         for dep, cond in svc.get("depends_on", {}).items():
-            assert cond == {"condition": "service_healthy"} and dep in SERVICES
+            want = "service_completed_successfully" if dep == "certs" else "service_healthy"
+            assert cond == {"condition": want} and dep in SERVICES
         if name != "router":
             assert svc["command"] == [name]  # everything else comes from the run's config file
+            assert svc["environment"]["ZENOH_CONFIG"] == f"/etc/pamcts/certs/{name}.json5"  # its own identity
             cfg = _config(svc)
             runs.add((cfg["run"], cfg["env"]))
-            assert cfg["zenoh"] == {"mode": "client", "connect": ["tcp/router:7447"]}
+            assert cfg["zenoh"] == {"mode": "client", "connect": ["tls/router:7447"]}
             assert test[test.index("--run") + 1] == cfg["run"]
     assert len(runs) == 1  # all three nodes on one run and one environment
     cfg = _config(SERVICES["simulator"])  # the simulator and the agent keep their state on the named volume
@@ -150,12 +168,12 @@ def _install_image(tmp: Path) -> Path:
 
 def _env(extra: dict[str, str], port: int) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith(("ZENOH_", "PYTHON", "PAMCTS_"))}
-    env.update({k: MOUNTS.get(v, ROUTER_EP.sub(f"tcp/127.0.0.1:{port}", str(v))) for k, v in extra.items()})
+    env.update({k: _host_path(_endpoints(str(v), port)) for k, v in extra.items()})
     return env
 
 
 def _args(args: list[str], port: int) -> list[str]:
-    return [ROUTER_EP.sub(f"tcp/127.0.0.1:{port}", str(a)) for a in args]
+    return [_host_path(_endpoints(str(a), port)) for a in args]
 
 
 def _healthy(bin_: Path, svc: dict, port: int, cwd: Path, timeout_s: float) -> tuple[bool, str]:
@@ -217,7 +235,10 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
     try:
         for name in _order():
             svc = SERVICES[name]
-            for dep in svc.get("depends_on", {}):
+            for dep, cond in svc.get("depends_on", {}).items():
+                if cond["condition"] == "service_completed_successfully":  # the certs, written once
+                    assert procs[dep].wait(timeout=60) == 0, logs[dep].read_text()[-1500:]
+                    continue
                 ok, out = _healthy(bin_, SERVICES[dep], port, work, 90)
                 assert ok, f"{dep} not healthy: {out[-1500:]}\n{logs[dep].read_text()[-1500:]}"
             logs[name] = tmp_path / f"{name}.log"
@@ -225,7 +246,7 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
                 [str(bin_ / entry[0]), *entry[1:], *_args(svc["command"], port)],
                 env=_env(svc.get("environment") or {}, port), cwd=work, start_new_session=True,
                 stdout=logs[name].open("w"), stderr=subprocess.STDOUT)
-        for name, svc in SERVICES.items():
+        for name, svc in NODE_SERVICES.items():
             ok, out = _healthy(bin_, svc, port, work, 90)
             assert ok, f"{name} not healthy: {out[-1500:]}\n{logs[name].read_text()[-1500:]}"
         health = json.loads(out.strip().splitlines()[-1])
@@ -259,9 +280,10 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
         assert line, "no decisions watched:\n" + "\n".join(seen[-20:])
         before = int(decision.match(line).group(2))  # the agent's params version (an estimate's seq)
 
-        # from the host: the router's published port, client mode
+        # from the host: the router's published port, the operator's identity (a copy of the certs volume)
+        operator = _host_path("/etc/pamcts/certs/operator.json5")
         inj = subprocess.run([str(bin_ / "pamcts"), "inject", "--run", run, "--env", env_name, "--set", "p=19/30",
-                              "--mode", "client", "--connect", f"tcp/127.0.0.1:{port}"],
+                              "--zenoh-config", operator, "--connect", f"tls/127.0.0.1:{port}"],
                              env=_env({}, port), cwd=work, capture_output=True, text=True, timeout=60)
         assert inj.returncode == 0, inj.stdout + inj.stderr
         res = json.loads(inj.stdout.strip().splitlines()[-1])
@@ -279,7 +301,8 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
         assert wait_for(lambda s: bool((m := decision.match(s)) and int(m.group(2)) == version), 20), \
             "\n".join(seen[-20:])
         for name, p in procs.items():
-            assert p.poll() is None, f"{name} exited {p.returncode}: {logs[name].read_text()[-1500:]}"
+            alive = name not in NODE_SERVICES or p.poll() is None
+            assert alive, f"{name} exited {p.returncode}: {logs[name].read_text()[-1500:]}"
     finally:
         children = ([watch] if watch else []) + list(procs.values())[::-1]
         stop_children(children, timeout_s=10)
