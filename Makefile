@@ -15,6 +15,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/pip install --upgrade pip >/dev/null
 	$(BIN)/pip install torch==2.13.0
 	$(BIN)/pip install -e '.[dev,nsgym]'
+	$(BIN)/pamcts warm  # what an agent runs, compiled into numba's disk cache once: nodes start in seconds
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -255,7 +255,7 @@ def _change_after(session: Any, run: str, env: str, watcher: Watcher, nodes: Nod
 
     def agent_updated() -> bool:
         st = query_status(session, run, "agent", 0.5)
-        return st is not None and seq is not None and st.params_version == seq
+        return st is not None and seq is not None and st.estimate_seq == seq
 
     updated = estimated and _wait(agent_updated, timeout_s, nodes)
     for n, code in nodes.crashed().items():

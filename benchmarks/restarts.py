@@ -120,12 +120,12 @@ def measure(env: str = "frozenlake", run: str = "restart") -> dict[str, Any]:
                         and ag.params_version == det.params_version and det.params_version > 0,
                         "params": ag.params if ag else None}
         # 2. the detector: killed and restarted; it recovers the true params from the simulator
-        seq_before = status("detector").params_version
+        seq_before = status("detector").estimate_seq or 0
         r.kill9("detector")
         t_kill = time.monotonic()
         r.start("detector")
         up = wait(lambda: r.alive["detector"][-1][1] is True and r.alive["detector"][-1][0] > t_kill, 60)
-        got = wait(lambda: (status("agent") or NodeStatus(run=run, node="agent")).params_version > seq_before, 20)
+        got = wait(lambda: ((status("agent") or NodeStatus(run=run, node="agent")).estimate_seq or 0) > seq_before, 20)
         out["detector"] = {"ready_to_agent_updated_s": round(got - up, 3) if got and up else None}
         # 3. the simulator: killed and restarted on the same endpoint; a new episode starts
         r.kill9("simulator")

@@ -136,7 +136,11 @@ class Decision(Message):
     iterations: Count = Field(description="search iterations done within the budget")
     decision_ms: Annotated[float, Field(ge=0.0)] = Field(description="time the decision took, milliseconds")
     deadline_met: bool = Field(description="the decision came within the agent's budget")
-    params_version: Count = Field(description="version of the params planned with (or swept for)")
+    params_version: Count = Field(description="version of the params planned with (or swept for): the simulator's "
+                                  "version of the true params the estimate was made for (an estimate tied to none: "
+                                  "its seq)")
+    estimate_seq: Count | None = Field(None, description="the seq of the estimate planned with (null: the start "
+                                                         "params, no estimate yet)")
 
 
 class ChangeCommand(Message):
@@ -181,7 +185,9 @@ class AlphaSelected(Message):
         None, description="str(α) -> episodes behind its score (scoring on the tables: searches a cell at most)")
     sweep_ms: Annotated[float, Field(ge=0.0)] = Field(description="from the change to the sweep's result, ms")
     iterations_per_decision: Count = Field(description="search iterations per decision in the sweep")
-    params_version: Count = Field(description="version of the params planned with (or swept for)")
+    params_version: Count = Field(description="version of the params planned with (or swept for): the simulator's "
+                                  "version of the true params the estimate was made for (an estimate tied to none: "
+                                  "its seq)")
 
 
 class ChangeOutcome(BaseModel):
@@ -223,7 +229,10 @@ class NodeStatus(Message):
     overruns: Count = Field(0, description="simulator: ticks it was itself too late for (its schedule "
                                            "re-anchored, no miss counted)")
     params: dict[str, Any] | None = Field(None, description="the params in force (null: none yet); " + _PARAMS)
-    params_version: Count = Field(0, description="version of the params in force")
+    params_version: Count = Field(0, description="version of the params in force: the simulator's (agent, detector: of "
+                                  "the true params its latest estimate was made for)")
+    estimate_seq: Count | None = Field(None, description="agent, detector: the seq of the latest estimate planned "
+                                                         "with / published (null: none yet)")
     alpha: Prob | None = Field(None, description="agent: the α in force")
     period_ms: Annotated[float, Field(gt=0.0)] | None = Field(
         None, description="simulator: its tick period, ms (an agent's budget must be below it)")

@@ -62,6 +62,23 @@ def daemon_sweep(preset: Preset, given: Mapping[str, Any] | None = None) -> Swee
     return SweepConfig.for_preset(preset, DAEMON_SWEEP, **dict(given or {}))
 
 
+def warm(env: str, preset: str = "best") -> None:
+    """Compile (or load from numba's disk cache) what an agent of ``env`` with the daemon's defaults runs: its
+    search and stale Q (as :class:`AgentNode` builds them) and, where α is swept, a tiny sweep in line (as the
+    sweep worker warms up). ``pamcts warm`` runs it for every environment at an install or an image build."""
+    from agent.online import SearchCache, StaleQCache, run_sweep
+
+    spec = get_env(env)
+    best = spec.preset(preset)
+    fixed = fixed_alpha(best, None)
+    config = None if fixed is not None else daemon_sweep(best)
+    online = OnlineAgent(spec, choose_search(spec, preset), params=spec.make_params({}), fixed_alpha=fixed,
+                         sweep=config)
+    if config is not None:
+        warm_up = SweepRequest(0, online.params.to_dict(), 0, None, online.sweep_choice, config).warm_up()
+        run_sweep(spec, warm_up, StaleQCache(spec)(online.params), SearchCache(spec))
+
+
 def fixed_alpha(best: Preset, alpha: float | str | None) -> float | None:
     """The α a daemon keeps on every change without sweeping: the preset's where none is given (None: α is
     swept; a given number is only the starting α; ``"auto"`` always sweeps). ParamError for another string."""
@@ -131,6 +148,7 @@ class AgentDaemon:
         self.latest: State | None = None  # the one-slot mailbox
         self.taken: State | None = None  # the state last taken from it
         self.new_estimate: ParamEstimate | None = None
+        self.estimate_seq = 0  # the seq of the estimate planned with: estimates are ordered by it
         self.decided = self.dropped = self.misses = 0
         self.worker: SweepWorker | None = None  # the persistent sweep process
         if config is not None:  # it warms up while the rest of the start-up runs
@@ -269,7 +287,7 @@ class AgentDaemon:
             self.core.reject("future-seq", f"estimate seq {e.seq} is more than a day ahead of this clock")
             return
         with self.cv:
-            newest = self.new_estimate.seq if self.new_estimate is not None else self.version
+            newest = self.new_estimate.seq if self.new_estimate is not None else self.estimate_seq
             if e.seq == newest and (self.new_estimate is None or self.new_estimate == e):
                 return  # the same estimate again (start-up query and publication overlap): idempotent
             if e.seq <= newest:
@@ -300,19 +318,24 @@ class AgentDaemon:
         with self.core.lock:
             self.core.status_fields = {"decisions": self.decided, "deadline_misses": self.misses,
                                        "params": self.params.to_dict(), "params_version": self.version,
+                                       "estimate_seq": self.estimate_seq or None,
                                        "alpha": self.alpha, "returns_by_version": self.tally.summary(),
                                        **self._latency}
             self.core.rejected["dropped-stale-state"] = self.dropped
 
     def _apply_estimate(self, e: ParamEstimate) -> None:
+        # the version shown everywhere is the simulator's, of the true params the estimate was made for (an
+        # estimate tied to none: its own seq)
+        version = e.seq if e.true_version is None else e.true_version
         try:
             params = self.spec.params_from_dict(e.params)
             # the next decision uses the new model (another problem: that problem's stale Q)
-            request = self.online.set_params(params, e.seq)
+            request = self.online.set_params(params, version)
         except (ParamError, ValueError) as err:  # a CheckpointError is a ValueError
             self.core.reject("validation", str(err))
             return
-        log.info("agent: params version %d: %s", e.seq, params.to_dict())
+        self.estimate_seq = e.seq
+        log.info("agent: params version %d (estimate #%d): %s", version, e.seq, params.to_dict())
         if request is not None:
             self._submit(request)
             return
@@ -320,7 +343,7 @@ class AgentDaemon:
         if known is not None:  # these exact params have an α already: no sweep (a running one is cancelled)
             if self.worker is not None:
                 self.worker.cancel()
-            self._publish_alpha(known, e.seq, None, 0.0)
+            self._publish_alpha(known, version, None, 0.0)
 
     def _submit(self, request: SweepRequest | None) -> None:
         if request is not None and self.worker is not None:
@@ -367,7 +390,7 @@ class AgentDaemon:
         return Decision(run=self.run, episode=s.episode, step=s.step, action=d.action, alpha=d.alpha,
                         q_values=None if d.q is None else [float(x) for x in d.q], g_values=g,
                         iterations=d.iterations, decision_ms=d.decision_ms, deadline_met=d.deadline_met,
-                        params_version=self.version)
+                        params_version=self.version, estimate_seq=self.estimate_seq or None)
 
     def serve(self, stop: threading.Event) -> dict[str, Any]:
         while not stop.is_set():

@@ -176,7 +176,8 @@ class RunView:
             end = versions[i + 1]["t"] if i + 1 < len(versions) else math.inf
             est = next((e for e in self.estimates if e.get("true_version") == p["version"]), None) or next(
                 (e for e in self.estimates if e.get("true_version") is None and p["t"] <= e["t"] < end), None)
-            sweep = None if est is None else next((a for a in self.alphas if a["version"] == est["seq"]), None)
+            named = None if est is None else est["seq"] if est.get("true_version") is None else est["true_version"]
+            sweep = None if est is None else next((a for a in self.alphas if a["version"] == named), None)
             rows.append({**p, "estimate": est, "estimate_delay_s": None if est is None else est["t"] - p["t"],
                          "sweep": sweep, "sweep_delay_s": None if sweep is None else sweep["t"] - p["t"]})
         return rows

@@ -17,13 +17,21 @@ from typing import Any
 from agent.nodes.recording import Recording
 
 
-def _params_by_version(rec: Recording, spec: Any) -> dict[int, Any]:
-    """params version -> the params the agent planned with: estimates by seq, the start params as 0."""
+def _params_by_estimate(rec: Recording, spec: Any) -> dict[int | None, Any]:
+    """estimate seq -> the params the agent planned with (None: the start params, before any estimate)."""
     start = next((m.params for _, m in rec.decoded("true_params") if m.version == 0), None)
-    out = {0: spec.make_params({}) if start is None else spec.params_from_dict(start)}
+    out: dict[int | None, Any] = {None: spec.make_params({}) if start is None else spec.params_from_dict(start)}
     for _, e in rec.decoded("param_estimate"):
         out[e.seq] = spec.params_from_dict(e.params)
     return out
+
+
+def _estimate_of(m: Any) -> int | None:
+    """The estimate a recorded decision planned with: its ``estimate_seq`` (a recording made before decisions
+    carried it: its params version, which was the estimate's seq then, 0 for the start params)."""
+    if m.estimate_seq is not None:
+        return m.estimate_seq
+    return None if m.params_version == 0 else m.params_version
 
 
 def _same_g(recorded: list[float | None], g: Any) -> bool:
@@ -52,8 +60,8 @@ def redecide(rec: Recording, seed: int = 0, checkpoint: str | None = None, limit
     if env is None:
         raise ParamError("recording", f"{rec.path} holds no state: nothing to re-decide")
     spec = get_env(env)
-    params = _params_by_version(rec, spec)
-    planners: dict[int, Any] = {}
+    params = _params_by_estimate(rec, spec)
+    planners: dict[int | None, Any] = {}
     choice = choose_search(spec, preset)
     out = {"env": env, "seed": seed, "decisions": 0, "same_action": 0, "same_g": 0, "no_state": 0,
            "unknown_version": 0, "mismatches": []}
@@ -63,15 +71,16 @@ def redecide(rec: Recording, seed: int = 0, checkpoint: str | None = None, limit
         if s is None:
             out["no_state"] += 1
             continue
-        if m.params_version not in params:
+        key = _estimate_of(m)
+        if key not in params:
             out["unknown_version"] += 1
             continue
-        if m.params_version not in planners:
-            p = params[m.params_version]
+        if key not in planners:
+            p = params[key]
             search = build_search(spec, p, choice)
             search.warm_up()
-            planners[m.params_version] = Planner(search, stale_q(env, checkpoint=checkpoint, params=p), m.alpha)
-        planner = planners[m.params_version]
+            planners[key] = Planner(search, stale_q(env, checkpoint=checkpoint, params=p), m.alpha)
+        planner = planners[key]
         planner.alpha = m.alpha
         d = planner.decide(model_state(spec, planner.search.model, s), s.step, Budget(iterations=m.iterations),
                            seed=decision_seed(seed, m.episode, m.step))

@@ -396,8 +396,8 @@ class ChangeInjector(threading.Thread):
                 self.no_estimate += 1
                 continue
             with self.w.lock:
-                est_seq = self.w.estimates[-1][1]
-            if not self._wait(lambda s=est_seq: any(a.params_version == s for _, a in self.w.alphas[-3:]),
+                est_version = self.w.estimates[-1][2]
+            if not self._wait(lambda v=est_version: any(a.params_version == v for _, a in self.w.alphas[-3:]),
                               self.max_wait_s):
                 self.no_alpha += 1
 

@@ -61,7 +61,7 @@ class Watcher:
         self.decisions: list[tuple[float, int, int, float, bool, float, int, float]] = []
         self.decided_keys: set[tuple[int, int]] = set()
         self.decision_dups = 0
-        self.estimates: list[tuple[float, int]] = []  # (monotonic time, seq)
+        self.estimates: list[tuple[float, int, int]] = []  # (monotonic time, seq, params version)
         self.alphas: list[tuple[float, AlphaSelected]] = []
         self.true_params: list[tuple[float, int]] = []
         self._tp_wall = -math.inf
@@ -121,7 +121,8 @@ class Watcher:
             return  # a replay
         if e.seq > time.time() * 1000 + 86_400_000:
             return  # a forged far-future sequence number (the agent rejects it: future-seq)
-        self.estimates.append((time.monotonic(), e.seq))
+        # the params version it names is the one AlphaSelected and Decision carry
+        self.estimates.append((time.monotonic(), e.seq, e.seq if e.true_version is None else e.true_version))
         self.raws["estimate"].append(raw)
 
     def _true_params(self, m: TrueParams, raw: bytes, now: float) -> None:
@@ -156,16 +157,16 @@ def await_first_decision(nodes: Nodes, watcher: Watcher, timeout_s: float) -> No
         time.sleep(0.05)
 
 
-def sweep_fraction(estimates: list[tuple[float, int]], alphas: list[tuple[float, AlphaSelected]], t0: float,
+def sweep_fraction(estimates: list[tuple[float, int, int]], alphas: list[tuple[float, AlphaSelected]], t0: float,
                    t1: float) -> tuple[float, int, int]:
     """Share of ``[t0, t1]`` with an α sweep running, from message times: a sweep runs from its estimate's
     arrival until its ``AlphaSelected`` (or the next estimate, which cancels it). Returns
     ``(fraction, completed, cancelled)``."""
     done = {a.params_version: t for t, a in alphas}
     total, completed, cancelled = 0.0, 0, 0
-    for i, (t_est, seq) in enumerate(estimates):
+    for i, (t_est, _seq, version) in enumerate(estimates):
         nxt = estimates[i + 1][0] if i + 1 < len(estimates) else t1
-        end = done.get(seq)
+        end = done.get(version)
         if end is not None and end <= nxt:
             completed += 1
         else:

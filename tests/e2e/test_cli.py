@@ -133,3 +133,23 @@ def test_an_env_module_that_does_not_import_is_an_error_naming_it() -> None:
                        timeout=120)
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert "PAMCTS_ENV_MODULES: module 'no_such_envs_module' cannot be imported" in p.stderr
+
+
+@pytest.mark.slow
+def test_warm_compiles_an_agents_code_into_numbas_disk_cache(tmp_path) -> None:
+    import os
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    first = subprocess.run([sys.executable, "-m", "agent.cli", "warm", "--env", "frozenlake"], capture_output=True,
+                           text=True, timeout=600, env=env)
+    assert first.returncode == 0, first.stderr
+    assert set(last_json(first.stdout)["warmed"]) == {"frozenlake"}
+    cached = list((tmp_path / "numba").rglob("*.nbi"))
+    assert cached, "nothing was written to numba's cache"
+    again = subprocess.run([sys.executable, "-m", "agent.cli", "warm", "--env", "frozenlake"], capture_output=True,
+                           text=True, timeout=600, env=env)
+    assert again.returncode == 0, again.stderr
+    assert last_json(again.stdout)["warmed"]["frozenlake"] < last_json(first.stdout)["warmed"]["frozenlake"]
+    assert sorted((tmp_path / "numba").rglob("*.nbi")) == sorted(cached)  # loaded, not compiled again
+    bad = pamcts("warm", "--env", "nope")
+    assert bad.returncode == 2 and "nope" in bad.stderr

@@ -3,7 +3,8 @@ change kept, down.
 
 Docker's engine and Compose come from apt where they are missing (as root; otherwise the test skips), and the
 engine is started where none runs. Where ``python:3.11-slim`` cannot be pulled (no Docker Hub), the base image
-is built from Debian's packages (debootstrap, ``deploy/python-base.Dockerfile``) and the test says so. torch
+is built from Debian's packages (debootstrap, ``deploy/python-base.Dockerfile``, trusting what this machine
+trusts) and the test says so. torch
 comes from what this machine's pip resolves for ``torch==2.13.0`` where that is a CPU build (served to the
 build over HTTP, ``TORCH_FIND_LINKS``), else from the Dockerfile's CPU index. The compose project has a name
 of its own and is taken down with its volumes at the end.
@@ -33,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PROJECT = "pamcts-engine-test"
 BASE = "python:3.11-slim"
 MIRROR = "http://deb.debian.org/debian"
+CA_BUNDLE = "/etc/ssl/certs/ca-certificates.crt"  # Debian's trust store (update-ca-certificates)
 
 
 def _sh(*cmd: str, timeout: float = 600, check: bool = True, **kw) -> subprocess.CompletedProcess:
@@ -92,8 +94,11 @@ def _base_image(tmp: Path) -> str:
     tar = subprocess.Popen(["tar", "-C", str(rootfs), "-c", "."], stdout=subprocess.PIPE)
     _sh("docker", "import", "-", "pamcts-debian:bookworm", stdin=tar.stdout, timeout=300)
     assert tar.wait() == 0
-    _sh("docker", "build", "-t", BASE, "-f", str(ROOT / "deploy" / "python-base.Dockerfile"),
-        str(ROOT / "deploy"), env={**os.environ, "DOCKER_BUILDKIT": "0"})
+    context = tmp / "base"  # the Dockerfile's context: this machine's CA bundle
+    context.mkdir()
+    shutil.copy(CA_BUNDLE, context / "ca-certificates.crt")
+    _sh("docker", "build", "-t", BASE, "-f", str(ROOT / "deploy" / "python-base.Dockerfile"), str(context),
+        env={**os.environ, "DOCKER_BUILDKIT": "0"})
     return "built from Debian packages"
 
 
@@ -106,11 +111,26 @@ def _torch_wheels(tmp: Path) -> Path | None:
     return out if wheels and "+cpu" in wheels[0].name else None
 
 
+class _Quiet(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args) -> None:  # no line per request
+        pass
+
+
 def _serve(folder: Path, host: str) -> tuple[http.server.ThreadingHTTPServer, str]:
-    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(folder))
+    handler = functools.partial(_Quiet, directory=str(folder))
     server = http.server.ThreadingHTTPServer((host, 0), handler)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     return server, f"http://{host}:{server.server_address[1]}/"
+
+
+def _gateway() -> str:
+    """The host's address on Docker's default bridge, where a build's containers reach it."""
+    gateway = _sh("docker", "network", "inspect", "bridge", "-f",
+                  "{{range .IPAM.Config}}{{.Gateway}}{{end}}").stdout.strip()
+    if not gateway:  # an engine that leaves it out: the bridge interface's own address
+        out = _sh("ip", "-4", "-o", "addr", "show", "docker0").stdout
+        gateway = re.search(r"inet (\d+\.\d+\.\d+\.\d+)/", out).group(1)
+    return gateway
 
 
 def _build(tmp: Path) -> None:
@@ -119,9 +139,7 @@ def _build(tmp: Path) -> None:
     server = None
     wheels = _torch_wheels(tmp)
     if wheels is not None:
-        gateway = _sh("docker", "network", "inspect", "bridge", "-f",
-                      "{{(index .IPAM.Config 0).Gateway}}").stdout.strip()
-        server, url = _serve(wheels, gateway)
+        server, url = _serve(wheels, _gateway())
         args = ["--build-arg", f"TORCH_FIND_LINKS={url}"]
     try:
         _sh("docker", "build", "-t", "pamcts:0.1.0", *args, str(ROOT), timeout=1500,
@@ -166,10 +184,21 @@ class Project:
 
     def watch(self) -> subprocess.Popen:
         p = subprocess.Popen([*self.base, "run", "--rm", "--no-deps", "-T", "agent", "watch", "--run", "compose",
-                              "--every", "5", "--seconds", "240"], cwd=ROOT, stdout=subprocess.PIPE,
+                              "--every", "1", "--seconds", "300"], cwd=ROOT, stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, text=True)
         threading.Thread(target=lambda: [self.lines.put(s.rstrip("\n")) for s in p.stdout], daemon=True).start()
         return p
+
+    def kill(self, node: str) -> float:
+        """SIGKILL the node's process; the time (monotonic) it was sent. Docker restarts it (on-failure)."""
+        restarts = _restarts(self.container(node))
+        sent = time.monotonic()
+        self.run("exec", "-T", node, "python", "-c", KILL, node)
+        end = time.monotonic() + 60
+        while _restarts(self.container(node)) <= restarts:
+            assert time.monotonic() < end, f"the killed {node} was not restarted"
+            time.sleep(0.2)
+        return sent
 
     def wait_line(self, pattern: re.Pattern, pred, timeout_s: float) -> re.Match | None:
         end = time.monotonic() + timeout_s
@@ -184,11 +213,29 @@ class Project:
         return None
 
 
-KILL = ("import os, signal\n"
+#: Run in a node's container: SIGKILL to its ``pamcts NODE`` process (PID 1 is Docker's init, which then exits).
+KILL = ("import os, signal, sys\n"
         "for p in os.listdir('/proc'):\n"
         "    if p.isdigit() and int(p) not in (1, os.getpid()):\n"
         "        cmd = open(f'/proc/{p}/cmdline', 'rb').read().split(b'\\0')\n"
-        "        if b'simulator' in cmd and any(c.endswith(b'pamcts') for c in cmd): os.kill(int(p), signal.SIGKILL)\n")
+        "        if sys.argv[1].encode() in cmd and any(c.endswith(b'pamcts') for c in cmd):\n"
+        "            os.kill(int(p), signal.SIGKILL)\n")
+
+
+def _time(stamp: str) -> float:
+    """An engine's RFC 3339 time (nanoseconds) as a POSIX time."""
+    import datetime
+
+    stamp = re.sub(r"(\.\d{6})\d*", r"\1", stamp.strip()).replace("Z", "+00:00")
+    return datetime.datetime.fromisoformat(stamp).timestamp()
+
+
+def _start_to_ready(container: str, node: str) -> float:
+    """Seconds from the container's (latest) start to its node's ``ready`` log line (models loaded, warm)."""
+    started = _time(_sh("docker", "inspect", "-f", "{{.State.StartedAt}}", container).stdout)
+    lines = _sh("docker", "logs", "-t", container).stderr.splitlines()
+    ready = [_time(line.split()[0]) for line in lines if f"{node}: ready" in line]
+    return round(max(ready) - started, 2)
 
 
 @pytest.mark.slow
@@ -200,7 +247,9 @@ def test_compose_up_inject_new_alpha_kill_and_back_with_the_change_kept(compose,
     watch = None
     try:
         project.run("up", "-d", "--no-build", timeout=600)  # 1.29 has no --wait: the health is polled
-        print(f"healthy after {project.wait_healthy(('router', 'simulator', 'detector', 'agent'), 300):.1f} s")
+        timings = {"up_to_healthy_s": round(project.wait_healthy(('router', 'simulator', 'detector', 'agent'), 300), 1)}
+        timings["first_start_to_ready_s"] = {n: _start_to_ready(project.container(n), n)
+                                             for n in ("simulator", "detector", "agent")}
         watch = project.watch()
         decision = re.compile(r"^\s*\d+\s+\d+\s+\d+\s+[\d.]+\s+\d+\s+[\d.]+\s+(yes|NO)\s+v(\d+)")
         first = project.wait_line(decision, lambda m: True, 120)
@@ -221,14 +270,26 @@ def test_compose_up_inject_new_alpha_kill_and_back_with_the_change_kept(compose,
         assert viewer.returncode == 2, viewer.stdout + viewer.stderr  # the viewer may not change the plant
 
         version = project.status("simulator")["params_version"]
-        project.run("exec", "-T", "simulator", "python", "-c", KILL)
-        end = time.monotonic() + 60
-        while _restarts(project.container("simulator")) < 1:
-            assert time.monotonic() < end, "the killed simulator was not restarted"
-            time.sleep(0.5)
-        print(f"simulator healthy again after {project.wait_healthy(('simulator',), 180):.1f} s")
+        for node in ("simulator", "agent"):  # each killed, restarted by Docker, deciding again
+            sent = project.kill(node)
+            time.sleep(0.3)  # decisions already on their way
+            while not project.lines.empty():
+                project.seen.append(project.lines.get())
+            again = project.wait_line(decision, lambda m: True, 120)
+            assert again, f"no decision after the {node} was killed:\n" + "\n".join(project.seen[-20:])
+            timings[f"{node}_kill_to_deciding_s"] = round(time.monotonic() - sent, 2)
+            timings[f"{node}_restart_to_ready_s"] = _start_to_ready(project.container(node), node)
         back = project.status("simulator")
         assert back["params_version"] == version and abs(back["params"]["slip"][0] - 19 / 30) < 1e-9, back
+        agent = project.status("agent")  # the agent took the change up again (state dir), with its α
+        assert abs(agent["params"]["slip"][0] - 19 / 30) < 0.15 and agent["alpha"] is not None, agent
+        timings["compose"] = _sh(*compose, "version").stdout.splitlines()[0]
+        timings["engine"] = _sh("docker", "version", "-f", "{{.Server.Version}}").stdout.strip()
+        print(json.dumps(timings), flush=True)
+        if os.environ.get("PAMCTS_ENGINE_OUT"):  # the numbers of docs/compose.md
+            out = {"command": f"PAMCTS_ENGINE_OUT={os.environ['PAMCTS_ENGINE_OUT']} .venv/bin/python -m pytest -q -s "
+                              "tests/e2e/test_compose_engine.py", **timings}
+            Path(os.environ["PAMCTS_ENGINE_OUT"]).write_text(json.dumps(out, indent=1) + "\n")
     except BaseException:
         print(project.run("logs", "--tail", "40", check=False).stdout[-6000:])
         raise

@@ -42,7 +42,7 @@ def test_lockstep_run_with_a_change_and_an_alpha_sweep(topo, racing: float | Non
     watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.8"}, seq=1)))
     assert wait_for(lambda: agent.version > 0), "the agent never got the new estimate"
     assert abs(agent.params.p - 0.8) < 0.2 and sim.params.p == 0.8
-    assert agent.version == det.seq  # the model version is the estimate's sequence number
+    assert agent.estimate_seq == det.seq and agent.version == sim.version == 1  # the simulator's version
     assert det.latest.true_version == sim.version == 1  # and the estimate names the true params it follows
     assert wait_for(lambda: bool(alphas), 60), "no AlphaSelected"
     assert alphas[0].params_version == agent.version and alphas[0].alpha in (0.0, 0.5, 1.0)
@@ -148,7 +148,7 @@ def test_restarted_agent_recovers_the_estimate(topo) -> None:
     assert wait_for(lambda: lake.latest is not None)
     fresh = AgentDaemon("frozenlake", "rec2", topo.session(), budget_ms=5, sweep=None)
     topo.start(fresh)
-    assert wait_for(lambda: fresh.version == lake.seq) and fresh.params.p == 0.5
+    assert wait_for(lambda: fresh.estimate_seq == lake.seq) and fresh.params.p == 0.5
 
 
 def test_estimate_mode_detects_a_gravity_change_from_transitions(topo) -> None:

@@ -89,7 +89,7 @@ def test_a_restarted_agent_takes_up_the_alpha_it_chose(topo, tmp_path) -> None:
     served = _serve(agent)
     assert wait_for(lambda: sim.applied >= 5), "decisions do not flow"
     watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="frozenlake", set={"p": "0.8"}, seq=1)))
-    assert wait_for(lambda: any(a.params_version == det.seq and det.seq > 0 for a in alphas), 60), "no sweep"
+    assert wait_for(lambda: any(a.params_version == sim.version == 1 for a in alphas), 60), "no sweep"
     alpha, params = agent.alpha, agent.params
     _stop(agent, served)
     kept = json.loads((tmp_path / f"agent-{run}.json").read_text())
@@ -98,5 +98,7 @@ def test_a_restarted_agent_takes_up_the_alpha_it_chose(topo, tmp_path) -> None:
     again = AgentDaemon("frozenlake", run, topo.session(), budget_ms=5, sweep=sweep, alpha="auto",
                         state_dir=str(tmp_path))
     topo.start(again)
-    assert again.version == det.seq and again.params == params  # the estimate in force, recovered
+    assert wait_for(lambda: again.estimate_seq == det.seq, 10)  # the estimate in force, recovered
+    assert again.version == 1  # and its version, the simulator's
+    assert again.params == params
     assert again.alpha == alpha and again.online.pending is None  # its α taken up: no sweep runs
