@@ -278,7 +278,7 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
         decision = re.compile(r"^\s*\d+\s+\d+\s+\d+\s+[\d.]+\s+\d+\s+[\d.]+\s+(yes|NO)\s+v(\d+)")
         line = wait_for(decision.match, 60)
         assert line, "no decisions watched:\n" + "\n".join(seen[-20:])
-        before = int(decision.match(line).group(2))  # the agent's params version (an estimate's seq)
+        before = int(decision.match(line).group(2))  # the agent's params version (the simulator's)
 
         # from the host: the router's published port, the operator's identity (a copy of the certs volume)
         operator = _host_path("/etc/pamcts/certs/operator.json5")
@@ -293,7 +293,8 @@ def test_compose_services_start_from_the_installed_wheel_and_reselect_alpha(tmp_
         got = wait_for(lambda s: bool((m := alpha.match(s)) and int(m.group(2)) > before), 60)
         assert got, f"no α selected after the change (agent version {before}):\n" + "\n".join(seen[-30:])
         version = int(alpha.match(got).group(2))
-        estimate = next((s for s in seen if s.startswith(f"* estimate #{version} ")), None)
+        estimate = next((s for s in seen if s.startswith("* estimate #") and f"for true params v{version})" in s),
+                        None)  # the estimate the α was swept for names the same, the simulator's, version
         assert estimate, "\n".join(seen[-30:])
         assert abs(ast.literal_eval(estimate.split(": ", 1)[1])["slip"][0] - 19 / 30) < 0.15, estimate
         assert 0.0 <= float(alpha.match(got).group(1)) <= 1.0
