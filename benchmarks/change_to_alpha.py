@@ -15,6 +15,10 @@ Run from the repository root::
 
     .venv/bin/python benchmarks/change_to_alpha.py                    # frozenlake, cliffwalking, cartpole
     .venv/bin/python benchmarks/change_to_alpha.py --env cartpole --changes 5
+    .venv/bin/python benchmarks/change_to_alpha.py --load 2 --out results/change_to_alpha_loaded.json
+
+``--load N``: N processes that spin on a core each run beside the nodes for the whole measurement (a loaded
+machine: the α sweep runs at the lowest priority, ``SCHED_IDLE``, so it waits for a free core).
 """
 
 from __future__ import annotations
@@ -140,20 +144,42 @@ def measure_env(env: str, changes: int, log_dir: Path, timeout_s: float = 60.0, 
             "loadavg_1min_before_after": [round(load_before[0], 2), round(os.getloadavg()[0], 2)], "rows": rows}
 
 
+def _spin() -> None:  # pragma: no cover (a child process)
+    while True:
+        pass
+
+
+def _load(n: int) -> list[Any]:
+    """``n`` processes that each keep a core busy (spawned: no Zenoh session is forked)."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    procs = [ctx.Process(target=_spin, daemon=True) for _ in range(n)]
+    for p in procs:
+        p.start()
+    return procs
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", action="append", choices=sorted(CHANGES), help="repeatable (default: all three)")
     ap.add_argument("--changes", type=int, default=20, help="changes per environment (default 20)")
     ap.add_argument("--out", default="results/change_to_alpha.json")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--load", type=int, default=0, help="processes spinning beside the nodes (default 0: none)")
     args = ap.parse_args(argv)
     envs = args.env or ["frozenlake", "cliffwalking", "cartpole"]
-    with tempfile.TemporaryDirectory(prefix="c2a-logs-") as logs:
-        results = [measure_env(env, args.changes, Path(logs), seed=args.seed) for env in envs]
+    spinners = _load(args.load)
+    try:
+        with tempfile.TemporaryDirectory(prefix="c2a-logs-") as logs:
+            results = [measure_env(env, args.changes, Path(logs), seed=args.seed) for env in envs]
+    finally:
+        for p in spinners:
+            p.terminate()
     report = {"benchmark": "inject -> AlphaSelected", "command": " ".join(["benchmarks/change_to_alpha.py",
                                                                           *(argv or sys.argv[1:])]),
               "date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()}, {_cpus()} CPUs",
-              "simulator": "realtime, 50 ms period", "agent": "20 ms budget, default sweep",
+              "simulator": "realtime, 50 ms period", "agent": "20 ms budget, default sweep", "load": args.load,
               "envs": results}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -152,7 +152,8 @@ def test_daemon_lockstep_with_a_change_of_p_and_the_alpha_sweep() -> None:
         assert agent.version == 0 and all(d.params_version == 0 for d in decisions)
         watcher.put(keys.change(run), encode(ChangeCommand(run=run, env="chain", set={"p": "0.8"}, seq=1)))
         assert wait_for(lambda: agent.version > 0), "the agent never got the new estimate"
-        assert sim.params.p == 0.8 and agent.params.p == 0.8 and agent.version == det.seq  # σ = 0
+        assert sim.params.p == 0.8 and agent.params.p == 0.8 and agent.estimate_seq == det.seq  # σ = 0
+        assert agent.version == sim.version == 1  # the simulator's version of the params
         assert wait_for(lambda: bool(alphas), 40), "no AlphaSelected: the sweep child did not find the env"
         assert alphas[0].params_version == agent.version
         # on the tables at p = 0.8: α = 0 scores ~0.6, α = 1 exactly the stale greedy policy's 3/1023
