@@ -372,15 +372,15 @@ def _inject(args: argparse.Namespace) -> int:
     applied = done.applied if done is not None else (after is not None and after.params_version > before.params_version)
     if not applied:
         if done is not None and done.reason:
-            reason = done.reason
-        elif after is None:
+            print(f"pamcts inject: error: the simulator refused change {cmd.seq}: {done.reason}", file=sys.stderr)
+            return 2
+        if after is None:
             reason = "the simulator stopped answering"
         else:
             new = {k: n - before.rejected.get(k, 0) for k, n in after.rejected.items() if n > before.rejected.get(k, 0)}
-            reason = (f"no outcome within 5 s, so it was not applied (messages it rejected meanwhile: "
-                      f"{new or 'none'}; on a wire with access control only the operator's identity may put "
-                      f"{keys.change(args.run)})")
-        print(f"pamcts inject: error: the simulator refused change {cmd.seq}: {reason}", file=sys.stderr)
+            reason = (f"no outcome within 5 s (messages it rejected meanwhile: {new or 'none'}; on a wire with "
+                      f"access control only the operator's identity may put {keys.change(args.run)})")
+        print(f"pamcts inject: error: change {cmd.seq} was not applied: {reason}", file=sys.stderr)
         return 2
     print(
         json.dumps(

@@ -64,7 +64,7 @@ def daemon_sweep(preset: Preset, given: Mapping[str, Any] | None = None) -> Swee
 
 def warm(env: str, preset: str = "best") -> None:
     """Compile (or load from numba's disk cache) what an agent of ``env`` with the daemon's defaults runs: its
-    search and stale Q (as :class:`AgentNode` builds them) and, where α is swept, a tiny sweep in line (as the
+    search and stale Q (as :class:`AgentDaemon` builds them) and, where α is swept, a tiny sweep in line (as the
     sweep worker warms up). ``pamcts warm`` runs it for every environment at an install or an image build."""
     from agent.online import SearchCache, StaleQCache, run_sweep
 
