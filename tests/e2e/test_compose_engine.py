@@ -4,10 +4,10 @@ change kept, down.
 Docker's engine and Compose come from apt where they are missing (as root; otherwise the test skips), and the
 engine is started where none runs. Where ``python:3.11-slim`` cannot be pulled (no Docker Hub), the base image
 is built from Debian's packages (debootstrap, ``deploy/python-base.Dockerfile``, trusting what this machine
-trusts) and the test says so. torch
-comes from what this machine's pip resolves for ``torch==2.13.0`` where that is a CPU build (served to the
-build over HTTP, ``TORCH_FIND_LINKS``), else from the Dockerfile's CPU index. The compose project has a name
-of its own and is taken down with its volumes at the end.
+trusts) and the test says so. torch comes from what this machine's pip resolves for ``torch==2.13.0`` where
+that is a CPU build (served to the build over HTTP, ``TORCH_FIND_LINKS``), else from the Dockerfile's CPU index.
+The compose project has a name of its own and is taken down with its volumes at the end. With
+``PAMCTS_ENGINE_OUT=FILE`` the timings it measured (first start, kill → deciding again) are written there.
 """
 
 from __future__ import annotations
