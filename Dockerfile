@@ -1,4 +1,5 @@
-# One image, pamcts:0.1.0, for the certs service, the router and the three nodes (docker-compose.yml runs it five times).
+# One image, pamcts:0.1.0, for the certs service, the router and the three nodes (docker-compose.yml runs
+# it five times).
 FROM python:3.11-slim
 
 # torch alone comes from this index: by default the CPU wheels (the PyPI torch==2.13.0 is the multi-GB
