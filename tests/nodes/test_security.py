@@ -3,6 +3,7 @@ join, and every key × role combination of puts, query answers and liveliness to
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from pathlib import Path
@@ -41,6 +42,17 @@ def wire(tmp_path_factory: pytest.TempPathFactory):
         yield folder, port
     finally:
         stop_children([router])
+
+
+def _eventually(get, expected: set, timeout_s: float = 5.0) -> bool:
+    """Whether ``get()`` returns ``expected`` within ``timeout_s`` (asked again while it does not)."""
+    end = time.monotonic() + timeout_s
+    while True:
+        if get() == expected:
+            return True
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.2)
 
 
 def _session(folder: Path, role: str):
@@ -83,14 +95,14 @@ def test_only_each_keys_role_may_put_on_it(wire) -> None:
         s.declare_subscriber("pamcts/**", lambda sample, into=into: into.add(str(sample.key_expr)))
     writers = {role: _session(folder, role) for role in WRITERS}
     try:
-        time.sleep(0.5)
-        for role, s in writers.items():
-            for name in PUTS:
-                s.put(getattr(keys, name)(f"acl-{role}"), role.encode())
         expected = {getattr(keys, name)(f"acl-{role}") for name, who in PUTS.items() for role in who}
-        end = time.monotonic() + 5
+        end = time.monotonic() + 10
         while any(g != expected for g in got) and time.monotonic() < end:
-            time.sleep(0.1)
+            # again until the allowed ones arrive: a put before the router knows the listeners is lost
+            for role, s in writers.items():
+                for name in PUTS:
+                    s.put(getattr(keys, name)(f"acl-{role}"), role.encode())
+            time.sleep(0.3)
         time.sleep(0.3)  # a denied put arriving late would show here
         assert got[0] == expected and got[1] == expected  # the viewer and the agent see the same, allowed puts
     finally:
@@ -112,17 +124,26 @@ def test_only_each_keys_role_may_answer_queries_and_hold_tokens_on_it(wire) -> N
                 s.declare_queryable(key(run), lambda q, role=role: q.reply(q.key_expr, role.encode()))
             for node in (*TOKENS, "operator", "viewer"):
                 held.append(s.liveliness().declare_token(keys.alive(run, node)))
-        time.sleep(0.5)
-        for role in WRITERS:
-            run = f"acl-{role}"
-            for key, who in ANSWERS.items():
-                replies = viewer.get(key(run), target=zenoh.QueryTarget.ALL,
-                                     consolidation=zenoh.ConsolidationMode.NONE, timeout=1.0)
-                answered = {r.ok.payload.to_bytes().decode() for r in replies if r.ok is not None}
-                assert answered == ({role} & who), (role, key(run))
-            tokens = {str(r.ok.key_expr).rsplit("/", 1)[1]
-                      for r in viewer.liveliness().get(keys.alive(run, "*"), timeout=1.0) if r.ok is not None}
-            assert tokens == {node for node, who in TOKENS.items() if role in who}, role
+
+        def answered(key: str) -> set[str]:
+            replies = viewer.get(key, target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE,
+                                 timeout=1.0)
+            return {r.ok.payload.to_bytes().decode() for r in replies if r.ok is not None}
+
+        def tokens(run: str) -> set[str]:
+            return {str(r.ok.key_expr).rsplit("/", 1)[1]
+                    for r in viewer.liveliness().get(keys.alive(run, "*"), timeout=1.0) if r.ok is not None}
+
+        answers = {key(f"acl-{role}"): {role} & who for role in WRITERS for key, who in ANSWERS.items()}
+        held_by = {f"acl-{role}": {node for node, who in TOKENS.items() if role in who} for role in WRITERS}
+        for key, want in answers.items():  # asked again until the allowed declarations have reached the router
+            assert not want or _eventually(functools.partial(answered, key), want), key
+        for run, want in held_by.items():
+            assert not want or _eventually(functools.partial(tokens, run), want), run
+        for key, want in answers.items():  # then every role x key once more: exactly the allowed ones
+            assert answered(key) == want, key
+        for run, want in held_by.items():
+            assert tokens(run) == want, run
     finally:
         for s in (viewer, *writers.values()):
             s.close()
