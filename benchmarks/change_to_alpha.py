@@ -118,7 +118,7 @@ def measure_env(env: str, changes: int, log_dir: Path, timeout_s: float = 60.0, 
             if est is None:
                 raise RuntimeError(f"{env}: no estimate {timeout_s} s after the change {key}={value}: "
                                    f"{nodes.stderr_tail('detector', 800)}")
-            version = est[1].seq if est[1].true_version is None else est[1].true_version  # the one AlphaSelected names
+            version = est[1].version  # the one AlphaSelected names
             alpha = listener.wait(lambda v=version: next((a for a in listener.alphas if a[1].params_version == v),
                                                          None), timeout_s)
             if alpha is None:

@@ -25,13 +25,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from loadkit import Watcher
 
 from agent.nodes.harness import free_port, spawn_cli, stop_children, wait_for_port
 from agent.nodes.runtime import open_session, zenoh_config
 from agent.nodes.security import write_certs
-from schemas import keys
-from schemas.messages import Decision, State
-from schemas.wire import decode
 
 NODES = ("simulator", "detector", "agent")
 
@@ -59,32 +57,21 @@ def one_round(wire: str, certs: Path, seconds: float, period_ms: int, budget_ms:
 
 
 def _watch(wire: str, net: list[str], run: str, seconds: float) -> list[float]:
-    """The viewer: latencies of the decisions that arrive within ``seconds`` of the first one."""
+    """The viewer (:class:`loadkit.Watcher`): latencies of the decisions that arrive within ``seconds`` of the
+    first one."""
     config = net[1] if wire == "tls" else None
     session = open_session(zenoh_config(None if config else "client", [net[-1]], None, config, env={}))
-    sent: dict[tuple[int, int], float] = {}
-    out: list[float] = []
-
-    def on_state(s: Any) -> None:
-        st = decode(State, s.payload.to_bytes())
-        sent[(st.episode, st.step)] = st.wall_time
-
-    def on_decision(s: Any) -> None:
-        now, d = time.time(), decode(Decision, s.payload.to_bytes())
-        t = sent.pop((d.episode, d.step), None)
-        if t is not None:
-            out.append((now - t) * 1e3)
-
     try:
-        session.declare_subscriber(keys.state(run), on_state)
-        session.declare_subscriber(keys.decision(run), on_decision)
+        w = Watcher(session, run, "frozenlake")
+        w.subscribe(("state", "decision"))
         end = time.monotonic() + 120
-        while not out and time.monotonic() < end:
+        while not w.decisions and time.monotonic() < end:
             time.sleep(0.1)
-        if not out:
+        if not w.decisions:
             raise RuntimeError(f"{wire}: no decision within 120 s")
         time.sleep(seconds)
-        return list(out)
+        with w.lock:
+            return [d[5] for d in w.decisions if d[5] == d[5]]  # e2e ms (NaN: its state not seen)
     finally:
         session.close()
 

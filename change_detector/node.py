@@ -108,8 +108,7 @@ class DetectorNode:
         log.log(logging.DEBUG if self.mode == "drift" else logging.INFO, "detector: estimate #%d (%s): %s",
                 self.seq, source, est.params)
         with self.core.lock:
-            version = self.seq if est.true_version is None else est.true_version  # the simulator's, as the agent's
-            self.core.status_fields = {"params": est.params, "params_version": version, "estimate_seq": self.seq}
+            self.core.status_fields = {"params": est.params, "params_version": est.version, "estimate_seq": self.seq}
 
     def _handle(self, msg: Any) -> None:
         if isinstance(msg, TrueParams):

@@ -114,6 +114,12 @@ class ParamEstimate(Message):
                           "made from in noise mode; the latest one the detector had seen otherwise); null: none seen")
     wall_time: float = Field(description="the publisher's wall clock, seconds since the Unix epoch")
 
+    @property
+    def version(self) -> int:
+        """The params version this estimate names, the one the agent's messages and status carry: the simulator's
+        (``true_version``), or the estimate's own ``seq`` where it follows none."""
+        return self.seq if self.true_version is None else self.true_version
+
     @model_validator(mode="after")
     def _valid(self) -> ParamEstimate:
         _check_params(self.env, self.params)

@@ -324,9 +324,7 @@ class AgentDaemon:
             self.core.rejected["dropped-stale-state"] = self.dropped
 
     def _apply_estimate(self, e: ParamEstimate) -> None:
-        # the version shown everywhere is the simulator's, of the true params the estimate was made for (an
-        # estimate tied to none: its own seq)
-        version = e.seq if e.true_version is None else e.true_version
+        version = e.version  # the simulator's, shown everywhere (ParamEstimate.version)
         try:
             params = self.spec.params_from_dict(e.params)
             # the next decision uses the new model (another problem: that problem's stale Q)

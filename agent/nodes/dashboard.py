@@ -151,7 +151,7 @@ class RunView:
         if any(e["seq"] == m.seq for e in self.estimates):
             return
         self.estimates.append({"t": t, "seq": m.seq, "params": m.params, "sigma": m.sigma, "source": m.source,
-                               "true_version": m.true_version})
+                               "true_version": m.true_version, "version": m.version})
 
     def on_alpha(self, m: AlphaSelected, t: float) -> None:
         self.alphas.append({"t": t, "alpha": m.alpha, "scores": m.scores, "stderr": m.stderr or {},
@@ -176,8 +176,7 @@ class RunView:
             end = versions[i + 1]["t"] if i + 1 < len(versions) else math.inf
             est = next((e for e in self.estimates if e.get("true_version") == p["version"]), None) or next(
                 (e for e in self.estimates if e.get("true_version") is None and p["t"] <= e["t"] < end), None)
-            named = None if est is None else est["seq"] if est.get("true_version") is None else est["true_version"]
-            sweep = None if est is None else next((a for a in self.alphas if a["version"] == named), None)
+            sweep = None if est is None else next((a for a in self.alphas if a["version"] == est["version"]), None)
             rows.append({**p, "estimate": est, "estimate_delay_s": None if est is None else est["t"] - p["t"],
                          "sweep": sweep, "sweep_delay_s": None if sweep is None else sweep["t"] - p["t"]})
         return rows

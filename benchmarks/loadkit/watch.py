@@ -122,7 +122,7 @@ class Watcher:
         if e.seq > time.time() * 1000 + 86_400_000:
             return  # a forged far-future sequence number (the agent rejects it: future-seq)
         # the params version it names is the one AlphaSelected and Decision carry
-        self.estimates.append((time.monotonic(), e.seq, e.seq if e.true_version is None else e.true_version))
+        self.estimates.append((time.monotonic(), e.seq, e.version))
         self.raws["estimate"].append(raw)
 
     def _true_params(self, m: TrueParams, raw: bytes, now: float) -> None:
