@@ -130,7 +130,8 @@ class Planner:
         """Plan from ``state`` (episode step ``t``) within ``budget``; always returns an action."""
         start = now()
         deadline = budget.deadline(start)
-        guard = self.alpha < 1.0 and self.q_fn is not None and getattr(self.search, "guards", False)
+        guard = self.alpha < 1.0 and (getattr(self.search, "guards", False) if self.q_fn is not None
+                                      else getattr(self.search, "retains", False))
         if guard:
             deadline -= self.search.guard_s
         if self.iteration_cap is not None and budget.iterations is None:
@@ -145,7 +146,8 @@ class Planner:
         action, fallback = choose_one(scores, q)
         guarded = False
         if guard and not fallback:
-            chosen = self.search.guard_action(state, t, action)
+            keep = self.search.guard_action if self.q_fn is not None else self.search.retained_action
+            chosen = keep(state, t, action)
             action, guarded = chosen, chosen != action
         elapsed = (now() - start) * 1e3
         met = budget.ms is None or elapsed <= budget.ms

@@ -29,8 +29,10 @@ def _mountaincar() -> Any:
 #: which more iterations only searched for the stale value's errors (docs/defaults.md, "Compiled models").
 CONTROL_SEARCH = dataclasses.replace(COMPILED_SEARCH, repeat=4, tree_depth=3)
 #: MountainCar's stale policy reaches the goal from most states it meets: a leaf is also worth its greedy return
-#: where that rollout reaches the goal (``rollout="reach"``, one step an action; docs/defaults.md).
-MOUNTAINCAR_SEARCH = dataclasses.replace(CONTROL_SEARCH, rollout="reach", rollout_repeat=1)
+#: where that rollout reaches the goal (``rollout="reach"``, one step an action; docs/defaults.md). Searched without
+#: the stale Q, a uniform rollout holds its action 32 steps: a swing, so that some rollouts reach the goal, and the
+#: best plan found is kept (docs/defaults.md, "The search alone").
+MOUNTAINCAR_SEARCH = dataclasses.replace(CONTROL_SEARCH, rollout="reach", rollout_repeat=1, uniform_repeat=32)
 
 ACROBOT = compiled_spec(
     "acrobot", _acrobot, AcrobotParams, gym_id="Acrobot-v1",

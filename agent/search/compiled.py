@@ -24,8 +24,8 @@ _SEL = {"ucb1": 0, "ucb1-normalized": 1, "ucb1-siblings": 2}
 
 
 class _Kernels:
-    """``run_iterations`` and ``fortify`` of one model's dynamics, without their ``step`` and ``features``
-    arguments: the specialised ones numba keeps on disk (:mod:`agent.search.specialized`) where the model's
+    """``run_iterations``, ``fortify`` and ``fixed_return`` of one model's dynamics, without their ``step`` and
+    ``features`` arguments: the specialised ones numba keeps on disk (:mod:`agent.search.specialized`) where the model's
     functions are importable, else the generic ones bound to them (compiled in every process)."""
 
     def __init__(self, dyn: Any) -> None:
@@ -34,10 +34,11 @@ class _Kernels:
         mod = specialized.kernels(dyn)
         self.specialised = mod is not None
         if mod is not None:
-            self.run_iterations, self.fortify = mod.run_iterations, mod.fortify
+            self.run_iterations, self.fortify, self.fixed_return = mod.run_iterations, mod.fortify, mod.fixed_return
         else:
             self.run_iterations = functools.partial(V.run_iterations, dyn.step, dyn.features)
             self.fortify = functools.partial(V.fortify, dyn.step, dyn.features)
+            self.fixed_return = functools.partial(V.fixed_return, dyn.step)
 
 
 class CompiledUCT(TreeSearch):
@@ -72,6 +73,10 @@ class CompiledUCT(TreeSearch):
         self.plan = np.zeros(model.max_steps + 1, np.int64)  # the fortified rollout's plan (config.guard)
         self.cand = np.zeros_like(self.plan)
         self.plan_t, self.plan_len = -2, 0  # the step the plan starts at, its length
+        # without a stale Q: the search's best trajectory (config.guard; V.run_iterations' traj, best_plan, best)
+        span = self.config.max_depth + max(self.config.repeat, self._roll_repeat(V.ROLL_UNIFORM)) + 1
+        self.traj, self.best_plan = np.zeros(span, np.int64), np.zeros(span, np.int64)
+        self.best = np.array([-np.inf, 0.0])
         self.guard_s = 0.0  # wall time of the last guard, which a timed decision keeps free for the next
 
     @property
@@ -97,6 +102,47 @@ class CompiledUCT(TreeSearch):
         bound stale Q network)."""
         return self.config.guard != "none" and self.has_q and self.model.dynamics.deterministic
 
+    @property
+    def retains(self) -> bool:
+        """Whether, searched without a stale Q, decisions keep the best plan found (``config.guard``; a
+        deterministic model): :meth:`retained_action`."""
+        return self.config.guard != "none" and not self.has_q and self.model.dynamics.deterministic
+
+    def _roll_repeat(self, roll: int) -> int:
+        """How many steps a rollout of kind ``roll`` holds an action (a reach rollout's greedy part)."""
+        cfg = self.config
+        held = cfg.uniform_repeat if roll == V.ROLL_UNIFORM else cfg.rollout_repeat
+        return held or cfg.repeat
+
+    def _kept_plan(self, t: int) -> int:
+        """What is left of the plan followed so far, shifted to start at step ``t`` (0: none, or not the
+        episode's previous step)."""
+        if t == self.plan_t + 1 and self.plan_len > 1:
+            kept = self.plan_len - 1
+            self.plan[:kept] = self.plan[1:self.plan_len]
+            return kept
+        return 0
+
+    def retained_action(self, state: Any, t: int, action: int) -> int:
+        """The action at ``state`` (step ``t``) of a search without a stale Q, where argmax Ḡ is ``action``: the
+        next step of the best plan known, which is the plan followed so far (re-simulated on this model from
+        ``state``) or this search's best trajectory (:func:`agent.search.vector_kernel.run_iterations`), whichever
+        returns more (the search's at a tie). On an exact deterministic model the episode then returns at least
+        what any trajectory the search has found from a state it met does. ``action`` where neither exists."""
+        start = now()
+        kept = self._kept_plan(t)
+        held = -np.inf
+        if kept:
+            held = self._kernels.fixed_return(self.model.fp, self.model.state_vector(state), t, self.model.max_steps,
+                                              self.config.gamma, self.plan, kept, self.bufs[0], self.bufs[1])
+        found, n = float(self.best[0]), int(self.best[1])
+        if n > 0 and found >= held - 1e-9 * (1.0 + abs(held)):
+            self.plan[:n] = self.best_plan[:n]
+            kept = n
+        self.plan_t, self.plan_len = t, kept
+        self.guard_s = now() - start
+        return int(self.plan[0]) if kept else action
+
     def guard_action(self, state: Any, t: int, action: int) -> int:
         """The action a fortified rollout takes from ``state`` at step ``t``, where the mix chose ``action``
         (:func:`agent.search.vector_kernel.fortify`): the search's plan if it returns at least what is left of the
@@ -104,10 +150,7 @@ class CompiledUCT(TreeSearch):
         step. The plan is kept between the decisions of one episode (steps ``t``, ``t + 1``, …) and re-simulated
         from each state reached, so a model that moved under it is taken at its word."""
         start = now()
-        kept = 0
-        if t == self.plan_t + 1 and self.plan_len > 1:
-            kept = self.plan_len - 1
-            self.plan[:kept] = self.plan[1:self.plan_len]
+        kept = self._kept_plan(t)
         took, n = self._kernels.fortify(self.model.fp, self.model.state_vector(state), t, self.model.max_steps,
                                         self.config.gamma, self.q_flat, self.q_sizes, action, self.config.repeat,
                                         self.edge_n, self.edge_w, self.child, self.plan, kept, self.cand,
@@ -129,6 +172,8 @@ class CompiledUCT(TreeSearch):
             self._kernels.fortify(self.model.fp, state, max(0, self.model.max_steps - 2), self.model.max_steps,
                                   self.config.gamma, flat, sizes, 0, self.config.repeat, self.edge_n, self.edge_w,
                                   self.child, self.plan, 0, self.cand, self.bufs[0], self.bufs[1], self.feat)
+            self._kernels.fixed_return(self.model.fp, state, 0, self.model.max_steps, self.config.gamma, self.plan, 1,
+                                       self.bufs[0], self.bufs[1])
 
     def _alloc(self, capacity: int) -> None:
         self.node_state = np.zeros((capacity, self.dim))
@@ -147,17 +192,18 @@ class CompiledUCT(TreeSearch):
     def _run(self, n: int) -> None:
         cfg, dyn = self.config, self.model.dynamics
         roll = _ROLL[cfg.rollout] if self.has_q else V.ROLL_UNIFORM
+        record = self.retains
         self._kernels.run_iterations(self.model.fp, dyn.deterministic, *self._arrays(), self.counts,
                          n, cfg.c, cfg.gamma, cfg.max_depth, cfg.tree_depth or cfg.max_depth + 1, self.model.max_steps,
                          _LEAF[cfg.leaf], cfg.rollout_depth,
                          roll, cfg.epsilon, self.has_q, self.q_flat, self.q_sizes, self.path_nodes,
                          self.path_actions, self.path_rewards, self.path_disc, *self.bufs, self.feat, cfg.repeat,
-                         cfg.rollout_repeat or cfg.repeat,
-                         _SEL[cfg.selection], self.bounds)
+                         self._roll_repeat(roll), _SEL[cfg.selection], self.bounds,
+                         self.traj if record else self.traj[:0], self.best_plan, self.best)
 
     def _start(self, state: Any, t: int, seed: int) -> None:
         V.start_search(int(seed) % (2**32), self.model.state_vector(state), t, *self._arrays(), self.counts,
-                       self.bounds)
+                       self.bounds, self.best)
 
     def rebind(self, model: CompiledModel, exact: bool = True) -> None:
         """Search ``model`` (the same dynamics at other parameters) from now on, keeping the tree arrays and

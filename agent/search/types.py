@@ -31,8 +31,10 @@ class SearchConfig:
     tree_depth: int | None = None  # compiled models: the tree grows no deeper (a leaf there is evaluated again)
     repeat: int = 1  # compiled models: every edge and rollout action is held for this many steps
     rollout_repeat: int | None = None  # compiled models: a greedy rollout's action is held this long (None: repeat)
+    uniform_repeat: int | None = None  # compiled models: a uniform rollout's action is held this long (None: repeat)
     # compiled deterministic models with a stale Q: "fortified" keeps a plan that the stale policy completes and
-    # leaves it only for a search's plan that returns at least as much on the model (a fortified rollout)
+    # leaves it only for a search's plan that returns at least as much on the model (a fortified rollout); searched
+    # without one, it keeps the best trajectory the searches found (the plan followed or the search's best)
     guard: str = "none"
 
     def __post_init__(self) -> None:
@@ -55,6 +57,9 @@ class SearchConfig:
         if self.rollout_repeat is not None and not 1 <= self.rollout_repeat <= 1000:
             raise ParamError("rollout_repeat",
                              f"{self.rollout_repeat!r} is outside the accepted range [1, 1000], or None")
+        if self.uniform_repeat is not None and not 1 <= self.uniform_repeat <= 1000:
+            raise ParamError("uniform_repeat",
+                             f"{self.uniform_repeat!r} is outside the accepted range [1, 1000], or None")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ParamError("epsilon", f"{self.epsilon!r} is outside the accepted range [0, 1]")
         if self.share not in ("none", "cell-step", "cell"):

@@ -94,10 +94,11 @@ def macro(step, fp, s, a, out, tmp, repeat, gamma, t, max_steps):  # pragma: no 
 
 @njit
 def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, roll_mode, eps, boot,
-            q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat):  # pragma: no cover (compiled)
+            q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat, rec, rec_off):  # pragma: no cover (compiled)
     """Discounted return of a rollout of at most ``depth_left`` steps from ``s`` at step ``t``, an action
     held for ``repeat`` steps at a time (bootstrapped by the stale Q where ``boot``): ``(value, steps, whether
-    it ended in termination)``."""
+    it ended in termination)``. Where ``rec`` is not empty, step ``k``'s action is written to
+    ``rec[rec_off + k]``."""
     for i in range(s.shape[0]):
         buf_a[i] = s[i]
     g = 0.0
@@ -113,6 +114,9 @@ def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, r
         else:
             a = np.random.randint(n_actions)
         r, term, n = macro(step, fp, cur, a, nxt, tmp, min(repeat, depth_left - steps), gamma, t, max_steps)
+        if rec.shape[0] > 0:
+            for j in range(n):
+                rec[rec_off + steps + j] = a
         steps += n
         g += disc * r
         disc *= gamma**n
@@ -130,31 +134,32 @@ def rollout(step, features, fp, s, t, depth_left, max_steps, gamma, n_actions, r
 @njit(cache=True, inline="always")
 def leaf_value(step, features, fp, s, t, span, reach_span, max_steps, gamma, n_actions, roll_mode, eps, boot, q_flat,
                q_sizes, buf_a, buf_b, tmp, feat, repeat, roll_repeat, node_leaf, node,
-               keep_leaf):  # pragma: no cover (compiled)
+               keep_leaf, rec, rec_off):  # pragma: no cover (compiled)
     """The rollout value of ``node`` (state ``s`` at step ``t``), ``(value, model steps)``; kept in
     ``node_leaf`` where ``keep_leaf`` (a rollout that is a function of its start), and then taken from it.
 
     ``ROLL_REACH``: the better of a uniform rollout of ``span`` steps (``repeat`` an action) bootstrapped by the
     stale Q and, where the stale policy's greedy rollout (``roll_repeat`` steps an action, at most ``reach_span``
     steps) ends in termination, that rollout's return; the greedy part is the one kept (-inf: it did not
-    terminate)."""
+    terminate). Other rollouts hold an action ``roll_repeat`` steps and write their actions to ``rec`` (as
+    :func:`rollout` does)."""
     if roll_mode == ROLL_REACH:
         steps = 0
         g = node_leaf[node]
         if np.isnan(g):
             g, steps, term = rollout(step, features, fp, s, t, reach_span, max_steps, gamma, n_actions, ROLL_GREEDY,
-                                     0.0, False, q_flat, q_sizes, buf_a, buf_b, tmp, feat, roll_repeat)
+                                     0.0, False, q_flat, q_sizes, buf_a, buf_b, tmp, feat, roll_repeat, rec[:0], 0)
             if not term:
                 g = -np.inf
             if keep_leaf:
                 node_leaf[node] = g
         u, n, _ = rollout(step, features, fp, s, t, span, max_steps, gamma, n_actions, ROLL_UNIFORM, 1.0, boot,
-                          q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat)
+                          q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat, rec[:0], 0)
         return max(g, u), steps + n
     if keep_leaf and not np.isnan(node_leaf[node]):
         return node_leaf[node], 0
     g, steps, _ = rollout(step, features, fp, s, t, span, max_steps, gamma, n_actions, roll_mode, eps, boot, q_flat,
-                          q_sizes, buf_a, buf_b, tmp, feat, roll_repeat if roll_mode == ROLL_GREEDY else repeat)
+                          q_sizes, buf_a, buf_b, tmp, feat, roll_repeat, rec, rec_off)
     if keep_leaf:
         node_leaf[node] = g
     return g, steps
@@ -190,6 +195,30 @@ def plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, pla
         if term:
             break
     return g, k
+
+
+@njit(nogil=True)
+def fixed_return(step, fp, s, t, max_steps, gamma, plan, n, buf_a, buf_b):  # pragma: no cover (compiled)
+    """The discounted return of ``plan[:n]`` played from ``s`` at step ``t`` on a deterministic model (fewer steps at
+    termination or the step limit)."""
+    for i in range(s.shape[0]):
+        buf_a[i] = s[i]
+    cur = buf_a
+    nxt = buf_b
+    g = 0.0
+    disc = 1.0
+    k = 0
+    while k < n and t + k < max_steps:
+        r, term = step(fp, cur, plan[k], nxt)
+        g += disc * r
+        disc *= gamma
+        k += 1
+        swap = cur
+        cur = nxt
+        nxt = swap
+        if term:
+            break
+    return g
 
 
 @njit(inline="always")
@@ -242,7 +271,7 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
                    edge_w, child, node_leaf, counts, n_iter, c, gamma, max_depth, tree_depth, max_steps, leaf_mode,
                    roll_depth, roll_mode, eps, has_q, q_flat, q_sizes, path_nodes, path_actions, path_rewards,
                    path_disc, cur, buf_s, buf_a, buf_b, tmp, feat, repeat, roll_repeat, normalized,
-                   bounds):  # pragma: no cover (compiled)
+                   bounds, traj, best_plan, best):  # pragma: no cover (compiled)
     """Run up to ``n_iter`` iterations; stops early when the node arrays are full.
 
     An edge holds its action for ``repeat`` steps, a rollout's for ``roll_repeat``. ``max_depth`` counts steps (tree
@@ -252,12 +281,18 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
     (edges). ``child[node, action]``: the child node (-1: not expanded). ``node_leaf[node]``: the node's rollout
     value, kept where a rollout is a function of its start (a deterministic model, ε = 0 greedy rollouts), so a node
     at the tree's last level is rolled out once (NaN: not yet).
+
+    Where ``traj`` is not empty (a deterministic model searched without a stale Q), each iteration's actions, step
+    by step from the root (its tree path's, then its rollout's), are written to ``traj``; the iteration whose root
+    return is the highest so far (strictly) is copied to ``best_plan``, its return and length kept in ``best``
+    ([return, steps]; reset by :func:`start_search`): a plan that returns exactly that on the model.
     """
     n_actions = edge_n.shape[1]
     capacity = node_state.shape[0]
     boot = has_q and leaf_mode == LEAF_BOOTSTRAP
     keep_leaf = deterministic and ((roll_mode == ROLL_GREEDY and eps <= 0.0) or roll_mode == ROLL_REACH)
     t_root = node_t[0]
+    record = traj.shape[0] > 0
     for _ in range(n_iter):
         if counts[0] >= capacity:
             break
@@ -265,6 +300,7 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
         depth = 0
         t = t_root
         leaf = 0.0
+        length = 0
         cur[:] = node_state[0]
         while True:
             if node_term[node]:
@@ -280,8 +316,10 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
                 if leaf_mode != LEAF_ZERO:
                     leaf, steps = leaf_value(step, features, fp, cur, t, span, max_depth - (t - t_root), max_steps,
                                              gamma, n_actions, roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b,
-                                             tmp, feat, repeat, roll_repeat, node_leaf, node, keep_leaf)
+                                             tmp, feat, repeat, roll_repeat, node_leaf, node, keep_leaf, traj,
+                                             t - t_root)
                     counts[2] += steps
+                    length = steps
                 break
             if normalized == 2:
                 a = select(node, node_n, edge_n, edge_w, c, n_actions, np.inf, -np.inf)
@@ -294,6 +332,8 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
             path_actions[depth] = a
             if deterministic and cid >= 0:  # reuse the stored transition
                 n = node_t[cid] - t
+                if record:
+                    traj[t - t_root:t - t_root + n] = a
                 path_rewards[depth] = node_reward[cid]
                 path_disc[depth] = gamma**n
                 cur[:] = node_state[cid]
@@ -303,6 +343,8 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
                 continue
             r, term, n = macro(step, fp, cur, a, buf_s, tmp, repeat, gamma, t, max_steps)
             counts[2] += n
+            if record:
+                traj[t - t_root:t - t_root + n] = a
             path_rewards[depth] = r
             path_disc[depth] = gamma**n
             depth += 1
@@ -330,8 +372,9 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
                 span = left if not boot or roll_depth >= left else roll_depth
                 leaf, steps = leaf_value(step, features, fp, buf_s, t, span, left, max_steps, gamma, n_actions,
                                          roll_mode, eps, boot, q_flat, q_sizes, buf_a, buf_b, tmp, feat, repeat,
-                                         roll_repeat, node_leaf, cid, keep_leaf)
+                                         roll_repeat, node_leaf, cid, keep_leaf, traj, t - t_root)
                 counts[2] += steps
+                length = steps
             elif not term and boot:
                 leaf = _value(features, buf_s, feat, q_flat, q_sizes)
             break
@@ -350,13 +393,18 @@ def run_iterations(step, features, fp, deterministic, node_state, node_t, node_t
                 bounds[0] = mean
             if mean > bounds[1]:
                 bounds[1] = mean
+        if record and g > best[0]:
+            length += t - t_root
+            best_plan[:length] = traj[:length]
+            best[0] = g
+            best[1] = length
         counts[1] += 1
 
 
 @njit(cache=True)
 def start_search(value, root, t, node_state, node_t, node_term, node_reward, node_n, edge_n, edge_w, child,
-                 node_leaf, counts, bounds):  # pragma: no cover (compiled)
-    """Seed the stream and make ``root`` at step ``t`` the tree's only node."""
+                 node_leaf, counts, bounds, best):  # pragma: no cover (compiled)
+    """Seed the stream and make ``root`` at step ``t`` the tree's only node (and no best plan yet)."""
     np.random.seed(value)
     node_state[0, :] = root
     node_t[0] = t
@@ -371,3 +419,5 @@ def start_search(value, root, t, node_state, node_t, node_term, node_reward, nod
     counts[1:] = 0
     bounds[0] = np.inf
     bounds[1] = -np.inf
+    best[0] = -np.inf
+    best[1] = 0

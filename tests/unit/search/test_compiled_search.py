@@ -241,6 +241,77 @@ def test_a_fortified_decision_does_at_least_what_the_stale_policy_does() -> None
         assert unguarded < alone
 
 
+def _plain_mountaincar(force: str = "0.001", **changes):
+    """MountainCar's search without a stale Q (the search alone), on the model of ``force``."""
+    spec = get("mountaincar")
+    model = spec.make_model(spec.make_params({"force": force}))
+    search = spec.search_on(model, dataclasses.replace(spec.search_config, **changes))
+    search.warm_up()
+    return spec, model, search
+
+
+@pytest.mark.slow  # compiles the search for another model (seconds)
+def test_a_search_without_a_stale_q_keeps_its_best_trajectory_exactly() -> None:
+    """Searched without a stale Q, the best iteration's actions (its tree path's, then its rollout's, which hold an
+    action ``uniform_repeat`` steps) replayed on the model return exactly the root return the search backed up."""
+    from agent.search import vector_kernel as V
+
+    spec, model, search = _plain_mountaincar()
+    assert search.retains and not search.guards
+    state = model.initial(np.random.default_rng(3))
+    res = search.search(state, 0, Budget(iterations=200), seed=1)
+    n = int(search.best[1])
+    assert n > 0 and np.isfinite(res.values).all()
+    plan = search.best_plan[:n].copy()
+    replay = V.fixed_return(model.dynamics.step, model.fp, model.state_vector(state), 0, model.max_steps,
+                            search.config.gamma, plan, n, np.zeros(2), np.zeros(2))
+    assert replay == pytest.approx(search.best[0], abs=1e-9)
+    assert search.best[0] >= res.values.max() - 1e-9  # the best of the iterations, above every mean
+    tree = search.config.repeat * search.config.tree_depth
+    rollout = plan[tree:]
+    changes = np.flatnonzero(np.diff(rollout)) + 1  # where a held action ends
+    assert len(rollout) > 32 and all(k % search.config.uniform_repeat == 0 for k in changes)
+
+
+@pytest.mark.slow  # compiles the search for another model (seconds)
+def test_the_search_alone_keeps_the_best_plan_found_so_the_episode_returns_at_least_it() -> None:
+    """On an exact deterministic model, a decision of the search alone (no stale Q) with the guard is the next step
+    of the best plan known: from every step on, the discounted return the episode then gets is at least what the
+    plan held at that step promised. Without the guard, the search alone does not reach MountainCar's goal."""
+    spec, model, search = _plain_mountaincar()
+    gamma = search.config.gamma
+    planner = Planner(search, None, 0.0)
+    state = model.initial(np.random.default_rng(0))
+    promised, rewards = [], []
+    for t in range(model.max_steps):
+        d = planner.decide(state, t, Budget(iterations=100), seed=t)
+        held = search._kernels.fixed_return(model.fp, model.state_vector(state), t, model.max_steps, gamma,
+                                            search.plan, search.plan_len, np.zeros(2), np.zeros(2))
+        promised.append(held if search.plan_len else -np.inf)
+        state, r, term = model.step(state, d.action, None)
+        rewards.append(r)
+        if term:
+            break
+    assert term, "the search alone with its best plan kept should reach the goal at force 0.001"
+    for t, want in enumerate(promised):
+        got = sum(gamma**k * r for k, r in enumerate(rewards[t:]))
+        assert got >= want - 1e-9
+    _, _, bare = _plain_mountaincar(guard="none")
+    assert not bare.retains
+    alone = Planner(bare, None, 0.0)
+    state = model.initial(np.random.default_rng(0))
+    for t in range(model.max_steps):
+        state, _, term = model.step(state, alone.decide(state, t, Budget(iterations=100), seed=t).action, None)
+        assert not term
+
+
+def test_uniform_repeat_out_of_range_is_refused_naming_the_field() -> None:
+    from agent.models.base import ParamError
+
+    with pytest.raises(ParamError, match="uniform_repeat"):
+        SearchConfig(uniform_repeat=0)
+
+
 def test_a_guard_is_refused_where_the_stale_policy_cannot_be_simulated() -> None:
     from agent.models.base import ParamError
     from agent.search.uct import UCTSearch
