@@ -14,12 +14,14 @@ the competition's four criteria:
 * **resilience**: ``ours-frozen``, our agent with its estimate frozen at the first change (``freeze_after=1``:
   from step 1 on it plans on what it believed then), and ``stale``, a frozen policy: greedy on the stale Q alone
   (our shipped Double DQN learned on the stationary env, value iteration at p = 1 on the slip grids: the role of
-  NS-Gym's DDQN baseline; it reads nothing of the change, so it plays one row for every level);
+  NS-Gym's DDQN baseline; it reads nothing of the change, so it plays one row for every level), and ``ddqn``,
+  NS-Gym's DDQN baseline itself (``ns_gym.benchmark_algorithms.DDQN``, greedy, on the network NS-Gym ships for the
+  env: ``studies/nsgym.py``'s ``NSGYM_DDQN``; one row likewise);
 * **efficiency**: CPU seconds and wall ms a decision (the agent's call only), and the peak resident memory of
   the process that played the row (each row in a fresh process).
 
 Agents: ``ours`` (``get_agent`` with no option: 20 ms a decision), ``ours-iter`` (NS-Gym's iterations),
-``ours-frozen``, ``stale``, ``mcts``, ``pamcts`` (as in ``studies/nsgym.py``) and the ``oracle``. NS-Gym's
+``ours-frozen``, ``stale``, ``ddqn``, ``mcts``, ``pamcts`` (as in ``studies/nsgym.py``) and the ``oracle``. NS-Gym's
 agents see only the planning env, so their flag rows are their none rows.
 
     .venv/bin/python benchmarks/nsgym.py --cells lake,cart,bridge,acrobot,mountaincar --out results
@@ -46,7 +48,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
 import nsgym as study  # noqa: E402  (studies/nsgym.py: the cells and NS-Gym's players)
 
-AGENTS = ("ours", "ours-iter", "ours-frozen", "stale", "mcts", "pamcts", "oracle")
+AGENTS = ("ours", "ours-iter", "ours-frozen", "stale", "ddqn", "mcts", "pamcts", "oracle")
 LEVELS = ("full", "flag", "none")
 SLIP_GRIDS = {"frozenlake", "bridge"}
 
@@ -135,14 +137,17 @@ def recovery(row: dict, oracle: dict) -> int | None:
     return int(last_far[-1] + 1) if last_far.size else 0
 
 
-def tasks(cells: list[str], agents: list[str], episodes: int, seed0: int) -> list[tuple[str, str, str, int, int]]:
-    """Every (cell, agent, level) row to play; NS-Gym's agents and the oracle play their rows once a level set."""
+def tasks(cells: list[str], agents: list[str], episodes: int, seed0: int,
+          search_episodes: int | None = None) -> list[tuple[str, str, str, int, int]]:
+    """Every (cell, agent, level) row to play; NS-Gym's agents and the oracle play their rows once a level set.
+    NS-Gym's searches (mcts, pamcts) play ``search_episodes`` episodes (None: ``episodes``)."""
     out = []
     for name in cells:
         for agent in agents:
-            levels = (("full",) if agent in ("oracle", "stale") else ("full", "none") if agent in ("mcts", "pamcts")
-                      else LEVELS)
-            out += [(name, agent, level, episodes, seed0) for level in levels]
+            searches = agent in ("mcts", "pamcts")
+            levels = ("full",) if agent in ("oracle", "stale", "ddqn") else ("full", "none") if searches else LEVELS
+            n = search_episodes if searches and search_episodes is not None else episodes
+            out += [(name, agent, level, n, seed0) for level in levels]
     return out
 
 
@@ -175,13 +180,15 @@ def report(rows: list[dict], meta: dict) -> str:
              "reward stays at most 1 s.e. below the oracle's (never: it does not); CPU s and wall ms a decision; peak "
              "MB: the resident memory of the row's process. The oracle: the exact schedule-aware policy on the "
              "slip grids, our agent at full notification and 10x NS-Gym's iterations elsewhere. stale: greedy on "
-             "the stale Q alone (one row: it reads nothing of the change).\n",
+             "the stale Q alone, ddqn: NS-Gym's DDQN on its shipped network (one row each: they read nothing of the "
+             "change). A return with (N ep) had N episodes, not the run's.\n",
              "| cell | agent | level | return | regret | recovery | CPU s / decision | wall ms | peak MB |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         regret = f"{r['regret']:.3f}" if "regret" in r else "—"
         rec = "—" if "recovery" not in r else ("never" if r["recovery"] is None else str(r["recovery"]))
-        lines.append(f"| {r['cell']} | {r['agent']} | {r['level']} | {r['mean']:.3f} ± {r['se']:.3f} | {regret} | "
+        eps = f" ({r['episodes']} ep)" if r["episodes"] != meta["episodes"] else ""
+        lines.append(f"| {r['cell']} | {r['agent']} | {r['level']} | {r['mean']:.3f} ± {r['se']:.3f}{eps} | {regret} | "
                      f"{rec} | {r['cpu_s']:.5f} | {r['wall_ms']:.2f} | {r['peak_mb']:.0f} |")
     return "\n".join(lines) + "\n"
 
@@ -213,6 +220,9 @@ def main() -> None:
                     help=f"comma-separated, from {', '.join(study.CELLS)}")
     ap.add_argument("--agents", default=",".join(AGENTS), help=f"comma-separated, from {', '.join(AGENTS)}")
     ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--search-episodes", type=int, default=None,
+                    help="episodes of NS-Gym's MCTS and PAMCTS rows (default: --episodes; the cliff's take 1.5 s a "
+                         "decision)")
     ap.add_argument("--seed", type=int, default=42)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("results"))
@@ -224,7 +234,9 @@ def main() -> None:
         bad = [v for v in value if v not in known]
         if bad:
             ap.error(f"{what}: unknown {bad[0]!r}; accepted: {', '.join(known)}")
-    todo = tasks(cells, agents, args.episodes, args.seed)
+    if args.episodes < 2 or (args.search_episodes is not None and args.search_episodes < 2):
+        ap.error("--episodes and --search-episodes: at least 2 (a row reports an s.e.)")
+    todo = tasks(cells, agents, args.episodes, args.seed, args.search_episodes)
     with multiprocessing.get_context("spawn").Pool(args.workers, maxtasksperchild=1) as pool:
         rows = []
         for row in pool.imap_unordered(play, todo):

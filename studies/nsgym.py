@@ -130,6 +130,8 @@ def make_player(cell: Cell, agent: str) -> Callable[[Any, Any], int]:
                 else {"budget_ms": budget["budget_ms"]})
         ours = get_agent(cell.env_id, **{**opts, **OURS_OPTIONS})
         return ours.get_action
+    if agent == "ddqn":
+        return nsgym_ddqn(cell.env_id)
     from ns_gym.benchmark_algorithms import MCTS, PAMCTS
 
     m = cell.mcts
@@ -146,6 +148,41 @@ def make_player(cell: Cell, agent: str) -> Callable[[Any, Any], int]:
                 mcts_exploration_constant=m["c"], state_space_size=n_s, action_space_size=model.n_actions,
                 q_value_fn=q_fn)
     return lambda obs, env: int(pa.act(obs["state"], env))
+
+
+#: The DDQN networks NS-Gym ships (``ns_gym/benchmark_algorithms/DDQN/DDQN_models``, trained on its stationary
+#: deterministic envs) that its DDQN baseline plays, by env id: of each env's files, one that scored best greedy on
+#: the env's cell, seeds 42-51, a choice in the baseline's favour (docs/nsgym.md, "The competition's criteria").
+NSGYM_DDQN = {
+    "FrozenLake-v1": "FrozenLake_DDQN_Determenistic_3Layers_64_Units.pth",
+    "CartPole-v1": "CartPole_DDQN_Determenistic.pth",
+    "CliffWalking-v1": "CliffWalking_DDQN_Determenistic_3Layers_64_Units.pth",
+    "ns_gym/Bridge-v0": "Bridge_DDQN_Determenistic_3Layers_64_Units_08_04_24.pth",
+    "Acrobot-v1": "Acrobot_DDQN_Determenistic_3Layers_64_Units.pth",
+    "MountainCar-v0": "MountainCar_DDQN_Determenistic_3Layers_64_Units.pth",
+}
+
+
+def nsgym_ddqn(env_id: str, file: str | None = None) -> Callable[[Any, Any], int]:
+    """``act(obs, planning_env) -> action`` of NS-Gym's DDQN baseline (``ns_gym.benchmark_algorithms.DDQN``'s
+    ``DQNAgent``, greedy) on its shipped network for ``env_id`` (``file``: another of its files). The network's
+    layers and sizes are read off the weights; a discrete state goes in as an ``int`` (NS-Gym one-hot encodes it)."""
+    import ns_gym
+    import torch
+    from ns_gym.benchmark_algorithms.DDQN.DDQN import DQN, DQNAgent
+
+    path = Path(ns_gym.__file__).parent / "benchmark_algorithms" / "DDQN" / "DDQN_models" / (file or NSGYM_DDQN[env_id])
+    weights = torch.load(path, map_location="cpu", weights_only=True)
+    shapes = [v.shape for k, v in weights.items() if k.endswith("weight")]
+    net = DQN(int(shapes[0][1]), int(shapes[-1][0]), num_layers=len(shapes), num_hidden_units=int(shapes[0][0]), seed=0)
+    net.load_state_dict(weights)
+    agent = DQNAgent(net.state_size, net.action_size, seed=0, model=net)
+
+    def act(obs: Any, env: Any) -> int:
+        s = obs["state"] if isinstance(obs, dict) else obs
+        return int(agent.act(int(s) if np.ndim(s) == 0 else np.asarray(s, dtype=np.float32)))
+
+    return act
 
 
 def _stale_q_fn(cell: Cell) -> Callable[[Any, Any], np.ndarray]:

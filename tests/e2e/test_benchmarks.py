@@ -8,6 +8,7 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -71,3 +72,37 @@ def test_nsgym_criteria_regret_and_recovery(monkeypatch: pytest.MonkeyPatch) -> 
     assert bench.recovery(oracle, late) == 0  # above the oracle from the start
     scored = {r["agent"]: r for r in bench.criteria([oracle, late, never])}
     assert scored["b"]["regret"] == 2.0 and "regret" not in scored["oracle"] and "curves" not in scored["a"]
+
+
+def test_nsgym_criteria_rows_and_nsgyms_ddqn_baseline(monkeypatch: pytest.MonkeyPatch) -> None:
+    """benchmarks/nsgym.py: the frozen policies play one row, NS-Gym's searches a full and a none row of
+    ``--search-episodes``; ``ddqn`` is NS-Gym's DQNAgent on the network it ships, greedy on what it outputs."""
+    pytest.importorskip("ns_gym")
+    import torch
+
+    bench = _load(ROOT / "benchmarks" / "nsgym.py", monkeypatch)
+    rows = bench.tasks(["cart"], ["ddqn", "stale", "mcts", "ours"], 10, 42, search_episodes=2)
+    assert [r[2] for r in rows if r[1] == "ddqn"] == ["full"] and [r[2] for r in rows if r[1] == "stale"] == ["full"]
+    assert [(r[2], r[3]) for r in rows if r[1] == "mcts"] == [("full", 2), ("none", 2)]
+    assert [(r[2], r[3]) for r in rows if r[1] == "ours"] == [("full", 10), ("flag", 10), ("none", 10)]
+    act = bench.study.make_player(bench.study.CELLS["cart"], "ddqn")
+    import ns_gym
+
+    path = Path(ns_gym.__file__).parent / "benchmark_algorithms/DDQN/DDQN_models/CartPole_DDQN_Determenistic.pth"
+    weights = torch.load(path, map_location="cpu", weights_only=True)
+    layers = [(weights[f"layers.{i}.weight"], weights[f"layers.{i}.bias"]) for i in (0, 2, 4)]
+
+    def greedy(s: np.ndarray) -> int:
+        x = torch.as_tensor(s, dtype=torch.float32)
+        for i, (w, b) in enumerate(layers):
+            x = x @ w.T + b
+            x = torch.relu(x) if i < 2 else x
+        return int(torch.argmax(x))
+
+    env = bench.study.CELLS["cart"].build("full")
+    obs, _ = env.reset(seed=42)
+    for _ in range(30):
+        a = act(obs, env.get_planning_env())
+        assert a == greedy(np.asarray(obs["state"]))
+        obs, _, term, trunc, _ = env.step(a)
+        assert not (term or trunc)
