@@ -1,0 +1,169 @@
+"""A Stable-Baselines3 SAC checkpoint as a stale continuous policy, its networks exported for compiled code.
+
+SB3's SAC squashes a Gaussian through ``tanh`` into [−1, 1] and scales that onto the action box; its critics take
+the squashed action. :func:`load_sac` reads a ``.zip`` that ``SAC.save`` wrote (a user's own file: SB3 unpickles
+its action space) and returns a :class:`SACPolicy`: the actor's mean network (``latent_pi`` then ``mu``) and the
+first critic (``qf0``) packed as :func:`agent.policies.dqn.inference.pack_weights` packs the DQN, so that
+:mod:`agent.search.continuous` evaluates them without torch, and the log-std head, from which
+:meth:`SACPolicy.sample` draws candidate actions. :func:`save_policy` / :func:`load_policy` keep those networks as
+numbers alone (``.npz``: what ships); :func:`train_sac` trains one on a stationary gymnasium env.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent.models import ParamError
+from agent.policies.dqn.inference import forward, pack_weights
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SB3's clamp of the log-std head
+
+
+@dataclass(frozen=True)
+class SACPolicy:
+    """The exported networks of a SAC policy; actions are in the env's units, inside ``[low, high]``."""
+
+    actor: tuple[np.ndarray, np.ndarray]  # packed: latent_pi, then mu (pre-tanh mean)
+    critic: tuple[np.ndarray, np.ndarray]  # packed qf0: (observation, squashed action) -> Q
+    latent: list[tuple[np.ndarray, np.ndarray]]  # latent_pi's layers, for the log-std head in numpy
+    mu: tuple[np.ndarray, np.ndarray]
+    log_std: tuple[np.ndarray, np.ndarray]
+    low: np.ndarray
+    high: np.ndarray
+    gamma: float
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.actor[1][0])
+
+    @property
+    def act_dim(self) -> int:
+        return int(self.low.shape[0])
+
+    def unsquash(self, a: np.ndarray) -> np.ndarray:
+        """A squashed action (in [−1, 1]) in the env's units."""
+        return self.low + 0.5 * (a + 1.0) * (self.high - self.low)
+
+    def mean_action(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic action at ``obs`` (what SB3's ``predict(deterministic=True)`` returns)."""
+        latent = forward(self.latent, np.asarray(obs, dtype=np.float64))
+        latent = np.maximum(latent, 0.0)
+        return self.unsquash(np.tanh(latent @ self.mu[0].T + self.mu[1]))
+
+    def gaussian(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The mean and standard deviation, before ``tanh``, of the policy's Gaussian at ``obs``."""
+        latent = np.maximum(forward(self.latent, np.asarray(obs, dtype=np.float64)), 0.0)
+        mean = latent @ self.mu[0].T + self.mu[1]
+        return mean, np.exp(np.clip(latent @ self.log_std[0].T + self.log_std[1], LOG_STD_MIN, LOG_STD_MAX))
+
+    def sample(self, obs: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` actions drawn from the policy's squashed Gaussian at ``obs``, shape ``(n, act_dim)``."""
+        mean, std = self.gaussian(obs)
+        return self.unsquash(np.tanh(mean + std * rng.standard_normal((n, mean.shape[0]))))
+
+
+def save_policy(policy: SACPolicy, path: str | Path) -> Path:
+    """Write ``policy``'s networks to ``path`` (``.npz``, numbers only: loading it unpickles nothing)."""
+    arrays: dict[str, np.ndarray] = {"low": policy.low, "high": policy.high, "gamma": np.array(policy.gamma)}
+    for name, layers in (("latent", policy.latent), ("critic", _unpack(*policy.critic)), ("mu", [policy.mu]),
+                         ("log_std", [policy.log_std])):
+        for i, (w, b) in enumerate(layers):
+            arrays[f"{name}_{i}_w"], arrays[f"{name}_{i}_b"] = w, b
+    path = Path(path).with_suffix(".npz")
+    np.savez(path, **arrays)
+    return path
+
+
+def _unpack(flat: np.ndarray, sizes: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The layers ``(W, b)`` that :func:`pack_weights` packed into ``(flat, sizes)``."""
+    out, off = [], 0
+    for n_in, n_out in zip(sizes[:-1], sizes[1:], strict=True):
+        w = flat[off:off + n_in * n_out].reshape(n_in, n_out).T.copy()
+        off += n_in * n_out
+        out.append((w, flat[off:off + n_out].copy()))
+        off += n_out
+    return out
+
+
+def _layers(data: Any, name: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    out, i = [], 0
+    while f"{name}_{i}_w" in data:
+        out.append((np.asarray(data[f"{name}_{i}_w"], np.float64), np.asarray(data[f"{name}_{i}_b"], np.float64)))
+        i += 1
+    return out
+
+
+def load_policy(path: str | Path) -> SACPolicy:
+    """A stale continuous policy: a ``.npz`` that :func:`save_policy` wrote, or a Stable-Baselines3 SAC ``.zip``
+    (:func:`load_sac`). ParamError naming ``path`` where it is neither."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        return load_sac(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            latent, critic = _layers(data, "latent"), _layers(data, "critic")
+            mu, log_std = _layers(data, "mu")[0], _layers(data, "log_std")[0]
+            low, high, gamma = np.asarray(data["low"]), np.asarray(data["high"]), float(data["gamma"])
+    except (OSError, KeyError, IndexError, ValueError) as exc:
+        raise ParamError("path", f"{path}: not a policy that save_policy wrote ({exc})") from exc
+    return SACPolicy(actor=pack_weights([*latent, mu]), critic=pack_weights(critic), latent=latent, mu=mu,
+                     log_std=log_std, low=low, high=high, gamma=gamma)
+
+
+def train_sac(env_id: str, steps: int, seed: int, out: str | Path, net: tuple[int, ...] = (64, 64),
+              **gym_kwargs: Any) -> SACPolicy:
+    """Train SB3's SAC on gymnasium's ``env_id`` (made with ``gym_kwargs``: the stationary env) for ``steps``
+    steps from ``seed`` and write its networks to ``out`` (:func:`save_policy`)."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import SAC
+
+    torch.set_num_threads(1)  # the same numbers on every machine's thread count
+    model = SAC("MlpPolicy", gym.make(env_id, **gym_kwargs), policy_kwargs={"net_arch": list(net)},
+                learning_starts=min(1000, steps), seed=seed, device="cpu", verbose=0)
+    model.learn(total_timesteps=steps)
+    policy = _from_model(model)
+    save_policy(policy, out)
+    return policy
+
+
+def _linears(module) -> list[tuple[np.ndarray, np.ndarray]]:
+    import torch
+
+    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
+            for m in module.modules() if isinstance(m, torch.nn.Linear)]
+
+
+def load_sac(path: str | Path) -> SACPolicy:
+    """The SAC policy saved at ``path`` (a ``.zip`` of ``stable_baselines3.SAC.save``); ParamError naming ``path``
+    where it is missing or not a SAC checkpoint with a box action space."""
+    path = Path(path)
+    if not path.exists() and not path.with_suffix(".zip").exists():
+        raise ParamError("path", f"{path}: no such SAC checkpoint")
+    try:
+        from stable_baselines3 import SAC
+
+        # the schedules are not needed to act; not unpickling them
+        model = SAC.load(str(path), device="cpu",
+                         custom_objects={"learning_rate": 0.0, "lr_schedule": lambda _: 0.0})
+    except (ValueError, KeyError, RuntimeError, OSError) as exc:
+        raise ParamError("path", f"{path}: not a Stable-Baselines3 SAC checkpoint ({exc})") from exc
+    return _from_model(model)
+
+
+def _from_model(model: Any) -> SACPolicy:
+    """The exported networks of an SB3 SAC model."""
+    policy = model.policy
+    latent, mu, log_std = _linears(policy.actor.latent_pi), _linears(policy.actor.mu)[0], \
+        _linears(policy.actor.log_std)[0]
+    space = model.action_space
+    return SACPolicy(actor=pack_weights([*latent, mu]), critic=pack_weights(_linears(policy.critic.qf0)),
+                     latent=latent, mu=mu, log_std=log_std, low=np.asarray(space.low, np.float64),
+                     high=np.asarray(space.high, np.float64), gamma=float(model.gamma))
+
+
+__all__ = ["SACPolicy", "load_policy", "load_sac", "save_policy", "train_sac"]
