@@ -71,6 +71,7 @@ nav:
       - Search: search.md
       - Defaults and presets: defaults.md
       - Stale policies: policies.md
+      - Continuous actions: continuous.md
   - The daemon:
       - Nodes and wire contract: daemon.md
       - Reliability: reliability.md

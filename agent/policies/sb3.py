@@ -11,6 +11,8 @@ numbers alone (``.npz``: what ships); :func:`train_sac` trains one on a stationa
 
 from __future__ import annotations
 
+import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -117,17 +119,24 @@ def load_policy(path: str | Path) -> SACPolicy:
 def train_sac(env_id: str, steps: int, seed: int, out: str | Path, net: tuple[int, ...] = (64, 64),
               **gym_kwargs: Any) -> SACPolicy:
     """Train SB3's SAC on gymnasium's ``env_id`` (made with ``gym_kwargs``: the stationary env) for ``steps``
-    steps from ``seed`` and write its networks to ``out`` (:func:`save_policy`)."""
+    steps from ``seed`` and write its networks to ``out`` (:func:`save_policy`) and what made them beside it
+    (``.json``)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import SAC
 
     torch.set_num_threads(1)  # the same numbers on every machine's thread count
+    start = time.perf_counter()
     model = SAC("MlpPolicy", gym.make(env_id, **gym_kwargs), policy_kwargs={"net_arch": list(net)},
                 learning_starts=min(1000, steps), seed=seed, device="cpu", verbose=0)
     model.learn(total_timesteps=steps)
     policy = _from_model(model)
-    save_policy(policy, out)
+    path = save_policy(policy, out)
+    meta = {"kind": "sac", "algorithm": "stable-baselines3 SAC", "env": env_id, "params": gym_kwargs,
+            "gamma": policy.gamma, "layers": [int(n) for n in policy.actor[1]], "steps": steps, "seed": seed,
+            "train_wall_s": round(time.perf_counter() - start, 1),
+            "command": f"agent.policies.sb3.train_sac({env_id!r}, {steps}, {seed}, {str(path)!r})"}
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
     return policy
 
 
