@@ -1,4 +1,5 @@
-"""``pamcts train dqn|alphazero``: a stale Q-network or an AlphaZero agent on the stationary environment."""
+"""``pamcts train dqn|alphazero|sac``: a stale Q-network, an AlphaZero agent or a SAC policy on the stationary
+environment."""
 
 from __future__ import annotations
 
@@ -10,9 +11,11 @@ def add_parser(sub: Any) -> None:
     """The ``train`` command and its kinds (the parsers live beside the training code)."""
     from agent.experiments.train import add_train_parser
     from agent.experiments.train_alphazero import add_train_parser as add_az_parser
+    from agent.experiments.train_sac import add_train_parser as add_sac_parser
 
     train = add_train_parser(sub)
     add_az_parser(train)
+    add_sac_parser(train)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -26,6 +29,8 @@ def run(args: argparse.Namespace) -> int:
                                   "(inference does not: the shipped stale Qs are read from their .npz exports)")
     if args.kind == "alphazero":
         from agent.experiments.train_alphazero import run_train
+    elif args.kind == "sac":
+        from agent.experiments.train_sac import run_train
     else:
         from agent.experiments.train import run_train
     return run_train(args)

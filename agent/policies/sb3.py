@@ -69,13 +69,15 @@ class SACPolicy:
 
 
 def save_policy(policy: SACPolicy, path: str | Path) -> Path:
-    """Write ``policy``'s networks to ``path`` (``.npz``, numbers only: loading it unpickles nothing)."""
+    """Write ``policy``'s networks to ``path`` (``.npz``, numbers only: loading it unpickles nothing; its folder made
+    where missing)."""
     arrays: dict[str, np.ndarray] = {"low": policy.low, "high": policy.high, "gamma": np.array(policy.gamma)}
     for name, layers in (("latent", policy.latent), ("critic", _unpack(*policy.critic)), ("mu", [policy.mu]),
                          ("log_std", [policy.log_std])):
         for i, (w, b) in enumerate(layers):
             arrays[f"{name}_{i}_w"], arrays[f"{name}_{i}_b"] = w, b
     path = Path(path).with_suffix(".npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
     np.savez(path, **arrays)
     return path
 

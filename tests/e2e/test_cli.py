@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 EVAL_KEYS = {"env", "params", "method", "alpha", "iterations", "budget_ms", "episodes", "mean_return", "stderr",
@@ -153,3 +154,23 @@ def test_warm_compiles_an_agents_code_into_numbas_disk_cache(tmp_path) -> None:
     assert sorted((tmp_path / "numba").rglob("*.nbi")) == sorted(cached)  # loaded, not compiled again
     bad = pamcts("warm", "--env", "nope")
     assert bad.returncode == 2 and "nope" in bad.stderr
+
+
+@pytest.mark.slow  # trains 200 SAC steps (seconds)
+def test_train_sac_writes_a_policy_that_loads_and_refuses_bad_input(tmp_path) -> None:
+    from agent.policies.sb3 import load_policy
+
+    p = pamcts("train", "sac", "--gym-env", "Pendulum-v1", "--make", "g=9.81", "--steps", "200",
+               "--out", str(tmp_path / "sub" / "p"))
+    assert p.returncode == 0, p.stderr
+    meta = json.loads(p.stdout.strip().splitlines()[-1])
+    assert meta["kind"] == "sac" and meta["params"] == {"g": 9.81} and meta["steps"] == 200
+    policy = load_policy(tmp_path / "sub" / "p.npz")
+    action = policy.mean_action(np.array([1.0, 0.0, 0.0]))
+    assert action.shape == (1,) and -2.0 <= action[0] <= 2.0
+    for args, field in ((("--gym-env", "Pendulum-v1", "--steps", "0"), "steps"),
+                        (("--gym-env", "CartPole-v1"), "gym_env"), (("--gym-env", "Nope-v9"), "gym_env"),
+                        (("--gym-env", "Pendulum-v1", "--make", "q=3"), "make"),
+                        (("--gym-env", "Pendulum-v1", "--make", "g"), "make")):
+        bad = pamcts("train", "sac", *args, "--out", str(tmp_path / "x"))
+        assert bad.returncode == 2 and f"error: {field}" in bad.stderr and "Traceback" not in bad.stderr
