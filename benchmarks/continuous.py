@@ -15,6 +15,7 @@ mean, and model steps a second in the search.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import multiprocessing
 import os
@@ -31,14 +32,21 @@ CELLS = {"unchanged": {}, "mass x2": {"m": 2.0}, "length x1.5": {"l": 1.5}, "hel
 ALPHAS = (1.0, 0.75, 0.5, 0.25, 0.0)
 
 
+@functools.cache
+def stale_policy() -> Any:
+    """The shipped stale SAC (read once a process)."""
+    from agent.policies.sb3 import load_policy
+
+    return load_policy(ROOT / "agent" / "checkpoints" / "sac_pendulum.npz")
+
+
 def episode(cell: str, method: str, alpha: float | None, iterations: int, seed: int, depth: int) -> dict[str, Any]:
     """One 200-step episode of ``method`` on ``cell`` from ``seed``'s start state."""
     from agent.models import pendulum as P
-    from agent.policies.sb3 import load_policy
     from agent.search.continuous import ContinuousConfig, ContinuousPAMCTS
     from agent.search.types import Budget
 
-    policy = load_policy(ROOT / "agent" / "checkpoints" / "sac_pendulum.npz")
+    policy = stale_policy()
     fp = P.PendulumParams(**CELLS[cell]).as_array()
     agent = None if alpha is None else ContinuousPAMCTS(P.step, P.observe, fp, policy, alpha, ContinuousConfig(depth))
     s, out, obs = P.initial(np.random.default_rng(seed)), np.empty(2), np.empty(3)

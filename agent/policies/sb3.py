@@ -50,15 +50,25 @@ class SACPolicy:
         """A squashed action (in [−1, 1]) in the env's units."""
         return self.low + 0.5 * (a + 1.0) * (self.high - self.low)
 
+    @classmethod
+    def of(cls, latent: list[tuple[np.ndarray, np.ndarray]], mu: tuple[np.ndarray, np.ndarray],
+           log_std: tuple[np.ndarray, np.ndarray], critic: list[tuple[np.ndarray, np.ndarray]], low: np.ndarray,
+           high: np.ndarray, gamma: float) -> SACPolicy:
+        """The policy of these layers (each ``(W, b)``), packed for compiled code."""
+        return cls(actor=pack_weights([*latent, mu]), critic=pack_weights(critic), latent=latent, mu=mu,
+                   log_std=log_std, low=np.asarray(low, np.float64), high=np.asarray(high, np.float64),
+                   gamma=float(gamma))
+
+    def _latent(self, obs: np.ndarray) -> np.ndarray:
+        return np.maximum(forward(self.latent, np.asarray(obs, dtype=np.float64)), 0.0)
+
     def mean_action(self, obs: np.ndarray) -> np.ndarray:
         """The deterministic action at ``obs`` (what SB3's ``predict(deterministic=True)`` returns)."""
-        latent = forward(self.latent, np.asarray(obs, dtype=np.float64))
-        latent = np.maximum(latent, 0.0)
-        return self.unsquash(np.tanh(latent @ self.mu[0].T + self.mu[1]))
+        return self.unsquash(np.tanh(self._latent(obs) @ self.mu[0].T + self.mu[1]))
 
     def gaussian(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The mean and standard deviation, before ``tanh``, of the policy's Gaussian at ``obs``."""
-        latent = np.maximum(forward(self.latent, np.asarray(obs, dtype=np.float64)), 0.0)
+        latent = self._latent(obs)
         mean = latent @ self.mu[0].T + self.mu[1]
         return mean, np.exp(np.clip(latent @ self.log_std[0].T + self.log_std[1], LOG_STD_MIN, LOG_STD_MAX))
 
@@ -114,8 +124,7 @@ def load_policy(path: str | Path) -> SACPolicy:
             low, high, gamma = np.asarray(data["low"]), np.asarray(data["high"]), float(data["gamma"])
     except (OSError, KeyError, IndexError, ValueError) as exc:
         raise ParamError("path", f"{path}: not a policy that save_policy wrote ({exc})") from exc
-    return SACPolicy(actor=pack_weights([*latent, mu]), critic=pack_weights(critic), latent=latent, mu=mu,
-                     log_std=log_std, low=low, high=high, gamma=gamma)
+    return SACPolicy.of(latent, mu, log_std, critic, low, high, gamma)
 
 
 def train_sac(env_id: str, steps: int, seed: int, out: str | Path, net: tuple[int, ...] = (64, 64),
@@ -172,9 +181,7 @@ def _from_model(model: Any) -> SACPolicy:
     latent, mu, log_std = _linears(policy.actor.latent_pi), _linears(policy.actor.mu)[0], \
         _linears(policy.actor.log_std)[0]
     space = model.action_space
-    return SACPolicy(actor=pack_weights([*latent, mu]), critic=pack_weights(_linears(policy.critic.qf0)),
-                     latent=latent, mu=mu, log_std=log_std, low=np.asarray(space.low, np.float64),
-                     high=np.asarray(space.high, np.float64), gamma=float(model.gamma))
+    return SACPolicy.of(latent, mu, log_std, _linears(policy.critic.qf0), space.low, space.high, model.gamma)
 
 
 __all__ = ["SACPolicy", "load_policy", "load_sac", "save_policy", "train_sac"]

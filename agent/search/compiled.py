@@ -24,7 +24,7 @@ _SEL = {"ucb1": 0, "ucb1-normalized": 1, "ucb1-siblings": 2}
 
 
 class _Kernels:
-    """``run_iterations``, ``fortify`` and ``fixed_return`` of one model's dynamics, without their ``step`` and
+    """``run_iterations``, ``fortify`` and ``plan_return`` of one model's dynamics, without their ``step`` and
     ``features`` arguments: the specialised ones numba keeps on disk (:mod:`agent.search.specialized`) where the model's
     functions are importable, else the generic ones bound to them (compiled in every process)."""
 
@@ -34,11 +34,11 @@ class _Kernels:
         mod = specialized.kernels(dyn)
         self.specialised = mod is not None
         if mod is not None:
-            self.run_iterations, self.fortify, self.fixed_return = mod.run_iterations, mod.fortify, mod.fixed_return
+            self.run_iterations, self.fortify, self.plan_return = mod.run_iterations, mod.fortify, mod.plan_return
         else:
             self.run_iterations = functools.partial(V.run_iterations, dyn.step, dyn.features)
             self.fortify = functools.partial(V.fortify, dyn.step, dyn.features)
-            self.fixed_return = functools.partial(V.fixed_return, dyn.step)
+            self.plan_return = functools.partial(V.plan_return, dyn.step, dyn.features)
 
 
 class CompiledUCT(TreeSearch):
@@ -123,18 +123,26 @@ class CompiledUCT(TreeSearch):
             return kept
         return 0
 
+    def held_return(self, state: Any, t: int, n: int) -> tuple[float, int]:
+        """The discounted return of the first ``n`` steps of the plan held, played on this model from ``state`` at
+        step ``t`` (fewer at termination or the step limit), and the steps played."""
+        g, k = self._kernels.plan_return(self.model.fp, self.model.state_vector(state), t, self.model.max_steps,
+                                         self.config.gamma, self.q_flat, self.q_sizes, self.plan, n, self.bufs[0],
+                                         self.bufs[1], self.feat, False)
+        return float(g), int(k)
+
     def retained_action(self, state: Any, t: int, action: int) -> int:
         """The action at ``state`` (step ``t``) of a search without a stale Q, where argmax Ḡ is ``action``: the
         next step of the best plan known, which is the plan followed so far (re-simulated on this model from
-        ``state``) or this search's best trajectory (:func:`agent.search.vector_kernel.run_iterations`), whichever
-        returns more (the search's at a tie). On an exact deterministic model the episode then returns at least
-        what any trajectory the search has found from a state it met does. ``action`` where neither exists."""
+        ``state``, :meth:`held_return`) or this search's best trajectory
+        (:func:`agent.search.vector_kernel.run_iterations`), whichever returns more (the search's at a tie). On an
+        exact deterministic model the episode then returns at least what any trajectory the search has found from a
+        state it met does. ``action`` where neither exists."""
         start = now()
         kept = self._kept_plan(t)
         held = -np.inf
         if kept:
-            held = self._kernels.fixed_return(self.model.fp, self.model.state_vector(state), t, self.model.max_steps,
-                                              self.config.gamma, self.plan, kept, self.bufs[0], self.bufs[1])
+            held, _ = self.held_return(state, t, kept)
         found, n = float(self.best[0]), int(self.best[1])
         if n > 0 and found >= held - 1e-9 * (1.0 + abs(held)):
             self.plan[:n] = self.best_plan[:n]
@@ -172,8 +180,8 @@ class CompiledUCT(TreeSearch):
             self._kernels.fortify(self.model.fp, state, max(0, self.model.max_steps - 2), self.model.max_steps,
                                   self.config.gamma, flat, sizes, 0, self.config.repeat, self.edge_n, self.edge_w,
                                   self.child, self.plan, 0, self.cand, self.bufs[0], self.bufs[1], self.feat)
-            self._kernels.fixed_return(self.model.fp, state, 0, self.model.max_steps, self.config.gamma, self.plan, 1,
-                                       self.bufs[0], self.bufs[1])
+            self._kernels.plan_return(self.model.fp, state, 0, self.model.max_steps, self.config.gamma, self.q_flat,
+                                      self.q_sizes, self.plan, 1, self.bufs[0], self.bufs[1], self.feat, False)
 
     def _alloc(self, capacity: int) -> None:
         self.node_state = np.zeros((capacity, self.dim))

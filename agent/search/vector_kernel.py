@@ -167,10 +167,11 @@ def leaf_value(step, features, fp, s, t, span, reach_span, max_steps, gamma, n_a
 
 @njit(nogil=True)
 def plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, plan, n_fixed, buf_a, buf_b,
-                feat):  # pragma: no cover (compiled)
-    """The discounted return of ``plan[:n_fixed]`` played from ``s`` at step ``t`` on a deterministic model, then the
-    stale policy π (greedy on the stale Q), one step an action, to termination or the step limit; π's actions are
-    written into ``plan`` after the fixed ones. Returns ``(return, length of the plan played)``."""
+                feat, complete):  # pragma: no cover (compiled)
+    """The discounted return of ``plan[:n_fixed]`` played from ``s`` at step ``t`` on a deterministic model, then,
+    where ``complete``, the stale policy π (greedy on the stale Q), one step an action, to termination or the step
+    limit; π's actions are written into ``plan`` after the fixed ones. Returns ``(return, length of the plan
+    played)``."""
     for i in range(s.shape[0]):
         buf_a[i] = s[i]
     cur = buf_a
@@ -178,7 +179,7 @@ def plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, pla
     g = 0.0
     disc = 1.0
     k = 0
-    while t + k < max_steps:
+    while t + k < max_steps and (complete or k < n_fixed):
         if k < n_fixed:
             a = plan[k]
         else:
@@ -195,30 +196,6 @@ def plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, pla
         if term:
             break
     return g, k
-
-
-@njit(nogil=True)
-def fixed_return(step, fp, s, t, max_steps, gamma, plan, n, buf_a, buf_b):  # pragma: no cover (compiled)
-    """The discounted return of ``plan[:n]`` played from ``s`` at step ``t`` on a deterministic model (fewer steps at
-    termination or the step limit)."""
-    for i in range(s.shape[0]):
-        buf_a[i] = s[i]
-    cur = buf_a
-    nxt = buf_b
-    g = 0.0
-    disc = 1.0
-    k = 0
-    while k < n and t + k < max_steps:
-        r, term = step(fp, cur, plan[k], nxt)
-        g += disc * r
-        disc *= gamma
-        k += 1
-        swap = cur
-        cur = nxt
-        nxt = swap
-        if term:
-            break
-    return g
 
 
 @njit(inline="always")
@@ -257,10 +234,10 @@ def fortify(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, a_star,
     ``plan``. Each step's plan returns at least what the last one had left, so the episode does at least what π
     alone would (on an exact model)."""
     inc_g, inc_n = plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, plan, n_kept, buf_a, buf_b,
-                               feat)
+                               feat, True)
     k = tree_plan(a_star, repeat, edge_n, edge_w, child, cand, max_steps - t)
     cand_g, cand_n = plan_return(step, features, fp, s, t, max_steps, gamma, q_flat, q_sizes, cand, k, buf_a, buf_b,
-                                 feat)
+                                 feat, True)
     if cand_g >= inc_g - 1e-9 * (1.0 + abs(inc_g)):
         return True, cand_n
     return False, inc_n

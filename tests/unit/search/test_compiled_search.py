@@ -254,8 +254,6 @@ def _plain_mountaincar(force: str = "0.001", **changes):
 def test_a_search_without_a_stale_q_keeps_its_best_trajectory_exactly() -> None:
     """Searched without a stale Q, the best iteration's actions (its tree path's, then its rollout's, which hold an
     action ``uniform_repeat`` steps) replayed on the model return exactly the root return the search backed up."""
-    from agent.search import vector_kernel as V
-
     spec, model, search = _plain_mountaincar()
     assert search.retains and not search.guards
     state = model.initial(np.random.default_rng(3))
@@ -263,8 +261,8 @@ def test_a_search_without_a_stale_q_keeps_its_best_trajectory_exactly() -> None:
     n = int(search.best[1])
     assert n > 0 and np.isfinite(res.values).all()
     plan = search.best_plan[:n].copy()
-    replay = V.fixed_return(model.dynamics.step, model.fp, model.state_vector(state), 0, model.max_steps,
-                            search.config.gamma, plan, n, np.zeros(2), np.zeros(2))
+    search.plan[:n] = plan
+    replay, _ = search.held_return(state, 0, n)
     assert replay == pytest.approx(search.best[0], abs=1e-9)
     assert search.best[0] >= res.values.max() - 1e-9  # the best of the iterations, above every mean
     tree = search.config.repeat * search.config.tree_depth
@@ -285,8 +283,7 @@ def test_the_search_alone_keeps_the_best_plan_found_so_the_episode_returns_at_le
     promised, rewards = [], []
     for t in range(model.max_steps):
         d = planner.decide(state, t, Budget(iterations=100), seed=t)
-        held = search._kernels.fixed_return(model.fp, model.state_vector(state), t, model.max_steps, gamma,
-                                            search.plan, search.plan_len, np.zeros(2), np.zeros(2))
+        held, _ = search.held_return(state, t, search.plan_len)
         promised.append(held if search.plan_len else -np.inf)
         state, r, term = model.step(state, d.action, None)
         rewards.append(r)
