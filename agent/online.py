@@ -31,7 +31,7 @@ from typing import Any
 from agent.alpha import SweepConfig, SweepResult, select_alpha
 from agent.envs.spec import EnvSpec
 from agent.errors import ParamError
-from agent.pamcts import Decision, Planner, takes_value
+from agent.pamcts import Decision, Planner, planner_for, takes_value
 from agent.planner import SearchChoice, build_search
 from agent.search.types import Budget, SearchConfig
 from agent.seeding import decision_seed, params_key, sweep_seed
@@ -282,7 +282,7 @@ class OnlineAgent:
         q = q if self.alpha > 0 or self.q_at_alpha_zero or takes_value(search) else None
         p = self.planner
         if p is None or p.search is not search or p.q_fn is not q:
-            self.planner = Planner(search, q, self.alpha, iteration_cap=self.choice.iteration_cap)
+            self.planner = planner_for(search, q, self.alpha, self.choice.iteration_cap)
         else:
             p.alpha = self.alpha
 

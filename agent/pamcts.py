@@ -61,9 +61,10 @@ def first_max(values: list[float]) -> int:
 
 @dataclass
 class Decision:
-    """One decision: the action and everything that explains it."""
+    """One decision: the action and everything that explains it. Over a box action (:mod:`agent.search.continuous`)
+    the action is an array, and ``q``, ``g`` and ``visits`` are over the ``candidates`` the search valued."""
 
-    action: int
+    action: int | np.ndarray
     alpha: float
     q: np.ndarray | None
     g: np.ndarray
@@ -74,6 +75,7 @@ class Decision:
     fallback: bool  # True when the search had nothing and the greedy-Q (or first) action was taken
     model_steps: int = 0
     guarded: bool = False  # True when the search's guard replaced the mix's action (SearchConfig.guard)
+    candidates: np.ndarray | None = None  # a box action's candidates, a row each
 
 
 def check_alpha(alpha: float) -> float:
@@ -153,3 +155,102 @@ class Planner:
         met = budget.ms is None or elapsed <= budget.ms
         return Decision(action, self.alpha, q, res.values, res.visits, res.iterations, elapsed, met, fallback,
                         res.model_steps, guarded)
+
+
+# -- a box action ---------------------------------------------------------------------------------------
+
+
+class Candidates:
+    """The root's candidate actions at one observation, shape ``(n, act_dim)`` a batch: index 0 the policy's mean
+    action, odd indices draws from its distribution, even ones uniform draws from the action box. Each kind draws
+    from its own stream in index order, so the first ``n`` candidates are the same however they are batched: a
+    larger budget values a superset."""
+
+    def __init__(self, policy: Any, obs: np.ndarray, seed: int) -> None:
+        self.policy = policy
+        self.mean, self.std = policy.gaussian(obs)
+        self.drawn, self.box = (np.random.default_rng([seed, k]) for k in (0, 1))
+        self.given = 0
+
+    def next(self, n: int) -> np.ndarray:
+        """The next ``n`` candidates."""
+        k = np.arange(self.given, self.given + n)
+        out = np.empty((n, self.policy.act_dim))
+        odd, even = (k % 2 == 1), (k % 2 == 0) & (k > 0)
+        noise = self.drawn.standard_normal((int(odd.sum()), self.mean.shape[0]))
+        out[odd] = self.policy.unsquash(np.tanh(self.mean + self.std * noise))
+        out[even] = self.box.uniform(self.policy.low, self.policy.high, (int(even.sum()), self.policy.act_dim))
+        out[k == 0] = self.policy.unsquash(np.tanh(self.mean))
+        self.given += n
+        return out
+
+
+def planner_for(search: Any, q_fn: Any, alpha: float, iteration_cap: int | None = None) -> Any:
+    """PA-MCTS on ``search`` mixing ``q_fn`` at ``alpha``: a :class:`ContinuousPAMCTS` over a box action
+    (``search.box``: ``q_fn`` is its stale policy), else a :class:`Planner`."""
+    if getattr(search, "box", False):
+        return ContinuousPAMCTS(search, q_fn, alpha)
+    return Planner(search, q_fn, alpha, iteration_cap=iteration_cap)
+
+
+class ContinuousPAMCTS:
+    """PA-MCTS over a box action: the candidates of :class:`Candidates` valued by a :class:`ContinuousSearch`, the
+    action ``argmax α·Q_stale + (1 − α)·Ḡ`` among them; α = 1 is the stale policy's own mean action (no search runs),
+    α = 0 the search alone. ``policy``: a stale :class:`agent.policies.sb3.SACPolicy` (its actor and critic). The
+    same ``decide(state, t, budget, seed)`` as :class:`agent.pamcts.Planner`, so evaluate, the α sweep and the
+    online agent drive it as they drive a planner; its :class:`~agent.pamcts.Decision` holds the action as an
+    array, and ``q``/``g`` over the candidates."""
+
+    def __init__(self, search: Any, policy: Any, alpha: float = 0.5) -> None:
+        if not 0.0 <= alpha <= 1.0:
+            raise ParamError("alpha", f"{alpha!r} is outside the accepted range [0, 1]")
+        if policy is None:
+            raise ParamError("q", "continuous PA-MCTS needs the stale policy (its actor rolls out, its critic "
+                                  "bootstraps)")
+        if policy.act_dim != search.model.act_dim:
+            raise ParamError("checkpoint", f"the stale policy acts in {policy.act_dim} dimensions, "
+                                           f"{search.model.name} in {search.model.act_dim}")
+        if policy.obs_dim != search.obs_dim:
+            raise ParamError("checkpoint", f"the stale policy reads {policy.obs_dim} observations, "
+                                           f"{search.model.name} gives {search.obs_dim}")
+        self.search, self.policy, self.q_fn, self.alpha = search, policy, policy, float(alpha)
+        self.iteration_cap: int | None = None
+        self.search.values(search.model.initial(None), np.array([policy.low]), policy)  # compiles the rollouts
+
+    @property
+    def model(self) -> Any:
+        return self.search.model
+
+    def decide(self, state: np.ndarray, t: int, budget: Budget, seed: int) -> Decision:
+        """The mixed argmax over the candidates valued within ``budget`` (its iterations count candidates; under
+        milliseconds alone, at most ``2**20``), at least one."""
+        start = now()
+        deadline = budget.deadline(start)
+        s = np.asarray(state, dtype=np.float64)
+        obs = self.search.observe(s)
+        if self.alpha == 1.0:
+            action = self.policy.mean_action(obs)
+            return _decision(action, np.zeros((0, len(action))), np.zeros(0), np.zeros(0), 1.0, 0, start, budget)
+        pool = Candidates(self.policy, obs, seed)
+        cap = budget.iterations if budget.iterations is not None else 1 << 20
+        chunk = min(cap, self.search.config.chunk) if budget.ms is not None else cap
+        cands, qs, gs, steps = [], [], [], 0
+        while pool.given < cap:
+            batch = pool.next(min(chunk, cap - pool.given))
+            g, q, n = self.search.values(s, batch, self.policy, self.search.model.max_steps - t)
+            cands.append(batch)
+            gs.append(g)
+            qs.append(q)
+            steps += n
+            if now() >= deadline:
+                break
+        c, q, g = np.concatenate(cands), np.concatenate(qs), np.concatenate(gs)
+        best = int(np.argmax(self.alpha * q + (1.0 - self.alpha) * g))
+        return _decision(c[best].copy(), c, q, g, self.alpha, steps, start, budget)
+
+
+def _decision(action: np.ndarray, cands: np.ndarray, q: np.ndarray, g: np.ndarray, alpha: float, steps: int,
+              start: float, budget: Budget) -> Decision:
+    elapsed = (now() - start) * 1e3
+    return Decision(action, alpha, q, g, np.ones(len(cands), np.int64), len(cands), elapsed,
+                    budget.ms is None or elapsed <= budget.ms, False, steps, candidates=cands)

@@ -1,13 +1,12 @@
-"""Continuous-action PA-MCTS on Pendulum: the stale SAC policy alone against the search and the mix, on changes the
-policy was not trained for.
+"""Continuous-action PA-MCTS against the stale policy, on changes the policy was not trained for.
 
-Each cell is Pendulum-v1 (the compiled model, :mod:`agent.models.pendulum`) with params changed from the ones the
-shipped SAC (``agent/checkpoints/sac_pendulum.npz``, trained on the unchanged env) learned on; the model the search
-plans on has the true params. Methods: ``policy`` (the SAC's mean action, the stale policy alone), ``alpha=A``
-(:class:`agent.search.continuous.ContinuousPAMCTS` at α = A: 1 the critic's argmax over the candidates, 0 the search
-alone) at ``--iterations`` candidates a decision, and ``alpha=A x10`` at 10 times them. ``--episodes`` episodes of
-200 steps a row from seeds ``--seed`` on (the same start states in every row); return mean ± s.e., decision ms
-mean, and model steps a second in the search.
+Each row is ``pamcts evaluate`` (:func:`agent.experiments.evaluate.evaluate`) on a registered environment with a
+box action, in gymnasium's own env with its attributes set: the stale SAC policy alone (``policy``: ``--method
+dqn``), the default (no option: α swept on the setting, :data:`agent.envs.continuous.BOX_PRESET`), the search
+alone (``alpha=0``: ``--method mcts``), PA-MCTS at α = 0.5, and the default at 10 times the candidates
+(``default x10``). A cell changes the params once, at the start (the model the search plans on has them), or
+moves them every step (``drift``: ``--drift KEY=RATE``, the agent told each step's params). Episode ``i`` of every
+row starts from the same state (``--seed``), so each row's gain over the stale policy is paired: mean ± its s.e.
 
     .venv/bin/python benchmarks/continuous.py --seed 9001 --episodes 30 --out results
 """
@@ -15,7 +14,6 @@ mean, and model steps a second in the search.
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import multiprocessing
 import os
@@ -27,75 +25,67 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-CELLS = {"unchanged": {}, "mass x2": {"m": 2.0}, "length x1.5": {"l": 1.5}, "held out: gravity x1.3": {"g": 13.0}}
-ALPHAS = (1.0, 0.75, 0.5, 0.25, 0.0)
+#: Per environment, its cells: a name, then ``--set`` strings or ``("drift", rules)``.
+CELLS: dict[str, dict[str, Any]] = {
+    "pendulum": {"unchanged": {}, "mass x2": {"m": "2"}, "length x1.5": {"l": "1.5"},
+                 "held out: gravity x1.3": {"g": "13"}, "drift: mass +0.005 a step": ("drift", ("m=0.005",))},
+    "mountaincar_continuous": {"unchanged": {}, "power x0.6": {"power": "0.0009"},
+                               "drift: power -0.0000006 a step": ("drift", ("power=-0.0000006",))},
+    "ant": {"unchanged": {}, "torso mass x0.5": {"torso_mass": "0.163625"}, "torso mass x2": {"torso_mass": "0.6545"},
+            "gravity x1.5": {"gravity": "14.715"}, "drift: torso mass +0.001 a step": ("drift", ("torso_mass=0.001",))},
+}
+#: Per environment, its episodes' step limit in these rows (None: its own).
+MAX_STEPS = {"ant": 300}
+#: The rows: a name, then ``(method, alpha, candidates multiplier)``.
+METHODS = {"policy": ("dqn", None, 1), "default": ("pamcts", None, 1), "alpha=0": ("mcts", None, 1),
+           "alpha=0.5": ("pamcts", 0.5, 1), "default x10": ("pamcts", None, 10)}
 
 
-@functools.cache
-def stale_policy() -> Any:
-    """The shipped stale SAC (read once a process)."""
-    from agent.policies.sb3 import load_policy
+def row(task: tuple[str, str, str, int, int, int]) -> dict[str, Any]:
+    """One row: ``episodes`` episodes of one method on one cell, through ``evaluate``."""
+    from agent.envs import names
+    from agent.experiments.evaluate import EvalSpec, evaluate
 
-    return load_policy(ROOT / "agent" / "checkpoints" / "sac_pendulum.npz")
-
-
-def episode(cell: str, method: str, alpha: float | None, iterations: int, seed: int, depth: int) -> dict[str, Any]:
-    """One 200-step episode of ``method`` on ``cell`` from ``seed``'s start state."""
-    from agent.models import pendulum as P
-    from agent.search.continuous import ContinuousConfig, ContinuousPAMCTS
-    from agent.search.types import Budget
-
-    policy = stale_policy()
-    fp = P.PendulumParams(**CELLS[cell]).as_array()
-    agent = None if alpha is None else ContinuousPAMCTS(P.step, P.observe, fp, policy, alpha, ContinuousConfig(depth))
-    s, out, obs = P.initial(np.random.default_rng(seed)), np.empty(2), np.empty(3)
-    total, ms, steps, search_s = 0.0, [], 0, 0.0
-    for t in range(P.MAX_STEPS):
-        if agent is None:
-            P.observe(s, obs)
-            action = policy.mean_action(obs)
-        else:
-            d = agent.decide(s, Budget(iterations=iterations), seed=seed * 1000 + t)
-            action, steps, search_s = d.action, steps + d.model_steps, search_s + d.ms / 1e3
-            ms.append(d.ms)
-        total += P.step(fp, s, action, out)
-        s = out.copy()
-    return {"return": total, "ms": float(np.mean(ms)) if ms else 0.0, "steps_per_s": steps / search_s if ms else 0.0}
-
-
-def row(args: tuple[str, str, float | None, int, int, int, int]) -> dict[str, Any]:
-    """One row: ``episodes`` episodes of one method on one cell."""
-    cell, method, alpha, iterations, episodes, seed0, depth = args
-    eps = [episode(cell, method, alpha, iterations, seed0 + k, depth) for k in range(episodes)]
-    r = np.array([e["return"] for e in eps])
-    return {"cell": cell, "method": method, "alpha": alpha, "iterations": iterations if alpha is not None else 0,
-            "episodes": episodes, "seeds": [seed0, seed0 + episodes - 1], "returns": r.tolist(),
-            "mean": float(r.mean()), "se": float(r.std(ddof=1) / np.sqrt(len(r))),
-            "ms": float(np.mean([e["ms"] for e in eps])),
-            "steps_per_s": float(np.mean([e["steps_per_s"] for e in eps]))}
+    env, cell, method, iterations, episodes, seed = task
+    if env not in names():
+        return {}
+    kind, alpha, times = METHODS[method]
+    change = CELLS[env][cell]
+    sets, drift = ({}, change[1]) if isinstance(change, tuple) else (change, ())
+    res = evaluate(EvalSpec(env=env, sets=sets, drift=drift, method=kind, alpha=alpha, episodes=episodes, seed=seed,
+                            iterations=None if kind == "dqn" else iterations * times, max_steps=MAX_STEPS.get(env)),
+                   workers=1, progress=False)
+    return {"env": env, "cell": cell, "method": method, "alpha": res["alpha"], "candidates": res["iterations"] or 0,
+            "episodes": episodes, "seed": seed, "returns": res["returns"], "mean": res["mean_return"],
+            "se": res["stderr"], "ms": res["mean_decision_ms"], "p99_ms": res["p99_decision_ms"],
+            "sweep_s": res.get("alpha_selection_s"), "max_steps": MAX_STEPS.get(env)}
 
 
 def paired(rows: list[dict]) -> None:
     """Each row's gain over the stale policy on the same start states: ``vs_policy`` mean and paired s.e."""
-    base = {r["cell"]: np.array(r["returns"]) for r in rows if r["method"] == "policy"}
+    base = {(r["env"], r["cell"]): np.array(r["returns"]) for r in rows if r["method"] == "policy"}
     for r in rows:
-        d = np.array(r["returns"]) - base[r["cell"]]
+        d = np.array(r["returns"]) - base[(r["env"], r["cell"])]
         r["vs_policy"], r["vs_policy_se"] = float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d)))
 
 
-def report(rows: list[dict], meta: dict) -> str:
-    """The markdown table."""
-    lines = [f"# Continuous actions: PA-MCTS on Pendulum against the stale SAC\n\n`{meta['command']}`; "
-             f"{meta['episodes']} episodes of 200 steps a row, seeds {meta['seed']} on (the same start states in every "
-             f"row); rollouts of {meta['depth']} steps; Python {meta['python']}, {meta['cpus']} CPUs. Return mean ± "
-             "s.e.; vs policy: the mean gain over the stale policy on the same start states ± its paired s.e.; ms: a "
-             "decision, mean; steps/s: model steps a second of search.\n",
-             "| cell | method | candidates | return | vs policy | decision ms | steps/s |",
-             "|---|---|---|---|---|---|---|"]
+def report(rows: list[dict], runs: dict[str, dict]) -> str:
+    """The markdown table (``runs``: the run of each environment's rows)."""
+    made = [f"- {env}: `{m['command']}` ({m['episodes']} episodes a row, seed {m['seed']}, {m['iterations']} "
+            f"candidates a decision{'' if MAX_STEPS.get(env) is None else f', {MAX_STEPS[env]}-step episodes'}; "
+            f"Python {m['python']}, {m['cpus']} CPUs, two rows at a time, {m['wall_s']:.0f} s)"
+            for env, m in runs.items()]
+    lines = ["# Continuous actions: PA-MCTS against the stale SAC\n", *made,
+             "\nEpisode i starts from the same state in every row of a cell. Return mean ± s.e.; vs policy: the mean "
+             "gain over the stale policy on the same start states ± its paired s.e.; α: the α mixed (the default's: "
+             "the preset's); ms: a decision, mean and 99th percentile.\n",
+             "| env | cell | method | α | candidates | return | vs policy | decision ms (p99) | sweep s |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['cell']} | {r['method']} | {r['iterations']} | {r['mean']:.1f} ± {r['se']:.1f} | "
-                     f"{r['vs_policy']:+.1f} ± {r['vs_policy_se']:.1f} | {r['ms']:.2f} | {r['steps_per_s']:,.0f} |")
+        sweep = "" if r["sweep_s"] is None else f"{r['sweep_s']:.1f}"
+        lines.append(f"| {r['env']} | {r['cell']} | {r['method']} | {r['alpha']:g} | {r['candidates']} | "
+                     f"{r['mean']:.1f} ± {r['se']:.1f} | {r['vs_policy']:+.1f} ± {r['vs_policy_se']:.1f} | "
+                     f"{r['ms']:.2f} ({r['p99_ms']:.1f}) | {sweep} |")
     return "\n".join(lines) + "\n"
 
 
@@ -104,31 +94,37 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=30)
     ap.add_argument("--seed", type=int, default=9001)
     ap.add_argument("--iterations", type=int, default=100, help="candidates a decision")
-    ap.add_argument("--depth", type=int, default=10, help="steps of a candidate's rollout")
+    ap.add_argument("--envs", default=",".join(CELLS), help="comma-separated environments")
+    ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated rows")
+    ap.add_argument("--merge", action="store_true", help="keep the stored rows of the other environments")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("results"))
     args = ap.parse_args()
-    if args.episodes < 2 or args.iterations < 1 or args.depth < 1:
-        ap.error("--episodes: at least 2; --iterations, --depth: at least 1")
-    todo = [(cell, "policy", None, 0, args.episodes, args.seed, args.depth) for cell in CELLS]
-    todo += [(cell, f"alpha={a:g}", a, args.iterations, args.episodes, args.seed, args.depth)
-             for cell in CELLS for a in ALPHAS]
-    todo += [(cell, f"alpha={a:g} x10", a, 10 * args.iterations, args.episodes, args.seed, args.depth)
-             for cell in CELLS for a in (0.5, 0.0)]
+    envs = args.envs.split(",")
+    if args.episodes < 2 or args.iterations < 1 or any(e not in CELLS for e in envs):
+        ap.error(f"--episodes: at least 2; --iterations: at least 1; --envs: of {', '.join(CELLS)}")
+    methods = ["policy", *(m for m in args.methods.split(",") if m != "policy")]  # the paired baseline always
+    if any(m not in METHODS for m in methods):
+        ap.error(f"--methods: of {', '.join(METHODS)}")
+    todo = [(env, cell, m, args.iterations, args.episodes, args.seed) for env in envs for cell in CELLS[env]
+            for m in methods]
     start = time.time()
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
-        rows = pool.map(row, todo)
+        rows = [r for r in pool.map(row, todo, chunksize=1) if r]
     paired(rows)
-    for r in rows:
-        print(f"{r['cell']:24s} {r['method']:14s} {r['mean']:8.1f} ± {r['se']:5.1f}  vs policy {r['vs_policy']:+7.1f} "
-              f"± {r['vs_policy_se']:4.1f}  {r['ms']:.2f} ms", flush=True)
     meta = {"command": " ".join([".venv/bin/python benchmarks/continuous.py", *sys.argv[1:]]),
-            "episodes": args.episodes, "seed": args.seed, "depth": args.depth, "python": platform.python_version(),
-            "cpus": os.cpu_count(), "wall_s": round(time.time() - start, 1)}
+            "episodes": args.episodes, "seed": args.seed, "iterations": args.iterations,
+            "python": platform.python_version(), "cpus": os.cpu_count(), "wall_s": round(time.time() - start, 1)}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "continuous.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
-    (args.out / "continuous.md").write_text(report(rows, meta))
-    print(report(rows, meta))
+    stored = args.out / "continuous.json"
+    runs = {e: meta for e in envs}
+    if args.merge and stored.exists():
+        old = json.loads(stored.read_text())
+        rows = [r for r in old["rows"] if r["env"] not in envs] + rows
+        runs = {**old.get("runs", {}), **runs}
+    stored.write_text(json.dumps({"runs": runs, "rows": rows}, indent=1) + "\n")
+    (args.out / "continuous.md").write_text(report(rows, runs))
+    print(report(rows, runs))
 
 
 if __name__ == "__main__":

@@ -45,6 +45,10 @@ def _check_params(env: str, params: dict[str, Any]) -> None:
         raise ValueError(f"params.{e}") from None
 
 
+#: An action on the wire: a discrete action's index, or a box action's floats (one a dimension).
+Action = Annotated[int, Field(ge=0, le=63)] | Annotated[list[float], Field(min_length=1, max_length=64)]
+
+
 class State(Message):
     """A world state, published by the simulator every step (``pamcts/<run>/sim/state``)."""
 
@@ -58,8 +62,8 @@ class State(Message):
     env: EnvName = Field(description=_ENV)
     observation: Annotated[list[float], Field(min_length=1, max_length=64)] = Field(
         description="the world's wire observation (the model's state vector; a tabular env: one cell index)")
-    action: Annotated[int, Field(ge=0, le=63)] | None = Field(
-        None, description="the action that led here (null after a reset)")
+    action: Action | None = Field(
+        None, description="the action that led here (null after a reset): an index, or a box action's floats")
     snapshot: Annotated[list[float], Field(min_length=1, max_length=MAX_SNAPSHOT)] | None = Field(
         None, description="the world's full planning state as numbers, for an environment whose observation "
                           "does not determine it (LunarLander: bodies, solver state, terrain, wind phase; the "
@@ -133,12 +137,14 @@ class Decision(Message):
     run: Run = Field(description=_RUN)
     episode: Count = Field(description="episode number, from 0 at the simulator's start")
     step: Annotated[int, Field(ge=0, le=1_000_000)] = Field(description="step within the episode (0 after a reset)")
-    action: Annotated[int, Field(ge=0, le=63)] = Field(description="the chosen action index")
+    action: Action = Field(description="the chosen action: an index, or for an environment with a box action its "
+                                       "floats, one a dimension")
     alpha: Prob = Field(description="PA-MCTS weight of the stale Q (0: plain MCTS, 1: greedy on the Q)")
     q_values: Annotated[list[float], Field(max_length=64)] | None = Field(
-        None, description="the stale Q per action (null: not available)")
+        None, description="the stale Q per action (null: not available; a box action: of the chosen action alone)")
     g_values: Annotated[list[float | None], Field(max_length=64)] = Field(
-        description="the search's mean return per action (null: action not visited)")
+        description="the search's mean return per action (null: action not visited; a box action: of the chosen "
+                    "action alone, empty where no search ran)")
     iterations: Count = Field(description="search iterations done within the budget")
     decision_ms: Annotated[float, Field(ge=0.0)] = Field(description="time the decision took, milliseconds")
     deadline_met: bool = Field(description="the decision came within the agent's budget")

@@ -23,6 +23,7 @@ each decision (up to ``lockstep_timeout_s``), for experiments.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from typing import Any
@@ -84,7 +85,9 @@ class SimulatorNode:
         self.model = self.spec.make_model(self.params)
         self.max_steps = step_limit(self.world, self.model.max_steps)  # on every state: the agent plans for it
         self.n_actions = self.model.n_actions
-        self.fallback_action = fallback_action
+        self.act_dim = getattr(self.model, "act_dim", None)  # a box action's dimensions (None: discrete)
+        self.fallback_action: Any = (fallback_action if self.act_dim is None  # a box action: its box's centre
+                                     else [float(v) for v in (self.model.low + self.model.high) / 2.0])
         self.wait_for_agent_s = wait_for_agent_s
         self.core = NodeCore("simulator", run, session)
         self.cv = threading.Condition()
@@ -157,8 +160,9 @@ class SimulatorNode:
     def _on_decision(self, d: Decision) -> None:
         with self.cv:
             ep, k = self.episode, self.world.t
-            if d.action >= self.n_actions:
-                self.core.reject("bad-action", f"action {d.action} for {self.n_actions} actions")
+            problem = self._bad_action(d.action)
+            if problem:
+                self.core.reject("bad-action", problem)
             elif d.episode != ep or d.step < k:
                 self.core.reject("stale-decision", f"decision for episode {d.episode} step {d.step}; now {ep}/{k}")
             elif d.step > k:
@@ -166,6 +170,16 @@ class SimulatorNode:
             else:
                 self.decision = d
                 self.cv.notify_all()
+
+    def _bad_action(self, action: Any) -> str | None:
+        """Why ``action`` cannot be applied here (None: it can): an index past the actions, or a box action of the
+        wrong kind or size (the world clips its values into the box)."""
+        if self.act_dim is None:
+            return f"action {action} for {self.n_actions} actions" if isinstance(action, list) or \
+                action >= self.n_actions else None
+        if not isinstance(action, list) or len(action) != self.act_dim or not all(math.isfinite(v) for v in action):
+            return f"action {action}: {self.spec.name} takes {self.act_dim} finite floats"
+        return None
 
     def _refuse_change(self, c: ChangeCommand, reason: str, detail: str) -> None:
         self.core.reject(reason, detail)

@@ -14,7 +14,7 @@ import numpy as np
 
 from agent.alpha.config import SweepConfig, SweepResult
 from agent.models import ParamError
-from agent.pamcts import Planner, QFn, bind_value, first_max, takes_value
+from agent.pamcts import Planner, QFn, bind_value, first_max, planner_for, takes_value
 from agent.search.types import Budget, now
 
 
@@ -261,6 +261,11 @@ class OneRound:
         return alive, None
 
 
+def _planner(search: Any, q_fn: QFn | None, alpha: float) -> Any:
+    """The planner of ``alpha`` on ``search`` (:func:`agent.pamcts.planner_for`; the stale Q only where it is used)."""
+    return planner_for(search, q_fn if alpha > 0 or takes_value(search) else None, alpha)
+
+
 def pruning(config: SweepConfig) -> Halving | Racing | OneRound:
     """The rule that prunes α between ``config``'s rounds."""
     if config.racing is not None:
@@ -280,10 +285,11 @@ class EpisodeSweep:
         self.returns: dict[float, list[float]] = {a: [] for a in config.grid}
         self.searches = self.shared = 0
         self.memo: dict = {}
-        # one α after another (share=False, the baseline) needs a planner per α; shared episodes need none
+        # one α after another (share=False, the baseline) needs a planner per α; shared episodes need none. A search
+        # that makes its own planner (a box action's: each α values candidates of its own) cannot be shared.
         bind_value(search, q_fn)  # a search that values its leaves by the stale Q does so at every α
-        self.planners = ({} if config.share else
-                         {a: Planner(search, q_fn if a > 0 or takes_value(search) else None, a) for a in config.grid})
+        self.share = config.share and not getattr(search, "box", False)
+        self.planners = ({} if self.share else {a: _planner(search, q_fn, a) for a in config.grid})
         self.t0 = time.perf_counter()
 
     def _stopped(self) -> bool:
@@ -294,7 +300,7 @@ class EpisodeSweep:
     def play_round(self, i: int, alive: list[float]) -> None:
         """Episode ``i`` for every survivor: all at once, or (``share=False``) one α after another."""
         margin = self.config.score == "margin"
-        if self.config.share:
+        if self.share:
             got, ran, reused = play_together(self.search, self.q_fn, alive, i, self.seed, self.config.horizon,
                                               self.budget, self.start, margin, self.memo)
             self.searches += ran

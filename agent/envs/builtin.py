@@ -1,5 +1,6 @@
 """The built-in environments as registered specs: the paper's four (CartPole, FrozenLake, Cliff, LunarLander),
-gymnasium's Cliff as NS-Gym wraps it, and Acrobot and MountainCar (:mod:`agent.envs.control`).
+gymnasium's Cliff as NS-Gym wraps it, Acrobot and MountainCar (:mod:`agent.envs.control`), and Pendulum with a
+box action (:mod:`agent.envs.continuous`).
 
 They are found through the ``pamcts.envs`` entry-point group of this package, exactly as a user's
 package is found; everything these environments need beyond their model is here.
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.envs import control, nsgym
+from agent.envs import continuous, control, nsgym
 from agent.envs.spec import AlphaZeroSpec, EnvSpec, EstimationSpec, Preset, StaleQSpec, WireCodec, number_params
 from agent.models.base import GAMMA, ParamError, parse_number
 from agent.models.cartpole import CartPoleModel, CartPoleParams, CartPoleState
@@ -418,4 +419,4 @@ LUNARLANDER = EnvSpec(
                    grad_steps_per_iter=100, dirichlet_alpha=0.5)),
 )
 
-SPECS = (CARTPOLE, FROZENLAKE, CLIFFWALKING, LUNARLANDER, GYMCLIFF, BRIDGE, *control.SPECS)
+SPECS = (CARTPOLE, FROZENLAKE, CLIFFWALKING, LUNARLANDER, GYMCLIFF, BRIDGE, *control.SPECS, *continuous.SPECS)

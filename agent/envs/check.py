@@ -73,13 +73,20 @@ def _same(a: Any, b: Any) -> bool:
     return bool(a == b) or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
 
 
+def random_action(model: Any, rng: np.random.Generator) -> Any:
+    """A uniform action of ``model``: an index, or for a box action (``act_dim``) a point of its box."""
+    if getattr(model, "act_dim", None):
+        return rng.uniform(model.low, model.high)
+    return int(rng.integers(model.n_actions))
+
+
 def _visited(model: Any, episodes: int, steps: int, seed: int) -> Iterator[tuple[Any, int, int]]:
     """(state, step, action) along ``episodes`` episodes of random actions on ``model``."""
     rng = np.random.default_rng(seed)
     for e in range(episodes):
         state = model.initial(np.random.default_rng([seed, e]))
         for t in range(min(steps, model.max_steps)):
-            action = int(rng.integers(model.n_actions))
+            action = random_action(model, rng)
             yield state, t, action
             state, _, done = model.step(state, action, np.random.default_rng([seed, e, t]))
             if done:
@@ -154,7 +161,7 @@ def _codec(spec: EnvSpec, model: Any, params: Any, episodes: int, steps: int, se
                 return [f"codec: the observation at step {world.t} does not decode: {e}"]
             if not _same(model.key(state), model.key(world.model_state())):
                 return [f"codec: the observation at step {world.t} decodes to another state than the world's"]
-            _, _, terminated, truncated = world.step(int(rng.integers(model.n_actions)))
+            _, _, terminated, truncated = world.step(random_action(model, rng))
             if terminated or truncated:
                 break
     return []

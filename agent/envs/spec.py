@@ -270,6 +270,8 @@ class EnvSpec:
     * ``best``: the :class:`Preset` that options left out mean (None: :data:`TABULAR_BEST` for a model with
       tables, else :data:`MODEL_BEST`); ``"paper"`` is always :data:`PAPER`.
     * ``nsgym``: how NS-Gym's wrapped env reads into it (:class:`~agent.envs.nsgym.NSGymSpec`); None: not wrapped.
+    * ``box``: for an environment whose action is a box of floats, its stale policy and search
+      (:class:`~agent.envs.continuous.BoxSpec`, made by :func:`~agent.envs.continuous.box_spec`); None: discrete.
     """
 
     name: str
@@ -291,6 +293,7 @@ class EnvSpec:
     alphazero: AlphaZeroSpec | None = None
     best: Preset | None = None
     nsgym: Any = None
+    box: Any = None
 
     def __init__(self, name: str, set_keys: tuple[str, ...], params: Callable[[Mapping[str, str]], Any],
                  model: Callable[[Any], Model], *, summary: str = "", world: Callable[[Any], Any] | None = None,
@@ -300,7 +303,7 @@ class EnvSpec:
                  exclusive_sets: tuple[frozenset[str], ...] = (), stale_q: StaleQSpec | None = None,
                  stationary: Callable[[Any], Any] | None = None, fixed_keys: tuple[str, ...] = (),
                  example_change: Mapping[str, str] | None = None, alphazero: AlphaZeroSpec | None = None,
-                 best: Preset | None = None, nsgym: Any = None, **flat: Any) -> None:
+                 best: Preset | None = None, nsgym: Any = None, box: Any = None, **flat: Any) -> None:
         """The fields, the groups' ones also accepted flat (a flat one given changes its group's)."""
         unknown = sorted(set(flat) - set(WIRE_FIELDS) - set(ESTIMATION_FIELDS))
         if unknown:
@@ -313,7 +316,7 @@ class EnvSpec:
                   "search": search, "wire": wire, "estimation": estimation, "exclusive_sets": exclusive_sets,
                   "stale_q": stale_q or StaleQSpec(),
                   "stationary": stationary, "fixed_keys": fixed_keys, "example_change": dict(example_change or {}),
-                  "alphazero": alphazero, "best": best, "nsgym": nsgym}
+                  "alphazero": alphazero, "best": best, "nsgym": nsgym, "box": box}
         for key, value in values.items():
             object.__setattr__(self, key, value)
         if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():

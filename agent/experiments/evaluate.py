@@ -22,7 +22,7 @@ from agent.envs import get as get_env
 from agent.envs import make_params
 from agent.models import ParamError
 from agent.models.base import check_max_steps
-from agent.pamcts import Planner, check_alpha, takes_value
+from agent.pamcts import ContinuousPAMCTS, Planner, check_alpha, takes_value
 from agent.policies.stale import SOURCES as Q_SOURCES
 from agent.policies.stale import optimal_q, stale_q, stale_rollout_policy
 from agent.search.types import Budget
@@ -37,6 +37,8 @@ def tabular_names() -> list[str]:
 
 
 METHODS = ("mcts", "pamcts", "dqn", "alphazero", "optimal")
+#: The methods of an environment with a box action: PA-MCTS, the search alone, the stale policy alone.
+BOX_METHODS = ("pamcts", "mcts", "dqn")
 BACKUPS = ("mean", "bellman")
 ROLLOUTS = ("uniform", "paper", "stale-q")
 
@@ -98,6 +100,8 @@ class EvalSpec:
             make_params(self.env, self.world_sets)
         if self.method not in METHODS:
             raise ParamError("method", f"{self.method!r}; accepted: {', '.join(METHODS)}")
+        if get_env(self.env).box is not None:
+            self._validate_box()
         if self.alpha == "auto":
             if self.method != "pamcts":
                 raise ParamError("alpha", "'auto' needs --method pamcts")
@@ -137,6 +141,18 @@ class EvalSpec:
             raise ParamError("episodes", f"{self.episodes!r} is outside the accepted range [1, inf)")
         self._validate_changes()
         self.budget()
+
+    def _validate_box(self) -> None:
+        """ParamError naming an option a box action's search does not take (its options are the spec's ``box``)."""
+        if self.method not in BOX_METHODS:
+            raise ParamError("method", f"{self.method!r}: {self.env} has a box action; accepted: "
+                                       f"{', '.join(BOX_METHODS)} (dqn: its stale policy alone)")
+        given = [k for k in ("c", "share", "max_depth", "backup", "gamma", "reuse", "leaf", "iteration_cap")
+                 if getattr(self, k) is not None]
+        if self.rollout != "uniform":
+            given.append("rollout")
+        if given:
+            raise ParamError(given[0], f"applies to a search over discrete actions; {self.env} has a box action")
 
     def _validate_changes(self) -> None:
         """ParamError naming ``change_at`` (steps ≥ 1, increasing), a change's key, or ``tell_after``."""
@@ -242,9 +258,32 @@ class DriftPlanner:
         return self.online.planner.decide(state, t, budget, seed)
 
 
+class BoxPlanner:
+    """The planner of an environment with a box action (:class:`agent.search.continuous.ContinuousPAMCTS` on the
+    spec's search at ``spec``'s params, its stale policy from the spec or ``checkpoint``); ``tell(params)``: plan on
+    ``params`` from the next decision on (a drift)."""
+
+    def __init__(self, spec: EvalSpec) -> None:
+        env = get_env(spec.env)
+        params = make_params(spec.env, spec.sets)
+        self.env, self.max_steps = env, spec.max_steps
+        search = env.search_on(env.make_model(params, spec.max_steps))
+        self.pamcts = ContinuousPAMCTS(search, stale_q(spec.env, spec.q_source, spec.checkpoint, params),
+                                       spec.effective_alpha)
+        self.search = search
+
+    def tell(self, params: Any) -> None:
+        self.search.rebind(self.env.make_model(params, self.max_steps))
+
+    def decide(self, state: Any, t: int, budget: Budget, seed: int) -> Any:
+        return self.pamcts.decide(state, t, budget, seed)
+
+
 def build_planner(spec: EvalSpec) -> Planner:
     """The planner of ``spec``: the search on the evaluated params, and the stale Q for PA-MCTS (a
-    :class:`DriftPlanner` where the params drift)."""
+    :class:`DriftPlanner` where the params drift; a :class:`BoxPlanner` for a box action)."""
+    if get_env(spec.env).box is not None:
+        return BoxPlanner(spec)
     if spec.drift:
         return DriftPlanner(spec)
     params = make_params(spec.env, spec.sets)

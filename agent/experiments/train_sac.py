@@ -2,7 +2,13 @@
 
 Saved as ``PATH.npz`` (the networks as numbers, what :func:`agent.policies.sb3.load_policy` reads) and
 ``PATH.json`` (what made it). The shipped ``agent/checkpoints/sac_pendulum.npz`` is
-``pamcts train sac --gym-env Pendulum-v1 --steps 12000 --seed 0 --out agent/checkpoints/sac_pendulum``.
+``pamcts train sac --gym-env Pendulum-v1 --steps 12000 --seed 0 --out agent/checkpoints/sac_pendulum``; the shipped
+``agent/checkpoints/sac_mountaincar_continuous.npz`` (the temporally correlated Ornstein-Uhlenbeck action noise is what
+finds the goal: without it, SAC at these settings or at SB3's defaults never reached it in 16000-24000 steps) is::
+
+    pamcts train sac --gym-env MountainCarContinuous-v0 --steps 16000 --seed 0 \\
+        --sac 'action_noise={"kind": "ou", "sigma": 0.5}' --sac ent_coef=0.1 --sac train_freq=32 \\
+        --sac gradient_steps=32 --sac batch_size=256 --out agent/checkpoints/sac_mountaincar_continuous
 """
 
 from __future__ import annotations
@@ -10,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,23 +33,41 @@ def add_train_parser(train: argparse.ArgumentParser) -> argparse.ArgumentParser:
     sac.add_argument("--gym-env", required=True, help="a gymnasium env id with a box action space, e.g. Pendulum-v1")
     sac.add_argument("--make", action="append", default=[], metavar="KEY=VALUE",
                      help="a keyword of gymnasium.make (repeatable; numbers are read as numbers), e.g. g=9.81")
+    sac.add_argument("--sac", action="append", default=[], metavar="KEY=VALUE",
+                     help="a keyword of Stable-Baselines3's SAC (repeatable; VALUE read as JSON where it is, else "
+                          "as --make reads it), e.g. ent_coef=0.1 or action_noise='{\"kind\": \"ou\", \"sigma\": 0.5}'")
     sac.add_argument("--steps", type=int, default=12_000, help="environment steps of training (default 12000)")
     sac.add_argument("--seed", type=int, default=0)
     sac.add_argument("--out", required=True, help="checkpoint path without suffix")
     return sac
 
 
-def _make_kwargs(pairs: list[str]) -> dict[str, Any]:
+def _value(text: str) -> Any:
+    """``--make``'s reading of a value: a number where it is one (a float where it has ``.``, ``e`` or ``E``)."""
+    try:
+        return float(text) if any(c in text for c in ".eE") else int(text)
+    except ValueError:
+        return text
+
+
+def _make_kwargs(pairs: list[str], field: str = "make", parse: Callable[[str], Any] = _value) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs as keywords, each value read by ``parse``; ParamError naming ``field`` on a bad pair."""
     out: dict[str, Any] = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ParamError("make", f"{pair!r}: expected KEY=VALUE")
-        try:
-            out[key] = float(value) if any(c in value for c in ".eE") else int(value)
-        except ValueError:
-            out[key] = value
+            raise ParamError(field, f"{pair!r}: expected KEY=VALUE")
+        out[key] = parse(value)
     return out
+
+
+def _json_value(text: str) -> Any:
+    """``--sac``'s reading of a value: JSON where it parses (``true``, ``[1, "episode"]``, ``{...}``), else
+    :func:`_value`'s."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return _value(text)
 
 
 def _check_env(env_id: str, kwargs: dict[str, Any]) -> None:
@@ -74,15 +99,17 @@ def _check_out(out: str) -> None:
 
 def run_train(args: argparse.Namespace) -> int:
     """Run ``train sac``; prints the sidecar as one JSON line. Exit 2 on a bad value."""
-    from agent.policies.sb3 import train_sac
+    from agent.policies.sb3 import check_sac_kwargs, train_sac
 
     try:
         if args.steps < 1:
             raise ParamError("steps", f"{args.steps!r} is outside the accepted range [1, inf)")
         kwargs = _make_kwargs(args.make)
+        sac_kwargs = _make_kwargs(args.sac, "sac", _json_value)
+        check_sac_kwargs(sac_kwargs)
         _check_env(args.gym_env, kwargs)
         _check_out(args.out)
-        train_sac(args.gym_env, args.steps, args.seed, args.out, **kwargs)
+        train_sac(args.gym_env, args.steps, args.seed, args.out, sac_kwargs=sac_kwargs, **kwargs)
     except ParamError as e:
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2

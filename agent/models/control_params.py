@@ -1,4 +1,5 @@
-"""The params and states of the compiled classic-control models (Acrobot, MountainCar), without numba: what the
+"""The params and states of the compiled classic-control models (Acrobot, MountainCar, Pendulum,
+MountainCarContinuous), without numba: what the
 registry needs to list their ``--set`` keys, kept apart from the compiled functions (:mod:`agent.models.acrobot`,
 :mod:`agent.models.mountaincar`) so that a command that only lists or validates does not import numba."""
 
@@ -10,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agent.models.base import check_real
+from agent.models.base import ParamError, check_real
 
 ACROBOT_STEPS = 500
 GRAVITY = 9.8
@@ -98,3 +99,66 @@ class MountainCarParams:
 class MountainCarState(NamedTuple):
     position: float
     velocity: float
+
+
+_PENDULUM_BOUNDS = (("g", 0.0, 1e3), ("m", 0.0, 1e3), ("l", 0.0, 1e3), ("dt", 0.0, 1.0), ("max_speed", 0.0, 1e3),
+           ("max_torque", 0.0, 1e3))
+
+
+@dataclass(frozen=True)
+class PendulumParams:
+    """gymnasium's Pendulum constants (its attribute names). Validated on construction."""
+
+    g: float = 10.0
+    m: float = 1.0
+    l: float = 1.0  # noqa: E741 (gymnasium's name)
+    dt: float = 0.05
+    max_speed: float = 8.0
+    max_torque: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in _PENDULUM_BOUNDS:
+            object.__setattr__(self, name, check_real(name, getattr(self, name), lo, hi, lo_open=True))
+
+    def as_array(self) -> np.ndarray:
+        """The kernel's params array, in the fields' order."""
+        return np.array([self.g, self.m, self.l, self.dt, self.max_speed, self.max_torque])
+
+    def to_dict(self) -> dict[str, float]:
+        return {name: getattr(self, name) for name in self.__dataclass_fields__}
+
+
+_MCC_BOUNDS = (("power", 0.0, 1.0, True), ("gravity", 0.0, 1.0, False), ("max_speed", 0.0, 10.0, True),
+           ("min_position", -10.0, 10.0, False), ("max_position", -10.0, 10.0, False),
+           ("goal_position", -10.0, 10.0, False), ("goal_velocity", -10.0, 10.0, False))
+
+
+@dataclass(frozen=True)
+class MountainCarContinuousParams:
+    """gymnasium's MountainCarContinuous constants (its attribute names). Validated on construction: each in its
+    range, and ``min_position < goal_position ≤ max_position``."""
+
+    power: float = 0.0015
+    gravity: float = 0.0025
+    max_speed: float = 0.07
+    min_position: float = -1.2
+    max_position: float = 0.6
+    goal_position: float = 0.45
+    goal_velocity: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, lo, hi, lo_open in _MCC_BOUNDS:
+            object.__setattr__(self, name, check_real(name, getattr(self, name), lo, hi, lo_open=lo_open))
+        if not self.min_position < self.goal_position <= self.max_position:
+            raise ParamError("goal_position", f"{self.goal_position!r} is outside the accepted range "
+                                              f"({self.min_position}, {self.max_position}] (min_position, "
+                                              "max_position]")
+
+    def to_dict(self) -> dict[str, float]:
+        """The fields by name (gymnasium's attributes)."""
+        return {name: getattr(self, name) for name in self.__dataclass_fields__}
+
+    def as_array(self) -> np.ndarray:
+        """The kernel's params array, in the fields' order."""
+        return np.array([self.power, self.gravity, self.max_speed, self.min_position, self.max_position,
+                         self.goal_position, self.goal_velocity])

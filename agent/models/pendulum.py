@@ -9,40 +9,16 @@ terminates (200 steps in gymnasium's registration).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from agent.models.base import check_real
+from agent.models.continuous import BoxDynamics
+from agent.models.control_params import PendulumParams
 
-__all__ = ["MAX_STEPS", "PendulumParams", "initial", "observe", "step"]
+__all__ = ["DYNAMICS", "MAX_STEPS", "PendulumParams", "initial", "observe", "step", "terminal"]
 
 MAX_STEPS = 200
-
-_BOUNDS = (("g", 0.0, 1e3), ("m", 0.0, 1e3), ("l", 0.0, 1e3), ("dt", 0.0, 1.0), ("max_speed", 0.0, 1e3),
-           ("max_torque", 0.0, 1e3))
-
-
-@dataclass(frozen=True)
-class PendulumParams:
-    """gymnasium's Pendulum constants (its attribute names). Validated on construction."""
-
-    g: float = 10.0
-    m: float = 1.0
-    l: float = 1.0  # noqa: E741 (gymnasium's name)
-    dt: float = 0.05
-    max_speed: float = 8.0
-    max_torque: float = 2.0
-
-    def __post_init__(self) -> None:
-        for name, lo, hi in _BOUNDS:
-            object.__setattr__(self, name, check_real(name, getattr(self, name), lo, hi, lo_open=True))
-
-    def as_array(self) -> np.ndarray:
-        """The kernel's params array, in the fields' order."""
-        return np.array([self.g, self.m, self.l, self.dt, self.max_speed, self.max_torque])
-
 
 @njit(cache=True)
 def step(fp, s, action, out):  # pragma: no cover (compiled)
@@ -70,3 +46,14 @@ def observe(s, out):  # pragma: no cover (compiled)
 def initial(rng: np.random.Generator) -> np.ndarray:
     """gymnasium's start: θ uniform in [−π, π], θ̇ uniform in [−1, 1]."""
     return rng.uniform(low=[-math.pi, -1.0], high=[math.pi, 1.0])
+
+
+@njit(cache=True)
+def terminal(fp, s):  # pragma: no cover (compiled)
+    """Pendulum never ends early."""
+    return False
+
+
+#: Pendulum's functions; the torque box is the default ``max_torque``'s (the policy's; the step clips to the params').
+DYNAMICS = BoxDynamics("pendulum", step, observe, terminal, initial, state_dim=2, obs_dim=3, low=(-2.0,), high=(2.0,),
+                       max_steps=MAX_STEPS)

@@ -29,6 +29,8 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 from agent.alpha import SweepConfig
 from agent.envs import EnvSpec
 from agent.envs import get as get_env
@@ -98,6 +100,18 @@ def _not_newer(s: State, ref: State | None) -> bool:
     restarted simulator starts again at episode 0, and wall clocks are the simulator's own.)"""
     return ref is not None and (s.episode, s.step) <= (ref.episode, ref.step) and s.wall_time <= ref.wall_time
 
+
+
+def wire_values(d: Any) -> tuple[int | list[float], list[float] | None, list[float | None]]:
+    """A decision's action, stale Q and Ḡ as the wire's ``Decision`` carries them: per action (NaN, unvisited, as
+    None), or for a box action (``d.candidates``) its floats and the values of the chosen candidate alone."""
+    if d.candidates is None:
+        return d.action, None if d.q is None else [float(x) for x in d.q], [None if x != x else float(x) for x in d.g]
+    action = [float(x) for x in d.action]
+    if len(d.candidates) == 0:  # the stale policy alone: no candidate was valued
+        return action, None, []
+    k = int(np.argmax(d.alpha * d.q + (1.0 - d.alpha) * d.g))
+    return action, [float(d.q[k])], [float(d.g[k])]
 
 class AgentDaemon:
     """The decision loop of one run. ``serve(stop)`` returns when ``stop`` is set."""
@@ -384,10 +398,9 @@ class AgentDaemon:
             self._submit(self.online.set_limit(s.max_steps))  # α chosen for another limit: swept again
         state = model_state(self.spec, self.online.model, s)
         d = self.online.decide(state, s.episode, s.step, self.budget)
-        g = [None if x != x else float(x) for x in d.g]  # NaN (unvisited) -> None
-        return Decision(run=self.run, episode=s.episode, step=s.step, action=d.action, alpha=d.alpha,
-                        q_values=None if d.q is None else [float(x) for x in d.q], g_values=g,
-                        iterations=d.iterations, decision_ms=d.decision_ms, deadline_met=d.deadline_met,
+        action, q, g = wire_values(d)
+        return Decision(run=self.run, episode=s.episode, step=s.step, action=action, alpha=d.alpha, q_values=q,
+                        g_values=g, iterations=d.iterations, decision_ms=d.decision_ms, deadline_met=d.deadline_met,
                         params_version=self.version, estimate_seq=self.estimate_seq or None)
 
     def serve(self, stop: threading.Event) -> dict[str, Any]:

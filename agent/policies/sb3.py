@@ -11,8 +11,10 @@ numbers alone (``.npz``: what ships); :func:`train_sac` trains one on a stationa
 
 from __future__ import annotations
 
+import functools
 import json
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,6 +74,16 @@ class SACPolicy:
         mean = latent @ self.mu[0].T + self.mu[1]
         return mean, np.exp(np.clip(latent @ self.log_std[0].T + self.log_std[1], LOG_STD_MIN, LOG_STD_MAX))
 
+    @functools.cached_property
+    def _critic_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        return _unpack(*self.critic)
+
+    def q_values(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The critic's ``Q(obs, action)`` of each row (``obs`` ``(n, obs_dim)``, ``actions`` ``(n, act_dim)`` in
+        the env's units, squashed to [−1, 1] as SB3's critic takes them), shape ``(n,)``."""
+        squashed = 2.0 * (actions - self.low) / (self.high - self.low) - 1.0
+        return forward(self._critic_layers, np.concatenate([obs, squashed], axis=-1))[..., 0]
+
     def sample(self, obs: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` actions drawn from the policy's squashed Gaussian at ``obs``, shape ``(n, act_dim)``."""
         mean, std = self.gaussian(obs)
@@ -127,26 +139,81 @@ def load_policy(path: str | Path) -> SACPolicy:
     return SACPolicy.of(latent, mu, log_std, critic, low, high, gamma)
 
 
+#: SB3 SAC constructor keywords that ``sac_kwargs`` may set (``train_sac`` sets the env, seed and device itself).
+SAC_KEYWORDS = frozenset({"learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma",
+                          "train_freq", "gradient_steps", "action_noise", "optimize_memory_usage", "ent_coef",
+                          "target_update_interval", "target_entropy", "policy_kwargs"})
+_NOISES = {"ou": ("sigma", "theta", "dt"), "normal": ("sigma",)}
+
+
+def check_sac_kwargs(sac_kwargs: Mapping[str, Any]) -> None:
+    """ParamError naming ``sac`` where a keyword is not one of :data:`SAC_KEYWORDS` or ``action_noise`` is not
+    ``{"kind": "ou" | "normal", "sigma": s, ...}`` (``theta``, ``dt`` for OU: SB3's defaults 0.15, 0.01)."""
+    unknown = sorted(set(sac_kwargs) - SAC_KEYWORDS)
+    if unknown:
+        raise ParamError("sac", f"{unknown}: not SAC keywords train_sac accepts ({sorted(SAC_KEYWORDS)}; not gSDE's "
+                                "use_sde: the export reads a log-std layer that gSDE replaces)")
+    noise = sac_kwargs.get("action_noise")
+    if noise is None:
+        return
+    kind = noise.get("kind") if isinstance(noise, Mapping) else None
+    allowed = {"kind", *_NOISES[kind]} if isinstance(kind, str) and kind in _NOISES else None
+    if allowed is None or "sigma" not in noise or set(noise) - allowed:
+        raise ParamError("sac", f"action_noise={noise!r}: expected {{'kind': 'ou' | 'normal', 'sigma': s}} "
+                                "(and for 'ou' optionally 'theta', 'dt')")
+
+
+def _sac_objects(sac_kwargs: Mapping[str, Any], act_dim: int) -> dict[str, Any]:
+    """``sac_kwargs`` as SB3's constructor takes them: ``action_noise`` made SB3's noise object (the same ``sigma``
+    on each of the ``act_dim`` components)."""
+    out = dict(sac_kwargs)
+    noise = out.pop("action_noise", None)
+    if noise is not None:
+        from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+        extra = {k: float(v) for k, v in noise.items() if k in ("theta", "dt")}
+        cls = OrnsteinUhlenbeckActionNoise if noise["kind"] == "ou" else NormalActionNoise
+        out["action_noise"] = cls(np.zeros(act_dim), float(noise["sigma"]) * np.ones(act_dim), **extra)
+    return out
+
+
+def _make_sac(env: Any, steps: int, seed: int, net: tuple[int, ...], sac_kwargs: Mapping[str, Any]) -> Any:
+    """SB3's SAC on ``env``: the defaults (64-64 nets, learning from step min(1000, steps)) under ``sac_kwargs``;
+    ParamError naming ``sac`` where SB3 refuses them."""
+    from stable_baselines3 import SAC
+
+    check_sac_kwargs(sac_kwargs)
+    try:
+        extra = _sac_objects(sac_kwargs, int(np.prod(env.action_space.shape)))
+        policy_kwargs = {"net_arch": list(net), **extra.pop("policy_kwargs", {})}
+        extra.setdefault("learning_starts", min(1000, steps))
+        return SAC("MlpPolicy", env, policy_kwargs=policy_kwargs, seed=seed, device="cpu", verbose=0, **extra)
+    except (TypeError, ValueError, AssertionError) as exc:
+        raise ParamError("sac", f"{dict(sac_kwargs)!r}: Stable-Baselines3's SAC refused them ({exc})") from exc
+
+
 def train_sac(env_id: str, steps: int, seed: int, out: str | Path, net: tuple[int, ...] = (64, 64),
-              **gym_kwargs: Any) -> SACPolicy:
+              sac_kwargs: Mapping[str, Any] | None = None, **gym_kwargs: Any) -> SACPolicy:
     """Train SB3's SAC on gymnasium's ``env_id`` (made with ``gym_kwargs``: the stationary env) for ``steps``
     steps from ``seed`` and write its networks to ``out`` (:func:`save_policy`) and what made them beside it
-    (``.json``)."""
+    (``.json``). ``sac_kwargs``: further SAC constructor keywords (JSON-able, :func:`check_sac_kwargs`); none gives
+    the defaults the shipped Pendulum policy was trained with."""
     import gymnasium as gym
     import torch
-    from stable_baselines3 import SAC
 
     torch.set_num_threads(1)  # the same numbers on every machine's thread count
     start = time.perf_counter()
-    model = SAC("MlpPolicy", gym.make(env_id, **gym_kwargs), policy_kwargs={"net_arch": list(net)},
-                learning_starts=min(1000, steps), seed=seed, device="cpu", verbose=0)
+    sac_kwargs = dict(sac_kwargs or {})
+    model = _make_sac(gym.make(env_id, **gym_kwargs), steps, seed, net, sac_kwargs)
     model.learn(total_timesteps=steps)
     policy = _from_model(model)
     path = save_policy(policy, out)
+    extra = (f", sac_kwargs={sac_kwargs!r}" if sac_kwargs else "") + (f", **{gym_kwargs!r}" if gym_kwargs else "")
     meta = {"kind": "sac", "algorithm": "stable-baselines3 SAC", "env": env_id, "params": gym_kwargs,
+            **({"sac": sac_kwargs} if sac_kwargs else {}),
             "gamma": policy.gamma, "layers": [int(n) for n in policy.actor[1]], "steps": steps, "seed": seed,
             "train_wall_s": round(time.perf_counter() - start, 1),
-            "command": f"agent.policies.sb3.train_sac({env_id!r}, {steps}, {seed}, {str(path)!r})"}
+            "command": f"agent.policies.sb3.train_sac({env_id!r}, {steps}, {seed}, {str(path)!r}{extra})"}
     path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
     return policy
 
@@ -184,4 +251,5 @@ def _from_model(model: Any) -> SACPolicy:
     return SACPolicy.of(latent, mu, log_std, _linears(policy.critic.qf0), space.low, space.high, model.gamma)
 
 
-__all__ = ["SACPolicy", "load_policy", "load_sac", "save_policy", "train_sac"]
+__all__ = ["SAC_KEYWORDS", "SACPolicy", "check_sac_kwargs", "load_policy", "load_sac", "save_policy",
+           "train_sac"]

@@ -23,12 +23,19 @@ log = logging.getLogger("pamcts.stale")
 
 
 def stale_q(env: str, source: str = "dqn", checkpoint: str | Path | None = None, params: Any = None) -> Any:
-    """The Q source of ``env`` for a problem played at ``params`` (default: the stationary one)."""
+    """The Q source of ``env`` for a problem played at ``params`` (default: the stationary one); for an environment
+    with a box action, its stale policy (:class:`agent.policies.sb3.SACPolicy`, its critic the Q)."""
     from agent.envs import get
 
     spec = get(env)
     if source not in SOURCES:
         raise ParamError("q", f"{source!r}; accepted: {', '.join(SOURCES)}")
+    if spec.box is not None:  # a box action's stale policy: a SAC's actor and critic
+        from agent.policies.sb3 import stale_policy
+
+        if source != "dqn":
+            raise ParamError("q", f"{env} has a box action: its stale policy is a checkpoint (--q dqn, the default)")
+        return stale_policy(str(checkpoint) if checkpoint is not None else spec.box.policy)
     base = spec.stationary_params(params)
     model = spec.make_model(base)
     if source == "stale-vi":

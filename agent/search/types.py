@@ -79,6 +79,27 @@ def refuse_guard(config: SearchConfig) -> None:
 
 
 @dataclass(frozen=True)
+class ContinuousConfig:
+    """``depth``: steps a candidate's rollout takes (its action, then the stale policy's) before the critic values
+    where it got (a rollout the episode's step limit cuts first is not bootstrapped: the episode ends there);
+    ``chunk``: candidates valued between two looks at the clock under a time budget; ``gamma``: the rollouts'
+    discount (None: the stale critic's, which the bootstrap needs; 1 with a depth past the step limit: the episode's
+    own undiscounted return, exactly, the critic never read)."""
+
+    depth: int = 10
+    chunk: int = 16
+    gamma: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.gamma is not None and not 0.0 < self.gamma <= 1.0:
+            raise ParamError("gamma", f"{self.gamma!r} is outside the accepted range (0, 1]")
+        if not 1 <= self.depth <= 10_000:
+            raise ParamError("depth", f"{self.depth!r} is outside the accepted range [1, 10000]")
+        if not 1 <= self.chunk <= 100_000:
+            raise ParamError("chunk", f"{self.chunk!r} is outside the accepted range [1, 100000]")
+
+
+@dataclass(frozen=True)
 class Budget:
     """Stop after ``iterations`` or when ``ms`` of wall clock have passed (whichever comes first)."""
 

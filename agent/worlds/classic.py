@@ -11,6 +11,7 @@ from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from agent.models.cartpole import MAX_STEPS as CARTPOLE_STEPS
 from agent.models.cartpole import CartPoleParams, CartPoleState
@@ -42,8 +43,11 @@ class _GymWorld:
         self.t = 0
         return self.obs
 
-    def step(self, action: int) -> tuple[Any, float, bool, bool]:
-        self.obs, r, term, trunc, _ = self.env.step(int(action))
+    def step(self, action: Any) -> tuple[Any, float, bool, bool]:
+        """One step of the env: ``action`` an index, or an array of floats where its action space is a box."""
+        space = self.env.action_space
+        act = np.asarray(action, dtype=space.dtype) if isinstance(space, gym.spaces.Box) else int(action)
+        self.obs, r, term, trunc, _ = self.env.step(act)
         self.t += 1
         return self.obs, float(r), bool(term), bool(trunc)
 

@@ -42,8 +42,10 @@ class ModelWorld:
         self.obs = self.model.state_vector(self.state)
         return self.obs
 
-    def step(self, action: int) -> tuple[Any, float, bool, bool]:
-        self.state, reward, terminated = self.model.step(self.state, int(action), self.rng)
+    def step(self, action: Any) -> tuple[Any, float, bool, bool]:
+        """One step: ``action`` an index, or an array of floats for a model with a box action (``act_dim``)."""
+        act = action if getattr(self.model, "act_dim", None) else int(action)
+        self.state, reward, terminated = self.model.step(self.state, act, self.rng)
         self.t += 1
         self.obs = self.model.state_vector(self.state)
         return self.obs, float(reward), bool(terminated), self.t >= self.model.max_steps and not terminated

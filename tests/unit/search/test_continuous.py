@@ -10,9 +10,11 @@ import pytest
 
 from agent.models import ParamError
 from agent.models import pendulum as P
+from agent.models.continuous import BoxModel
+from agent.pamcts import Candidates, ContinuousPAMCTS
 from agent.policies.dqn.inference import forward
 from agent.policies.sb3 import _unpack, load_policy, save_policy
-from agent.search.continuous import Candidates, ContinuousConfig, ContinuousPAMCTS, candidate_values
+from agent.search.continuous import ContinuousConfig, ContinuousSearch, candidate_values
 from agent.search.types import Budget
 
 SHIPPED = Path(__file__).resolve().parents[3] / "agent" / "checkpoints" / "sac_pendulum.npz"
@@ -64,8 +66,8 @@ def test_a_candidate_is_its_reward_then_the_stale_policy_bootstrapped_by_the_cri
     s = np.array([2.5, -0.4])
     cands = np.array([[-2.0], [0.3], [1.7]])
     g, q = np.empty(3), np.empty(3)
-    candidate_values(P.step, P.observe, fp, s, cands, 2, policy.gamma, *policy.actor, *policy.critic, policy.low,
-                     policy.high, g, q)
+    candidate_values(P.step, P.observe, P.terminal, fp, s, cands, 2, True, policy.gamma, *policy.actor, *policy.critic,
+                     policy.low, policy.high, g, q)
     obs = np.empty(3)
     for k, a in enumerate(cands):
         P.observe(s, obs)
@@ -91,20 +93,40 @@ def test_the_candidates_are_the_same_however_they_are_batched(policy) -> None:
     assert np.all(whole >= policy.low) and np.all(whole <= policy.high)
 
 
-def test_alpha_one_with_one_candidate_is_the_stale_policy_and_more_budget_never_lowers_the_mix(policy) -> None:
-    fp = P.PendulumParams(l=1.5).as_array()
+def _search(**sets: float) -> ContinuousSearch:
+    params = P.PendulumParams(**sets)
+    return ContinuousSearch(BoxModel(P.DYNAMICS, params, params.as_array()))
+
+
+def test_alpha_one_is_the_stale_policy_and_more_budget_never_lowers_the_mix(policy) -> None:
     s = np.array([3.0, 0.1])
     obs = np.empty(3)
     P.observe(s, obs)
-    one = ContinuousPAMCTS(P.step, P.observe, fp, policy, 1.0).decide(s, Budget(iterations=1), seed=0)
-    assert np.allclose(one.action, policy.mean_action(obs))
-    agent = ContinuousPAMCTS(P.step, P.observe, fp, policy, 0.5)
-    best = [agent.decide(s, Budget(iterations=n), seed=7) for n in (10, 100, 1000)]
+    one = ContinuousPAMCTS(_search(l=1.5), policy, 1.0).decide(s, 0, Budget(iterations=100), seed=0)
+    assert np.array_equal(one.action, policy.mean_action(obs)) and one.model_steps == 0
+    agent = ContinuousPAMCTS(_search(l=1.5), policy, 0.5)
+    best = [agent.decide(s, 0, Budget(iterations=n), seed=7) for n in (10, 100, 1000)]
     mixed = [float(np.max(0.5 * d.q + 0.5 * d.g)) for d in best]
     assert mixed[0] <= mixed[1] <= mixed[2]
     assert np.array_equal(best[2].candidates[:100], best[1].candidates)
-    timed = agent.decide(s, Budget(ms=5.0), seed=7)
-    assert len(timed.candidates) >= 1 and timed.model_steps == len(timed.candidates) * agent.config.depth
+    timed = agent.decide(s, 0, Budget(ms=5.0), seed=7)
+    assert len(timed.candidates) >= 1 and timed.model_steps == len(timed.candidates) * agent.search.config.depth
+
+
+def test_a_rollout_that_ends_the_episode_is_not_bootstrapped(policy) -> None:
+    """A model whose every step ends the episode: Ḡ is the candidate's reward alone, one model step each."""
+    from numba import njit
+
+    @njit
+    def always(fp, s):  # pragma: no cover (compiled)
+        return True
+
+    g, q = np.empty(2), np.empty(2)
+    fp, s = P.PendulumParams().as_array(), np.array([1.0, 0.5])
+    steps = candidate_values(P.step, P.observe, always, fp, s, np.array([[0.5], [-1.0]]), 5, True, policy.gamma,
+                             *policy.actor, *policy.critic, policy.low, policy.high, g, q)
+    out = np.empty(2)
+    assert steps == 2 and g[1] == P.step(fp, s, np.array([-1.0]), out)
 
 
 def test_a_policy_saved_and_loaded_acts_the_same(policy, tmp_path) -> None:
