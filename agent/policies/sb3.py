@@ -251,5 +251,14 @@ def _from_model(model: Any) -> SACPolicy:
     return SACPolicy.of(latent, mu, log_std, _linears(policy.critic.qf0), space.low, space.high, model.gamma)
 
 
-__all__ = ["SAC_KEYWORDS", "SACPolicy", "check_sac_kwargs", "load_policy", "load_sac", "save_policy",
+def stale_policy(name: str) -> SACPolicy:
+    """The stale policy a spec's :class:`~agent.envs.continuous.BoxSpec` names: a path (an ``.npz`` of
+    :func:`save_policy` or an SB3 ``.zip``) or the stem of one shipped in ``agent/checkpoints/``."""
+    from agent.policies.checkpoints import CHECKPOINT_DIR
+
+    path = Path(name) if ("/" in name or name.endswith((".npz", ".zip"))) else CHECKPOINT_DIR / f"{name}.npz"
+    return load_sac(path) if path.suffix == ".zip" else load_policy(path)
+
+
+__all__ = ["SAC_KEYWORDS", "SACPolicy", "check_sac_kwargs", "load_policy", "load_sac", "save_policy", "stale_policy",
            "train_sac"]

@@ -174,3 +174,32 @@ def test_train_sac_writes_a_policy_that_loads_and_refuses_bad_input(tmp_path) ->
                         (("--gym-env", "Pendulum-v1", "--make", "g"), "make")):
         bad = pamcts("train", "sac", *args, "--out", str(tmp_path / "x"))
         assert bad.returncode == 2 and f"error: {field}" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.slow
+def test_box_envs_evaluate_and_sweep_from_the_cli_the_same_numbers_for_a_seed() -> None:
+    """Pendulum (a box action): evaluate's default and the stale policy alone, the same numbers again for the same seed,
+    and select-alpha's sweep; MountainCarContinuous and the Ant evaluate one short episode."""
+    args = ("evaluate", "--env", "pendulum", "--set", "m=2", "--iterations", "20", "--episodes", "2", "--seed", "3",
+            "--workers", "1", "--json")
+    runs = [pamcts(*args), pamcts(*args), pamcts(*args, "--method", "dqn")]
+    assert all(p.returncode == 0 for p in runs), runs[0].stderr
+    first, again, stale = (last_json(p.stdout) for p in runs)
+    assert first["returns"] == again["returns"] and first["alpha"] == 0.5 and stale["alpha"] == 1.0
+    assert first["mean_iterations"] == 20 and stale["mean_iterations"] == 0
+    sweep = pamcts("select-alpha", "--env", "pendulum", "--set", "l=1.5", "--iterations", "5", "--sweep-episodes", "1",
+                   "--horizon", "10", "--json")
+    assert sweep.returncode == 0, sweep.stderr
+    assert set(last_json(sweep.stdout)["scores"]) == {"0.0", "0.25", "0.5", "0.75", "1.0"}
+    for env, sets in (("mountaincar_continuous", "power=0.0009"), ("ant", "torso_mass=0.65")):
+        p = pamcts("evaluate", "--env", env, "--set", sets, "--iterations", "4", "--episodes", "1", "--max-steps",
+                   "20", "--workers", "1", "--json")
+        assert p.returncode == 0, p.stderr
+        assert last_json(p.stdout)["decisions"] == 20
+
+
+@pytest.mark.parametrize(("args", "needle"), [(("--c", "2"), "c"), (("--method", "optimal"), "method"),
+                                              (("--set", "m=0"), "m"), (("--backup", "bellman"), "backup")])
+def test_a_box_env_refuses_what_its_search_does_not_take_exit_2(args: tuple, needle: str) -> None:
+    p = pamcts("evaluate", "--env", "pendulum", "--iterations", "5", "--episodes", "1", *args)
+    assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
