@@ -264,7 +264,8 @@ class NSGymAgent:
         or swept by the :class:`AlphaRule` (on tabular models with a stale Q), models re-bound loosely
         (:class:`~agent.online.SearchCache`: a drift re-binds every step)."""
         o = self.options
-        q_source = None if o.q is None or self.fixed_alpha == 0.0 else o.q
+        # a box action's search rolls out its stale policy at every α
+        q_source = None if o.q is None or (self.fixed_alpha == 0.0 and self.spec.box is None) else o.q
         if q_source == "auto":
             q_source = "stale-vi" if self.tabular else "dqn"
         sweep = (o.alpha_rule.sweep_config(self.spec, self.max_steps)
@@ -328,7 +329,7 @@ class NSGymAgent:
 
     # -- one decision ------------------------------------------------------------------------------
 
-    def get_action(self, obs: Any, planning_env: Any) -> int:
+    def get_action(self, obs: Any, planning_env: Any) -> int | np.ndarray:
         """The action PA-MCTS takes at ``obs`` (NS-Gym's observation dict, or its state) given ``planning_env``."""
         from agent.envs.nsgym import env_time
         from agent.search.types import now
@@ -358,7 +359,7 @@ class NSGymAgent:
         decision = self.online.decide(state, self.episode, t, self._budget(start))
         self.decisions.append(decision)
         self._prev, self._t = (seen, decision.action), t  # the estimator's transition: the model's own state
-        return int(decision.action)
+        return decision.action.astype(np.float32) if self.spec.box is not None else int(decision.action)
 
     def _budget(self, start: float) -> Budget:
         """The search's budget: what is left of 90 % of ``budget_ms`` after reading, estimating and re-binding."""
@@ -370,7 +371,7 @@ class NSGymAgent:
         # 10 % kept for what follows the search and for a loaded machine's scheduling
         return Budget(iterations=self.options.iterations, ms=max(0.05 * ms, 0.9 * ms - (now() - start) * 1e3))
 
-    def act(self, obs: Any, planning_env: Any = None, *args: Any, **kwargs: Any) -> int:
+    def act(self, obs: Any, planning_env: Any = None, *args: Any, **kwargs: Any) -> int | np.ndarray:
         """ns_gym's ``base.Agent`` interface: the same as :meth:`get_action`."""
         if planning_env is None:
             raise ParamError("planning_env", "act(obs, planning_env) needs env.get_planning_env()")
@@ -413,7 +414,7 @@ class NSGymAgent:
 
     def _current_belief(self, planning_env: Any, read: Any, state: Any, t: int) -> tuple[Any, dict[str, float]]:
         """The params the planning env or the drift estimate says the world has now, and their trend."""
-        if self.informed(planning_env):
+        if self.informed(planning_env) or self.spec.drift_estimator is None:  # no estimator: what the env shows
             self.trend.add(t, self.adapter.scalars(read))
             return read, self.trend.trend()
         if self.estimator is None:

@@ -234,19 +234,32 @@ class ContinuousPAMCTS:
         pool = Candidates(self.policy, obs, seed)
         cap = budget.iterations if budget.iterations is not None else 1 << 20
         chunk = min(cap, self.search.config.chunk) if budget.ms is not None else cap
-        cands, qs, gs, steps = [], [], [], 0
-        while pool.given < cap:
-            batch = pool.next(min(chunk, cap - pool.given))
-            g, q, n = self.search.values(s, batch, self.policy, self.search.model.max_steps - t)
+        # under a deadline a quarter chunk first, to learn the pace of a candidate
+        cands, qs, gs, steps, n = [], [], [], 0, max(1, chunk // 4) if budget.ms is not None else chunk
+        while n > 0:
+            batch = pool.next(n)
+            g, q, k = self.search.values(s, batch, self.policy, self.search.model.max_steps - t)
             cands.append(batch)
             gs.append(g)
             qs.append(q)
-            steps += n
-            if now() >= deadline:
-                break
+            steps += k
+            n = self._next_batch(pool.given, cap, chunk, start, deadline)
         c, q, g = np.concatenate(cands), np.concatenate(qs), np.concatenate(gs)
         best = int(np.argmax(self.alpha * q + (1.0 - self.alpha) * g))
         return _decision(c[best].copy(), c, q, g, self.alpha, steps, start, budget)
+
+
+    @staticmethod
+    def _next_batch(given: int, cap: int, chunk: int, start: float, deadline: float) -> int:
+        """How many candidates to value next: up to ``chunk`` and the budget's ``cap``, and under a deadline no more
+        than the time left allows at the pace so far (0: the decision is made)."""
+        clock = now()
+        if given >= cap or clock >= deadline:
+            return 0
+        if deadline == float("inf"):
+            return min(chunk, cap - given)
+        pace = (clock - start) / given
+        return min(chunk, cap - given, int((deadline - clock) / pace))
 
 
 def _decision(action: np.ndarray, cands: np.ndarray, q: np.ndarray, g: np.ndarray, alpha: float, steps: int,

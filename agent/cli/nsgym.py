@@ -19,9 +19,12 @@ def add_parser(sub: Any) -> None:
                    help="PA-MCTS's wall-clock budget per decision, milliseconds (default 20)")
     g.add_argument("--iterations", type=int, default=None, help="PA-MCTS's search iterations per decision instead")
     sm.add_argument("--model-free", default="ppo", metavar="ppo|sac|MODULE:CALLABLE",
-                    help="the agent of the envs PA-MCTS has no agent for (the template's Ant-v5): ppo or sac, the "
-                         "template's shipped policies (default ppo), or MODULE:CALLABLE, a function of the env id "
-                         "returning an agent with get_action(obs)")
+                    help="the agent of the envs PA-MCTS does not play (those it has no agent for, and those of "
+                         "--model-free-env): ppo or sac, the template's shipped Ant-v5 policies (default ppo), or "
+                         "MODULE:CALLABLE, a function of the env id returning an agent with get_action(obs)")
+    sm.add_argument("--model-free-env", action="append", default=[], metavar="ENV_ID",
+                    help="an env id played by the model-free agent although PA-MCTS plans on it (repeatable; e.g. "
+                         "Ant-v5, whose PA-MCTS decisions take tens of milliseconds)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,15 +33,16 @@ def run(args: argparse.Namespace) -> int:
     from agent.nsgym import env_ids
 
     budget = 20.0 if args.budget_ms is None and args.iterations is None else args.budget_ms
-    options = SubmissionOptions(budget_ms=budget, iterations=args.iterations, model_free=args.model_free)
+    options = SubmissionOptions(budget_ms=budget, iterations=args.iterations, model_free=args.model_free,
+                                model_free_envs=tuple(args.model_free_env))
     written = write_submission(args.template, options)
     for path, backup in written:
         kept = f" (the file that was there: {backup.name})" if backup is not None else ""
         print(f"wrote {path}{kept}")
     per = f"{budget:g} ms" if budget is not None else f"{args.iterations} iterations"
-    print(f"PA-MCTS ({per} a decision): {', '.join(env_ids())}")
-    print(f"model-free, not PA-MCTS (pamcts has no continuous-action agent): every other env id, through "
-          f"{options.model_free_text()}")
+    print(f"PA-MCTS ({per} a decision): {', '.join(i for i in env_ids() if i not in options.model_free_envs)}")
+    print(f"model-free, not PA-MCTS: {', '.join(options.model_free_envs) + ' and ' if options.model_free_envs else ''}"
+          f"every env id pamcts does not plan on, through {options.model_free_text()}")
     root = Path(__file__).resolve().parents[2]
     source = str(root) if (root / "pyproject.toml").is_file() else "pamcts"
     print(f"next: install pamcts where the template runs (uv pip install -e '{source}[nsgym]'), then in "

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from agent.envs.spec import WHOLE_EPISODE, EnvSpec, Preset, StaleQSpec, WireCodec, number_params
+from agent.envs import nsgym
+from agent.envs.spec import WHOLE_EPISODE, DriftPreset, EnvSpec, Preset, StaleQSpec, WireCodec, number_params
 from agent.models.base import ParamError
 from agent.search.types import ContinuousConfig
 
@@ -39,7 +40,7 @@ class BoxSpec:
 #: with ``alpha="auto"``): five α, each scored by 3 simulated episodes of at most 200 steps searched at 50 candidates
 #: a decision, one α after another (the episodes of different α cannot share a search: their candidates differ).
 BOX_PRESET = Preset(sweep_score="episodes", sweep_grid=(0.0, 0.25, 0.5, 0.75, 1.0), sweep_iterations=50,
-                    sweep_episodes=3, sweep_horizon=200, alpha=0.5)
+                    sweep_episodes=3, sweep_horizon=200, alpha=0.5, drift=DriftPreset(alpha=0.5))
 
 
 def box_spec(name: str, dynamics: Callable[[], Any], params: type, *, policy: str, gym_id: str | None = None,
@@ -146,7 +147,8 @@ def _pendulum() -> Any:
 #: episode's end, undiscounted: the run's own return, exactly. α = 0: mixed with the discounted critic, the search
 #: scored below the stale policy on the tuning seed (docs/continuous.md); the sweep's episodes are whole ones.
 MOUNTAINCAR_CONFIG = ContinuousConfig(depth=1000, gamma=1.0)
-MOUNTAINCAR_PRESET = dataclasses.replace(BOX_PRESET, alpha=0.0, sweep_horizon=WHOLE_EPISODE)
+MOUNTAINCAR_PRESET = dataclasses.replace(BOX_PRESET, alpha=0.0, sweep_horizon=WHOLE_EPISODE,
+                                         drift=DriftPreset(alpha=0.0))
 
 #: The Ant's rollouts: 10 steps of the stale policy, 16 candidates in lockstep between looks at the clock (a decision
 #: of 16 candidates takes about 32 ms on these 2-core machines, 87 % of it in ``mj_step``). α = 0.5: a sweep at the
@@ -161,17 +163,18 @@ def _specs() -> tuple[EnvSpec, ...]:
     pendulum = box_spec(
         "pendulum", _pendulum, PendulumParams, policy="sac_pendulum", gym_id="Pendulum-v1",
         summary="Pendulum-v1 (gymnasium's physics, compiled), a torque in [-2, 2]; mass, length, gravity and dt change",
-        example_change={"m": "2"}, module=__name__)
+        example_change={"m": "2"}, nsgym=nsgym.PENDULUM, module=__name__)
     mountaincar = box_spec(
         "mountaincar_continuous", _mountaincar, MountainCarContinuousParams, policy="sac_mountaincar_continuous",
         summary="MountainCarContinuous-v0 (gymnasium's physics, compiled; played in the model, which has gravity), a "
                 "force in [-1, 1]; power and gravity change",
-        example_change={"power": "0.0009"}, config=MOUNTAINCAR_CONFIG, best=MOUNTAINCAR_PRESET, module=__name__)
+        example_change={"power": "0.0009"}, config=MOUNTAINCAR_CONFIG, best=MOUNTAINCAR_PRESET,
+        nsgym=nsgym.MOUNTAINCAR_CONTINUOUS, module=__name__)
     ant = mujoco_spec(
         "ant", "Ant-v5", policy="sac_ant", config=ContinuousConfig(depth=ANT_DEPTH, chunk=ANT_CHUNK),
         summary="Ant-v5 over mujoco (gymnasium's task, step for step), 8 torques; torso mass, gravity and friction "
                 "change; the stale policy is the AAMAS 2026 competition template's SAC",
-        example_change={"torso_mass": "0.65"}, best=ANT_PRESET, module=__name__)
+        example_change={"torso_mass": "0.65"}, best=ANT_PRESET, nsgym=nsgym.ANT, module=__name__)
     return (pendulum, mountaincar, ant)
 
 

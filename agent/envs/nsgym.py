@@ -172,5 +172,45 @@ _ACROBOT_KEYS = ("link_length_1", "link_length_2", "link_mass_1", "link_mass_2",
 ACROBOT = attr_adapter(("Acrobot-v1",), {k: "dt" if k == "dt" else k.upper() for k in _ACROBOT_KEYS}, max_steps=500)
 MOUNTAINCAR = attr_adapter(("MountainCar-v0",), {"force": "force", "gravity": "gravity"}, max_steps=200)
 
-__all__ = ["ACROBOT", "BRIDGE", "CARTPOLE", "CARTPOLE_KEYS", "CLIFF", "LAKE", "MOUNTAINCAR", "NSGymSpec",
-           "attr_adapter", "env_time"]
+_PENDULUM_KEYS = ("g", "m", "l", "dt", "max_speed", "max_torque")
+PENDULUM = attr_adapter(("Pendulum-v1",), {k: k for k in _PENDULUM_KEYS}, max_steps=200)
+#: gymnasium's MountainCarContinuous has no gravity attribute (a literal in its step): the spec's default stands.
+_MCC_KEYS = ("power", "max_speed", "min_position", "max_position", "goal_position", "goal_velocity")
+MOUNTAINCAR_CONTINUOUS = attr_adapter(("MountainCarContinuous-v0",), {k: k for k in _MCC_KEYS}, max_steps=999)
+
+
+# -- MuJoCo tasks (NS-Gym's MujocoWrapper) --------------------------------------------------------------
+
+
+def mujoco_read(planning_env: Any) -> dict[str, float]:
+    """The torso's mass and the gravity's z magnitude of the planning env's ``MjModel`` (NS-Gym's ``torso_mass`` and
+    ``gravity``); ``friction`` is not read (NS-Gym changes the floor's alone), the spec's default stands."""
+    model = planning_env.unwrapped.model
+    return {"torso_mass": float(model.body_mass[model.body("torso").id]), "gravity": float(-model.opt.gravity[2])}
+
+
+def mujoco_state(planning_env: Any, obs_state: Any) -> Any:
+    """The planning state of the planning env's ``MjData`` (:meth:`agent.models.mujoco_task.MujocoTask.
+    state_from_data`: its physics, and the body position and contact forces the step left)."""
+    from agent.models.mujoco_model import base_task
+
+    u = planning_env.unwrapped
+    return base_task(u.spec.id if u.spec is not None else "Ant-v5").state_from_data(u.data)
+
+
+def mujoco_ahead(params: Any, trend: Mapping[str, float], steps: float) -> Any:
+    """The torso mass and gravity moved ``steps`` steps along their trends, kept at least 1 % of their value now."""
+    moved = {k: max(0.01 * getattr(params, k), getattr(params, k) + d * steps)
+             for k, d in trend.items() if k in ("torso_mass", "gravity") and d != 0.0 and steps != 0}
+    return dataclasses.replace(params, **moved) if moved else params
+
+
+def mujoco_scalars(params: Any) -> dict[str, float]:
+    return {"torso_mass": float(params.torso_mass), "gravity": float(params.gravity)}
+
+
+ANT = NSGymSpec(ids=("Ant-v5",), read=mujoco_read, state=mujoco_state, ahead=mujoco_ahead, scalars=mujoco_scalars,
+                max_steps=1000)
+
+__all__ = ["ACROBOT", "ANT", "BRIDGE", "CARTPOLE", "CARTPOLE_KEYS", "CLIFF", "LAKE", "MOUNTAINCAR",
+           "MOUNTAINCAR_CONTINUOUS", "PENDULUM", "NSGymSpec", "attr_adapter", "env_time"]

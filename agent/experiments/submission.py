@@ -5,8 +5,10 @@ evaluator dispatches on the agent's class: an ``AAMAS_Comp.base_agent.ModelBased
 ``validate_and_get_action(obs, planning_env)``, anything else as model-free with the action space. Its tests
 also ask for ``MyModelBasedAgent`` and ``MyModelFreeAgent`` in ``AAMAS_Comp.agent``. We write both files:
 ``MyModelBasedAgent`` delegates to :func:`agent.nsgym.get_agent` (PA-MCTS) for every env id it plans on, and
-``MyModelFreeAgent`` acts through a model-free agent for the rest (continuous actions, the template's
-``Ant-v5``): the template's shipped PPO or SAC, or a ``module:callable`` of the user's. A file there that we did
+``MyModelFreeAgent`` acts through a model-free agent for the rest (env ids pamcts does not plan on, and those
+``model_free_envs`` names): the template's shipped PPO or SAC for ``Ant-v5``, or a ``module:callable`` of the user's.
+PA-MCTS plays the template's ``Ant-v5`` with the template's own SAC as its stale policy (``agent/checkpoints/
+sac_ant.npz``). A file there that we did
 not write is kept beside it as ``NAME.before-pamcts``.
 """
 
@@ -35,11 +37,13 @@ class SubmissionOptions:
     """What the written entry does: PA-MCTS's budget a decision (``budget_ms`` and / or ``iterations``, as
     :class:`agent.nsgym.AgentOptions` takes them) and ``model_free``, the agent of the envs PA-MCTS has no agent
     for: ``"ppo"`` / ``"sac"`` (the template's shipped ``Ant-v5`` policies) or ``"module:callable"``, a function
-    of the env id that returns an agent with ``get_action(obs)``."""
+    of the env id that returns an agent with ``get_action(obs)``; ``model_free_envs``: env ids the model-free agent
+    plays although PA-MCTS plans on them."""
 
     budget_ms: float | None = 20.0
     iterations: int | None = None
     model_free: str = "ppo"
+    model_free_envs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         from agent.nsgym import AgentOptions
@@ -50,6 +54,12 @@ class SubmissionOptions:
         module, sep, name = self.model_free.partition(":")
         if self.model_free not in SHIPPED and not (sep and module and name.isidentifier()):
             raise ParamError("model_free", f"{self.model_free!r}; accepted: {', '.join(SHIPPED)} or MODULE:CALLABLE")
+        from agent.nsgym import env_ids
+
+        unknown = [e for e in self.model_free_envs if e not in env_ids()]
+        if unknown:
+            raise ParamError("model_free_env", f"{unknown[0]!r} is not an env id PA-MCTS plans on; accepted: "
+                                               f"{', '.join(env_ids())}")
 
     def pamcts_options(self) -> dict[str, float | int | None]:
         """The keyword options of :func:`agent.nsgym.get_agent`."""
@@ -80,7 +90,7 @@ def write_submission(root: Path, options: SubmissionOptions) -> list[tuple[Path,
     texts = {"submission.py": _SUBMISSION, "src/AAMAS_Comp/agent.py": _AGENT}
     fill = {"mark": MARK, "version": __version__, "options": repr(options.pamcts_options()),
             "model_free": repr(options.model_free), "shipped": repr(SHIPPED), "shipped_env": repr(SHIPPED_ENV),
-            "model_free_text": options.model_free_text()}
+            "model_free_text": options.model_free_text(), "model_free_envs": repr(tuple(options.model_free_envs))}
     plan = []
     for name in FILES:
         path = root / name
@@ -101,8 +111,8 @@ _SUBMISSION = '''$mark
 """The competition entry of pamcts $version: PA-MCTS where it plans, a model-free agent elsewhere.
 
 ``get_agent(env_id)`` (called by ``evaluator.py``): for every env id pamcts's ``agent.nsgym`` plans on
-(``MyModelBasedAgent.plans``: FrozenLake-v1 and CartPole-v1 among them) PA-MCTS, a ``ModelBasedAgent``, at the
-budget below; for the others $model_free_text, a ``ModelFreeAgent`` (pamcts has no continuous-action agent).
+(``MyModelBasedAgent.plans``: FrozenLake-v1, CartPole-v1 and Ant-v5 among them) PA-MCTS, a ``ModelBasedAgent``,
+at the budget below; for the others and those of ``MODEL_FREE_ENVS``, $model_free_text, a ``ModelFreeAgent``.
 """
 
 from pathlib import Path
@@ -113,12 +123,14 @@ from AAMAS_Comp.agent import MyModelBasedAgent, MyModelFreeAgent
 PAMCTS_OPTIONS = $options
 #: The envs PA-MCTS does not play: "ppo" / "sac" (the template's shipped policies), or "module:callable".
 MODEL_FREE = $model_free
+#: Env ids the model-free agent plays although PA-MCTS plans on them.
+MODEL_FREE_ENVS = $model_free_envs
 MODELS = Path(__file__).resolve().parent / "models"
 
 
 def get_agent(env_id: str):
     """Our agent for ``env_id``: PA-MCTS where pamcts plans on it, else the model-free agent."""
-    if MyModelBasedAgent.plans(env_id):
+    if env_id not in MODEL_FREE_ENVS and MyModelBasedAgent.plans(env_id):
         return MyModelBasedAgent(env_id, **PAMCTS_OPTIONS)
     return MyModelFreeAgent.named(MODEL_FREE, env_id, MODELS)
 '''
@@ -128,8 +140,9 @@ _AGENT = '''$mark
 
 ``MyModelBasedAgent``: PA-MCTS, pamcts's ``agent.nsgym.get_agent(env_id, **options)``; it reads the planning env
 (or, without notification, estimates the drift from its own transitions), plans on pamcts's compiled model
-and mixes the stale Q it ships. ``MyModelFreeAgent``: acts through another agent for the envs PA-MCTS has no
-agent for: the template's shipped PPO or SAC on $shipped_env, or a ``module:callable`` of yours.
+and mixes the stale Q (or, on $shipped_env, the template's own SAC) it ships. ``MyModelFreeAgent``: acts through
+another agent for the envs PA-MCTS does not play: the template's shipped PPO or SAC on $shipped_env, or a
+``module:callable`` of yours.
 """
 
 import importlib

@@ -42,7 +42,7 @@ class MujocoModel:
 
     def step(self, state: np.ndarray, action: Any, rng: np.random.Generator | None = None
              ) -> tuple[np.ndarray, float, bool]:
-        return self.task.step(state, np.asarray(action, dtype=np.float64))
+        return self.task.step(state, np.asarray(action))  # a float32 action costs as gymnasium costs it
 
     def observe(self, state: np.ndarray) -> np.ndarray:
         return self.task.observe(state)

@@ -373,3 +373,56 @@ def test_freeze_after_holds_the_believed_params(level):
             assert planned[3].masspole == pytest.approx(0.1 + 0.1 * 3)
     with pytest.raises(ParamError, match="freeze_after"):
         get_agent("CartPole-v1", freeze_after=-1)
+
+
+@pytest.mark.parametrize("env_id,key,rate", [("Pendulum-v1", "m", 0.01), ("MountainCarContinuous-v0", "power", -1e-6)])
+def test_box_control_envs_read_nsgyms_drifting_attribute_and_state(env_id, key, rate):
+    """Pendulum's and MountainCarContinuous's attributes read into our params, the planning state is the env's own
+    ``state``, and a model step from it under a float action is the planning env's step."""
+    env = _control(env_id, {key: IncrementUpdate(ContinuousScheduler(), k=rate)})
+    env.reset(seed=2)
+    for _ in range(3):
+        env.step(np.array([0.5], dtype=np.float32))
+    planning = env.get_planning_env()
+    params = read(env_id, planning)
+    assert getattr(params, key) == pytest.approx(getattr(env.unwrapped, key))
+    spec = spec_for(env_id)
+    model = spec.make_model(params)
+    nxt, _, _ = model.step(spec.nsgym.state(planning, None), np.array([-0.7]))
+    planning.step(np.array([-0.7], dtype=np.float32))
+    np.testing.assert_allclose(nxt, planning.unwrapped.state, rtol=0, atol=1e-6)  # gymnasium's float32 terms
+
+
+def test_the_ants_planning_state_steps_as_nsgyms_env():
+    """NS-Gym's MuJoCo wrapper: the torso mass it moved is read; the model steps from the planning env's state as
+    the planning env does, bit for bit."""
+    from ns_gym.wrappers import MujocoWrapper
+
+    env = MujocoWrapper(gym.make("Ant-v5"), {"torso_mass": IncrementUpdate(ContinuousScheduler(), k=0.05)},
+                        change_notification=True, delta_change_notification=True)
+    env.reset(seed=1)
+    for _ in range(3):
+        env.step(np.full(8, 0.3, dtype=np.float32))
+    planning = env.get_planning_env()
+    params = read("Ant-v5", planning)
+    assert params.torso_mass == pytest.approx(float(env.unwrapped.model.body_mass[1]))
+    spec = spec_for("Ant-v5")
+    model = spec.make_model(params)
+    action = np.linspace(-0.9, 0.9, 8, dtype=np.float32)
+    nxt, reward, _ = model.step(spec.nsgym.state(planning, None), action)
+    _, nsgym_reward, *_ = planning.step(action)
+    assert reward == float(getattr(nsgym_reward, "reward", nsgym_reward))
+    np.testing.assert_array_equal(nxt, spec.nsgym.state(planning, None))
+
+
+@pytest.mark.slow  # compiles the box searches (seconds)
+@pytest.mark.parametrize("env_id,key,rate", [("Pendulum-v1", "m", 0.01), ("MountainCarContinuous-v0", "power", -1e-6)])
+@pytest.mark.parametrize("level", ["full", "none"])
+def test_the_agent_plays_drifting_box_envs_with_actions_in_the_space(env_id, key, rate, level):
+    env = _control(env_id, {key: IncrementUpdate(ContinuousScheduler(), k=rate)}, level)
+    agent = get_agent(env_id, iterations=10, budget_ms=None)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        action = agent.get_action(obs, env.get_planning_env())
+        assert action.dtype == np.float32 and env.action_space.contains(action)
+        obs, *_ = env.step(action)

@@ -23,11 +23,11 @@ STAND_IN = Path(__file__).resolve().parents[1] / "fixtures" / "comp_template"
 @pytest.fixture
 def template(tmp_path: Path) -> Path:
     """A fresh copy of the stand-in with our entry written into it (20 iterations a decision, a user's agent for
-    Ant-v5)."""
+    Ant-v5 instead of PA-MCTS's)."""
     root = tmp_path / "template"
     shutil.copytree(STAND_IN, root)
     assert main(["nsgym", "submission", "--template", str(root), "--iterations", "20",
-                 "--model-free", "zero_agent:make"]) == 0
+                 "--model-free", "zero_agent:make", "--model-free-env", "Ant-v5"]) == 0
     return root
 
 
@@ -99,3 +99,22 @@ def test_bad_options_name_the_field(template: Path, capsys: pytest.CaptureFixtur
 def test_not_a_template(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert main(["nsgym", "submission", "--template", str(tmp_path)]) == 2
     assert "not a checkout of the competition template" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_evaluator_plays_the_ant_with_pa_mcts_and_the_templates_sac(tmp_path: Path) -> None:
+    """Written without ``--model-free-env``, the entry plays Ant-v5 with PA-MCTS (a ``ModelBasedAgent``) at every
+    notification level, its actions inside the action space."""
+    root = tmp_path / "template"
+    shutil.copytree(STAND_IN, root)
+    assert main(["nsgym", "submission", "--template", str(root), "--iterations", "8"]) == 0
+    out = run_in(root, "evaluator.py", "--episodes", "1", "--max-steps", "15")
+    assert out.returncode == 0, out.stderr
+    ant = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{") and "Ant" in line]
+    assert len(ant) == 3 and all(r["model_based"] and len(r["returns"]) == 1 for r in ant), ant
+
+
+def test_a_model_free_env_pa_mcts_does_not_plan_is_refused_naming_it(tmp_path: Path) -> None:
+    root = tmp_path / "template"
+    shutil.copytree(STAND_IN, root)
+    assert main(["nsgym", "submission", "--template", str(root), "--model-free-env", "Humanoid-v5"]) == 2
