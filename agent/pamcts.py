@@ -178,9 +178,9 @@ class Candidates:
         out = np.empty((n, self.policy.act_dim))
         odd, even = (k % 2 == 1), (k % 2 == 0) & (k > 0)
         noise = self.drawn.standard_normal((int(odd.sum()), self.mean.shape[0]))
-        out[odd] = self.policy.unsquash(np.tanh(self.mean + self.std * noise))
+        out[odd] = self.policy.squash(self.mean + self.std * noise)
         out[even] = self.box.uniform(self.policy.low, self.policy.high, (int(even.sum()), self.policy.act_dim))
-        out[k == 0] = self.policy.unsquash(np.tanh(self.mean))
+        out[k == 0] = self.policy.squash(self.mean)
         self.given += n
         return out
 
@@ -194,12 +194,13 @@ def planner_for(search: Any, q_fn: Any, alpha: float, iteration_cap: int | None 
 
 
 class ContinuousPAMCTS:
-    """PA-MCTS over a box action: the candidates of :class:`Candidates` valued by a :class:`ContinuousSearch`, the
-    action ``argmax α·Q_stale + (1 − α)·Ḡ`` among them; α = 1 is the stale policy's own mean action (no search runs),
-    α = 0 the search alone. ``policy``: a stale :class:`agent.policies.sb3.SACPolicy` (its actor and critic). The
-    same ``decide(state, t, budget, seed)`` as :class:`agent.pamcts.Planner`, so evaluate, the α sweep and the
-    online agent drive it as they drive a planner; its :class:`~agent.pamcts.Decision` holds the action as an
-    array, and ``q``/``g`` over the candidates."""
+    """PA-MCTS over a box action: the candidates of :class:`Candidates` valued by a box search
+    (:class:`agent.search.continuous.ContinuousSearch`, :class:`agent.search.batched.BatchedSearch`), the action
+    ``argmax α·Q_stale + (1 − α)·Ḡ`` among them; α = 1 is the stale policy's own mean action (no search runs), α = 0
+    the search alone. ``policy``: a stale :class:`agent.policies.sb3.SACPolicy` (its critic is ``Q_stale``) or
+    :class:`agent.policies.ppo.PPOPolicy` (``Q_stale = r + γ·V_stale(s')``). The same ``decide(state, t, budget,
+    seed)`` as :class:`Planner`, so evaluate, the α sweep and the online agent drive it as they drive a planner; its
+    :class:`Decision` holds the action as an array, and ``q``/``g`` over the candidates."""
 
     def __init__(self, search: Any, policy: Any, alpha: float = 0.5) -> None:
         if not 0.0 <= alpha <= 1.0:
@@ -247,7 +248,6 @@ class ContinuousPAMCTS:
         c, q, g = np.concatenate(cands), np.concatenate(qs), np.concatenate(gs)
         best = int(np.argmax(self.alpha * q + (1.0 - self.alpha) * g))
         return _decision(c[best].copy(), c, q, g, self.alpha, steps, start, budget)
-
 
     @staticmethod
     def _next_batch(given: int, cap: int, chunk: int, start: float, deadline: float) -> int:

@@ -1,5 +1,5 @@
-"""``pamcts train dqn|alphazero|sac``: a stale Q-network, an AlphaZero agent or a SAC policy on the stationary
-environment."""
+"""``pamcts train dqn|alphazero|sac|ppo``: a stale Q-network, an AlphaZero agent or a SAC or PPO policy on the
+stationary environment."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
                                   "(inference does not: the shipped stale Qs are read from their .npz exports)")
     if args.kind == "alphazero":
         from agent.experiments.train_alphazero import run_train
-    elif args.kind == "sac":
+    elif args.kind in ("sac", "ppo"):
         from agent.experiments.train_sac import run_train
     else:
         from agent.experiments.train import run_train

@@ -1,4 +1,5 @@
-"""``pamcts train sac``: a stale continuous policy, Stable-Baselines3's SAC on a stationary gymnasium env.
+"""``pamcts train sac`` / ``pamcts train ppo``: a stale continuous policy, Stable-Baselines3's SAC or PPO (under
+``VecNormalize`` unless ``--no-normalize``) on a stationary gymnasium env.
 
 Saved as ``PATH.npz`` (the networks as numbers, what :func:`agent.policies.sb3.load_policy` reads) and
 ``PATH.json`` (what made it). The shipped ``agent/checkpoints/sac_pendulum.npz`` is
@@ -39,6 +40,7 @@ def add_train_parser(train: argparse.ArgumentParser) -> argparse.ArgumentParser:
     sac.add_argument("--steps", type=int, default=12_000, help="environment steps of training (default 12000)")
     sac.add_argument("--seed", type=int, default=0)
     sac.add_argument("--out", required=True, help="checkpoint path without suffix")
+    _add_ppo_parser(kinds)
     return sac
 
 
@@ -48,6 +50,19 @@ def _value(text: str) -> Any:
         return float(text) if any(c in text for c in ".eE") else int(text)
     except ValueError:
         return text
+
+
+def _add_ppo_parser(kinds: Any) -> None:
+    """``train ppo``: the same env, keywords, seed and output as ``train sac``, and ``--no-normalize``."""
+    ppo = kinds.add_parser("ppo", help="a PPO policy (Stable-Baselines3) for a continuous action, its VecNormalize "
+                                       "statistics and value head exported with it, saved as PATH.npz + PATH.json")
+    ppo.add_argument("--gym-env", required=True, help="a gymnasium env id with a box action space, e.g. Pendulum-v1")
+    ppo.add_argument("--make", action="append", default=[], metavar="KEY=VALUE",
+                     help="a keyword of gymnasium.make (repeatable; numbers are read as numbers)")
+    ppo.add_argument("--steps", type=int, default=50_000, help="environment steps of training (default 50000)")
+    ppo.add_argument("--seed", type=int, default=0)
+    ppo.add_argument("--no-normalize", action="store_true", help="train without VecNormalize")
+    ppo.add_argument("--out", required=True, help="checkpoint path without suffix")
 
 
 def _make_kwargs(pairs: list[str], field: str = "make", parse: Callable[[str], Any] = _value) -> dict[str, Any]:
@@ -81,8 +96,8 @@ def _check_env(env_id: str, kwargs: dict[str, Any]) -> None:
     except gym.error.Error as exc:
         raise ParamError("gym_env", f"{env_id!r}: {exc}") from exc
     if not isinstance(env.action_space, gym.spaces.Box):
-        raise ParamError("gym_env", f"{env_id!r} has a {type(env.action_space).__name__} action space; SAC needs a "
-                                    "Box (a discrete action's stale Q: pamcts train dqn)")
+        raise ParamError("gym_env", f"{env_id!r} has a {type(env.action_space).__name__} action space; SAC and PPO "
+                                    "need a Box here (a discrete action's stale Q: pamcts train dqn)")
 
 
 def _check_out(out: str) -> None:
@@ -98,18 +113,22 @@ def _check_out(out: str) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    """Run ``train sac``; prints the sidecar as one JSON line. Exit 2 on a bad value."""
+    """Run ``train sac`` or ``train ppo``; prints the sidecar as one JSON line. Exit 2 on a bad value."""
+    from agent.policies.ppo import train_ppo
     from agent.policies.sb3 import check_sac_kwargs, train_sac
 
     try:
         if args.steps < 1:
             raise ParamError("steps", f"{args.steps!r} is outside the accepted range [1, inf)")
         kwargs = _make_kwargs(args.make)
-        sac_kwargs = _make_kwargs(args.sac, "sac", _json_value)
+        sac_kwargs = _make_kwargs(args.sac, "sac", _json_value) if args.kind == "sac" else {}
         check_sac_kwargs(sac_kwargs)
         _check_env(args.gym_env, kwargs)
         _check_out(args.out)
-        train_sac(args.gym_env, args.steps, args.seed, args.out, sac_kwargs=sac_kwargs, **kwargs)
+        if args.kind == "ppo":
+            train_ppo(args.gym_env, args.steps, args.seed, args.out, normalize=not args.no_normalize, **kwargs)
+        else:
+            train_sac(args.gym_env, args.steps, args.seed, args.out, sac_kwargs=sac_kwargs, **kwargs)
     except ParamError as e:
         print(f"pamcts: error: {e}", file=sys.stderr)
         return 2

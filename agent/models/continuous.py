@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from agent.models.base import ParamError, check_max_steps
 
@@ -74,6 +75,20 @@ class BoxModel:
         self.dynamics.observe(np.asarray(state, np.float64), out)
         return out
 
+    def step_batch(self, states: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``step`` of each row: ``(next (n, state_dim), rewards (n,), terminated (n,))``."""
+        n = len(states)
+        out, rewards, ended = np.empty((n, self.dynamics.state_dim)), np.empty(n), np.empty(n, np.bool_)
+        _step_rows(self.dynamics.step, self.dynamics.terminal, self.fp, np.asarray(states, np.float64),
+                   np.asarray(actions, np.float64), out, rewards, ended)
+        return out, rewards, ended
+
+    def observe_batch(self, states: np.ndarray) -> np.ndarray:
+        """``observe`` of each row, shape ``(n, obs_dim)``."""
+        out = np.empty((len(states), self.dynamics.obs_dim))
+        _observe_rows(self.dynamics.observe, np.asarray(states, np.float64), out)
+        return out
+
     def key(self, state: np.ndarray) -> tuple[float, ...]:
         return tuple(float(v) for v in state)
 
@@ -86,6 +101,19 @@ class BoxModel:
         if s.shape[0] != self.dynamics.state_dim:
             raise ValueError(f"observation: {self.name} needs {self.dynamics.state_dim} values, got {s.shape[0]}")
         return s
+
+
+@njit(nogil=True)
+def _step_rows(step, terminal, fp, states, actions, out, rewards, ended):  # pragma: no cover (compiled)
+    for i in range(states.shape[0]):
+        rewards[i] = step(fp, states[i], actions[i], out[i])
+        ended[i] = terminal(fp, out[i])
+
+
+@njit(nogil=True)
+def _observe_rows(observe, states, out):  # pragma: no cover (compiled)
+    for i in range(states.shape[0]):
+        observe(states[i], out[i])
 
 
 __all__ = ["BoxDynamics", "BoxModel"]

@@ -48,6 +48,10 @@ class SACPolicy:
     def act_dim(self) -> int:
         return int(self.low.shape[0])
 
+    def squash(self, pre: np.ndarray) -> np.ndarray:
+        """A Gaussian draw (or its mean) before ``tanh`` as the action SAC takes, in the env's units."""
+        return self.unsquash(np.tanh(pre))
+
     def unsquash(self, a: np.ndarray) -> np.ndarray:
         """A squashed action (in [−1, 1]) in the env's units."""
         return self.low + 0.5 * (a + 1.0) * (self.high - self.low)
@@ -123,14 +127,18 @@ def _layers(data: Any, name: str) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def load_policy(path: str | Path) -> SACPolicy:
-    """A stale continuous policy: a ``.npz`` that :func:`save_policy` wrote, or a Stable-Baselines3 SAC ``.zip``
-    (:func:`load_sac`). ParamError naming ``path`` where it is neither."""
+def load_policy(path: str | Path) -> Any:
+    """A stale continuous policy: a ``.npz`` that :func:`save_policy` (or :func:`agent.policies.ppo.save_ppo`) wrote,
+    or a Stable-Baselines3 SAC ``.zip`` (:func:`load_sac`). ParamError naming ``path`` where it is neither."""
     path = Path(path)
     if path.suffix != ".npz":
         return load_sac(path)
     try:
         with np.load(path, allow_pickle=False) as data:
+            if "kind" in data and str(data["kind"]) == "ppo":
+                from agent.policies.ppo import load_ppo_npz
+
+                return load_ppo_npz(data)
             latent, critic = _layers(data, "latent"), _layers(data, "critic")
             mu, log_std = _layers(data, "mu")[0], _layers(data, "log_std")[0]
             low, high, gamma = np.asarray(data["low"]), np.asarray(data["high"]), float(data["gamma"])
@@ -237,7 +245,7 @@ def load_sac(path: str | Path) -> SACPolicy:
         # the schedules are not needed to act; not unpickling them
         model = SAC.load(str(path), device="cpu",
                          custom_objects={"learning_rate": 0.0, "lr_schedule": lambda _: 0.0})
-    except (ValueError, KeyError, RuntimeError, OSError) as exc:
+    except (ValueError, KeyError, RuntimeError, OSError, AttributeError) as exc:  # AttributeError: another algorithm's
         raise ParamError("path", f"{path}: not a Stable-Baselines3 SAC checkpoint ({exc})") from exc
     return _from_model(model)
 
@@ -251,13 +259,22 @@ def _from_model(model: Any) -> SACPolicy:
     return SACPolicy.of(latent, mu, log_std, _linears(policy.critic.qf0), space.low, space.high, model.gamma)
 
 
-def stale_policy(name: str) -> SACPolicy:
+def stale_policy(name: str) -> Any:
     """The stale policy a spec's :class:`~agent.envs.continuous.BoxSpec` names: a path (an ``.npz`` of
-    :func:`save_policy` or an SB3 ``.zip``) or the stem of one shipped in ``agent/checkpoints/``."""
+    :func:`save_policy` or :func:`agent.policies.ppo.save_ppo`; an SB3 SAC ``.zip``, or a PPO ``.zip`` with its
+    ``<stem>_vecnormalize.pkl`` beside it where it was trained with one) or the stem of one shipped in
+    ``agent/checkpoints/``."""
     from agent.policies.checkpoints import CHECKPOINT_DIR
 
     path = Path(name) if ("/" in name or name.endswith((".npz", ".zip"))) else CHECKPOINT_DIR / f"{name}.npz"
-    return load_sac(path) if path.suffix == ".zip" else load_policy(path)
+    if path.suffix != ".zip":
+        return load_policy(path)
+    try:
+        return load_sac(path)
+    except ParamError:
+        from agent.policies.ppo import load_ppo
+
+        return load_ppo(path)
 
 
 __all__ = ["SAC_KEYWORDS", "SACPolicy", "check_sac_kwargs", "load_policy", "load_sac", "save_policy", "stale_policy",

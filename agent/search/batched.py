@@ -9,6 +9,7 @@ batched policy pass and ``n`` physics steps.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -52,27 +53,54 @@ class BatchedSearch:
                ) -> tuple[np.ndarray, np.ndarray, int]:
         """``(Ḡ, Q_stale, model steps)`` of each row of ``cands`` at ``state``, ``steps_left`` before the episode's
         step limit."""
-        m, n = self.model, len(cands)
-        depth = rollout_depth(self.config, steps_left)
-        gamma = policy.gamma if self.config.gamma is None else self.config.gamma
-        obs0 = np.repeat(self.observe(state)[None, :], n, axis=0)
-        q = policy.q_values(obs0, cands)
-        s, g, ended = m.step_batch(np.repeat(np.asarray(state, np.float64)[None, :], n, axis=0), cands)
-        g, alive, steps, disc = g.copy(), ~ended, n, gamma
-        for _ in range(depth - 1):
-            rows = np.flatnonzero(alive)
-            if rows.size == 0:
-                break
-            nxt, r, ended = m.step_batch(s[rows], policy.mean_action(m.observe_batch(s[rows])))
-            g[rows] += disc * r
-            s[rows], alive[rows] = nxt, ~ended
-            steps += rows.size
-            disc *= gamma
-        rows = np.flatnonzero(alive) if depth == self.config.depth else np.zeros(0, np.int64)
-        if rows.size:
-            obs = m.observe_batch(s[rows])
-            g[rows] += disc * policy.q_values(obs, policy.mean_action(obs))
-        return g, q, steps
+        return batched_values(self.model, self.config, state, cands, policy, steps_left)
 
 
-__all__ = ["BatchedSearch"]
+@functools.cache
+def _blas() -> Any:
+    """The process's BLAS thread pools (read once: a controller's ``limit`` then costs microseconds)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def batched_values(m: Any, config: ContinuousConfig, state: np.ndarray, cands: np.ndarray, policy: Any,
+                   steps_left: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(Ḡ, Q_stale, model steps)`` of the candidates ``cands`` at ``state`` on the model ``m`` (``step_batch``,
+    ``observe_batch``), their rollouts in lockstep. ``Q_stale`` is the policy's critic (``q_values``: SAC) or, for a
+    policy with a value alone (``values``: PPO), ``r(s, a) + γ·V_stale(s')`` through the candidate's own step; the
+    rollouts end on the same (``Q_stale(s_d, π(s_d))``, or ``V_stale(s_d)``). BLAS runs on one thread meanwhile:
+    the networks' small products gain nothing from more, and two processes' BLAS threads on two cores made a decision
+    twice as slow (measured: 200 ms against 91 ms)."""
+    with _blas().limit(limits=1, user_api="blas"):
+        return _rollouts(m, config, state, cands, policy, steps_left)
+
+
+def _rollouts(m: Any, config: ContinuousConfig, state: np.ndarray, cands: np.ndarray, policy: Any,
+              steps_left: int) -> tuple[np.ndarray, np.ndarray, int]:
+    n, depth = len(cands), rollout_depth(config, steps_left)
+    gamma = policy.gamma if config.gamma is None else config.gamma
+    critic = hasattr(policy, "q_values")
+    s, g, ended = m.step_batch(np.repeat(np.asarray(state, np.float64)[None, :], n, axis=0), cands)
+    if critic:
+        q = policy.q_values(np.repeat(m.observe(state)[None, :], n, axis=0), cands)
+    else:
+        q = g + policy.gamma * np.where(ended, 0.0, policy.values(m.observe_batch(s)))
+    g, alive, steps, disc = g.copy(), ~ended, n, gamma
+    for _ in range(depth - 1):
+        rows = np.flatnonzero(alive)
+        if rows.size == 0:
+            break
+        nxt, r, ended = m.step_batch(s[rows], policy.mean_action(m.observe_batch(s[rows])))
+        g[rows] += disc * r
+        s[rows], alive[rows] = nxt, ~ended
+        steps += rows.size
+        disc *= gamma
+    rows = np.flatnonzero(alive) if depth == config.depth else np.zeros(0, np.int64)
+    if rows.size:
+        obs = m.observe_batch(s[rows])
+        g[rows] += disc * (policy.q_values(obs, policy.mean_action(obs)) if critic else policy.values(obs))
+    return g, q, steps
+
+
+__all__ = ["BatchedSearch", "batched_values"]

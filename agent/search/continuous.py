@@ -126,6 +126,10 @@ class ContinuousSearch:
                ) -> tuple[np.ndarray, np.ndarray, int]:
         """``(Ḡ, Q_stale, model steps)`` of each row of ``cands`` at ``state``, ``steps_left`` before the episode's
         step limit."""
+        if not hasattr(policy, "actor") or not hasattr(policy, "critic"):  # not a SAC: the rollouts in numpy
+            from agent.search.batched import batched_values
+
+            return batched_values(self.model, self.config, state, cands, policy, steps_left)
         g, q = np.empty(len(cands)), np.empty(len(cands))
         d, depth = self.model.dynamics, rollout_depth(self.config, steps_left)
         gamma = policy.gamma if self.config.gamma is None else self.config.gamma

@@ -203,3 +203,10 @@ def test_box_envs_evaluate_and_sweep_from_the_cli_the_same_numbers_for_a_seed() 
 def test_a_box_env_refuses_what_its_search_does_not_take_exit_2(args: tuple, needle: str) -> None:
     p = pamcts("evaluate", "--env", "pendulum", "--iterations", "5", "--episodes", "1", *args)
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
+
+
+def test_train_ppo_refuses_a_discrete_env_and_bad_steps_exit_2(tmp_path) -> None:
+    p = pamcts("train", "ppo", "--gym-env", "CartPole-v1", "--steps", "10", "--out", str(tmp_path / "p"))
+    assert p.returncode == 2 and "gym_env" in p.stderr and "Box" in p.stderr
+    p = pamcts("train", "ppo", "--gym-env", "Pendulum-v1", "--steps", "0", "--out", str(tmp_path / "p"))
+    assert p.returncode == 2 and "steps" in p.stderr
