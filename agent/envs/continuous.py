@@ -20,7 +20,16 @@ from typing import Any
 import numpy as np
 
 from agent.envs import nsgym
-from agent.envs.spec import WHOLE_EPISODE, DriftPreset, EnvSpec, Preset, StaleQSpec, WireCodec, number_params
+from agent.envs.spec import (
+    WHOLE_EPISODE,
+    DriftPreset,
+    EnvSpec,
+    EstimationSpec,
+    Preset,
+    StaleQSpec,
+    WireCodec,
+    number_params,
+)
 from agent.models.base import ParamError
 from agent.search.types import ContinuousConfig
 
@@ -151,10 +160,13 @@ MOUNTAINCAR_PRESET = dataclasses.replace(BOX_PRESET, alpha=0.0, sweep_horizon=WH
                                          drift=DriftPreset(alpha=0.0))
 
 #: The Ant's rollouts: 10 steps of the stale policy, 16 candidates in lockstep between looks at the clock (a decision
-#: of 16 candidates takes about 32 ms on these 2-core machines, 87 % of it in ``mj_step``). α = 0.5: a sweep at the
-#: box preset's 50 candidates would take minutes; ``--alpha auto`` sweeps at 16 candidates, 100-step episodes.
+#: of 16 candidates takes 32–45 ms on these 2-core machines, 87 % of it in ``mj_step``). Its stale policy is the
+#: competition template's PPO, and α = 0: on the tuning seed (7; 4 episodes of 300 steps, 16 candidates) the PPO's
+#: search scored above the SAC's on every cell, and α = 0 above 0.5 and 0.75 (docs/continuous.md); a sweep at the
+#: box preset's 50 candidates would take minutes, so ``--alpha auto`` sweeps at 16 candidates, 100-step episodes.
 ANT_DEPTH, ANT_CHUNK = 10, 16
-ANT_PRESET = dataclasses.replace(BOX_PRESET, alpha=0.5, sweep_iterations=16, sweep_horizon=100)
+ANT_PRESET = dataclasses.replace(BOX_PRESET, alpha=0.0, sweep_iterations=16, sweep_horizon=100,
+                                 drift=DriftPreset(alpha=0.0))
 
 
 def _specs() -> tuple[EnvSpec, ...]:
@@ -163,18 +175,24 @@ def _specs() -> tuple[EnvSpec, ...]:
     pendulum = box_spec(
         "pendulum", _pendulum, PendulumParams, policy="sac_pendulum", gym_id="Pendulum-v1",
         summary="Pendulum-v1 (gymnasium's physics, compiled), a torque in [-2, 2]; mass, length, gravity and dt change",
-        example_change={"m": "2"}, nsgym=nsgym.PENDULUM, module=__name__)
+        example_change={"m": "2"}, nsgym=nsgym.PENDULUM, module=__name__,
+        estimation=EstimationSpec(noise_keys={"g": (1e-3, 1e3), "m": (1e-3, 1e3), "l": (1e-3, 1e3)},
+                                  example_sigma={"m": 0.05}))
     mountaincar = box_spec(
         "mountaincar_continuous", _mountaincar, MountainCarContinuousParams, policy="sac_mountaincar_continuous",
         summary="MountainCarContinuous-v0 (gymnasium's physics, compiled; played in the model, which has gravity), a "
                 "force in [-1, 1]; power and gravity change",
         example_change={"power": "0.0009"}, config=MOUNTAINCAR_CONFIG, best=MOUNTAINCAR_PRESET,
-        nsgym=nsgym.MOUNTAINCAR_CONTINUOUS, module=__name__)
+        nsgym=nsgym.MOUNTAINCAR_CONTINUOUS, module=__name__,
+        estimation=EstimationSpec(noise_keys={"power": (1e-6, 1.0), "gravity": (1e-6, 1.0)},
+                                  example_sigma={"power": 0.00005}))
     ant = mujoco_spec(
-        "ant", "Ant-v5", policy="sac_ant", config=ContinuousConfig(depth=ANT_DEPTH, chunk=ANT_CHUNK),
+        "ant", "Ant-v5", policy="ppo_ant", config=ContinuousConfig(depth=ANT_DEPTH, chunk=ANT_CHUNK),
         summary="Ant-v5 over mujoco (gymnasium's task, step for step), 8 torques; torso mass, gravity and friction "
-                "change; the stale policy is the AAMAS 2026 competition template's SAC",
-        example_change={"torso_mass": "0.65"}, best=ANT_PRESET, nsgym=nsgym.ANT, module=__name__)
+                "change; the stale policy is the AAMAS 2026 competition template's PPO",
+        example_change={"torso_mass": "0.65"}, best=ANT_PRESET, nsgym=nsgym.ANT, module=__name__,
+        estimation=EstimationSpec(noise_keys={"torso_mass": (1e-3, 1e3), "gravity": (0.0, 1e3)},
+                                  example_sigma={"torso_mass": 0.01}))
     return (pendulum, mountaincar, ant)
 
 

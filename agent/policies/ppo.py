@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from agent.models import ParamError
+from agent.policies.dqn.inference import npz_layers
 
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 
@@ -179,11 +180,10 @@ def save_ppo(policy: PPOPolicy, path: str | Path) -> Path:
 
 def load_ppo_npz(data: Any) -> PPOPolicy:
     """The PPO of an opened ``.npz`` that :func:`save_ppo` wrote (KeyError where it is not one)."""
-    from agent.policies.sb3 import _layers
-
     norm = {"obs_mean": np.asarray(data["obs_mean"]), "obs_var": np.asarray(data["obs_var"])} if "obs_mean" in data \
         else {}
-    return PPOPolicy(actor=_layers(data, "actor"), value=_layers(data, "value"), log_std=np.asarray(data["log_std"]),
+    return PPOPolicy(actor=npz_layers(data, "actor"), value=npz_layers(data, "value"),
+                     log_std=np.asarray(data["log_std"]),
                      low=np.asarray(data["low"]), high=np.asarray(data["high"]), gamma=float(data["gamma"]),
                      activation=str(data["activation"]), clip_obs=float(data["clip_obs"]),
                      epsilon=float(data["epsilon"]), value_scale=float(data["value_scale"]), **norm)

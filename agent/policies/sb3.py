@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from agent.models import ParamError
-from agent.policies.dqn.inference import forward, pack_weights
+from agent.policies.dqn.inference import forward, npz_layers, pack_weights
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SB3's clamp of the log-std head
 
@@ -119,14 +119,6 @@ def _unpack(flat: np.ndarray, sizes: np.ndarray) -> list[tuple[np.ndarray, np.nd
     return out
 
 
-def _layers(data: Any, name: str) -> list[tuple[np.ndarray, np.ndarray]]:
-    out, i = [], 0
-    while f"{name}_{i}_w" in data:
-        out.append((np.asarray(data[f"{name}_{i}_w"], np.float64), np.asarray(data[f"{name}_{i}_b"], np.float64)))
-        i += 1
-    return out
-
-
 def load_policy(path: str | Path) -> Any:
     """A stale continuous policy: a ``.npz`` that :func:`save_policy` (or :func:`agent.policies.ppo.save_ppo`) wrote,
     or a Stable-Baselines3 SAC ``.zip`` (:func:`load_sac`). ParamError naming ``path`` where it is neither."""
@@ -139,8 +131,8 @@ def load_policy(path: str | Path) -> Any:
                 from agent.policies.ppo import load_ppo_npz
 
                 return load_ppo_npz(data)
-            latent, critic = _layers(data, "latent"), _layers(data, "critic")
-            mu, log_std = _layers(data, "mu")[0], _layers(data, "log_std")[0]
+            latent, critic = npz_layers(data, "latent"), npz_layers(data, "critic")
+            mu, log_std = npz_layers(data, "mu")[0], npz_layers(data, "log_std")[0]
             low, high, gamma = np.asarray(data["low"]), np.asarray(data["high"]), float(data["gamma"])
     except (OSError, KeyError, IndexError, ValueError) as exc:
         raise ParamError("path", f"{path}: not a policy that save_policy wrote ({exc})") from exc

@@ -14,8 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.search.continuous import rollout_depth
-from agent.search.types import ContinuousConfig
+from agent.search.types import ContinuousConfig, rollout_depth
 
 
 class BatchedSearch:

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from agent.search.mlp import mlp_into
-from agent.search.types import ContinuousConfig
+from agent.search.types import ContinuousConfig, rollout_depth
 
 
 @njit(inline="always")
@@ -80,12 +80,6 @@ def candidate_values(step, observe, terminal, fp, s, cands, depth, boot, gamma, 
     return steps
 
 
-def rollout_depth(config: ContinuousConfig, steps_left: int) -> int:
-    """The steps a candidate's rollout takes: the config's depth, or fewer where the episode's step limit comes first
-    (at least 1: the candidate's own step)."""
-    return max(1, min(config.depth, int(steps_left)))
-
-
 class ContinuousSearch:
     """The search over a box action on one :class:`~agent.models.continuous.BoxModel`: candidate actions valued by
     :func:`candidate_values` (``config``: the rollouts' depth, the candidates between looks at the clock). What a
@@ -139,4 +133,4 @@ class ContinuousSearch:
         return g, q, int(steps)
 
 
-__all__ = ["ContinuousConfig", "ContinuousSearch", "candidate_values", "rollout_depth"]
+__all__ = ["ContinuousConfig", "ContinuousSearch", "candidate_values"]

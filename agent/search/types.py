@@ -99,6 +99,12 @@ class ContinuousConfig:
             raise ParamError("chunk", f"{self.chunk!r} is outside the accepted range [1, 100000]")
 
 
+def rollout_depth(config: ContinuousConfig, steps_left: int) -> int:
+    """The steps a candidate's rollout takes: the config's depth, or fewer where the episode's step limit comes first
+    (at least 1: the candidate's own step)."""
+    return max(1, min(config.depth, int(steps_left)))
+
+
 @dataclass(frozen=True)
 class Budget:
     """Stop after ``iterations`` or when ``ms`` of wall clock have passed (whichever comes first)."""

@@ -42,6 +42,15 @@ def forward(weights: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.n
     return x
 
 
+def npz_layers(data: Any, name: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The layers ``name_0_w``, ``name_0_b``, ``name_1_w``, … of an opened ``.npz``, as float64 ``(W, b)`` pairs."""
+    out, i = [], 0
+    while f"{name}_{i}_w" in data:
+        out.append((np.asarray(data[f"{name}_{i}_w"], np.float64), np.asarray(data[f"{name}_{i}_b"], np.float64)))
+        i += 1
+    return out
+
+
 class StaleQ:
     """The stale Q source: ``q(state) -> np.ndarray`` of Q per action, computed without torch.
 
