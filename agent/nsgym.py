@@ -116,7 +116,8 @@ class AgentOptions:
       extrapolated over the whole episode measured no better, see docs/nsgym.md). Only where the unrolled
       model stays small (:data:`UNROLL_MAX_KEYS`); elsewhere ``anticipate`` applies.
     * ``estimate``: ``"auto"`` fits the drift to the agent's own transitions when the planning env does
-      not carry the current params (no ``delta_change_notification``); ``"always"``; ``"never"``.
+      not carry the current params (no ``delta_change_notification``); ``"always"``; ``"never"``. A spec without
+      a drift estimator (the box actions' so far) plans on the params the planning env shows.
     * ``estimator``: keyword options of the spec's drift estimator (:mod:`agent.estimation.drift`).
     * ``fixed``: params (the spec's ``params_from_dict`` form) that override what the planning env reads:
       NS-Gym's FrozenLake planning env always carries FrozenLake-v1's default 4x4 map, so another map is

@@ -2,10 +2,12 @@
 (MuJoCo tasks over ``mujoco``), and the built-in Pendulum, MountainCarContinuous and Ant.
 
 A box-action spec is an :class:`~agent.envs.spec.EnvSpec` whose ``box`` (:class:`BoxSpec`) names its stale policy (a
-SAC's actor and critic, :mod:`agent.policies.sb3`) and the search's settings (:class:`~agent.search.continuous.
-ContinuousConfig`). Its model is a :class:`~agent.models.continuous.BoxModel`, its search a :class:`~agent.search.
-continuous.ContinuousSearch`, its world gymnasium's env with the params set as attributes. ``evaluate``,
-``select-alpha`` and the α sweep read ``spec.box`` where they would read a discrete spec's stale Q.
+SAC's actor and critic, :mod:`agent.policies.sb3`, or a PPO's actor and value, :mod:`agent.policies.ppo`) and the
+search's settings (:class:`~agent.search.types.ContinuousConfig`). Its model is a
+:class:`~agent.models.continuous.BoxModel` searched by :class:`~agent.search.continuous.ContinuousSearch` (its world
+gymnasium's env with the params set as attributes, or the model), or a :class:`~agent.models.mujoco_model.
+MujocoModel` searched by :class:`~agent.search.batched.BatchedSearch`. ``evaluate``, ``select-alpha``, the α sweep,
+the daemon and the NS-Gym agent read ``spec.box`` where they would read a discrete spec's stale Q.
 """
 
 from __future__ import annotations
@@ -36,9 +38,9 @@ from agent.search.types import ContinuousConfig
 
 @dataclass(frozen=True)
 class BoxSpec:
-    """What a box-action environment plans with: ``policy``, the stale policy's checkpoint (a path to a ``.npz`` of
-    :func:`agent.policies.sb3.save_policy` or an SB3 SAC ``.zip``, or the stem of one shipped in
-    ``agent/checkpoints/``), and ``config``, the search's rollouts."""
+    """What a box-action environment plans with: ``policy``, the stale policy's checkpoint (what
+    :func:`agent.policies.sb3.stale_policy` reads: an ``.npz``, an SB3 SAC or PPO ``.zip``, or the stem of one shipped
+    in ``agent/checkpoints/``), and ``config``, the search's rollouts."""
 
     policy: str
     config: ContinuousConfig = field(default_factory=ContinuousConfig)
@@ -87,14 +89,14 @@ def box_spec(name: str, dynamics: Callable[[], Any], params: type, *, policy: st
     model.__module__ = module or sys._getframe(1).f_globals.get("__name__", __name__)
     fields.setdefault("wire", WireCodec(decode_observation=lambda m, obs, step: m.make_state(obs)))
     fields.setdefault("best", BOX_PRESET)
-    fields.setdefault("stale_q", StaleQSpec(encoding="sac", checkpoint=policy))
+    fields.setdefault("stale_q", StaleQSpec(encoding="box-policy", checkpoint=policy))
     return EnvSpec(name=name, set_keys=tuple(f.name for f in dataclasses.fields(params)),
                    params=lambda sets: number_params(params, sets), model=model, world=world, search=search,
                    box=box, **fields)
 
 
-#: The observation's numbers a MuJoCo spec's ``State`` carries (the wire's limit is 64): its positions and velocities;
-#: the agent plans from the snapshot, the whole state.
+#: The observation's numbers a MuJoCo spec's ``State`` carries (the wire's limit is 64; the Ant's first 64 are its 27
+#: positions and velocities, then contact forces): the agent plans from the snapshot, the whole state.
 WIRE_OBS = 64
 
 
@@ -129,7 +131,7 @@ def mujoco_spec(name: str, env_id: str, *, policy: str, config: ContinuousConfig
                                         encode_snapshot=lambda m, w: [float(v) for v in w.state],
                                         decode_snapshot=lambda m, snap, step: m.make_state(snap)))
     fields.setdefault("best", BOX_PRESET)
-    fields.setdefault("stale_q", StaleQSpec(encoding="sac", checkpoint=policy))
+    fields.setdefault("stale_q", StaleQSpec(encoding="box-policy", checkpoint=policy))
     return EnvSpec(name=name, set_keys=tuple(f.name for f in dataclasses.fields(MujocoParams)),
                    params=lambda sets: number_params(MujocoParams, sets), model=model, world=world, search=search,
                    box=box, **fields)

@@ -259,7 +259,7 @@ class DriftPlanner:
 
 
 class BoxPlanner:
-    """The planner of an environment with a box action (:class:`agent.search.continuous.ContinuousPAMCTS` on the
+    """The planner of an environment with a box action (:class:`agent.pamcts.ContinuousPAMCTS` on the
     spec's search at ``spec``'s params, its stale policy from the spec or ``checkpoint``); ``tell(params)``: plan on
     ``params`` from the next decision on (a drift)."""
 
