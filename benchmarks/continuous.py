@@ -4,9 +4,11 @@ Each row is ``pamcts evaluate`` (:func:`agent.experiments.evaluate.evaluate`) on
 box action, in gymnasium's own env with its attributes set: the stale SAC policy alone (``policy``: ``--method
 dqn``), the default (no option: α swept on the setting, :data:`agent.envs.continuous.BOX_PRESET`), the search
 alone (``alpha=0``: ``--method mcts``), PA-MCTS at α = 0.5, and the default at 10 times the candidates
-(``default x10``). A cell changes the params once, at the start (the model the search plans on has them), or
-moves them every step (``drift``: ``--drift KEY=RATE``, the agent told each step's params). Episode ``i`` of every
-row starts from the same state (``--seed``), so each row's gain over the stale policy is paired: mean ± its s.e.
+(``default x10``), and an oracle where one is trained (``oracle``: a SAC trained as the stale one was, on the cell's
+params, alone; ``--train-oracles`` trains the missing ones into ``benchmarks/oracles/``). A cell changes the params
+once, at the start (the model the search plans on has them), or moves them every step (``drift``: ``--drift
+KEY=RATE``, the agent told each step's params). Episode ``i`` of every row starts from the same state (``--seed``),
+so each row's gain over the stale policy is paired: mean ± its s.e.
 
     .venv/bin/python benchmarks/continuous.py --seed 9001 --episodes 30 --out results
 """
@@ -38,7 +40,31 @@ CELLS: dict[str, dict[str, Any]] = {
 MAX_STEPS = {"ant": 300}
 #: The rows: a name, then ``(method, alpha, candidates multiplier)``.
 METHODS = {"policy": ("dqn", None, 1), "default": ("pamcts", None, 1), "alpha=0": ("mcts", None, 1),
-           "alpha=0.5": ("pamcts", 0.5, 1), "default x10": ("pamcts", None, 10)}
+           "alpha=0.5": ("pamcts", 0.5, 1), "default x10": ("pamcts", None, 10), "oracle": ("dqn", None, 1)}
+#: The cells with an oracle: the gymnasium env's attributes its SAC is trained with.
+ORACLES = {("pendulum", "mass x2"): {"m": 2.0}, ("pendulum", "length x1.5"): {"l": 1.5},
+           ("pendulum", "held out: gravity x1.3"): {"g": 13.0},
+           ("mountaincar_continuous", "power x0.6"): {"power": 0.0009}}
+ORACLE_DIR = Path(__file__).resolve().parent / "oracles"
+
+
+def oracle_path(env: str, cell: str) -> Path:
+    """Where the oracle of ``cell`` is kept (a ``.npz`` and its ``.json``)."""
+    slug = "".join(c if c.isalnum() else "-" for c in cell.split(": ")[-1]).strip("-")
+    return ORACLE_DIR / f"{env}-{slug}.npz"
+
+
+def train_oracle(key: tuple[str, str]) -> str:
+    """Train the oracle of ``key`` as the env's shipped stale SAC was trained (its sidecar's steps, seed and SAC
+    keywords), on the cell's params."""
+    from agent.envs import get
+    from agent.policies.checkpoints import CHECKPOINT_DIR
+    from agent.policies.sb3 import train_sac
+
+    meta = json.loads((CHECKPOINT_DIR / f"{get(key[0]).box.policy}.json").read_text())
+    train_sac(meta["env"], meta["steps"], meta["seed"], oracle_path(*key).with_suffix(""), sac_kwargs=meta.get("sac"),
+              attrs=ORACLES[key])
+    return str(oracle_path(*key))
 
 
 def row(task: tuple[str, str, str, int, int, int]) -> dict[str, Any]:
@@ -47,17 +73,19 @@ def row(task: tuple[str, str, str, int, int, int]) -> dict[str, Any]:
     from agent.experiments.evaluate import EvalSpec, evaluate
 
     env, cell, method, iterations, episodes, seed = task
-    if env not in names():
+    if env not in names() or (method == "oracle" and not oracle_path(env, cell).exists()):
         return {}
     kind, alpha, times = METHODS[method]
     change = CELLS[env][cell]
     sets, drift = ({}, change[1]) if isinstance(change, tuple) else (change, ())
     res = evaluate(EvalSpec(env=env, sets=sets, drift=drift, method=kind, alpha=alpha, episodes=episodes, seed=seed,
-                            iterations=None if kind == "dqn" else iterations * times, max_steps=MAX_STEPS.get(env)),
+                            iterations=None if kind == "dqn" else iterations * times, max_steps=MAX_STEPS.get(env),
+                            checkpoint=str(oracle_path(env, cell)) if method == "oracle" else None),
                    workers=1, progress=False)
     return {"env": env, "cell": cell, "method": method, "alpha": res["alpha"], "candidates": res["iterations"] or 0,
             "episodes": episodes, "seed": seed, "returns": res["returns"], "mean": res["mean_return"],
             "se": res["stderr"], "ms": res["mean_decision_ms"], "p99_ms": res["p99_decision_ms"],
+            "steps_per_s": res["model_steps_per_s"],
             "sweep_s": res.get("alpha_selection_s"), "max_steps": MAX_STEPS.get(env)}
 
 
@@ -78,14 +106,14 @@ def report(rows: list[dict], runs: dict[str, dict]) -> str:
     lines = ["# Continuous actions: PA-MCTS against the stale SAC\n", *made,
              "\nEpisode i starts from the same state in every row of a cell. Return mean ± s.e.; vs policy: the mean "
              "gain over the stale policy on the same start states ± its paired s.e.; α: the α mixed (the default's: "
-             "the preset's); ms: a decision, mean and 99th percentile.\n",
-             "| env | cell | method | α | candidates | return | vs policy | decision ms (p99) | sweep s |",
+             "the preset's); ms: a decision, mean and 99th percentile; steps/s: the search's model steps a second of "
+             "decision time.\n",
+             "| env | cell | method | α | candidates | return | vs policy | decision ms (p99) | steps/s |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        sweep = "" if r["sweep_s"] is None else f"{r['sweep_s']:.1f}"
         lines.append(f"| {r['env']} | {r['cell']} | {r['method']} | {r['alpha']:g} | {r['candidates']} | "
                      f"{r['mean']:.1f} ± {r['se']:.1f} | {r['vs_policy']:+.1f} ± {r['vs_policy_se']:.1f} | "
-                     f"{r['ms']:.2f} ({r['p99_ms']:.1f}) | {sweep} |")
+                     f"{r['ms']:.2f} ({r['p99_ms']:.1f}) | {r['steps_per_s']:,.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -97,6 +125,7 @@ def main() -> None:
     ap.add_argument("--envs", default=",".join(CELLS), help="comma-separated environments")
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated rows")
     ap.add_argument("--merge", action="store_true", help="keep the stored rows of the other environments")
+    ap.add_argument("--train-oracles", action="store_true", help="train the missing oracles first")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("results"))
     args = ap.parse_args()
@@ -110,6 +139,9 @@ def main() -> None:
             for m in methods]
     start = time.time()
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+        if args.train_oracles:
+            missing = [k for k in ORACLES if k[0] in envs and not oracle_path(*k).exists()]
+            print("trained:", pool.map(train_oracle, missing, chunksize=1), flush=True)
         rows = [r for r in pool.map(row, todo, chunksize=1) if r]
     paired(rows)
     meta = {"command": " ".join([".venv/bin/python benchmarks/continuous.py", *sys.argv[1:]]),

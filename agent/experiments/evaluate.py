@@ -335,7 +335,7 @@ def run_episode(spec: EvalSpec, planners: Planner | list[Planner], index: int) -
     limit = planners[0].search.model.max_steps if spec.max_steps is None else spec.max_steps
     steps = [step for step, _ in spec.changes]
     k_world = k_agent = 0
-    total, by_phase, ms, iters, misses = 0.0, [0.0] * len(phases), [], 0, 0
+    total, by_phase, ms, iters, misses, model_steps = 0.0, [0.0] * len(phases), [], 0, 0, 0
     drift = _Drift(spec, world_params[0], index, planners[0]) if spec.drift else None
     while True:
         if drift is not None:
@@ -348,6 +348,7 @@ def run_episode(spec: EvalSpec, planners: Planner | list[Planner], index: int) -
         d = planners[k_agent].decide(world.model_state(), world.t, budget, decision_seed(spec.seed, index, world.t))
         ms.append(d.decision_ms)
         iters += d.iterations
+        model_steps += d.model_steps
         misses += not d.deadline_met
         _, r, term, trunc = world.step(d.action)
         total += r
@@ -355,7 +356,7 @@ def run_episode(spec: EvalSpec, planners: Planner | list[Planner], index: int) -
         if term or trunc or world.t >= limit:
             break
     out = {"episode": index, "return": total, "steps": world.t, "decision_ms": ms, "iterations": iters,
-           "deadline_misses": misses}
+           "deadline_misses": misses, "model_steps": model_steps}
     if spec.changes:
         out["phase_returns"] = by_phase
     return out
@@ -478,6 +479,8 @@ def evaluate(spec: EvalSpec, workers: int | None = None, progress: bool = True, 
         "max_decision_ms": float(ms.max()),
         "deadline_misses": int(sum(r["deadline_misses"] for r in results)),
         "mean_iterations": float(sum(r["iterations"] for r in results) / ms.size),
+        # the search's model steps a second of decision time (0 where no search ran)
+        "model_steps_per_s": float(sum(r["model_steps"] for r in results) / max(ms.sum() / 1e3, 1e-12)),
         "workers": workers,
         "wall_s": time.perf_counter() - start,
         **extra,

@@ -7,8 +7,8 @@ also ask for ``MyModelBasedAgent`` and ``MyModelFreeAgent`` in ``AAMAS_Comp.agen
 ``MyModelBasedAgent`` delegates to :func:`agent.nsgym.get_agent` (PA-MCTS) for every env id it plans on, and
 ``MyModelFreeAgent`` acts through a model-free agent for the rest (env ids pamcts does not plan on, and those
 ``model_free_envs`` names): the template's shipped PPO or SAC for ``Ant-v5``, or a ``module:callable`` of the user's.
-PA-MCTS plays the template's ``Ant-v5`` with the template's own SAC as its stale policy (``agent/checkpoints/
-sac_ant.npz``). A file there that we did
+PA-MCTS plays the template's ``Ant-v5`` with the template's own PPO as its stale policy (``agent/checkpoints/
+ppo_ant.npz``). A file there that we did
 not write is kept beside it as ``NAME.before-pamcts``.
 """
 
@@ -140,7 +140,7 @@ _AGENT = '''$mark
 
 ``MyModelBasedAgent``: PA-MCTS, pamcts's ``agent.nsgym.get_agent(env_id, **options)``; it reads the planning env
 (or, without notification, estimates the drift from its own transitions), plans on pamcts's compiled model
-and mixes the stale Q (or, on $shipped_env, the template's own SAC) it ships. ``MyModelFreeAgent``: acts through
+and mixes the stale Q (or, on $shipped_env, the template's own PPO) it ships. ``MyModelFreeAgent``: acts through
 another agent for the envs PA-MCTS does not play: the template's shipped PPO or SAC on $shipped_env, or a
 ``module:callable`` of yours.
 """

@@ -193,24 +193,32 @@ def _make_sac(env: Any, steps: int, seed: int, net: tuple[int, ...], sac_kwargs:
 
 
 def train_sac(env_id: str, steps: int, seed: int, out: str | Path, net: tuple[int, ...] = (64, 64),
-              sac_kwargs: Mapping[str, Any] | None = None, **gym_kwargs: Any) -> SACPolicy:
+              sac_kwargs: Mapping[str, Any] | None = None, attrs: Mapping[str, float] | None = None,
+              **gym_kwargs: Any) -> SACPolicy:
     """Train SB3's SAC on gymnasium's ``env_id`` (made with ``gym_kwargs``: the stationary env) for ``steps``
     steps from ``seed`` and write its networks to ``out`` (:func:`save_policy`) and what made them beside it
     (``.json``). ``sac_kwargs``: further SAC constructor keywords (JSON-able, :func:`check_sac_kwargs`); none gives
-    the defaults the shipped Pendulum policy was trained with."""
+    the defaults the shipped Pendulum policy was trained with. ``attrs``: attributes set on the unwrapped env after
+    it is made (params its constructor does not take: Pendulum's ``m``; a policy for a changed env, an oracle)."""
     import gymnasium as gym
     import torch
 
     torch.set_num_threads(1)  # the same numbers on every machine's thread count
     start = time.perf_counter()
     sac_kwargs = dict(sac_kwargs or {})
-    model = _make_sac(gym.make(env_id, **gym_kwargs), steps, seed, net, sac_kwargs)
+    env = gym.make(env_id, **gym_kwargs)
+    for key, value in (attrs or {}).items():
+        if not hasattr(env.unwrapped, key):
+            raise ParamError("attr", f"{env_id!r} has no attribute {key!r}")
+        setattr(env.unwrapped, key, value)
+    model = _make_sac(env, steps, seed, net, sac_kwargs)
     model.learn(total_timesteps=steps)
     policy = _from_model(model)
     path = save_policy(policy, out)
-    extra = (f", sac_kwargs={sac_kwargs!r}" if sac_kwargs else "") + (f", **{gym_kwargs!r}" if gym_kwargs else "")
+    extra = ((f", sac_kwargs={sac_kwargs!r}" if sac_kwargs else "") + (f", attrs={dict(attrs)!r}" if attrs else "")
+             + (f", **{gym_kwargs!r}" if gym_kwargs else ""))
     meta = {"kind": "sac", "algorithm": "stable-baselines3 SAC", "env": env_id, "params": gym_kwargs,
-            **({"sac": sac_kwargs} if sac_kwargs else {}),
+            **({"sac": sac_kwargs} if sac_kwargs else {}), **({"attrs": dict(attrs)} if attrs else {}),
             "gamma": policy.gamma, "layers": [int(n) for n in policy.actor[1]], "steps": steps, "seed": seed,
             "train_wall_s": round(time.perf_counter() - start, 1),
             "command": f"agent.policies.sb3.train_sac({env_id!r}, {steps}, {seed}, {str(path)!r}{extra})"}

@@ -102,7 +102,7 @@ def test_not_a_template(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
 
 
 @pytest.mark.slow
-def test_the_evaluator_plays_the_ant_with_pa_mcts_and_the_templates_sac(tmp_path: Path) -> None:
+def test_the_evaluator_plays_the_ant_with_pa_mcts_and_the_templates_ppo(tmp_path: Path) -> None:
     """Written without ``--model-free-env``, the entry plays Ant-v5 with PA-MCTS (a ``ModelBasedAgent``) at every
     notification level, its actions inside the action space."""
     root = tmp_path / "template"

@@ -163,3 +163,10 @@ def test_an_sb3_checkpoint_is_exported_as_sb3_acts(tmp_path) -> None:
             squashed = torch.as_tensor(model.policy.scale_action(a)[None], dtype=torch.float32)
             q = model.policy.critic(torch.as_tensor(obs[None]), squashed)[0].item()
         assert _critic(policy, obs.astype(np.float64), a) == pytest.approx(q, abs=1e-4)
+
+
+def test_train_sac_refuses_an_attribute_the_env_does_not_have(tmp_path) -> None:
+    from agent.policies.sb3 import train_sac
+
+    with pytest.raises(ParamError, match="attr"):
+        train_sac("Pendulum-v1", 10, 0, tmp_path / "p", attrs={"mass": 2.0})
