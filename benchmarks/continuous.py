@@ -62,9 +62,10 @@ def train_oracle(key: tuple[str, str]) -> str:
     from agent.policies.sb3 import train_sac
 
     meta = json.loads((CHECKPOINT_DIR / f"{get(key[0]).box.policy}.json").read_text())
-    train_sac(meta["env"], meta["steps"], meta["seed"], oracle_path(*key).with_suffix(""), sac_kwargs=meta.get("sac"),
-              attrs=ORACLES[key])
-    return str(oracle_path(*key))
+    out = oracle_path(*key).with_suffix("")
+    out = out.relative_to(Path.cwd()) if out.is_relative_to(Path.cwd()) else out  # the sidecar's command, portable
+    train_sac(meta["env"], meta["steps"], meta["seed"], out, sac_kwargs=meta.get("sac"), attrs=ORACLES[key])
+    return str(out)
 
 
 def row(task: tuple[str, str, str, int, int, int]) -> dict[str, Any]:

@@ -187,6 +187,7 @@ def test_box_envs_evaluate_and_sweep_from_the_cli_the_same_numbers_for_a_seed() 
     first, again, stale = (last_json(p.stdout) for p in runs)
     assert first["returns"] == again["returns"] and first["alpha"] == 0.5 and stale["alpha"] == 1.0
     assert first["mean_iterations"] == 20 and stale["mean_iterations"] == 0
+    assert first["model_steps_per_s"] > 0 and stale["model_steps_per_s"] == 0
     sweep = pamcts("select-alpha", "--env", "pendulum", "--set", "l=1.5", "--iterations", "5", "--sweep-episodes", "1",
                    "--horizon", "10", "--json")
     assert sweep.returncode == 0, sweep.stderr
