@@ -21,6 +21,14 @@ class ParamError(ValueError):
         return (type(self), (self.field, self.message))
 
 
+class MissingDependency(ParamError):
+    """An environment or command needs an optional package that is not installed; the message says which extra
+    installs it."""
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        return (type(self), (self.field, self.message))
+
+
 class CheckpointError(ValueError):
     """A checkpoint cannot be used. The message names the file and what is wrong with it."""
 
@@ -52,4 +60,5 @@ def is_user_error(e: BaseException) -> bool:
     return isinstance(e, ParamError | StartupError | CheckpointError)
 
 
-__all__ = ["CheckpointError", "ConfigError", "ParamError", "SpecCheckError", "StartupError", "is_user_error"]
+__all__ = ["CheckpointError", "ConfigError", "MissingDependency", "ParamError", "SpecCheckError", "StartupError",
+           "is_user_error"]

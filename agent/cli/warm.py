@@ -17,7 +17,10 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Warm the environments named (an optional package one needs missing: exit 2), or every one whose packages are
+    installed (the others are said and skipped)."""
     from agent.envs import get, names
+    from agent.errors import MissingDependency
     from agent.nodes.daemon import warm
 
     envs = args.env or [n for n in names() if get(n).plannable_from_wire]
@@ -26,7 +29,13 @@ def run(args: argparse.Namespace) -> int:
     took = {}
     for env in envs:
         start = time.perf_counter()
-        warm(env)
+        try:
+            warm(env)
+        except MissingDependency as e:
+            if args.env:
+                raise
+            print(json.dumps({"env": env, "skipped": str(e)}), flush=True)
+            continue
         took[env] = round(time.perf_counter() - start, 2)
         print(json.dumps({"env": env, "s": took[env]}), flush=True)
     print(json.dumps({"warmed": took}), flush=True)

@@ -399,7 +399,10 @@ class EnvSpec:
 
     @cached_property
     def tabular(self) -> bool:
-        """Whether the model provides transition tables (compiled UCT, Bellman search, exact sweeps)."""
+        """Whether the model provides transition tables (compiled UCT, Bellman search, exact sweeps); a box action's
+        never does (its model is not built to say so: a MuJoCo one needs an optional package)."""
+        if self.box is not None:
+            return False
         return getattr(self.model(self.default_params()), "tables", None) is not None
 
     def make_model(self, params: Any = None, max_steps: int | None = None) -> Any:

@@ -13,12 +13,19 @@ from typing import Any
 
 import numpy as np
 
+from agent.errors import MissingDependency
 from agent.models.base import check_max_steps
 
 
 @functools.cache
 def base_task(env_id: str) -> Any:
-    """The task of ``env_id`` at its own params, read from gymnasium once a process."""
+    """The task of ``env_id`` at its own params, read from gymnasium once a process (MissingDependency where
+    ``mujoco`` is not installed)."""
+    import importlib.util
+
+    if importlib.util.find_spec("mujoco") is None:
+        raise MissingDependency("env", f"{env_id} is modelled over mujoco, which is not installed here: pip install "
+                                       "'pamcts[mujoco]'")
     from agent.models.mujoco_task import MujocoTask
 
     return MujocoTask(env_id)

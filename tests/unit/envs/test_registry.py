@@ -227,3 +227,36 @@ def test_spec_groups_take_their_fields_grouped_or_flat() -> None:
     assert changed.estimation.noise_keys == {"p": (0.0, 0.5)} and changed.wire == grouped.wire
     with pytest.raises(TypeError, match="unexpected keyword argument 'decoder'"):
         EnvSpec(name="x", set_keys=(), params=base.params, model=base.model, decoder=decode)
+
+
+def test_the_ant_without_mujoco_is_a_clear_error_and_warm_skips_it(monkeypatch, capsys) -> None:
+    """A base install has no mujoco: building the Ant's model says which extra installs it, the registry still lists
+    the Ant (not tabular), and ``pamcts warm`` skips it unless it is asked for by name (exit 2 then)."""
+    import argparse
+    import importlib.util
+
+    from agent.cli import warm as warm_cli
+    from agent.envs import get
+    from agent.errors import MissingDependency
+    from agent.models import mujoco_model
+    from agent.nodes import daemon
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "mujoco" else real(name, *a))
+    mujoco_model.base_task.cache_clear()
+    try:
+        with pytest.raises(MissingDependency, match=r"pamcts\[mujoco\]"):
+            get("ant").make_model()
+        assert get("ant").tabular is False
+
+        def fake_warm(env: str) -> None:
+            if env == "ant":
+                get(env).make_model()
+
+        monkeypatch.setattr(daemon, "warm", fake_warm)
+        assert warm_cli.run(argparse.Namespace(env=None)) == 0
+        assert '"skipped"' in capsys.readouterr().out
+        with pytest.raises(MissingDependency):
+            warm_cli.run(argparse.Namespace(env=["ant"]))
+    finally:
+        mujoco_model.base_task.cache_clear()
