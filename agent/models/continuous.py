@@ -38,7 +38,29 @@ class BoxDynamics:
     max_steps: int
 
 
-class BoxModel:
+class VectorStates:
+    """What a model whose states are float64 vectors of ``state_size`` numbers shares: ``key``, ``state_vector`` and
+    ``make_state`` (a planning state from the wire's numbers, its ``wire_field``)."""
+
+    name: str
+    state_size: int
+    wire_field = "observation"
+
+    def key(self, state: np.ndarray) -> tuple[float, ...]:
+        return tuple(float(v) for v in state)
+
+    def state_vector(self, state: np.ndarray) -> np.ndarray:
+        return np.asarray(state, dtype=np.float64)
+
+    def make_state(self, values: Any) -> np.ndarray:
+        """A planning state from ``state_size`` numbers; ValueError naming the wire's field otherwise."""
+        s = np.asarray(values, dtype=np.float64).reshape(-1)
+        if s.shape[0] != self.state_size:
+            raise ValueError(f"{self.wire_field}: {self.name} needs {self.state_size} values, got {s.shape[0]}")
+        return s
+
+
+class BoxModel(VectorStates):
     """:class:`BoxDynamics` bound to ``params`` (packed into ``fp``): ``step(state, action, rng)``, ``initial``,
     ``key`` and ``state_vector`` over float64 state arrays; deterministic (``rng`` is not drawn from)."""
 
@@ -48,7 +70,7 @@ class BoxModel:
         self.name = dynamics.name
         self.max_steps = dynamics.max_steps if max_steps is None else check_max_steps(max_steps)
         self.low, self.high = np.asarray(dynamics.low, np.float64), np.asarray(dynamics.high, np.float64)
-        self.act_dim = int(self.low.shape[0])
+        self.act_dim, self.state_size = int(self.low.shape[0]), int(dynamics.state_dim)
         self.n_actions = 0  # no discrete actions: the searches over discrete actions refuse it
 
     def initial(self, rng: np.random.Generator | None) -> np.ndarray:
@@ -89,19 +111,6 @@ class BoxModel:
         _observe_rows(self.dynamics.observe, np.asarray(states, np.float64), out)
         return out
 
-    def key(self, state: np.ndarray) -> tuple[float, ...]:
-        return tuple(float(v) for v in state)
-
-    def state_vector(self, state: np.ndarray) -> np.ndarray:
-        return np.asarray(state, dtype=np.float64)
-
-    def make_state(self, values: Any) -> np.ndarray:
-        """A planning state from ``state_dim`` numbers (the wire's observation)."""
-        s = np.asarray(values, dtype=np.float64).reshape(-1)
-        if s.shape[0] != self.dynamics.state_dim:
-            raise ValueError(f"observation: {self.name} needs {self.dynamics.state_dim} values, got {s.shape[0]}")
-        return s
-
 
 @njit(nogil=True)
 def _step_rows(step, terminal, fp, states, actions, out, rewards, ended):  # pragma: no cover (compiled)
@@ -116,4 +125,4 @@ def _observe_rows(observe, states, out):  # pragma: no cover (compiled)
         observe(states[i], out[i])
 
 
-__all__ = ["BoxDynamics", "BoxModel"]
+__all__ = ["BoxDynamics", "BoxModel", "VectorStates"]

@@ -15,6 +15,7 @@ import numpy as np
 
 from agent.errors import MissingDependency
 from agent.models.base import check_max_steps
+from agent.models.continuous import VectorStates
 
 
 @functools.cache
@@ -31,11 +32,12 @@ def base_task(env_id: str) -> Any:
     return MujocoTask(env_id)
 
 
-class MujocoModel:
+class MujocoModel(VectorStates):
     """``env_id``'s MuJoCo task at ``params`` (:class:`~agent.models.mujoco_task.MujocoParams`), named ``name``,
     episodes of ``max_steps`` (None: the task's). Deterministic: ``rng`` is drawn from only by ``initial``."""
 
     n_actions = 0  # no discrete actions: the searches over discrete actions refuse it
+    wire_field = "snapshot"  # the observation leaves out the body's position: the whole state travels as the snapshot
 
     def __init__(self, name: str, env_id: str, params: Any, max_steps: int | None = None) -> None:
         self.name, self.params = name, params
@@ -43,6 +45,7 @@ class MujocoModel:
         self.max_steps = self.task.max_steps if max_steps is None else check_max_steps(max_steps)
         self.low, self.high = self.task.low, self.task.high
         self.act_dim, self.obs_dim = int(self.task.act_dim), int(self.task.obs_dim)
+        self.state_size = int(self.task.state_size)
 
     def initial(self, rng: np.random.Generator | None) -> np.ndarray:
         return self.task.initial(rng)
@@ -59,19 +62,6 @@ class MujocoModel:
 
     def observe_batch(self, states: np.ndarray) -> np.ndarray:
         return self.task.observe_batch(states)
-
-    def key(self, state: np.ndarray) -> tuple[float, ...]:
-        return tuple(float(v) for v in state)
-
-    def state_vector(self, state: np.ndarray) -> np.ndarray:
-        return np.asarray(state, dtype=np.float64)
-
-    def make_state(self, values: Any) -> np.ndarray:
-        """A planning state from the wire's numbers (the task's whole state vector)."""
-        s = np.asarray(values, dtype=np.float64).reshape(-1)
-        if s.shape[0] != self.task.state_size:
-            raise ValueError(f"snapshot: {self.name} needs {self.task.state_size} values, got {s.shape[0]}")
-        return s
 
 
 __all__ = ["MujocoModel", "base_task"]

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from agent.models import ParamError
-from agent.policies.dqn.inference import npz_layers
+from agent.policies.dqn.inference import npz_layers, save_npz, torch_linears
 
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 
@@ -93,13 +93,6 @@ class PPOPolicy:
         return self.value_scale * _mlp(self.value, self._norm(obs), self.activation)[..., 0]
 
 
-def _linears(module: Any) -> list[tuple[np.ndarray, np.ndarray]]:
-    import torch
-
-    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
-            for m in module.modules() if isinstance(m, torch.nn.Linear)]
-
-
 def _activation(policy: Any) -> str:
     import torch
 
@@ -123,8 +116,8 @@ def from_sb3(model: Any, vec_normalize: Any = None) -> PPOPolicy:
     scale = (float(np.sqrt(vec_normalize.ret_rms.var + vec_normalize.epsilon))
              if vec_normalize is not None and vec_normalize.norm_reward else 1.0)
     space = model.action_space
-    return PPOPolicy(actor=_linears(p.mlp_extractor.policy_net) + _linears(p.action_net),
-                     value=_linears(p.mlp_extractor.value_net) + _linears(p.value_net),
+    return PPOPolicy(actor=torch_linears(p.mlp_extractor.policy_net) + torch_linears(p.action_net),
+                     value=torch_linears(p.mlp_extractor.value_net) + torch_linears(p.value_net),
                      log_std=p.log_std.detach().double().numpy().copy(), low=np.asarray(space.low, np.float64),
                      high=np.asarray(space.high, np.float64), gamma=float(model.gamma), activation=_activation(p),
                      value_scale=scale, **norm)
@@ -169,13 +162,7 @@ def save_ppo(policy: PPOPolicy, path: str | Path) -> Path:
                               "clip_obs": np.array(policy.clip_obs), "epsilon": np.array(policy.epsilon)}
     if policy.obs_mean is not None:
         arrays["obs_mean"], arrays["obs_var"] = policy.obs_mean, policy.obs_var
-    for name, layers in (("actor", policy.actor), ("value", policy.value)):
-        for i, (w, b) in enumerate(layers):
-            arrays[f"{name}_{i}_w"], arrays[f"{name}_{i}_b"] = w, b
-    path = Path(path).with_suffix(".npz")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, **arrays)
-    return path
+    return save_npz(path, arrays, {"actor": policy.actor, "value": policy.value})
 
 
 def load_ppo_npz(data: Any) -> PPOPolicy:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from agent.models import ParamError
-from agent.policies.dqn.inference import forward, npz_layers, pack_weights
+from agent.policies.dqn.inference import forward, npz_layers, pack_weights, save_npz, torch_linears
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SB3's clamp of the log-std head
 
@@ -97,15 +97,9 @@ class SACPolicy:
 def save_policy(policy: SACPolicy, path: str | Path) -> Path:
     """Write ``policy``'s networks to ``path`` (``.npz``, numbers only: loading it unpickles nothing; its folder made
     where missing)."""
-    arrays: dict[str, np.ndarray] = {"low": policy.low, "high": policy.high, "gamma": np.array(policy.gamma)}
-    for name, layers in (("latent", policy.latent), ("critic", _unpack(*policy.critic)), ("mu", [policy.mu]),
-                         ("log_std", [policy.log_std])):
-        for i, (w, b) in enumerate(layers):
-            arrays[f"{name}_{i}_w"], arrays[f"{name}_{i}_b"] = w, b
-    path = Path(path).with_suffix(".npz")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, **arrays)
-    return path
+    return save_npz(path, {"low": policy.low, "high": policy.high, "gamma": np.array(policy.gamma)},
+                    {"latent": policy.latent, "critic": _unpack(*policy.critic), "mu": [policy.mu],
+                     "log_std": [policy.log_std]})
 
 
 def _unpack(flat: np.ndarray, sizes: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -226,13 +220,6 @@ def train_sac(env_id: str, steps: int, seed: int, out: str | Path, net: tuple[in
     return policy
 
 
-def _linears(module) -> list[tuple[np.ndarray, np.ndarray]]:
-    import torch
-
-    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
-            for m in module.modules() if isinstance(m, torch.nn.Linear)]
-
-
 def load_sac(path: str | Path) -> SACPolicy:
     """The SAC policy saved at ``path`` (a ``.zip`` of ``stable_baselines3.SAC.save``); ParamError naming ``path``
     where it is missing or not a SAC checkpoint with a box action space."""
@@ -253,10 +240,10 @@ def load_sac(path: str | Path) -> SACPolicy:
 def _from_model(model: Any) -> SACPolicy:
     """The exported networks of an SB3 SAC model."""
     policy = model.policy
-    latent, mu, log_std = _linears(policy.actor.latent_pi), _linears(policy.actor.mu)[0], \
-        _linears(policy.actor.log_std)[0]
+    latent, mu, log_std = torch_linears(policy.actor.latent_pi), torch_linears(policy.actor.mu)[0], \
+        torch_linears(policy.actor.log_std)[0]
     space = model.action_space
-    return SACPolicy.of(latent, mu, log_std, _linears(policy.critic.qf0), space.low, space.high, model.gamma)
+    return SACPolicy.of(latent, mu, log_std, torch_linears(policy.critic.qf0), space.low, space.high, model.gamma)
 
 
 def stale_policy(name: str) -> Any:

@@ -51,6 +51,28 @@ def npz_layers(data: Any, name: str) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+def save_npz(path: str | Path, arrays: dict[str, Any], layers: dict[str, list[tuple[np.ndarray, np.ndarray]]]
+             ) -> Path:
+    """Write ``arrays`` and each named list of ``(W, b)`` layers (as :func:`npz_layers` reads them back) to
+    ``path`` (``.npz``, numbers only; its folder made where missing)."""
+    arrays = dict(arrays)
+    for name, named in layers.items():
+        for i, (w, b) in enumerate(named):
+            arrays[f"{name}_{i}_w"], arrays[f"{name}_{i}_b"] = w, b
+    path = Path(path).with_suffix(".npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **arrays)
+    return path
+
+
+def torch_linears(module: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The ``(W, b)`` of every ``torch.nn.Linear`` in ``module``, in order, as float64 arrays (an export)."""
+    import torch
+
+    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
+            for m in module.modules() if isinstance(m, torch.nn.Linear)]
+
+
 class StaleQ:
     """The stale Q source: ``q(state) -> np.ndarray`` of Q per action, computed without torch.
 
