@@ -129,6 +129,7 @@ def main() -> None:
     ap.add_argument("--train-oracles", action="store_true", help="train the missing oracles first")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument("--name", default="continuous", help="the results' file name, without suffix (default continuous)")
     args = ap.parse_args()
     envs = args.envs.split(",")
     if args.episodes < 2 or args.iterations < 1 or any(e not in CELLS for e in envs):
@@ -149,14 +150,14 @@ def main() -> None:
             "episodes": args.episodes, "seed": args.seed, "iterations": args.iterations,
             "python": platform.python_version(), "cpus": os.cpu_count(), "wall_s": round(time.time() - start, 1)}
     args.out.mkdir(parents=True, exist_ok=True)
-    stored = args.out / "continuous.json"
+    stored = args.out / f"{args.name}.json"
     runs = {e: meta for e in envs}
     if args.merge and stored.exists():
         old = json.loads(stored.read_text())
         rows = [r for r in old["rows"] if r["env"] not in envs] + rows
         runs = {**old.get("runs", {}), **runs}
     stored.write_text(json.dumps({"runs": runs, "rows": rows}, indent=1) + "\n")
-    (args.out / "continuous.md").write_text(report(rows, runs))
+    (args.out / f"{args.name}.md").write_text(report(rows, runs))
     print(report(rows, runs))
 
 
